@@ -1,0 +1,31 @@
+# pom-study: two commands. `make study` runs the main job, `make test` the tests.
+# Both set up what they need first (a .venv, the package, Debian's libLLVM 19 for drjit).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+PRESET ?= quick
+
+.PHONY: study test setup clean lint
+
+study: setup
+	$(BIN)/pom-study run --preset $(PRESET)
+
+test: setup
+	$(BIN)/python -m pytest -q
+	$(BIN)/pom-study check
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml tools/setup_system.sh
+	bash tools/setup_system.sh
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+lint: setup
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf results .cache

@@ -1,0 +1,135 @@
+"""The per-pixel record both renderers produce, and its file form.
+
+A *buffers* dict maps DESIGN names to numpy arrays with row 0 at the top:
+
+=================  ==========================  ==========================================
+name               shape, dtype                meaning
+=================  ==========================  ==========================================
+``coverage``       (H, W) bool                 the pixel sees the heightfield
+``uv``             (H, W, 2) float32           texture coordinate of the visible point
+``t``              (H, W) float32              eye-to-point distance, world units
+``normal``         (H, W, 3) float32           world-space shading normal
+``visibility``     (H, W) float32              light visibility in [0, 1]
+``radiance``       (H, W, 3) float32           shaded linear color
+``fetches_view``   (H, W) float32              POM only: height fetches on the view ray
+``fetches_light``  (H, W) float32              POM only: height fetches on the light ray
+=================  ==========================  ==========================================
+
+Uncovered pixels hold 0, never NaN. On disk: one multi-channel float32 EXR (channels
+``coverage u v t nx ny nz visibility R G B fetches_view fetches_light``) and a JSON sidecar
+with provenance, written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study.cache import atomic_path, write_text_atomic
+
+# buffer name -> EXR channel names, in DESIGN order
+CHANNELS: dict[str, tuple[str, ...]] = {
+    "coverage": ("coverage",),
+    "uv": ("u", "v"),
+    "t": ("t",),
+    "normal": ("nx", "ny", "nz"),
+    "visibility": ("visibility",),
+    "radiance": ("R", "G", "B"),
+    "fetches_view": ("fetches_view",),
+    "fetches_light": ("fetches_light",),
+}
+
+
+class BufferError(ValueError):
+    """A buffers dict or file does not follow the DESIGN record."""
+
+
+def validate(buffers: dict[str, np.ndarray], where: str = "buffers") -> tuple[int, int]:
+    """Check names, shapes and finiteness; return (H, W)."""
+    if "coverage" not in buffers:
+        raise BufferError(f"{where}: no 'coverage' buffer")
+    h, w = buffers["coverage"].shape[:2]
+    for name, arr in buffers.items():
+        if name not in CHANNELS:
+            raise BufferError(f"{where}: unknown buffer {name!r}; expected one of {list(CHANNELS)}")
+        n = len(CHANNELS[name])
+        want = (h, w) if n == 1 else (h, w, n)
+        if arr.shape != want:
+            raise BufferError(f"{where}: buffer {name!r} has shape {arr.shape}, expected {want}")
+        if arr.dtype != bool and not np.isfinite(arr).all():
+            raise BufferError(f"{where}: buffer {name!r} holds NaN or Inf")
+    return h, w
+
+
+def clean(buffers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Cast to DESIGN dtypes and zero every uncovered pixel."""
+    cov = np.asarray(buffers["coverage"]).astype(bool)
+    out: dict[str, np.ndarray] = {"coverage": cov}
+    for name, arr in buffers.items():
+        if name == "coverage":
+            continue
+        a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        mask = cov if a.ndim == 2 else cov[..., None]
+        out[name] = np.where(mask, a, np.float32(0.0)).astype(np.float32)
+    return out
+
+
+def save(path: str | Path, buffers: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    """Write ``path`` (.exr) and its sidecar ``path`` with .json; both atomic."""
+    import OpenEXR
+
+    path = Path(path).with_suffix(".exr")
+    validate(buffers, str(path))
+    channels: dict[str, np.ndarray] = {}
+    for name, arr in buffers.items():
+        names = CHANNELS[name]
+        a = np.ascontiguousarray(arr, dtype=np.float32)
+        if len(names) == 1:
+            channels[names[0]] = a
+        else:
+            for i, c in enumerate(names):
+                channels[c] = np.ascontiguousarray(a[..., i])
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with atomic_path(path) as tmp:
+        OpenEXR.File(header, channels).write(str(tmp))
+    write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1, sort_keys=True))
+    return path
+
+
+def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read an EXR written by :func:`save` and its sidecar."""
+    import OpenEXR
+
+    path = Path(path).with_suffix(".exr")
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such buffers file")
+    try:
+        chans = OpenEXR.File(str(path), separate_channels=True).channels()
+    except Exception as exc:  # noqa: BLE001
+        raise BufferError(f"{path}: not a readable EXR ({exc})") from exc
+    buffers: dict[str, np.ndarray] = {}
+    for name, names in CHANNELS.items():
+        if not all(c in chans for c in names):
+            continue
+        planes = [np.asarray(chans[c].pixels, dtype=np.float32) for c in names]
+        buffers[name] = planes[0] if len(planes) == 1 else np.stack(planes, axis=-1)
+    if "coverage" not in buffers:
+        raise BufferError(f"{path}: no 'coverage' channel")
+    buffers["coverage"] = buffers["coverage"] > 0.5
+    side = path.with_suffix(".json")
+    meta = json.loads(side.read_text()) if side.exists() else {}
+    return buffers, meta
+
+
+def to_arrays(buffers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Buffers as plain arrays for the npz cache (coverage as uint8)."""
+    return {k: (v.astype(np.uint8) if v.dtype == bool else v) for k, v in buffers.items()}
+
+
+def from_arrays(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    out = dict(arrays)
+    out["coverage"] = out["coverage"].astype(bool)
+    return out

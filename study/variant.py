@@ -1,0 +1,220 @@
+"""The one place that picks Mitsuba's variant (and drjit's libLLVM).
+
+Order: ``$POM_STUDY_VARIANT`` if set; ``cuda_ad_rgb`` where a CUDA device answers a probe;
+``llvm_ad_rgb`` where a probe succeeds with ``DRJIT_LIBLLVM_PATH`` pointing at a libLLVM
+that drjit supports; else ``scalar_rgb`` with a one-line notice saying why.
+
+Every probe runs in a **subprocess**: drjit with an unsupported libLLVM (Debian 12's LLVM 15)
+aborts the whole process with SIGABRT, which cannot be caught. The probe result is kept in a
+small file keyed by the library files and package versions, so later runs do not pay for it.
+
+Call :func:`mitsuba` to get the module with the variant set; never ``import mitsuba``
+elsewhere before it, because ``DRJIT_LIBLLVM_PATH`` must be set before the import.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import importlib.metadata
+import json
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+SUPPORTED_LLVM_MIN = 16  # drjit 1.5 refuses < 15 and aborts on 15
+LLVM_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib")
+KNOWN_VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+
+_PROBE_SCRIPT = r"""
+import sys
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+mi.set_variant(sys.argv[1])
+# min/max kernels are what libLLVM 15 cannot compile ("Cannot select: fminimum").
+x = dr.maximum(dr.minimum(dr.arange(mi.Float, 3) + 1.0, 2.5), 1.5)
+assert abs(float(np.sum(np.asarray(x))) - 6.0) < 1e-5
+scene = mi.load_dict({
+    "type": "scene",
+    "integrator": {"type": "direct"},
+    "shape": {"type": "rectangle"},
+    "light": {"type": "directional", "direction": [0, 0, -1]},
+    "sensor": {
+        "type": "perspective",
+        "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 3], target=[0, 0, 0], up=[0, 1, 0]),
+        "film": {"type": "hdrfilm", "width": 8, "height": 8},
+    },
+})
+img = np.asarray(mi.render(scene, spp=2))
+assert np.isfinite(img).all() and img.max() > 0
+print("ok")
+"""
+
+
+@dataclass(frozen=True)
+class VariantChoice:
+    """The chosen variant, the libLLVM it uses (or None) and why it was chosen."""
+
+    name: str
+    llvm_path: str | None
+    reason: str
+
+    def line(self) -> str:
+        lib = f" (libLLVM: {self.llvm_path})" if self.llvm_path else ""
+        return f"Mitsuba variant: {self.name}{lib}: {self.reason}"
+
+
+def llvm_candidates() -> list[str]:
+    """libLLVM files drjit could use, preferred first: ``$DRJIT_LIBLLVM_PATH``, then the
+    highest supported version found in the system library folders."""
+    found: list[tuple[int, str]] = []
+    for folder in LLVM_DIRS:
+        for path in glob.glob(os.path.join(folder, "libLLVM*.so*")):
+            m = re.search(r"libLLVM[-.]?(\d+)", os.path.basename(path))
+            if m and int(m.group(1)) >= SUPPORTED_LLVM_MIN:
+                found.append((int(m.group(1)), path))
+    found.sort(key=lambda item: (-item[0], len(item[1])))
+    ordered = [p for _, p in found]
+    env = os.environ.get("DRJIT_LIBLLVM_PATH")
+    if env:
+        ordered = [env] + [p for p in ordered if p != env]
+    seen: set[str] = set()
+    unique = []
+    for p in ordered:
+        real = os.path.realpath(p)
+        if real not in seen:
+            seen.add(real)
+            unique.append(p)
+    return unique
+
+
+def probe(variant: str, llvm_path: str | None = None, timeout_s: float = 120.0) -> tuple[bool, str]:
+    """Try ``variant`` in a fresh interpreter. Returns (works, one-line detail)."""
+    env = dict(os.environ)
+    if llvm_path:
+        env["DRJIT_LIBLLVM_PATH"] = llvm_path
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", _PROBE_SCRIPT, variant],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+        )
+    except subprocess.TimeoutExpired:
+        return False, f"probe of {variant} timed out after {timeout_s:.0f} s"
+    if proc.returncode == 0 and proc.stdout.strip().endswith("ok"):
+        return True, "probe passed"
+    tail = (proc.stderr or proc.stdout).strip().splitlines()
+    last = tail[-1] if tail else ""
+    how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit {proc.returncode}"
+    return False, f"probe of {variant} failed ({how}): {last[:160]}"
+
+
+def _probe_cache_file() -> Path:
+    root = os.environ.get("POM_STUDY_CACHE") or os.path.join(os.getcwd(), ".cache")
+    return Path(root) / "variant_probe.json"
+
+
+def _fingerprint(paths: list[str]) -> str:
+    parts = [sys.executable]
+    for dist in ("mitsuba", "drjit"):
+        try:
+            parts.append(f"{dist}=={importlib.metadata.version(dist)}")
+        except importlib.metadata.PackageNotFoundError:
+            parts.append(f"{dist}==missing")
+    for p in paths:
+        try:
+            st = os.stat(p)
+            parts.append(f"{os.path.realpath(p)}:{st.st_size}:{int(st.st_mtime)}")
+        except OSError:
+            parts.append(f"{p}:missing")
+    parts.append("cuda:" + str(os.path.exists("/dev/nvidia0")))
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+
+
+def _cuda_present() -> bool:
+    return os.path.exists("/dev/nvidia0") or os.path.exists("/dev/nvidiactl")
+
+
+def select_variant(use_cache: bool = True) -> VariantChoice:
+    """Decide the variant without importing mitsuba in this process."""
+    override = os.environ.get("POM_STUDY_VARIANT", "").strip()
+    candidates = llvm_candidates()
+    if override:
+        if override not in KNOWN_VARIANTS:
+            raise ValueError(
+                f"POM_STUDY_VARIANT={override!r} is not a variant pom-study supports; "
+                f"expected one of {', '.join(KNOWN_VARIANTS)}"
+            )
+        llvm = candidates[0] if override == "llvm_ad_rgb" and candidates else None
+        return VariantChoice(override, llvm, "set by POM_STUDY_VARIANT")
+
+    key = _fingerprint(candidates)
+    cache_file = _probe_cache_file()
+    if use_cache:
+        try:
+            cached = json.loads(cache_file.read_text())
+            if cached.get("key") == key:
+                return VariantChoice(cached["name"], cached["llvm_path"], cached["reason"])
+        except (OSError, ValueError, KeyError):
+            pass
+
+    choice = _probe_all(candidates)
+    if use_cache:
+        try:
+            cache_file.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache_file.with_suffix(f".tmp{os.getpid()}")
+            tmp.write_text(json.dumps({"key": key, **choice.__dict__}))
+            os.replace(tmp, cache_file)
+        except OSError:
+            pass
+    return choice
+
+
+def _probe_all(candidates: list[str]) -> VariantChoice:
+    notes = []
+    if _cuda_present():
+        ok, detail = probe("cuda_ad_rgb")
+        if ok:
+            return VariantChoice("cuda_ad_rgb", None, "a CUDA device answered the probe")
+        notes.append(detail)
+    if not candidates:
+        notes.append(
+            f"no libLLVM >= {SUPPORTED_LLVM_MIN} found (install it: apt-get install -y libllvm19)"
+        )
+    for path in candidates:
+        ok, detail = probe("llvm_ad_rgb", path)
+        if ok:
+            return VariantChoice("llvm_ad_rgb", path, "the llvm probe passed")
+        notes.append(f"{path}: {detail}")
+    return VariantChoice("scalar_rgb", None, "fallback, slow; " + "; ".join(notes))
+
+
+_ACTIVE: VariantChoice | None = None
+
+
+def active_variant() -> VariantChoice:
+    """The variant of this process, chosen once (and printed once to stderr)."""
+    global _ACTIVE
+    if _ACTIVE is None:
+        _ACTIVE = select_variant()
+        if _ACTIVE.llvm_path:
+            os.environ["DRJIT_LIBLLVM_PATH"] = _ACTIVE.llvm_path
+        if _ACTIVE.name == "scalar_rgb" and "POM_STUDY_VARIANT" not in os.environ:
+            print(f"pom-study notice: {_ACTIVE.line()}", file=sys.stderr)
+    return _ACTIVE
+
+
+def mitsuba():
+    """The mitsuba module with the chosen variant set."""
+    choice = active_variant()
+    import mitsuba as mi  # noqa: PLC0415 - must follow DRJIT_LIBLLVM_PATH
+
+    if mi.variant() != choice.name:
+        mi.set_variant(choice.name)
+    return mi
