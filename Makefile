@@ -13,7 +13,6 @@ study: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
-	$(BIN)/pom-study check
 
 setup: $(STAMP)
 

@@ -1,11 +1,19 @@
 """Scenes: TOML files in ``scenes/`` loaded into frozen dataclasses with strict validation.
 
-(The loader and validation follow below the dataclasses.)
+A scene file names one heightfield (a generator with parameters and a seed, an image file,
+or a photographed texture), ``invert``, ``depth_scale``, ``patch_size``, an albedo, its
+``[[views]]`` and ``[[lights]]``, and what it ``[exercises]``. A preset file
+(``kind = "preset"``) names the scenes, methods and step counts of a sweep. Every key is
+checked: an unknown key, a wrong type or a value out of range raises :class:`SceneError`
+naming the file, the key, the value and what is allowed; a misspelled key suggests the
+closest valid one. The full format is in ``docs/scenes.md``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import difflib
+import tomllib
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -106,3 +114,467 @@ class Scene:
     lights: tuple[Light, ...] = ()
     exercises: Exercises = field(default_factory=Exercises)
     description: str = ""
+
+
+# ---------------------------------------------------------------------------------------
+# Loading and validation
+# ---------------------------------------------------------------------------------------
+
+SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+
+
+class SceneError(ValueError):
+    """A scene or preset file is malformed; the message names file, key, value and what is
+    allowed."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One allowed key: its type, default, range and doc (``lo``/``hi`` inclusive unless
+    ``lo_open``/``hi_open``)."""
+
+    kind: str  # "float", "int", "bool", "str", "rgb", "list[int]", "list[float]", "list[str]"
+    default: Any = None
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple[str, ...] = ()
+    required: bool = False
+
+    def allowed(self) -> str:
+        what = {
+            "float": "a number",
+            "int": "an integer",
+            "bool": "true or false",
+            "str": "a string",
+            "rgb": "a list of 3 numbers in [0, 1]",
+            "list[int]": "a list of integers",
+            "list[float]": "a list of numbers",
+            "list[str]": "a list of strings",
+        }[self.kind]
+        if self.choices:
+            what += " out of " + ", ".join(repr(c) for c in self.choices)
+        if self.lo is not None or self.hi is not None:
+            lo = "-inf" if self.lo is None else f"{self.lo:g}"
+            hi = "inf" if self.hi is None else f"{self.hi:g}"
+            what += f" in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
+        return what
+
+
+def _fmt(value: Any) -> str:
+    return repr(value) if not isinstance(value, str) else f'"{value}"'
+
+
+def _check_value(f: Field, value: Any, where: str) -> Any:
+    def bad() -> SceneError:
+        return SceneError(f"{where} = {_fmt(value)}: expected {f.allowed()}")
+
+    def number(v: Any, integer: bool) -> float | int:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise bad()
+        if integer and not isinstance(v, int):
+            raise bad()
+        if isinstance(v, float) and not np.isfinite(v):
+            raise bad()
+        if f.lo is not None and (v < f.lo or (f.lo_open and v == f.lo)):
+            raise bad()
+        if f.hi is not None and (v > f.hi or (f.hi_open and v == f.hi)):
+            raise bad()
+        return v
+
+    if f.kind == "float":
+        return float(number(value, integer=False))
+    if f.kind == "int":
+        return int(number(value, integer=True))
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad()
+        return value
+    if f.kind == "str":
+        if not isinstance(value, str) or (f.choices and value not in f.choices):
+            raise bad()
+        return value
+    if f.kind == "rgb":
+        if not (isinstance(value, list) and len(value) == 3):
+            raise bad()
+        sub = Field("float", lo=0.0, hi=1.0)
+        return tuple(_check_value(sub, v, where) for v in value)
+    if f.kind.startswith("list["):
+        if not isinstance(value, list) or not value:
+            raise SceneError(f"{where} = {_fmt(value)}: expected a non-empty {f.allowed()[2:]}")
+        inner = Field(f.kind[5:-1], lo=f.lo, hi=f.hi, lo_open=f.lo_open, hi_open=f.hi_open,
+                      choices=f.choices)
+        return tuple(_check_value(inner, v, f"{where}[{i}]") for i, v in enumerate(value))
+    raise AssertionError(f.kind)
+
+
+def _check_table(
+    table: Any, schema: dict[str, Field], where: str, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """Validate a TOML table against ``schema``: unknown keys (with a suggestion), missing
+    required keys, types and ranges. Keys in ``extra`` pass through unchecked."""
+    if not isinstance(table, dict):
+        raise SceneError(f"{where}: expected a table, got {_fmt(table)}")
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if key in extra:
+            out[key] = value
+            continue
+        if key not in schema:
+            valid = sorted([*schema, *extra])
+            near = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise SceneError(
+                f"{where}: unknown key '{key}'{hint}; allowed keys: {', '.join(valid)}"
+            )
+        sep = "." if ": " in where else ": "
+        out[key] = _check_value(schema[key], value, f"{where}{sep}{key}")
+    for key, f in schema.items():
+        if key not in out:
+            if f.required:
+                raise SceneError(f"{where}: missing required key '{key}' ({f.allowed()})")
+            out[key] = f.default
+    return out
+
+
+SCENE_KEYS = {
+    "kind": Field("str", "scene", choices=("scene",)),
+    "name": Field("str"),
+    "description": Field("str", ""),
+    "depth_scale": Field("float", 0.08, lo=0.0, hi=1.0, lo_open=True),
+    "patch_size": Field("float", 1.0, lo=0.0, lo_open=True, hi=1e4),
+    "invert": Field("bool", False),
+}
+SCENE_TABLES = ("heightfield", "albedo", "exercises", "views", "lights")
+
+HEIGHTFIELD_KEYS = {
+    "generator": Field("str"),
+    "file": Field("str"),
+    "texture": Field("str"),
+    "resolution": Field("int", 256, lo=1, hi=8192),
+    "seed": Field("int", 0, lo=0),
+}
+ALBEDO_KEYS = {
+    "constant": Field("rgb"),
+    "checker": Field("int", lo=1, hi=1024),
+    "file": Field("str"),
+    "texture": Field("str"),
+}
+EXERCISE_KEYS = {
+    "shadows": Field("bool", True),
+    "soft_shadows": Field("bool", False),
+    "image_metrics": Field("bool", False),
+}
+VIEW_KEYS = {
+    "name": Field("str", required=True),
+    "elevation": Field("float", lo=0.0, hi=90.0, lo_open=True, required=True),
+    "azimuth": Field("float", 0.0, lo=-360.0, hi=360.0),
+    "distance": Field("float", 2.0, lo=0.0, lo_open=True, hi=1e4),
+    "fov": Field("float", 40.0, lo=0.0, hi=179.0, lo_open=True),
+    "width": Field("int", 128, lo=1, hi=8192),
+    "height": Field("int", 128, lo=1, hi=8192),
+}
+LIGHT_KEYS = {
+    "name": Field("str", required=True),
+    "elevation": Field("float", lo=0.0, hi=90.0, lo_open=True, required=True),
+    "azimuth": Field("float", 0.0, lo=-360.0, hi=360.0),
+    "irradiance": Field("float", 3.0, lo=0.0, lo_open=True, hi=1e6),
+    "angular_radius": Field("float", 0.0, lo=0.0, hi=45.0),
+}
+PHOTO_TEXTURES = ("brick", "gravel", "grass")
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such scene file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"{path}: cannot read ({exc})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: malformed TOML: {exc}") from None
+
+
+def _exactly_one(table: dict[str, Any], keys: tuple[str, ...], where: str) -> str:
+    given = [k for k in keys if table.get(k) is not None]
+    if len(given) != 1:
+        raise SceneError(
+            f"{where}: give exactly one of {', '.join(keys)} (got "
+            f"{', '.join(given) if given else 'none'})"
+        )
+    return given[0]
+
+
+def _resolve_file(path: Path, value: str, where: str) -> Path:
+    p = Path(value)
+    if not p.is_absolute():
+        p = path.parent / p
+    if not p.exists():
+        raise SceneError(f"{where} = {_fmt(value)}: no such file {p}")
+    return p
+
+
+def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> tuple:
+    if not isinstance(items, list):
+        raise SceneError(f"{where}: expected an array of tables ([[{where.split('.')[-1]}]])")
+    out = []
+    names: set[str] = set()
+    for i, item in enumerate(items):
+        fields = _check_table(item, schema, f"{where}[{i}]")
+        if fields["name"] in names:
+            raise SceneError(f"{where}[{i}].name = {_fmt(fields['name'])}: duplicate name")
+        names.add(fields["name"])
+        out.append(cls(**fields))
+    return tuple(out)
+
+
+def parse_scene(data: dict[str, Any], path: Path) -> Scene:
+    """Validate the parsed TOML ``data`` of the scene file ``path``."""
+    where = str(path)
+    top = _check_table(
+        {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
+    )
+    name = top["name"] or path.stem
+
+    if "heightfield" not in data:
+        raise SceneError(f"{where}: missing required table [heightfield]")
+    hf_raw = data["heightfield"]
+    hf = _check_table(hf_raw, HEIGHTFIELD_KEYS, f"{where}: heightfield", extra=("params",))
+    source = _exactly_one(hf, ("generator", "file", "texture"), f"{where}: heightfield")
+    params: dict[str, Any] = {}
+    if source == "generator":
+        from study import heightfield as hfmod
+
+        if hf["generator"] not in hfmod.GENERATORS:
+            near = difflib.get_close_matches(hf["generator"], list(hfmod.GENERATORS), n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise SceneError(
+                f"{where}: heightfield.generator = {_fmt(hf['generator'])}{hint}: expected one "
+                f"of {', '.join(sorted(hfmod.GENERATORS))}"
+            )
+        try:
+            params = hfmod.validate_params(
+                hf["generator"], hf.get("params") or {}, f"{where}: heightfield.params"
+            )
+        except ValueError as exc:
+            raise SceneError(str(exc)) from None
+    elif hf.get("params"):
+        raise SceneError(f"{where}: heightfield.params only applies to a generator")
+    if source == "texture" and hf["texture"] not in PHOTO_TEXTURES:
+        raise SceneError(
+            f"{where}: heightfield.texture = {_fmt(hf['texture'])}: expected one of "
+            f"{', '.join(PHOTO_TEXTURES)}"
+        )
+    spec = HeightfieldSpec(
+        generator=hf["generator"],
+        file=_resolve_file(path, hf["file"], f"{where}: heightfield.file") if hf["file"] else None,
+        texture=hf["texture"],
+        resolution=hf["resolution"],
+        seed=hf["seed"],
+        params=tuple(sorted(params.items())),
+        invert=top["invert"],
+    )
+
+    al = _check_table(data.get("albedo", {"constant": [0.8, 0.8, 0.8]}), ALBEDO_KEYS,
+                      f"{where}: albedo")
+    _exactly_one(al, ("constant", "checker", "file", "texture"), f"{where}: albedo")
+    if al["texture"] is not None and al["texture"] not in PHOTO_TEXTURES:
+        raise SceneError(
+            f"{where}: albedo.texture = {_fmt(al['texture'])}: expected one of "
+            f"{', '.join(PHOTO_TEXTURES)}"
+        )
+    albedo = AlbedoSpec(
+        constant=al["constant"],
+        checker=al["checker"],
+        file=_resolve_file(path, al["file"], f"{where}: albedo.file") if al["file"] else None,
+        texture=al["texture"],
+    )
+
+    exercises = Exercises(**_check_table(data.get("exercises", {}), EXERCISE_KEYS,
+                                         f"{where}: exercises"))
+    if "views" not in data:
+        raise SceneError(f"{where}: missing required [[views]] (at least one view)")
+    views = _named_list(data["views"], VIEW_KEYS, f"{where}: views", View)
+    if not views:
+        raise SceneError(f"{where}: [[views]] is empty; give at least one view")
+    lights = _named_list(data.get("lights", []), LIGHT_KEYS, f"{where}: lights", Light)
+    if (exercises.shadows or exercises.soft_shadows) and not lights:
+        raise SceneError(f"{where}: exercises.shadows needs at least one [[lights]]")
+    if exercises.soft_shadows and not any(lt.angular_radius > 0 for lt in lights):
+        raise SceneError(
+            f"{where}: exercises.soft_shadows needs a light with angular_radius > 0"
+        )
+    return Scene(
+        name=name,
+        path=path,
+        heightfield=spec,
+        depth_scale=top["depth_scale"],
+        patch_size=top["patch_size"],
+        albedo=albedo,
+        views=views,
+        lights=lights,
+        exercises=exercises,
+        description=top["description"],
+    )
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    """A scene file by path, or by name in ``scenes/``."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    candidate = SCENES_DIR / f"{name_or_path}.toml"
+    if candidate.exists():
+        return candidate
+    known = [q.stem for q in SCENES_DIR.glob("*.toml")]
+    near = difflib.get_close_matches(str(name_or_path), known, n=1)
+    hint = f" (did you mean '{near[0]}'?)" if near else ""
+    raise SceneError(f"no scene named '{name_or_path}'{hint}; scenes in {SCENES_DIR}: "
+                     f"{', '.join(sorted(known))}")
+
+
+def load_scene(name_or_path: str | Path) -> Scene:
+    """Load and validate one scene file (a path, or a name in ``scenes/``)."""
+    path = scene_path(name_or_path)
+    data = _read_toml(path)
+    if data.get("kind") == "preset":
+        raise SceneError(f"{path}: is a preset, not a scene (load it with load_preset)")
+    return parse_scene(data, path)
+
+
+# ---------------------------------------------------------------------------------------
+# Presets: which scenes, views, methods and step counts a sweep covers
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ViewGrid:
+    """Views generated for every scene of a preset (replacing the scenes' own views)."""
+
+    elevations: tuple[float, ...]
+    azimuths: tuple[float, ...] = (30.0,)
+    distance: float = 2.0
+    fov: float = 40.0
+    width: int = 128
+    height: int = 128
+
+    def views(self) -> tuple[View, ...]:
+        return tuple(
+            View(name=f"el{el:g}_az{az:g}", elevation=el, azimuth=az, distance=self.distance,
+                 fov=self.fov, width=self.width, height=self.height)
+            for el in self.elevations
+            for az in self.azimuths
+        )
+
+
+@dataclass(frozen=True)
+class Preset:
+    name: str
+    path: Path
+    scenes: tuple[str, ...]
+    methods: tuple[str, ...]
+    steps: tuple[int, ...]
+    adaptive: bool = True
+    view_grid: ViewGrid | None = None
+    resolution: int | None = None
+    heightfield_resolution: int | None = None
+    truth_spp: int = 16
+    shadow_rays: int = 64
+    mesh_refine: int = 1
+    description: str = ""
+
+    def load_scenes(self) -> list[Scene]:
+        """The preset's scenes with its overrides (view grid, image and map size) applied."""
+        out = []
+        for name in self.scenes:
+            scene = load_scene(name)
+            views = self.view_grid.views() if self.view_grid else scene.views
+            if self.resolution:
+                views = tuple(_resize_view(v, self.resolution) for v in views)
+            hf = scene.heightfield
+            if self.heightfield_resolution and hf.generator is not None:
+                hf = replace(hf, resolution=self.heightfield_resolution)
+            out.append(replace(scene, views=views, heightfield=hf))
+        return out
+
+
+def _resize_view(view: View, longest: int) -> View:
+    scale = longest / max(view.width, view.height)
+    return replace(view, width=max(1, round(view.width * scale)),
+                   height=max(1, round(view.height * scale)))
+
+
+PRESET_KEYS = {
+    "kind": Field("str", choices=("preset",), required=True),
+    "name": Field("str"),
+    "description": Field("str", ""),
+    "scenes": Field("list[str]", required=True),
+    "methods": Field("list[str]", required=True),
+    "steps": Field("list[int]", (1, 2, 4, 8, 16, 32, 64, 128, 256), lo=1, hi=4096),
+    "adaptive": Field("bool", True),
+    "resolution": Field("int", lo=1, hi=8192),
+    "heightfield_resolution": Field("int", lo=1, hi=8192),
+    "truth_spp": Field("int", 16, lo=1, hi=4096),
+    "shadow_rays": Field("int", 64, lo=1, hi=4096),
+    "mesh_refine": Field("int", 1, lo=1, hi=4),
+}
+VIEW_GRID_KEYS = {
+    "elevations": Field("list[float]", lo=0.0, hi=90.0, lo_open=True, required=True),
+    "azimuths": Field("list[float]", (30.0,), lo=-360.0, hi=360.0),
+    "distance": Field("float", 2.0, lo=0.0, lo_open=True),
+    "fov": Field("float", 40.0, lo=0.0, hi=179.0, lo_open=True),
+    "width": Field("int", 128, lo=1, hi=8192),
+    "height": Field("int", 128, lo=1, hi=8192),
+}
+
+
+def load_preset(name_or_path: str | Path) -> Preset:
+    """Load a preset (``quick``, ``full`` or a path) and check that its scenes load."""
+    path = scene_path(name_or_path)
+    data = _read_toml(path)
+    where = str(path)
+    if data.get("kind") != "preset":
+        raise SceneError(f"{where}: not a preset (a preset file starts with kind = \"preset\")")
+    top = _check_table({k: v for k, v in data.items() if k != "view_grid"}, PRESET_KEYS, where)
+    if top["mesh_refine"] not in (1, 2, 4):
+        raise SceneError(f"{where}: mesh_refine = {top['mesh_refine']}: expected 1, 2 or 4")
+    grid = None
+    if "view_grid" in data:
+        g = _check_table(data["view_grid"], VIEW_GRID_KEYS, f"{where}: view_grid")
+        grid = ViewGrid(**g)
+    for s in top["scenes"]:
+        try:
+            scene_path(s)
+        except SceneError as exc:
+            raise SceneError(f"{where}: scenes: {exc}") from None
+    return Preset(
+        name=top["name"] or path.stem,
+        path=path,
+        scenes=top["scenes"],
+        methods=top["methods"],
+        steps=tuple(sorted(set(top["steps"]))),
+        adaptive=top["adaptive"],
+        view_grid=grid,
+        resolution=top["resolution"],
+        heightfield_resolution=top["heightfield_resolution"],
+        truth_spp=top["truth_spp"],
+        shadow_rays=top["shadow_rays"],
+        mesh_refine=top["mesh_refine"],
+        description=top["description"],
+    )
+
+
+def all_scene_files() -> list[Path]:
+    """Every scene (not preset) file in ``scenes/``."""
+    out = []
+    for p in sorted(SCENES_DIR.glob("*.toml")):
+        try:
+            kind = _read_toml(p).get("kind", "scene")
+        except SceneError:
+            kind = "scene"
+        if kind != "preset":
+            out.append(p)
+    return out

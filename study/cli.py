@@ -1,0 +1,166 @@
+"""``pom-study``: the command line. One verb per job; every option shows its default."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+from collections.abc import Callable
+
+NOT_YET = {
+    "bench": "issue 6 (benchmarks)",
+    "stress": "issue 7 (the numerical stress test)",
+    "check": "issue 8 (the regression gate)",
+    "grade": "issue 8 (grading a student's shader)",
+}
+
+EXAMPLES = """\
+Examples:
+  pom-study run                          # the quick preset: sweep, table, report
+  pom-study run --preset full            # the report-grade sweep
+  pom-study run --dry-run                # print the plan: what is cached, what would run
+  pom-study run --scenes bricks --methods pom relief
+  pom-study render bricks --view oblique --method pom --param steps=32 --out out/pom
+  pom-study truth bricks --view oblique --out out/truth
+  pom-study report                       # rebuild report/ from results/quick
+  pom-study cache info                   # entries and bytes per product kind
+  pom-study cache clear
+"""
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def _not_yet(verb: str) -> Callable[[argparse.Namespace], int]:
+    def handler(_args: argparse.Namespace) -> int:
+        print(f"pom-study {verb}: not implemented yet; it arrives with {NOT_YET[verb]}.",
+              file=sys.stderr)
+        return 2
+
+    return handler
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from study import sweep
+
+    return sweep.main(args)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from study import report
+
+    return report.main(args)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from study import drive
+
+    return drive.render_main(args)
+
+
+def _cmd_truth(args: argparse.Namespace) -> int:
+    from study import drive
+
+    return drive.truth_main(args)
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    from study.cache import Cache
+
+    cache = Cache(args.cache_dir)
+    if args.action == "info":
+        info = cache.info()
+        if not info:
+            print(f"cache {cache.root}: empty")
+            return 0
+        total = sum(v["bytes"] for v in info.values())
+        print(f"cache {cache.root}: {total / 1e6:.1f} MB")
+        for kind, v in info.items():
+            print(f"  {kind:<14} {v['entries']:>6} entries {v['bytes'] / 1e6:>9.1f} MB")
+        return 0
+    removed = cache.clear()
+    print(f"cache {cache.root}: removed {removed} files")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pom-study",
+        description="Parallax occlusion mapping measured against a ray-traced ground truth.",
+        epilog=EXAMPLES,
+        formatter_class=HelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
+
+    def verb(name: str, help_: str, handler: Callable[[argparse.Namespace], int]):
+        p = sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES,
+                           formatter_class=HelpFormatter)
+        p.set_defaults(handler=handler)
+        p.add_argument("--cache-dir", default=None,
+                       help="cache folder (default: $POM_STUDY_CACHE or .cache/ in the repo)")
+        p.add_argument("--no-cache", action="store_true", help="recompute everything, store nothing")
+        return p
+
+    p = verb("run", "sweep scenes x views x lights x methods x steps; write table and report",
+             _cmd_run)
+    p.add_argument("--preset", default="quick", help="preset name in scenes/ or a path")
+    p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
+    p.add_argument("--methods", nargs="+", default=None, help="restrict to these methods")
+    p.add_argument("--steps", nargs="+", type=int, default=None, help="override the step counts")
+    p.add_argument("--results", default="results", help="results root; writes <root>/<preset>/")
+    p.add_argument("--report-dir", default="report", help="where the report is written")
+    p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    p.add_argument("--dry-run", action="store_true", help="print the plan and what is cached")
+
+    p = verb("report", "write report/index.md and index.html from a results table", _cmd_report)
+    p.add_argument("--preset", default="quick", help="which results/<preset> to report on")
+    p.add_argument("--results", default="results", help="results root")
+    p.add_argument("--report-dir", default="report", help="where the report is written")
+
+    p = verb("render", "render one view of a scene with one parallax method (pom_gl)", _cmd_render)
+    p.add_argument("scene", help="scene name in scenes/ or a path")
+    p.add_argument("--view", default=None, help="view name (default: the scene's first)")
+    p.add_argument("--light", default=None, help="light name (default: the scene's first)")
+    p.add_argument("--method", default="pom", help="method name, or a path to a .glsl file")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a method parameter (repeatable)")
+    p.add_argument("--out", required=True, help="output folder")
+
+    p = verb("truth", "ray trace the ground-truth buffers of one view (Mitsuba)", _cmd_truth)
+    p.add_argument("scene", help="scene name in scenes/ or a path")
+    p.add_argument("--view", default=None, help="view name (default: the scene's first)")
+    p.add_argument("--light", default=None, help="light name (default: the scene's first)")
+    p.add_argument("--spp", type=int, default=16, help="samples per pixel of the shaded image")
+    p.add_argument("--out", required=True, help="output folder")
+
+    for name in ("bench", "stress", "check", "grade"):
+        p = verb(name, f"not implemented yet ({NOT_YET[name]})", _not_yet(name))
+        if name == "grade":
+            p.add_argument("file", nargs="?", help="the user's method .glsl file")
+
+    p = verb("cache", "inspect or clear the content-keyed cache", _cmd_cache)
+    p.add_argument("action", choices=("info", "clear"), help="what to do")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except KeyboardInterrupt:
+        print("pom-study: interrupted; cached work is kept, rerun to resume", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        from study.cache import CacheError
+        from study.scene import SceneError
+
+        if isinstance(exc, (SceneError, CacheError, FileNotFoundError)) or type(exc) is ValueError:
+            print("pom-study: error: " + textwrap.shorten(str(exc), 2000), file=sys.stderr)
+            return 1
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())
