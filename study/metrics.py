@@ -1,0 +1,168 @@
+"""Per-render metrics: one function of (truth buffers, POM buffers), as DESIGN defines them.
+
+All error statistics compare a POM render with the truth of the *same* view (same camera,
+same light). Definitions (also in ``docs/metrics.md``):
+
+* **Silhouette**: ``sil_1miou = 1 - |A and B| / |A or B|`` of the coverage masks (0 when both
+  are empty); ``sil_false_px``: POM covers, truth does not; ``sil_hole_px``: the reverse.
+* **Occlusion / parallax**: over pixels both cover, the UV error in texels of the height map,
+  ``|(du * W, dv * H)|`` (Euclidean); mean, p95, p99, max, and the fraction above 1 texel.
+* **Self-shadow**: over pixels both cover whose UV error is under 1 texel, the mean absolute
+  visibility difference ``shadow_mad``; for a hard light (angular radius 0) also the fraction
+  whose lit/unlit state (visibility > 0.5) disagrees, ``shadow_disagree``.
+* **Depth**: mean ``|t_pom - t_gt|`` over pixels both cover, in units of ``depth_scale * S``.
+* **Image**: FLIP (LDR, on radiance clipped to [0, 1], linear input) and PSNR (peak 1, same
+  clipped radiance, over all pixels) of ``radiance`` against the truth.
+* **Cost**: height fetches per pixel (view + light) over the pixels POM covers: mean, p95, max.
+
+A metric that does not apply is ``None`` (an empty cell), never 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+METRIC_COLUMNS = (
+    "sil_1miou", "sil_false_px", "sil_hole_px",
+    "uv_err_mean", "uv_err_p95", "uv_err_p99", "uv_err_max", "uv_frac_gt1",
+    "shadow_mad", "shadow_disagree", "depth_err_mean", "flip_mean", "psnr",
+    "fetches_mean", "fetches_p95", "fetches_max", "gpu_ms", "wall_ms",
+)
+LOWER_IS_BETTER = {c: c != "psnr" for c in METRIC_COLUMNS}
+
+
+@dataclass(frozen=True)
+class MetricOptions:
+    """What to compute. ``shadows``: a light exists and shadows are compared;
+    ``hard_light``: its angular radius is 0; ``image``: shaded-image metrics."""
+
+    shadows: bool = True
+    hard_light: bool = True
+    image: bool = False
+
+
+def uv_error_texels(uv_pom: np.ndarray, uv_gt: np.ndarray, map_shape: tuple[int, int]) -> np.ndarray:
+    """Per-pixel UV distance in texels, ``(..., 2)`` UV arrays -> ``(...)`` float64."""
+    h, w = map_shape
+    d = (uv_pom.astype(np.float64) - uv_gt.astype(np.float64)) * np.array([w, h], np.float64)
+    return np.hypot(d[..., 0], d[..., 1])
+
+
+def _stats(values: np.ndarray) -> tuple[float | None, ...]:
+    if values.size == 0:
+        return (None, None, None, None)
+    p95, p99 = np.percentile(values, [95, 99])
+    return float(values.mean()), float(p95), float(p99), float(values.max())
+
+
+def to_display(radiance: np.ndarray) -> np.ndarray:
+    """Linear radiance clipped to [0, 1], (H, W, 3) float32: what FLIP and PSNR compare."""
+    return np.clip(np.nan_to_num(radiance.astype(np.float32)), 0.0, 1.0)
+
+
+def psnr(reference: np.ndarray, test: np.ndarray) -> float:
+    """PSNR in dB with peak 1 of two (H, W, 3) images in [0, 1]; inf for identical ones."""
+    mse = float(np.mean((reference.astype(np.float64) - test.astype(np.float64)) ** 2))
+    return float("inf") if mse == 0.0 else float(10.0 * np.log10(1.0 / mse))
+
+
+def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
+    """FLIP error map (H, W) float32 and its mean, LDR, linear [0, 1] inputs."""
+    import flip_evaluator
+
+    err, mean, _ = flip_evaluator.evaluate(
+        np.ascontiguousarray(reference, np.float32), np.ascontiguousarray(test, np.float32),
+        "LDR", inputsRGB=False, applyMagma=False,
+    )
+    err = np.asarray(err, np.float32)
+    return (err[..., 0] if err.ndim == 3 else err), float(mean)
+
+
+def compute(
+    truth: dict[str, np.ndarray],
+    pom: dict[str, np.ndarray],
+    map_shape: tuple[int, int],
+    depth_scale: float,
+    patch_size: float = 1.0,
+    options: MetricOptions = MetricOptions(),
+    timing: dict[str, float] | None = None,
+) -> dict[str, float | int | None]:
+    """All DESIGN metric columns for one render against its truth.
+
+    ``truth`` and ``pom`` are buffers dicts (see :mod:`study.buffers`) of the same size;
+    ``map_shape`` is the height map's (H, W) in texels; ``timing`` may hold ``gpu_ms`` and
+    ``wall_ms`` of the render.
+    """
+    gt_cov = truth["coverage"].astype(bool)
+    pom_cov = pom["coverage"].astype(bool)
+    if gt_cov.shape != pom_cov.shape:
+        raise ValueError(f"truth is {gt_cov.shape[::-1]} px but the render is {pom_cov.shape[::-1]}")
+    both = gt_cov & pom_cov
+    union = int((gt_cov | pom_cov).sum())
+    out: dict[str, float | int | None] = dict.fromkeys(METRIC_COLUMNS)
+    out["sil_1miou"] = 0.0 if union == 0 else 1.0 - int(both.sum()) / union
+    out["sil_false_px"] = int((pom_cov & ~gt_cov).sum())
+    out["sil_hole_px"] = int((gt_cov & ~pom_cov).sum())
+
+    err = uv_error_texels(pom["uv"][both], truth["uv"][both], map_shape)
+    out["uv_err_mean"], out["uv_err_p95"], out["uv_err_p99"], out["uv_err_max"] = _stats(err)
+    out["uv_frac_gt1"] = float((err > 1.0).mean()) if err.size else None
+
+    if options.shadows and "visibility" in pom and "visibility" in truth:
+        close = err < 1.0
+        v_pom = pom["visibility"][both][close].astype(np.float64)
+        v_gt = truth["visibility"][both][close].astype(np.float64)
+        if v_pom.size:
+            out["shadow_mad"] = float(np.abs(v_pom - v_gt).mean())
+            if options.hard_light:
+                out["shadow_disagree"] = float(((v_pom > 0.5) != (v_gt > 0.5)).mean())
+
+    if both.any():
+        dt = np.abs(pom["t"][both].astype(np.float64) - truth["t"][both].astype(np.float64))
+        out["depth_err_mean"] = float(dt.mean() / (depth_scale * patch_size))
+
+    if options.image and "radiance" in pom and "radiance" in truth:
+        ref, test = to_display(truth["radiance"]), to_display(pom["radiance"])
+        out["psnr"] = psnr(ref, test)
+        out["flip_mean"] = flip(ref, test)[1]
+
+    if "fetches_view" in pom:
+        fetches = pom["fetches_view"].astype(np.float64)
+        if "fetches_light" in pom:
+            fetches = fetches + pom["fetches_light"]
+        f = fetches[pom_cov]
+        if f.size:
+            out["fetches_mean"] = float(f.mean())
+            out["fetches_p95"] = float(np.percentile(f, 95))
+            out["fetches_max"] = float(f.max())
+    if timing:
+        for k in ("gpu_ms", "wall_ms"):
+            if timing.get(k) is not None:
+                out[k] = float(timing[k])
+    return out
+
+
+def error_images(
+    truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], map_shape: tuple[int, int]
+) -> dict[str, np.ndarray]:
+    """Per-pixel error maps for figures, each (H, W) float32:
+
+    ``silhouette``: 0 neither covers, 1 both, 2 false surface (POM only), 3 hole (truth only);
+    ``uv_err``: texels where both cover, else 0; ``shadow_err``: |visibility difference|.
+    """
+    gt_cov = truth["coverage"].astype(bool)
+    pom_cov = pom["coverage"].astype(bool)
+    sil = np.zeros(gt_cov.shape, np.float32)
+    sil[gt_cov & pom_cov] = 1
+    sil[pom_cov & ~gt_cov] = 2
+    sil[gt_cov & ~pom_cov] = 3
+    both = gt_cov & pom_cov
+    uv = np.where(both, uv_error_texels(pom["uv"], truth["uv"], map_shape), 0.0)
+    out = {"silhouette": sil, "uv_err": uv.astype(np.float32)}
+    if "visibility" in pom and "visibility" in truth:
+        out["shadow_err"] = np.where(
+            both, np.abs(pom["visibility"] - truth["visibility"]), 0.0
+        ).astype(np.float32)
+    return out

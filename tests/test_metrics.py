@@ -1,0 +1,127 @@
+"""Metrics on hand-made buffer pairs whose answers are known by construction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from study.metrics import METRIC_COLUMNS, MetricOptions, compute, error_images, psnr
+
+H, W = 8, 10
+MAP = (16, 32)  # height map rows, columns: one texel is 1/32 in u and 1/16 in v
+
+
+def buffers(cov: np.ndarray, uv=None, t=1.0, vis=1.0, rad=0.5, fetches=None) -> dict:
+    b = {
+        "coverage": cov.astype(bool),
+        "uv": np.zeros((H, W, 2), np.float32) if uv is None else uv.astype(np.float32),
+        "t": np.full((H, W), t, np.float32),
+        "visibility": np.broadcast_to(np.float32(vis), (H, W)).astype(np.float32),
+        "radiance": np.broadcast_to(np.float32(rad), (H, W, 3)).astype(np.float32),
+    }
+    if fetches is not None:
+        b["fetches_view"] = fetches.astype(np.float32)
+        b["fetches_light"] = np.zeros((H, W), np.float32)
+    return b
+
+
+def test_identical_buffers_have_zero_error() -> None:
+    cov = np.ones((H, W), bool)
+    truth = buffers(cov)
+    m = compute(truth, buffers(cov), MAP, 0.1, options=MetricOptions(image=True))
+    assert set(m) == set(METRIC_COLUMNS)
+    assert m["sil_1miou"] == 0 and m["sil_false_px"] == 0 and m["sil_hole_px"] == 0
+    assert m["uv_err_max"] == 0 and m["uv_frac_gt1"] == 0
+    assert m["shadow_mad"] == 0 and m["shadow_disagree"] == 0 and m["depth_err_mean"] == 0
+    assert m["psnr"] == math.inf and m["flip_mean"] == pytest.approx(0.0, abs=1e-6)
+    # no fetch buffers, no timings: cost does not apply, so it is empty, not 0
+    assert m["fetches_mean"] is None and m["gpu_ms"] is None
+
+
+def test_silhouette_counts_and_iou() -> None:
+    # truth covers columns 0..5 (48 px), POM columns 2..7 (48 px): both cover 2..5 (32 px),
+    # union 0..7 (64 px), so 1 - IoU = 1 - 32/64 = 0.5; false 16 (cols 6, 7), holes 16 (0, 1)
+    gt = np.zeros((H, W), bool)
+    gt[:, 0:6] = True
+    pm = np.zeros((H, W), bool)
+    pm[:, 2:8] = True
+    m = compute(buffers(gt), buffers(pm), MAP, 0.1)
+    assert m["sil_1miou"] == pytest.approx(0.5)
+    assert (m["sil_false_px"], m["sil_hole_px"]) == (16, 16)
+    sil = error_images(buffers(gt), buffers(pm), MAP)["silhouette"]
+    assert (sil == 2).sum() == 16 and (sil == 3).sum() == 16 and (sil == 1).sum() == 32
+
+
+def test_uv_error_in_texels() -> None:
+    # POM's uv is off by (3/32, 4/16): 3 texels in u and 4 in v, so 5 texels (3-4-5) on the
+    # left half of the image and exact on the right half.
+    cov = np.ones((H, W), bool)
+    uv_gt = np.full((H, W, 2), 0.5)
+    uv_pom = uv_gt.copy()
+    uv_pom[:, : W // 2] += (3 / 32, 4 / 16)
+    m = compute(buffers(cov, uv_gt), buffers(cov, uv_pom), MAP, 0.1)
+    assert m["uv_err_mean"] == pytest.approx(2.5)
+    assert m["uv_err_max"] == pytest.approx(5.0)
+    assert m["uv_frac_gt1"] == pytest.approx(0.5)
+    assert m["uv_err_p95"] == pytest.approx(5.0)
+
+
+def test_shadow_metrics_only_where_uv_agrees() -> None:
+    # Everything lit in the truth. POM: the top 4 rows have a wrong uv (2 texels) and are
+    # dark; of the bottom 4 rows (uv exact), row 4 has visibility 0.25 (disagrees: 0.25 < 0.5)
+    # and row 5 has visibility 0.75 (agrees). Over the 40 pixels with uv error < 1:
+    # mad = (10 * 0.75 + 10 * 0.25) / 40 = 0.25; disagree = 10 / 40 = 0.25.
+    cov = np.ones((H, W), bool)
+    uv_pom = np.zeros((H, W, 2))
+    uv_pom[:4, :, 0] = 2 / 32
+    vis = np.ones((H, W), np.float32)
+    vis[:4] = 0.0
+    vis[4] = 0.25
+    vis[5] = 0.75
+    m = compute(buffers(cov), buffers(cov, uv_pom, vis=vis), MAP, 0.1)
+    assert m["shadow_mad"] == pytest.approx(0.25)
+    assert m["shadow_disagree"] == pytest.approx(0.25)
+    soft = compute(buffers(cov), buffers(cov, uv_pom, vis=vis), MAP, 0.1,
+                   options=MetricOptions(hard_light=False))
+    assert soft["shadow_mad"] == pytest.approx(0.25) and soft["shadow_disagree"] is None
+    none = compute(buffers(cov), buffers(cov, vis=vis), MAP, 0.1,
+                   options=MetricOptions(shadows=False))
+    assert none["shadow_mad"] is None and none["shadow_disagree"] is None
+
+
+def test_depth_error_in_depth_units() -> None:
+    # t differs by 0.02 world units; depth_scale 0.1 on a patch of size 2 makes the height
+    # volume 0.2 deep, so the error is 0.1 of it.
+    cov = np.ones((H, W), bool)
+    m = compute(buffers(cov, t=1.0), buffers(cov, t=1.02), MAP, 0.1, patch_size=2.0)
+    assert m["depth_err_mean"] == pytest.approx(0.1, rel=1e-5)
+
+
+def test_psnr_and_fetch_stats() -> None:
+    # radiance off by 0.1 everywhere: MSE 0.01, PSNR = 10 log10(1 / 0.01) = 20 dB
+    cov = np.ones((H, W), bool)
+    assert psnr(np.full((4, 4, 3), 0.5), np.full((4, 4, 3), 0.6)) == pytest.approx(20.0)
+    m = compute(buffers(cov, rad=0.5), buffers(cov, rad=0.6), MAP, 0.1,
+                options=MetricOptions(image=True))
+    assert m["psnr"] == pytest.approx(20.0, abs=1e-4)
+    assert m["flip_mean"] > 0
+    # fetches 0..79 over the covered pixels only: the uncovered last column does not count
+    f = np.arange(H * W, dtype=np.float32).reshape(H, W)
+    pm = cov.copy()
+    pm[:, -1] = False
+    m = compute(buffers(cov), buffers(pm, fetches=f), MAP, 0.1, timing={"wall_ms": 3.0})
+    kept = f[:, :-1]
+    assert m["fetches_mean"] == pytest.approx(kept.mean())
+    assert m["fetches_max"] == kept.max() and m["wall_ms"] == 3.0
+
+
+def test_empty_overlap_gives_empty_cells() -> None:
+    gt = np.zeros((H, W), bool)
+    gt[:, :3] = True
+    pm = np.zeros((H, W), bool)
+    pm[:, 5:] = True
+    m = compute(buffers(gt), buffers(pm), MAP, 0.1)
+    assert m["sil_1miou"] == 1.0
+    assert m["uv_err_mean"] is None and m["shadow_mad"] is None and m["depth_err_mean"] is None
