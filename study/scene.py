@@ -198,8 +198,10 @@ def _check_value(f: Field, value: Any, where: str) -> Any:
     if f.kind == "rgb":
         if not (isinstance(value, list) and len(value) == 3):
             raise bad()
-        sub = Field("float", lo=0.0, hi=1.0)
-        return tuple(_check_value(sub, v, where) for v in value)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1
+                   for v in value):
+            raise bad()
+        return tuple(float(v) for v in value)
     if f.kind.startswith("list["):
         if not isinstance(value, list) or not value:
             raise SceneError(f"{where} = {_fmt(value)}: expected a non-empty {f.allowed()[2:]}")

@@ -1,0 +1,282 @@
+"""From a scene to both renderers: the products of one scene, view and light.
+
+This is where ``study`` builds what ``pom_gl`` and the truth take (depth and albedo arrays,
+cameras, light directions, matrices) and caches them. The sweep and the ``render`` /
+``truth`` verbs all come through here, so every product has one recipe and one cache key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study import buffers as buffers_mod
+from study.cache import Cache, hash_inputs, write_bytes_atomic
+from study.camera import Camera
+from study.scene import Light, Scene, View
+
+HEIGHTFIELD_SOURCES = ("study/heightfield.py",)
+POM_SOURCES = ("pom_gl", "study/drive.py", "study/camera.py")
+
+
+def _file_digest(path: Path | None) -> str | None:
+    if path is None:
+        return None
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
+    """The scene's depth map, (R, R) float32 in [0, 1], row 0 at v = 0 (cached)."""
+    from study import heightfield
+
+    spec = scene.heightfield
+    inputs = {"spec": spec, "file_sha": _file_digest(spec.file)}
+
+    def compute() -> dict[str, np.ndarray]:
+        try:
+            depth = heightfield.make_heightfield(
+                generator=spec.generator, file=spec.file, texture=spec.texture,
+                resolution=spec.resolution, seed=spec.seed, params=spec.params_dict(),
+                invert=spec.invert, base_dir=scene.path.parent,
+            )
+        except ValueError as exc:
+            raise ValueError(f"{scene.path}: {exc}") from None
+        return {"depth": depth}
+
+    return cache.arrays("heightfield", inputs, HEIGHTFIELD_SOURCES, compute)["depth"]
+
+
+def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
+    """The scene's albedo, (R, R, 3) float32 linear RGB (cached)."""
+    from study import heightfield
+
+    spec = scene.albedo
+    inputs = {"spec": spec, "file_sha": _file_digest(spec.file), "resolution": resolution}
+
+    def compute() -> dict[str, np.ndarray]:
+        return {"albedo": heightfield.make_albedo(
+            constant=spec.constant, checker=spec.checker, file=spec.file, texture=spec.texture,
+            resolution=resolution, base_dir=scene.path.parent,
+        )}
+
+    return cache.arrays("albedo", inputs, HEIGHTFIELD_SOURCES, compute)["albedo"]
+
+
+def pick(items: tuple, name: str | None, what: str, scene: Scene):
+    """The item called ``name`` (or the first), with an error naming the choices."""
+    if not items:
+        return None
+    if name is None:
+        return items[0]
+    for it in items:
+        if it.name == name:
+            return it
+    raise ValueError(f"{scene.path}: no {what} named '{name}'; "
+                     f"{what}s: {', '.join(i.name for i in items)}")
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One (scene, view, light) combination with the truth options of its sweep.
+
+    ``light`` is None where the scene needs no light (no shadows, no image metrics).
+    """
+
+    scene: Scene
+    view: View
+    light: Light | None
+    truth_spp: int = 16
+    shadow_rays: int = 64
+    mesh_refine: int = 1
+
+    @property
+    def camera(self) -> Camera:
+        return self.view.camera(self.scene.patch_size)
+
+    @property
+    def shadows(self) -> bool:
+        ex = self.scene.exercises
+        return self.light is not None and (ex.shadows or ex.soft_shadows)
+
+    @property
+    def image(self) -> bool:
+        return self.light is not None and self.scene.exercises.image_metrics
+
+    def label(self) -> str:
+        return f"{self.scene.name}/{self.view.name}/{self.light.name if self.light else '-'}"
+
+
+def settings_of(scene: Scene, truth_spp: int = 16, shadow_rays: int = 64,
+                mesh_refine: int = 1) -> list[Setting]:
+    """Every (view, light) of a scene that its exercises need."""
+    ex = scene.exercises
+    lights: tuple[Light | None, ...] = scene.lights
+    if not (ex.shadows or ex.soft_shadows or ex.image_metrics) or not lights:
+        lights = (None,)
+    elif not ex.soft_shadows:
+        lights = tuple(lt for lt in lights if lt.angular_radius == 0) or lights[:1]
+    return [Setting(scene, v, lt, truth_spp, shadow_rays, mesh_refine)
+            for v in scene.views for lt in lights]
+
+
+# -- truth -------------------------------------------------------------------------------
+
+
+def truth_of(setting: Setting, cache: Cache):
+    """The truth of a setting (:class:`study.truth.Truth`), cached by content key."""
+    from study import truth
+
+    scene = setting.scene
+    depth = depth_map(scene, cache)
+    light = setting.light
+    albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else (0.8, 0.8, 0.8)
+    return truth.render_truth(
+        depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
+        else None,
+        albedo, patch_size=scene.patch_size, refine=setting.mesh_refine,
+        shadow_rays=setting.shadow_rays, spp=setting.truth_spp, radiance=setting.image,
+        cache=cache, scene_hash=hash_inputs(scene)[:16],
+    )
+
+
+# -- POM ---------------------------------------------------------------------------------
+
+_RENDERER = None
+
+
+def renderer():
+    """The process's one pom_gl renderer (one GL context, textures uploaded once)."""
+    global _RENDERER
+    if _RENDERER is None:
+        from pom_gl import Renderer
+
+        _RENDERER = Renderer()
+    return _RENDERER
+
+
+def gl_inputs(setting: Setting) -> dict[str, Any]:
+    """Matrices and light of a setting, in the form pom_gl takes."""
+    cam = setting.camera
+    s = setting.scene.patch_size
+    radius = s * math.sqrt(0.5 + setting.scene.depth_scale**2)
+    near, far = cam.near_far((0.0, 0.0, -0.5 * setting.scene.depth_scale * s), radius)
+    light = setting.light
+    return {
+        "view": cam.view_matrix(),
+        "proj": cam.projection_matrix(near, far),
+        "eye": np.asarray(cam.eye),
+        "width": cam.width,
+        "height": cam.height,
+        "depth_scale": setting.scene.depth_scale,
+        "patch_size": s,
+        "light_dir": None if light is None else light.direction(),
+        "irradiance": 0.0 if light is None else light.irradiance,
+        "light_angular_radius": 0.0 if light is None else light.angular_radius,
+        "shadows": None if not setting.shadows else ("soft" if light.angular_radius > 0 else "hard"),
+    }
+
+
+def render_pom(
+    setting: Setting, method: str | Path, params: dict[str, Any], cache: Cache
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Render one method on one setting with pom_gl: (buffers, stats)."""
+    scene = setting.scene
+    depth = depth_map(scene, cache)
+    albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
+    r = renderer()
+    hf = r.heightfield(depth, albedo)
+    return r.render(hf, method=method, params=params, **gl_inputs(setting))
+
+
+# -- the verbs ---------------------------------------------------------------------------
+
+
+def _setting_from_args(args) -> Setting:
+    from study.scene import load_scene
+
+    scene = load_scene(args.scene)
+    view = pick(scene.views, args.view, "view", scene)
+    light = pick(scene.lights, args.light, "light", scene)
+    spp = getattr(args, "spp", 16)
+    return Setting(scene, view, light, truth_spp=spp)
+
+
+def _write_depth(out: Path, depth: np.ndarray) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(depth, np.float32))
+    write_bytes_atomic(out / "depth.npy", buf.getvalue())
+
+
+def parse_params(pairs: list[str]) -> dict[str, Any]:
+    """``["steps=32", "shadow_bias=0.01"]`` -> ``{"steps": 32, "shadow_bias": 0.01}``."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise ValueError(f"--param {pair!r}: expected NAME=VALUE")
+        name, value = pair.split("=", 1)
+        try:
+            out[name.strip()] = json.loads(value)
+        except ValueError:
+            raise ValueError(f"--param {pair!r}: {value!r} is not a number or true/false") from None
+    return out
+
+
+def render_main(args) -> int:
+    from study.cache import Cache
+
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    setting = _setting_from_args(args)
+    out = Path(args.out)
+    bufs, stats = render_pom(setting, args.method, parse_params(args.param), cache)
+    meta = {
+        "camera": setting.camera.to_json(),
+        "light": None if setting.light is None else setting.light.to_json(),
+        "depth_scale": setting.scene.depth_scale,
+        "patch_size": setting.scene.patch_size,
+        "scene": str(setting.scene.path),
+        "scene_hash": hash_inputs(setting.scene)[:16],
+        **{k: v for k, v in stats.items() if _jsonable(v)},
+    }
+    path = buffers_mod.save(out / "pom.exr", bufs, meta)
+    _write_depth(out, depth_map(setting.scene, cache))
+    print(f"wrote {path}, {path.with_suffix('.json')}, {out / 'depth.npy'}")
+    return 0
+
+
+def _jsonable(v: Any) -> bool:
+    try:
+        json.dumps(v)
+        return True
+    except TypeError:
+        return False
+
+
+def truth_main(args) -> int:
+    from study import truth
+    from study.cache import Cache
+    from study.variant import active_variant
+
+    print(active_variant().line())
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    setting = _setting_from_args(args)
+    scene = setting.scene
+    depth = depth_map(scene, cache)
+    albedo = albedo_map(scene, depth.shape[0], cache) if scene.exercises.image_metrics else (
+        0.8, 0.8, 0.8)
+    paths = truth.write_truth(
+        args.out, depth, scene.depth_scale, setting.camera, setting.light, albedo,
+        patch_size=scene.patch_size, spp=args.spp, cache=cache,
+        scene_hash=hash_inputs(scene)[:16],
+    )
+    for p in paths.values():
+        print(f"wrote {p}")
+    return 0
