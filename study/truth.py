@@ -1,0 +1,642 @@
+"""The ground truth: the displaced mesh ray traced by Mitsuba 3 from a :class:`Camera`.
+
+Buffers (DESIGN record, row 0 at the top, uncovered pixels 0):
+
+* ``coverage``, ``uv``, ``t``, ``normal`` from one primary ray per pixel **center**, built
+  by hand from :meth:`Camera.primary_rays` (so ``t`` is the distance from the eye; Mitsuba's
+  ``sample_ray`` would start on the near plane). A pixel is covered when its first hit is on
+  the upper (front) side of the open surface: geometric normal ``si.n`` (counter-clockwise
+  from +z, so up) against the ray, ``si.n . d < 0``. A first hit on the underside (a ray
+  that entered the volume through a side) is no coverage. ``normal`` is the shading normal
+  ``si.sh_frame.n`` (pymeshlab's per-vertex normals, interpolated).
+* ``visibility``: shadow rays ``si.spawn_ray(l)`` tested with ``scene.ray_test``. A hard
+  light (angular radius 0) casts one ray; a light of angular radius ``r`` casts
+  ``shadow_rays`` (default 64) rays inside its cone, on a spherical Fibonacci lattice of
+  the cap (ray ``i`` lies in the ``i``-th of N rings of equal solid angle, the azimuths
+  step by the golden angle; the same deterministic set for every pixel), and visibility is
+  the fraction that escape. A direction below the horizon (``l.z <= 0``) or behind the hit
+  facet (``si.n . l <= 0``, the surface itself is in the way) counts as blocked.
+* ``radiance``: Mitsuba's ``direct`` integrator (emitter sampling only, which is exact for
+  a delta light), ``diffuse`` BSDF whose reflectance is the albedo as a ``bitmap``
+  (bilinear, clamp, raw: the same lookup as GL's LINEAR / CLAMP_TO_EDGE on texel centers;
+  numpy row 0 is v = 0 as in a GL upload), ``directional`` emitter(s) of irradiance E, box
+  pixel filter, fixed seed: reruns are bit-identical. So ``L = albedo/pi * E * max(0, n.l)
+  * V``, averaged over the pixel's area at ``spp`` samples (a pixel-center-only renderer
+  differs at texture and shading edges by that filtering). For an angular radius > 0 the
+  light becomes ``shadow_rays`` directional emitters of ``E / N`` each along the same
+  directions as the visibility rays; Mitsuba picks one per sample, so the penumbra carries
+  sampling noise that falls as ``1/sqrt(spp)``.
+* optionally ``radiance_gi``: the ``path`` integrator (global illumination), kept beside
+  the buffers, never in them.
+
+The sidecar records the camera, the light, ``depth_scale``, ``patch_size``, the mesh
+statistics with the reference floor (:func:`study.mesh.measure_floor`), the variant,
+versions and content keys. Works in ``llvm_ad_rgb`` (one vectorized wavefront per ray
+batch) and in ``scalar_rgb`` (a per-pixel Python loop, slow but the same answer).
+
+``python -m study.truth --bench`` times mesh builds and truth buffers (see ``--help``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study import __version__
+from study import buffers as buffers_mod
+from study.cache import Cache, hash_inputs, write_bytes_atomic
+from study.camera import Camera
+from study.mesh import DisplacedMesh, build_mesh, mesh_inputs
+from study.scene import Light
+from study.variant import active_variant, mitsuba
+
+TRUTH_SOURCES = ("study/truth.py", "study/mesh.py", "study/camera.py", "study/scene.py")
+DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+Albedo = np.ndarray | tuple[float, float, float]
+
+
+@dataclass
+class Truth:
+    """Truth of one view: the DESIGN ``buffers``, the sidecar ``meta`` and, when asked
+    for, the path-traced ``radiance_gi`` (H, W, 3) float32."""
+
+    buffers: dict[str, np.ndarray]
+    meta: dict[str, Any]
+    radiance_gi: np.ndarray | None = None
+
+
+# -- light ---------------------------------------------------------------------------------
+
+
+def cone_directions(
+    direction: np.ndarray, angular_radius_deg: float, count: int = 64
+) -> np.ndarray:
+    """Shadow-ray directions toward a light, (N, 3) float64 unit vectors.
+
+    Radius 0: the one direction. Otherwise ``count`` directions uniform in solid angle
+    inside the cone: ``cos(theta_i) = 1 - (1 - cos r) (i + 1/2) / N`` (one per ring of
+    equal solid angle), ``phi_i = i * golden angle``, about ``direction``.
+    """
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    if angular_radius_deg <= 0.0:
+        return d[None, :]
+    if count < 1:
+        raise ValueError(f"need at least one shadow ray, got {count}")
+    cos_r = math.cos(math.radians(angular_radius_deg))
+    i = np.arange(count, dtype=np.float64)
+    cos_t = 1.0 - (1.0 - cos_r) * (i + 0.5) / count
+    sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
+    phi = i * GOLDEN_ANGLE
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = np.cross(d, helper)
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    out = (
+        cos_t[:, None] * d[None, :]
+        + (sin_t * np.cos(phi))[:, None] * a[None, :]
+        + (sin_t * np.sin(phi))[:, None] * b[None, :]
+    )
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+# -- Mitsuba scene -------------------------------------------------------------------------
+
+
+def albedo_texture(mi, albedo: Albedo) -> dict:
+    """Mitsuba reflectance for an albedo: (H, W, 3) or (H, W) linear array in [0, 1]
+    (row 0 at v = 0) as a bilinear, clamped, raw ``bitmap``; or a constant RGB."""
+    if isinstance(albedo, np.ndarray):
+        a = np.asarray(albedo, dtype=np.float32)
+        if a.ndim == 2:
+            a = np.repeat(a[..., None], 3, axis=2)
+        if a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"albedo array must be (H, W) or (H, W, 3), got {a.shape}")
+        return {
+            "type": "bitmap",
+            "bitmap": mi.Bitmap(np.ascontiguousarray(a)),
+            "raw": True,
+            "filter_type": "bilinear",
+            "wrap_mode": "clamp",
+        }
+    rgb = [float(c) for c in albedo]
+    if len(rgb) != 3:
+        raise ValueError(f"albedo must be an RGB triple or an array, got {albedo!r}")
+    return {"type": "rgb", "value": rgb}
+
+
+def mitsuba_mesh(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO):
+    """An ``mi.Mesh`` filled from numpy through ``mi.traverse`` (faster than a PLY), with
+    positions, faces, UVs and the vertex normals set in one ``update`` (else Mitsuba would
+    recompute the normals), and a diffuse BSDF with the albedo."""
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict({"type": "diffuse", "reflectance": albedo_texture(mi, albedo)})
+    m = mi.Mesh(
+        "heightfield",
+        mesh.vertex_count,
+        mesh.face_count,
+        props,
+        has_vertex_normals=True,
+        has_vertex_texcoords=True,
+    )
+    params = mi.traverse(m)
+    float_t = type(params["vertex_positions"])
+    uint_t = type(params["faces"])
+    params["vertex_positions"] = float_t(np.ascontiguousarray(mesh.vertices, np.float32).ravel())
+    params["faces"] = uint_t(np.ascontiguousarray(mesh.faces, np.uint32).ravel())
+    params["vertex_normals"] = float_t(np.ascontiguousarray(mesh.normals, np.float32).ravel())
+    params["vertex_texcoords"] = float_t(np.ascontiguousarray(mesh.uv, np.float32).ravel())
+    params.update()
+    return m
+
+
+def build_scene(
+    mi,
+    mesh: DisplacedMesh,
+    camera: Camera,
+    light: Light | None,
+    albedo: Albedo = DEFAULT_ALBEDO,
+    *,
+    shadow_rays: int = 64,
+    spp: int = 64,
+    seed: int = 0,
+):
+    """The Mitsuba scene: the mesh, the camera's sensor, the ``direct`` integrator and the
+    light as directional emitter(s) (see the module doc)."""
+    scene: dict[str, Any] = {
+        "type": "scene",
+        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
+        "sensor": camera.mitsuba_sensor(mi, spp=spp, seed=seed),
+        "heightfield": mitsuba_mesh(mi, mesh, albedo),
+    }
+    if light is not None:
+        dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
+        for i, d in enumerate(dirs):
+            scene[f"light_{i:03d}"] = {
+                "type": "directional",
+                "direction": [float(-c) for c in d],  # the direction light travels
+                "irradiance": {"type": "rgb", "value": [light.irradiance / len(dirs)] * 3},
+            }
+    return mi.load_dict(scene)
+
+
+# -- geometry buffers ----------------------------------------------------------------------
+
+
+def trace_geometry(
+    mi, scene, camera: Camera, light_dirs: np.ndarray | None
+) -> dict[str, np.ndarray]:
+    """coverage, uv, t, normal (and visibility when ``light_dirs`` (N, 3) is given) from
+    hand-built pixel-center rays; arrays (H, W[, C]) row 0 at the top, not yet cleaned."""
+    origins, dirs = camera.primary_rays()
+    if mi.variant().startswith("scalar"):
+        out = _trace_scalar(mi, scene, origins.reshape(-1, 3), dirs.reshape(-1, 3), light_dirs)
+    else:
+        out = _trace_vectorized(
+            mi, scene, origins.reshape(-1, 3), dirs.reshape(-1, 3), light_dirs
+        )
+    h, w = camera.height, camera.width
+    return {k: v.reshape((h, w) + v.shape[1:]) for k, v in out.items()}
+
+
+def _usable(light_dirs: np.ndarray | None) -> tuple[np.ndarray, int]:
+    """The light directions above the horizon, and N (all directions, for the fraction)."""
+    if light_dirs is None:
+        return np.zeros((0, 3)), 0
+    light_dirs = np.asarray(light_dirs, dtype=np.float64)
+    return light_dirs[light_dirs[:, 2] > 0.0], len(light_dirs)
+
+
+def _trace_vectorized(mi, scene, o: np.ndarray, d: np.ndarray, light_dirs) -> dict:
+    import drjit as dr
+
+    def vec(cls, a):
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        return cls(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
+
+    ray = mi.Ray3f(o=vec(mi.Point3f, o), d=vec(mi.Vector3f, d))
+    si = scene.ray_intersect(ray)
+    covered = si.is_valid() & (dr.dot(si.n, ray.d) < 0.0)
+    dr.eval(si, covered)
+    out = {
+        "coverage": np.asarray(covered, dtype=bool),
+        "uv": np.asarray(si.uv, dtype=np.float32).T,
+        "t": np.asarray(si.t, dtype=np.float32),
+        "normal": np.asarray(si.sh_frame.n, dtype=np.float32).T,
+    }
+    usable, total = _usable(light_dirs)
+    if light_dirs is not None:
+        escaped = dr.zeros(mi.Float, dr.width(covered))
+        for ld in usable:
+            # opaque: one compiled kernel for every direction, not one per literal
+            lv = mi.Vector3f(*(dr.opaque(mi.Float, float(c)) for c in ld))
+            facing = covered & (dr.dot(si.n, lv) > 0.0)
+            blocked = scene.ray_test(si.spawn_ray(lv), facing)
+            escaped += dr.select(facing & ~blocked, 1.0, 0.0)
+            dr.eval(escaped)
+        out["visibility"] = (np.asarray(escaped, dtype=np.float64) / max(total, 1)).astype(
+            np.float32
+        )
+    return out
+
+
+def _trace_scalar(mi, scene, o: np.ndarray, d: np.ndarray, light_dirs) -> dict:
+    n_px = o.shape[0]
+    coverage = np.zeros(n_px, dtype=bool)
+    uv = np.zeros((n_px, 2), dtype=np.float32)
+    t = np.zeros(n_px, dtype=np.float32)
+    normal = np.zeros((n_px, 3), dtype=np.float32)
+    vis = np.zeros(n_px, dtype=np.float32)
+    usable, total = _usable(light_dirs)
+    lvs = [mi.Vector3f(*(float(c) for c in ld)) for ld in usable]
+    o32 = o.astype(np.float32).tolist()
+    d32 = d.astype(np.float32).tolist()
+    for p in range(n_px):
+        ray = mi.Ray3f(mi.Point3f(*o32[p]), mi.Vector3f(*d32[p]))
+        si = scene.ray_intersect(ray)
+        if not si.is_valid():
+            continue
+        n_geo = si.n
+        if n_geo[0] * ray.d[0] + n_geo[1] * ray.d[1] + n_geo[2] * ray.d[2] >= 0.0:
+            continue
+        coverage[p] = True
+        uv[p] = (si.uv[0], si.uv[1])
+        t[p] = si.t
+        sn = si.sh_frame.n
+        normal[p] = (sn[0], sn[1], sn[2])
+        escaped = 0
+        for lv in lvs:
+            if n_geo[0] * lv[0] + n_geo[1] * lv[1] + n_geo[2] * lv[2] <= 0.0:
+                continue
+            if not scene.ray_test(si.spawn_ray(lv)):
+                escaped += 1
+        vis[p] = escaped / max(total, 1)
+    out = {"coverage": coverage, "uv": uv, "t": t, "normal": normal}
+    if light_dirs is not None:
+        out["visibility"] = vis
+    return out
+
+
+# -- the truth of a view -------------------------------------------------------------------
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"pom-study": __version__}
+    for dist in ("mitsuba", "drjit", "pymeshlab", "numpy", "OpenEXR"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = "missing"
+    return out
+
+
+def _albedo_key(albedo: Albedo) -> Any:
+    if isinstance(albedo, np.ndarray):
+        return np.ascontiguousarray(albedo, dtype=np.float32)
+    return [float(c) for c in albedo]
+
+
+def render_truth(
+    depth: np.ndarray,
+    depth_scale: float,
+    camera: Camera,
+    light: Light | None = None,
+    albedo: Albedo = DEFAULT_ALBEDO,
+    *,
+    patch_size: float = 1.0,
+    refine: int = 1,
+    max_error: float | None = None,
+    mesh: DisplacedMesh | None = None,
+    shadow_rays: int = 64,
+    spp: int = 64,
+    seed: int = 0,
+    radiance: bool = True,
+    gi: bool = False,
+    gi_max_depth: int = 8,
+    cache: Cache | None = None,
+    scene_hash: str | None = None,
+) -> Truth:
+    """The truth buffers of one view.
+
+    ``depth`` (H, W) float in [0, 1] (row 0 at v = 0); ``depth_scale`` in UV units;
+    ``camera`` the view; ``light`` None for geometry only (no visibility, no radiance);
+    ``albedo`` an RGB triple or an (H', W'[, 3]) linear array. The mesh is built with
+    ``refine`` / ``max_error`` (see :func:`study.mesh.build_mesh`) unless ``mesh`` is given.
+    ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
+    path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
+    """
+    if shadow_rays < 1 or spp < 1:
+        raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    choice = active_variant()
+    do_radiance = radiance and light is not None
+    do_gi = gi and light is not None
+    inputs = {
+        "mesh": (
+            mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
+            if mesh is None
+            else {"checksum": mesh.stats.get("checksum"), "depth": depth,
+                  "depth_scale": float(depth_scale), "patch_size": float(patch_size)}
+        ),
+        "camera": camera.to_json(),
+        "light": None if light is None else light.to_json(),
+        "albedo": _albedo_key(albedo) if do_radiance or do_gi else None,
+        "shadow_rays": int(shadow_rays) if light is not None and light.angular_radius > 0 else 1,
+        "spp": int(spp) if do_radiance or do_gi else None,
+        "seed": int(seed),
+        "radiance": do_radiance,
+        "gi": do_gi,
+        "gi_max_depth": int(gi_max_depth) if do_gi else None,
+        "variant": choice.name,
+    }
+    if cache is not None:
+        key = cache.key("truth", inputs, TRUTH_SOURCES)
+        found = cache.load_arrays("truth", key)
+        if found is not None:
+            try:
+                meta = json.loads(str(found.pop("meta_json")))
+                gi_img = found.pop("radiance_gi", None)
+                bufs = buffers_mod.from_arrays(found)
+                buffers_mod.validate(bufs, "cached truth")
+                cache.hits["truth"] += 1
+                return Truth(bufs, meta, gi_img)
+            except (KeyError, ValueError):
+                cache.path("truth", key, "npz").unlink(missing_ok=True)
+        cache.misses["truth"] += 1
+    else:
+        key = None
+
+    timing: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if mesh is None:
+        mesh = build_mesh(
+            depth, depth_scale, patch_size, refine=refine, max_error=max_error, cache=cache
+        )
+    timing["mesh"] = time.perf_counter() - t0
+
+    mi = mitsuba()
+    t1 = time.perf_counter()
+    scene = build_scene(
+        mi, mesh, camera, light, albedo, shadow_rays=shadow_rays, spp=spp, seed=seed
+    )
+    timing["scene"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    light_dirs = None
+    if light is not None:
+        light_dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
+    raw = trace_geometry(mi, scene, camera, light_dirs)
+    timing["geometry"] = time.perf_counter() - t1
+
+    if do_radiance:
+        t1 = time.perf_counter()
+        img = mi.render(scene, spp=int(spp), seed=int(seed))
+        raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
+        timing["radiance"] = time.perf_counter() - t1
+    gi_img = None
+    if do_gi:
+        t1 = time.perf_counter()
+        path = mi.load_dict({"type": "path", "max_depth": int(gi_max_depth)})
+        img = mi.render(scene, integrator=path, spp=int(spp), seed=int(seed))
+        cov = raw["coverage"][..., None]
+        gi_img = np.where(cov, np.asarray(img, dtype=np.float32)[..., :3], 0.0)
+        gi_img = np.nan_to_num(gi_img).astype(np.float32)
+        timing["gi"] = time.perf_counter() - t1
+
+    bufs = buffers_mod.clean(raw)
+    norm = np.linalg.norm(bufs["normal"], axis=-1, keepdims=True)
+    bufs["normal"] = np.where(norm > 0, bufs["normal"] / np.maximum(norm, 1e-30), 0.0).astype(
+        np.float32
+    )
+    buffers_mod.validate(bufs, "truth")
+    timing["total"] = time.perf_counter() - t0
+
+    mesh_stats = dict(mesh.stats)
+    meta = {
+        "renderer": "truth",
+        "integrator": "direct" if do_radiance else None,
+        "gi_integrator": {"type": "path", "max_depth": int(gi_max_depth)} if do_gi else None,
+        "camera": camera.to_json(),
+        "light": None if light is None else light.to_json(),
+        "depth_scale": float(depth_scale),
+        "patch_size": float(patch_size),
+        "map_shape": list(depth.shape),
+        "shadow_rays": inputs["shadow_rays"] if light is not None else None,
+        "spp": int(spp) if do_radiance or do_gi else None,
+        "seed": int(seed),
+        "albedo": "bitmap" if isinstance(albedo, np.ndarray) else [float(c) for c in albedo],
+        "mesh": mesh_stats,
+        "floor": {"max": mesh_stats.get("floor_max"), "mean": mesh_stats.get("floor_mean"),
+                  "units": "depth (fraction of depth_scale * patch_size)"},
+        "mitsuba_variant": choice.name,
+        "libllvm": choice.llvm_path,
+        "versions": _versions(),
+        "keys": {
+            "scene": scene_hash,
+            "depth_sha256": hash_inputs(depth),
+            "mesh": mesh_stats.get("key"),
+            "truth": key,
+        },
+        "timing_s": timing,
+    }
+    truth = Truth(bufs, meta, gi_img)
+    if cache is not None and key is not None:
+        arrays = buffers_mod.to_arrays(bufs)
+        arrays["meta_json"] = np.array(json.dumps(meta))
+        if gi_img is not None:
+            arrays["radiance_gi"] = gi_img
+        cache.save_arrays("truth", key, arrays)
+    return truth
+
+
+# -- files ---------------------------------------------------------------------------------
+
+
+def _srgb8(linear: np.ndarray) -> np.ndarray:
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    s = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+    return np.round(s * 255.0).astype(np.uint8)
+
+
+def preview_image(bufs: dict[str, np.ndarray]) -> np.ndarray:
+    """A side-by-side (H, k*W, 3) uint8 preview: radiance (sRGB), uv, normal, visibility."""
+    cov = bufs["coverage"][..., None]
+    panels = []
+    if "radiance" in bufs:
+        panels.append(_srgb8(bufs["radiance"]))
+    uv = bufs["uv"]
+    panels.append(
+        np.where(cov, np.round(np.concatenate(
+            [np.clip(uv, 0, 1), np.zeros(uv.shape[:2] + (1,))], axis=-1) * 255), 0
+        ).astype(np.uint8)
+    )
+    panels.append(np.where(cov, np.round((bufs["normal"] + 1.0) * 127.5), 0).astype(np.uint8))
+    if "visibility" in bufs:
+        vis = np.round(np.clip(bufs["visibility"], 0, 1) * 255).astype(np.uint8)
+        panels.append(np.where(cov, np.repeat(vis[..., None], 3, axis=2), 40).astype(np.uint8))
+    return np.concatenate(panels, axis=1)
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 image (row 0 at the top) atomically."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image), "RGB").save(buf, format="PNG")
+    write_bytes_atomic(Path(path), buf.getvalue())
+
+
+def write_truth(
+    out_dir: str | Path,
+    depth: np.ndarray,
+    depth_scale: float,
+    camera: Camera,
+    light: Light | None = None,
+    albedo: Albedo = DEFAULT_ALBEDO,
+    *,
+    name: str = "truth",
+    **options: Any,
+) -> dict[str, Path]:
+    """Render (or load from the cache) the truth and write, in ``out_dir``:
+    ``<name>.exr`` + ``<name>.json`` (buffers + sidecar), ``depth.npy`` (the exact float32
+    depth array sampled), ``<name>.png`` (preview) and, with ``gi=True``,
+    ``<name>_gi.exr`` + ``.json``. ``options`` are :func:`render_truth`'s keywords
+    (``patch_size``, ``refine``, ``max_error``, ``shadow_rays``, ``spp``, ``seed``,
+    ``radiance``, ``gi``, ``cache``, ``scene_hash``, ...). Returns the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    truth = render_truth(depth, depth_scale, camera, light, albedo, **options)
+    paths: dict[str, Path] = {}
+    paths["buffers"] = buffers_mod.save(out / f"{name}.exr", truth.buffers, truth.meta)
+    paths["sidecar"] = paths["buffers"].with_suffix(".json")
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, depth)
+    write_bytes_atomic(out / "depth.npy", buf.getvalue())
+    paths["depth"] = out / "depth.npy"
+    write_png(out / f"{name}.png", preview_image(truth.buffers))
+    paths["preview"] = out / f"{name}.png"
+    if truth.radiance_gi is not None:
+        gi_meta = dict(truth.meta, integrator=None, radiance="path-traced global illumination")
+        paths["gi"] = buffers_mod.save(
+            out / f"{name}_gi.exr",
+            {"coverage": truth.buffers["coverage"], "radiance": truth.radiance_gi},
+            gi_meta,
+        )
+    return paths
+
+
+# -- benchmark -----------------------------------------------------------------------------
+
+
+def bench_depth(size: int, seed: int = 0) -> np.ndarray:
+    """A smooth deterministic (size, size) float32 depth map in [0, 1] for benchmarks."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:size, 0:size] / size
+    d = np.zeros((size, size))
+    for _ in range(12):
+        fx, fy = rng.uniform(1, 12, 2)
+        ph = rng.uniform(0, 2 * np.pi, 2)
+        d += rng.uniform(0.2, 1.0) * np.sin(2 * np.pi * fx * x + ph[0]) * np.sin(
+            2 * np.pi * fy * y + ph[1]
+        )
+    d = (d - d.min()) / (d.max() - d.min())
+    return d.astype(np.float32)
+
+
+def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = True) -> dict:
+    """Time mesh builds (cold) and the truth of an ``image``^2 view once the mesh is cached
+    (mesh load + scene + buffers), on the largest map. Prints one line per measurement."""
+    import tempfile
+
+    from study.scene import View
+
+    choice = active_variant()
+    print(choice.line())
+    print(f"versions: {_versions()}")
+    results: dict[str, Any] = {"variant": choice.name, "mesh_build_s": {}, "truth_s": {}}
+    camera = View("bench", elevation=45.0, azimuth=30.0, distance=1.8, fov=40.0,
+                  width=image, height=image).camera(1.0)
+    hard = Light("hard", elevation=35.0, azimuth=200.0, irradiance=3.0)
+    soft_light = Light("soft", elevation=35.0, azimuth=200.0, irradiance=3.0,
+                       angular_radius=2.0)
+    with tempfile.TemporaryDirectory(prefix="pom-bench-") as tmp:
+        cache = Cache(tmp)
+        for size in map_sizes:
+            depth = bench_depth(size)
+            t0 = time.perf_counter()
+            m = build_mesh(depth, 0.08, cache=cache)
+            dt = time.perf_counter() - t0
+            results["mesh_build_s"][size] = dt
+            b = m.stats["build_s"]
+            print(
+                f"mesh build {size}^2 map: {dt:.2f} s ({m.vertex_count} vertices, "
+                f"{m.face_count} faces; grid+pymeshlab {b['mesh']:.2f} s, floor "
+                f"{b['total'] - b['mesh']:.2f} s, cache write {dt - b['total']:.2f} s); "
+                f"floor max {m.stats['floor_max']:.4g} mean {m.stats['floor_mean']:.3g}"
+            )
+        depth = bench_depth(map_sizes[-1])
+        cases = [("geometry+hard shadow", hard, False), (f"+ direct {spp} spp", hard, True)]
+        if soft:
+            cases.append(("geometry+soft shadow (64 rays)", soft_light, False))
+        for label, light, rad in cases:
+            for run in ("first", "warm"):
+                t0 = time.perf_counter()
+                m = build_mesh(depth, 0.08, cache=cache)  # a cache hit
+                t_load = time.perf_counter() - t0
+                tr = render_truth(depth, 0.08, camera, light, mesh=m, spp=spp, radiance=rad)
+                dt = time.perf_counter() - t0
+                tm = tr.meta["timing_s"]
+                results["truth_s"][f"{label} ({run})"] = dt
+                parts = ", ".join(f"{k} {v:.3f}" for k, v in tm.items() if k not in ("mesh",))
+                print(
+                    f"truth {image}^2, {map_sizes[-1]}^2 map ({m.vertex_count} vertices), "
+                    f"{label}, {run}: {dt:.3f} s (mesh load {t_load:.3f}; {parts}); "
+                    f"coverage {tr.buffers['coverage'].mean():.3f}"
+                )
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m study.truth",
+        description="Ground-truth tools. --bench times mesh builds and truth buffers.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog="Examples:\n  python -m study.truth --bench\n"
+        "  python -m study.truth --bench --maps 256 512 --image 256",
+    )
+    parser.add_argument("--bench", action="store_true", help="run the benchmark")
+    parser.add_argument("--maps", type=int, nargs="+", default=[512, 1024],
+                        help="map sizes whose mesh build is timed; the last one is rendered")
+    parser.add_argument("--image", type=int, default=512, help="square image size in pixels")
+    parser.add_argument("--spp", type=int, default=16, help="samples per pixel of radiance")
+    parser.add_argument("--no-soft", action="store_true", help="skip the soft-shadow case")
+    parser.add_argument("--json", type=Path, default=None, help="also write results here")
+    args = parser.parse_args(argv)
+    if not args.bench:
+        parser.print_help()
+        return 0
+    res = bench(tuple(args.maps), args.image, args.spp, soft=not args.no_soft)
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
