@@ -32,6 +32,17 @@ def _file_digest(path: Path | None) -> str | None:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+_MEMO: dict[tuple[int, str, str], np.ndarray] = {}
+
+
+def _memo(cache: Cache, kind: str, inputs: Any, compute) -> np.ndarray:
+    """In-process memo over the cache: one load per product and run."""
+    key = (id(cache), kind, hash_inputs(inputs))
+    if key not in _MEMO:
+        _MEMO[key] = cache.arrays(kind, inputs, HEIGHTFIELD_SOURCES, compute)[kind]
+    return _MEMO[key]
+
+
 def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
     """The scene's depth map, (R, R) float32 in [0, 1], row 0 at v = 0 (cached)."""
     from study import heightfield
@@ -48,9 +59,9 @@ def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
             )
         except ValueError as exc:
             raise ValueError(f"{scene.path}: {exc}") from None
-        return {"depth": depth}
+        return {"heightfield": depth}
 
-    return cache.arrays("heightfield", inputs, HEIGHTFIELD_SOURCES, compute)["depth"]
+    return _memo(cache, "heightfield", inputs, compute)
 
 
 def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
@@ -66,7 +77,7 @@ def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
             resolution=resolution, base_dir=scene.path.parent,
         )}
 
-    return cache.arrays("albedo", inputs, HEIGHTFIELD_SOURCES, compute)["albedo"]
+    return _memo(cache, "albedo", inputs, compute)
 
 
 def pick(items: tuple, name: str | None, what: str, scene: Scene):

@@ -1,0 +1,392 @@
+"""The sweep: scene x view x light x method x step counts -> the results table.
+
+Each (scene, view, light) is a :class:`~study.drive.Setting`; its truth is computed once
+(and cached) and reused by every method render of it. Each render's metrics row is cached
+under a content key, so an interrupted run resumes where it stopped and a warm rerun
+renders nothing (the log counts renders done and rows taken from the cache).
+
+Writes ``results/<preset>/results.parquet`` and ``results.csv`` (DESIGN columns), one error
+image per computed render in ``results/<preset>/images/``, and ``run.json`` / ``log.txt``
+with the options, versions and counts of the run.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study import __version__, drive, metrics
+from study.cache import Cache, atomic_path, hash_inputs, write_text_atomic
+from study.scene import Preset, load_preset
+
+IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params")
+PROVENANCE_COLUMNS = ("git_commit", "package_version", "gl_renderer", "mitsuba_variant")
+COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + PROVENANCE_COLUMNS
+ROW_SOURCES = (
+    "study/drive.py", "study/metrics.py", "study/sweep.py", "study/truth.py", "study/mesh.py",
+    "study/heightfield.py", "study/camera.py", "study/scene.py",
+)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One render: a method with its parameters. ``steps`` is the main step count (None for
+    a method without one, or for the method's own adaptive default)."""
+
+    method: str
+    params: tuple[tuple[str, Any], ...]
+    steps: int | None
+    label: str
+
+    def params_dict(self) -> dict[str, Any]:
+        return dict(self.params)
+
+
+@dataclass
+class Plan:
+    preset: Preset
+    groups: list[tuple[drive.Setting, list[Job]]] = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return sum(len(jobs) for _, jobs in self.groups)
+
+
+def resolve_methods(requested: tuple[str, ...] | list[str]) -> list[str]:
+    import pom_gl
+
+    known = pom_gl.list_methods()
+    out: list[str] = []
+    for m in requested:
+        if m == "all":
+            out.extend(k for k in known if k not in out)
+        elif m in known or m.endswith(".glsl"):
+            if m not in out:
+                out.append(m)
+        else:
+            import difflib
+
+            near = difflib.get_close_matches(m, known, n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise ValueError(f"unknown method '{m}'{hint}; methods: {', '.join(known)}")
+    return out
+
+
+def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_steps: bool
+             ) -> list[Job]:
+    """The renders of one method: each step count, plus its own default where that is
+    not one of them (POM's view-angle-adaptive 8..50)."""
+    import pom_gl
+
+    info = pom_gl.method_info(method)
+    name = Path(method).stem if method.endswith(".glsl") else method
+    if info.main_param is None:
+        return [Job(method, (), None, name)]
+    jobs = []
+    for n in steps:
+        params = {info.main_param: int(n)}
+        if sweep_shadow_steps and "shadow_steps" in info.params:
+            params["shadow_steps"] = int(n)
+        jobs.append(Job(method, tuple(sorted(params.items())), int(n), f"{name} {n}"))
+    default = info.params[info.main_param]
+    if adaptive and default not in steps:
+        jobs.append(Job(method, (), None, f"{name} default"))
+    return jobs
+
+
+def build_plan(preset: Preset, scenes: list[str] | None = None,
+               methods: list[str] | None = None, steps: list[int] | None = None) -> Plan:
+    chosen = preset.load_scenes()
+    if scenes:
+        unknown = sorted(set(scenes) - {s.name for s in chosen})
+        if unknown:
+            raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
+                             f"({', '.join(s.name for s in chosen)})")
+        chosen = [s for s in chosen if s.name in scenes]
+    method_names = resolve_methods(methods or list(preset.methods))
+    step_list = tuple(sorted(set(steps))) if steps else preset.steps
+    if any(n < 1 for n in step_list):
+        raise ValueError(f"--steps {list(step_list)}: step counts must be >= 1")
+    plan = Plan(preset)
+    for scene in chosen:
+        for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
+                                         preset.mesh_refine):
+            jobs = [j for m in method_names
+                    for j in jobs_for(m, step_list, preset.adaptive, setting.shadows)]
+            plan.groups.append((setting, jobs))
+    return plan
+
+
+def row_key(cache: Cache, setting: drive.Setting, job: Job) -> str:
+    import pom_gl
+
+    sources = [*ROW_SOURCES, *pom_gl.method_info(job.method).sources]
+    inputs = {"setting": setting, "method": job.method, "params": job.params}
+    return cache.key("row", inputs, sources)
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                             text=True, timeout=10, cwd=Path(__file__).parent)
+        if out.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10,
+                               cwd=Path(__file__).parent).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _identity(setting: drive.Setting, job: Job, resolved: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "scene": setting.scene.name,
+        "view": setting.view.name,
+        "elevation": setting.view.elevation,
+        "azimuth": setting.view.azimuth,
+        "light": setting.light.name if setting.light else None,
+        "method": Path(job.method).stem if job.method.endswith(".glsl") else job.method,
+        "steps": job.steps,
+        "params": json.dumps(resolved, sort_keys=True),
+    }
+
+
+def error_strip(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
+                map_shape: tuple[int, int]) -> np.ndarray:
+    """truth | method | UV error | silhouette, (H, 4W, 3) float in [0, 1], for one render."""
+    import matplotlib
+
+    def picture(b: dict[str, np.ndarray]) -> np.ndarray:
+        if "radiance" in b and float(b["radiance"].max()) > 0:
+            img = np.clip(b["radiance"], 0, 1) ** (1 / 2.2)
+        else:
+            uv = b["uv"]
+            img = np.stack([uv[..., 0], uv[..., 1], np.zeros_like(uv[..., 0])], -1)
+            if "visibility" in b:
+                img = img * (0.35 + 0.65 * b["visibility"][..., None])
+        return np.where(b["coverage"][..., None], img, 0.0)
+
+    errs = metrics.error_images(truth, pom, map_shape)
+    heat = matplotlib.colormaps["magma"](np.clip(errs["uv_err"] / 4.0, 0, 1))[..., :3]
+    sil_colors = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
+    sil = sil_colors[errs["silhouette"].astype(int)]
+    return np.concatenate([picture(truth), picture(pom), heat, sil], axis=1)
+
+
+def save_png(path: Path, image: np.ndarray) -> None:
+    import matplotlib.image
+
+    with atomic_path(path) as tmp:
+        matplotlib.image.imsave(tmp, np.clip(image, 0, 1), format="png")
+
+
+@dataclass
+class RunStats:
+    renders: int = 0
+    rows_cached: int = 0
+    truths: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def add(self, stage: str, dt: float) -> None:
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + dt
+
+
+def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
+             on_row: Callable[[int], None] | None = None, write_images: bool = True
+             ) -> tuple[list[dict[str, Any]], RunStats]:
+    """Run every job of ``plan``; returns (rows, stats). ``on_row(n)`` is called after each
+    computed render (tests use it to interrupt a sweep)."""
+    from tqdm import tqdm
+
+    from study.variant import active_variant
+
+    variant = active_variant().name
+    commit = git_commit()
+    stats = RunStats()
+    rows: list[dict[str, Any]] = []
+    bar = tqdm(total=plan.total, disable=not progress, unit="render", dynamic_ncols=True,
+               file=sys.stderr)
+    for setting, jobs in plan.groups:
+        keys = [row_key(cache, setting, j) for j in jobs]
+        cached = [cache.load_json("row", k) for k in keys]
+        truth = None
+        for job, key, row in zip(jobs, keys, cached, strict=True):
+            bar.set_description(f"{setting.label()} {job.label}")
+            if row is not None:
+                cache.hits["row"] += 1
+                stats.rows_cached += 1
+                rows.append(row)
+                bar.update()
+                continue
+            cache.misses["row"] += 1
+            if truth is None:
+                t0 = time.perf_counter()
+                n_before = cache.misses["truth"]
+                truth = drive.truth_of(setting, cache)
+                stats.truths += cache.misses["truth"] - n_before
+                stats.add("truth", time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
+            stats.add("gl", time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            depth_shape = drive.depth_map(setting.scene, cache).shape
+            m = metrics.compute(
+                truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
+                setting.scene.patch_size,
+                metrics.MetricOptions(
+                    shadows=setting.shadows,
+                    hard_light=setting.light is not None and setting.light.angular_radius == 0,
+                    image=setting.image,
+                ),
+                timing={"wall_ms": rstats.get("wall_ms"),
+                        "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None},
+            )
+            stats.add("metrics", time.perf_counter() - t0)
+            row = {
+                **_identity(setting, job, rstats.get("params", job.params_dict())),
+                **m,
+                "git_commit": commit,
+                "package_version": __version__,
+                "gl_renderer": rstats.get("gl_renderer"),
+                "mitsuba_variant": truth.meta.get("variant", variant),
+            }
+            if write_images:
+                t0 = time.perf_counter()
+                img = out_dir / "images" / setting.scene.name / \
+                    f"{setting.view.name}__{row['light'] or 'nolight'}" / \
+                    f"{job.label.replace(' ', '_')}.png"
+                save_png(img, error_strip(truth.buffers, bufs, depth_shape))
+                stats.add("images", time.perf_counter() - t0)
+            cache.save_json("row", key, _json_safe(row))
+            rows.append(_json_safe(row))
+            stats.renders += 1
+            bar.update()
+            if on_row is not None:
+                on_row(stats.renders)
+    bar.close()
+    return rows, stats
+
+
+def _json_safe(row: dict[str, Any]) -> dict[str, Any]:
+    """inf (a PSNR of identical images) and NaN stored as strings JSON can carry."""
+    out = {}
+    for k, v in row.items():
+        if isinstance(v, float) and not np.isfinite(v):
+            v = "inf" if v > 0 else ("-inf" if v < 0 else None)
+        out[k] = v
+    return out
+
+
+def to_frame(rows: list[dict[str, Any]]):
+    """Rows -> pandas DataFrame with the DESIGN columns in order (empty cells as NA)."""
+    import pandas as pd
+
+    df = pd.DataFrame(rows, columns=list(COLUMNS))
+    for c in metrics.METRIC_COLUMNS + ("elevation", "azimuth"):
+        df[c] = pd.to_numeric(df[c].replace({"inf": np.inf, "-inf": -np.inf}), errors="coerce")
+    df["steps"] = df["steps"].astype("Int64")
+    for c in ("sil_false_px", "sil_hole_px"):
+        df[c] = df[c].astype("Int64")
+    return df.sort_values(["scene", "view", "light", "method", "steps", "params"],
+                          na_position="last", kind="stable").reset_index(drop=True)
+
+
+def write_table(df, out_dir: Path) -> tuple[Path, Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    pq, csv = out_dir / "results.parquet", out_dir / "results.csv"
+    with atomic_path(pq) as tmp:
+        df.to_parquet(tmp, index=False)
+    with atomic_path(csv) as tmp:
+        df.to_csv(tmp, index=False)
+    return pq, csv
+
+
+def describe_plan(plan: Plan, cache: Cache) -> str:
+    lines = [f"plan for preset '{plan.preset.name}': {len(plan.groups)} settings, "
+             f"{plan.total} renders"]
+    total_cached = 0
+    for setting, jobs in plan.groups:
+        n_cached = sum(cache.has("row", row_key(cache, setting, j), "json") for j in jobs)
+        total_cached += n_cached
+        cam = setting.view
+        lines.append(
+            f"  {setting.label():<34} {cam.width}x{cam.height} el {cam.elevation:g} "
+            f"az {cam.azimuth:g}: {len(jobs)} renders, {n_cached} cached"
+            f"{'' if n_cached == len(jobs) else ', truth needed'}"
+        )
+    lines.append(f"total: {total_cached} of {plan.total} rows cached, "
+                 f"{plan.total - total_cached} to render")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    from study.variant import active_variant
+
+    t_start = time.perf_counter()
+    preset = load_preset(args.preset)
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    plan = build_plan(preset, args.scenes, args.methods, args.steps)
+    choice = active_variant()
+    print(choice.line())
+    if args.dry_run:
+        print(describe_plan(plan, cache))
+        return 0
+    import pom_gl
+
+    print(f"GL renderer: {pom_gl.gl_renderer()}")
+    out_dir = Path(args.results) / preset.name
+    rows, stats = run_plan(plan, cache, out_dir)
+    df = to_frame(rows)
+    pq, csv = write_table(df, out_dir)
+    elapsed = time.perf_counter() - t_start
+    summary = (f"renders done: {stats.renders}, rows from cache: {stats.rows_cached}, "
+               f"truths computed: {stats.truths}; {cache.summary()}")
+    print(summary)
+    print(f"wrote {pq} and {csv} ({len(df)} rows) in {elapsed:.1f} s")
+    run_info = {
+        "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study run",
+        "preset": preset.name,
+        "options": {k: v for k, v in vars(args).items() if k != "handler"},
+        "mitsuba_variant": choice.name,
+        "variant_reason": choice.reason,
+        "gl_renderer": pom_gl.gl_renderer(),
+        "git_commit": git_commit(),
+        "package_version": __version__,
+        "versions": _versions(),
+        "renders_done": stats.renders,
+        "rows_from_cache": stats.rows_cached,
+        "truths_computed": stats.truths,
+        "seconds_by_stage": {k: round(v, 3) for k, v in stats.seconds.items()},
+        "seconds_total": round(elapsed, 3),
+        "plan_hash": hash_inputs([(s.label(), [j.label for j in js]) for s, js in plan.groups]),
+    }
+    write_text_atomic(out_dir / "run.json", json.dumps(run_info, indent=1, default=str))
+    write_text_atomic(out_dir / "log.txt", "\n".join([choice.line(), summary,
+                                                     f"total {elapsed:.1f} s", ""]))
+    if not args.no_report:
+        from study import report
+
+        report.write_report(out_dir, Path(args.report_dir), cache=cache)
+    return 0
+
+
+def _versions() -> dict[str, str]:
+    import importlib.metadata
+
+    out = {"python": sys.version.split()[0]}
+    for dist in ("mitsuba", "drjit", "pymeshlab", "moderngl", "numpy", "pandas", "OpenEXR",
+                 "flip-evaluator", "matplotlib"):
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[dist] = "missing"
+    return out
