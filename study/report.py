@@ -1,0 +1,630 @@
+"""The study report: ``report/index.md`` and ``report/index.html`` with figures.
+
+Every figure and table has one function named after it; each takes the results and returns
+what it made, and the report says which command made it. Every sentence with a number in it
+is generated from the results table, so the text stays true when the numbers change.
+Nothing in ``report/`` is edited by hand.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study.cache import Cache, atomic_path, write_text_atomic
+
+STEP_METHOD_ORDER = ("steep", "pom", "relief", "secant", "contact")
+BASELINES = ("flat", "bump", "normal_map", "parallax", "offset_limiting")
+ERROR_METRICS = {
+    "sil_1miou": "silhouette 1 - IoU",
+    "uv_err_p95": "UV error p95 (texels)",
+    "shadow_mad": "shadow mean |dV|",
+}
+THRESHOLDS = (1.0, 0.5)
+STRIP_STEPS = (2, 8, 32)
+EPS = 1e-4  # floor for log axes: errors below it are drawn at it
+
+
+# -- the document model: blocks rendered to both Markdown and HTML ------------------------
+
+
+@dataclass
+class Doc:
+    blocks: list[tuple[str, Any]] = field(default_factory=list)
+
+    def h(self, level: int, text: str) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def p(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def bullets(self, items: list[str]) -> None:
+        self.blocks.append(("ul", items))
+
+    def figure(self, path: str, caption: str, command: str) -> None:
+        self.blocks.append(("fig", (path, caption, command)))
+
+    def table(self, header: list[str], rows: list[list[Any]]) -> None:
+        self.blocks.append(("table", (header, rows)))
+
+    def code(self, text: str) -> None:
+        self.blocks.append(("code", text))
+
+    def markdown(self) -> str:
+        out: list[str] = []
+        for kind, val in self.blocks:
+            if kind == "h":
+                out.append("#" * val[0] + " " + val[1])
+            elif kind == "p":
+                out.append(val)
+            elif kind == "ul":
+                out.append("\n".join(f"- {x}" for x in val))
+            elif kind == "fig":
+                path, caption, command = val
+                out.append(f"![{caption}]({path})\n\n*{caption}* Made by `{command}`.")
+            elif kind == "table":
+                header, rows = val
+                out.append("| " + " | ".join(header) + " |\n|" + "---|" * len(header) + "\n"
+                           + "\n".join("| " + " | ".join(_cell(c) for c in r) + " |" for r in rows))
+            elif kind == "code":
+                out.append("```\n" + val + "\n```")
+        return "\n\n".join(out) + "\n"
+
+    def html(self, title: str) -> str:
+        out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+               "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;"
+               "line-height:1.45;padding:0 1em}img{max-width:100%}table{border-collapse:"
+               "collapse;font-size:90%}td,th{border:1px solid #bbb;padding:2px 6px;text-align:"
+               "right}figcaption{font-size:90%;color:#333}code,pre{background:#f4f4f4}"
+               "</style></head><body>"]
+        for kind, val in self.blocks:
+            if kind == "h":
+                out.append(f"<h{val[0]}>{_inline(val[1])}</h{val[0]}>")
+            elif kind == "p":
+                out.append(f"<p>{_inline(val)}</p>")
+            elif kind == "ul":
+                out.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in val) + "</ul>")
+            elif kind == "fig":
+                path, caption, command = val
+                out.append(f"<figure><img src='{html.escape(path)}' alt='{html.escape(caption)}'>"
+                           f"<figcaption>{_inline(caption)} Made by <code>"
+                           f"{html.escape(command)}</code>.</figcaption></figure>")
+            elif kind == "table":
+                header, rows = val
+                out.append("<table><tr>" + "".join(f"<th>{_inline(h)}</th>" for h in header)
+                           + "</tr>" + "".join("<tr>" + "".join(
+                               f"<td>{_inline(_cell(c))}</td>" for c in r) + "</tr>" for r in rows)
+                           + "</table>")
+            elif kind == "code":
+                out.append(f"<pre>{html.escape(val)}</pre>")
+        out.append("</body></html>")
+        return "\n".join(out)
+
+
+def _inline(text: str) -> str:
+    """Escape, then render `code` spans and **bold** like Markdown does."""
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
+
+
+def _cell(v: Any) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    if isinstance(v, float):
+        if v == 0:
+            return "0"
+        if abs(v) >= 100 or abs(v) < 1e-3:
+            return f"{v:.3g}"
+        return f"{v:.3f}"
+    return str(v)
+
+
+def fmt(v: float, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}"
+
+
+# -- data --------------------------------------------------------------------------------
+
+
+def load_results(results_dir: Path):
+    import pandas as pd
+
+    pq = results_dir / "results.parquet"
+    if not pq.exists():
+        raise FileNotFoundError(f"{pq}: no results table; run `pom-study run` first")
+    df = pd.read_parquet(pq)
+    floor = pd.read_csv(results_dir / "floor.csv") if (results_dir / "floor.csv").exists() else None
+    run = json.loads((results_dir / "run.json").read_text()) if (
+        results_dir / "run.json").exists() else {}
+    return df, floor, run
+
+
+def step_methods(df) -> list[str]:
+    present = sorted(df.loc[df["steps"].notna(), "method"].unique())
+    return [m for m in STEP_METHOD_ORDER if m in present] + [
+        m for m in present if m not in STEP_METHOD_ORDER]
+
+
+def baseline_methods(df) -> list[str]:
+    present = set(df.loc[df["steps"].isna() & ~df["method"].isin(step_methods(df)), "method"])
+    return [m for m in BASELINES if m in present] + sorted(present - set(BASELINES))
+
+
+def adaptive_rows(df):
+    """Rows of a step method rendered with its own default (POM's adaptive count)."""
+    return df[df["steps"].isna() & df["method"].isin(step_methods(df))]
+
+
+def _colors(methods: list[str]) -> dict[str, Any]:
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10"]
+    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+
+
+def _savefig(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    plt.close(fig)
+
+
+# -- figures -----------------------------------------------------------------------------
+
+
+def fig_error_vs_steps(df, out: Path) -> Path:
+    """Error against step count, one curve per method; rows: silhouette, occlusion,
+    shadow; columns: view elevation. Mean over scenes, azimuths and lights."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df)
+    base = baseline_methods(df)
+    colors = _colors(methods + base)
+    elevations = sorted(df["elevation"].unique(), reverse=True)
+    metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
+    fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
+                             figsize=(3.2 * len(elevations), 2.6 * len(metrics)), sharex=True)
+    for r, metric in enumerate(metrics):
+        for c, el in enumerate(elevations):
+            ax = axes[r][c]
+            sub = df[df["elevation"] == el]
+            for m in methods:
+                g = sub[(sub["method"] == m) & sub["steps"].notna()].groupby("steps")[metric].mean()
+                if g.notna().any():
+                    ax.plot(g.index.astype(float), np.maximum(g.values, EPS), "o-", ms=3,
+                            color=colors[m], label=m)
+            for m in base:
+                v = sub[sub["method"] == m][metric].mean()
+                if not math.isnan(v):
+                    ax.axhline(max(v, EPS), color=colors[m], ls="--", lw=1, label=m)
+            ax.set_xscale("log", base=2)
+            ax.set_yscale("log")
+            if r == 0:
+                ax.set_title(f"elevation {el:g} deg")
+            if c == 0:
+                ax.set_ylabel(ERROR_METRICS[metric])
+            if r == len(metrics) - 1:
+                ax.set_xlabel("steps")
+            ax.grid(alpha=0.3, which="both")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 10),
+               bbox_to_anchor=(0.5, 1.04))
+    path = out / "error_vs_steps.png"
+    _savefig(fig, path)
+    return path
+
+
+def pareto_front(points: list[tuple[float, float, str]]) -> list[tuple[float, float, str]]:
+    """The points no other point beats in both cost and error (lower is better)."""
+    front = []
+    best = math.inf
+    for cost, err, label in sorted(points, key=lambda p: (p[0], p[1])):
+        if err < best:
+            front.append((cost, err, label))
+            best = err
+    return front
+
+
+def cost_points(df, cost: str, metric: str = "uv_err_p95") -> list[tuple[float, float, str]]:
+    """(mean cost, mean error, label) per method and step count, over all settings."""
+    pts = []
+    for (m, s), g in df.groupby(["method", df["steps"].astype("float").fillna(-1)]):
+        c, e = g[cost].mean(), g[metric].mean()
+        if not (math.isnan(c) or math.isnan(e)):
+            pts.append((float(c), float(e), f"{m} {int(s)}" if s >= 0 else f"{m} default"))
+    return pts
+
+
+def fig_error_vs_cost(df, out: Path) -> tuple[Path, list[tuple[float, float, str]]]:
+    """UV error p95 against fetches per pixel and against frame time, every method and step
+    count (mean over all settings), with the Pareto frontier."""
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df) + baseline_methods(df)
+    colors = _colors(methods)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    front_fetch: list = []
+    for ax, cost, xlabel in ((axes[0], "fetches_mean", "height fetches per pixel (mean)"),
+                             (axes[1], "wall_ms", "frame time, wall ms (llvmpipe)")):
+        pts = cost_points(df, cost)
+        for m in methods:
+            mp = [p for p in pts if p[2].split(" ")[0] == m]
+            if mp:
+                ax.scatter([max(p[0], 0.5 if cost == "fetches_mean" else 1e-3) for p in mp],
+                           [max(p[1], EPS) for p in mp], s=18, color=colors[m], label=m)
+        front = pareto_front([p for p in pts if p[0] > 0] if cost == "fetches_mean" else pts)
+        if cost == "fetches_mean":
+            front_fetch = front
+        ax.step([p[0] for p in front], [max(p[1], EPS) for p in front], where="post",
+                color="k", lw=1.2, label="Pareto frontier")
+        for p in front:
+            ax.annotate(p[2], (p[0], max(p[1], EPS)), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ERROR_METRICS["uv_err_p95"])
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, loc="lower left")
+    path = out / "error_vs_cost.png"
+    _savefig(fig, path)
+    return path, front_fetch
+
+
+def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
+    """Error against view elevation at a fixed step count (and POM's adaptive default),
+    mean over scenes, azimuths and lights."""
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df)
+    base = baseline_methods(df)
+    colors = _colors(methods + base)
+    metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for m in methods:
+            g = df[(df["method"] == m) & (df["steps"] == steps)].groupby("elevation")[metric].mean()
+            if g.notna().any():
+                ax.plot(g.index, np.maximum(g.values, EPS), "o-", ms=3, color=colors[m],
+                        label=f"{m} {steps}")
+        for m in base:
+            g = df[df["method"] == m].groupby("elevation")[metric].mean()
+            if g.notna().any():
+                ax.plot(g.index, np.maximum(g.values, EPS), "--", color=colors[m], label=m)
+        ad = adaptive_rows(df)
+        for m in sorted(ad["method"].unique()):
+            g = ad[ad["method"] == m].groupby("elevation")[metric].mean()
+            ax.plot(g.index, np.maximum(g.values, EPS), "s:", ms=4, color=colors[m],
+                    label=f"{m} default")
+        ax.set_yscale("log")
+        ax.set_xlabel("view elevation (deg; 90 = straight down)")
+        ax.set_ylabel(ERROR_METRICS[metric])
+        ax.invert_xaxis()
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=7)
+    path = out / "error_vs_elevation.png"
+    _savefig(fig, path)
+    return path
+
+
+@dataclass(frozen=True)
+class StripCase:
+    kind: str  # "silhouette", "occlusion", "shadow"
+    scene: str
+    view: str
+    light: str | None
+    method: str
+    value: float
+
+
+def pick_strip_cases(df, method: str = "pom", steps: int = 8) -> list[StripCase]:
+    """The settings where ``method`` at ``steps`` shows each kind of error the most."""
+    sub = df[(df["method"] == method) & (df["steps"] == steps)]
+    cases = []
+    for kind, metric in (("silhouette", "sil_1miou"), ("occlusion", "uv_err_p95"),
+                         ("shadow", "shadow_mad")):
+        s = sub[sub[metric].notna()]
+        if s.empty:
+            continue
+        r = s.loc[s[metric].idxmax()]
+        cases.append(StripCase(kind, r["scene"], r["view"],
+                               None if r["light"] is None or r["light"] != r["light"] else r["light"],
+                               method, float(r[metric])))
+    return cases
+
+
+def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
+              steps: tuple[int, ...] = STRIP_STEPS) -> Path:
+    """Truth | method | error heat map at a few step counts for one setting."""
+    import matplotlib.pyplot as plt
+
+    from study import drive, metrics
+
+    scene = next(s for s in preset.load_scenes() if s.name == case.scene)
+    setting = next(st for st in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
+                                                  preset.mesh_refine)
+                   if st.view.name == case.view and (st.light.name if st.light else None)
+                   == case.light)
+    truth = drive.truth_of(setting, cache)
+    depth_shape = drive.depth_map(scene, cache).shape
+    fig, axes = plt.subplots(len(steps), 3, figsize=(8.4, 2.9 * len(steps)), squeeze=False)
+    # one exposure for the whole strip, from the truth: its 99th percentile maps to white
+    lit = truth.buffers["radiance"][truth.buffers["coverage"]] if "radiance" in truth.buffers \
+        else np.zeros(1)
+    exposure = 1.0 / max(float(np.percentile(lit, 99)) if lit.size else 1.0, 1e-3)
+    for r, n in enumerate(steps):
+        params = {"steps": n}
+        if setting.shadows:
+            params["shadow_steps"] = n
+        bufs, _ = drive.render_pom(setting, case.method, params, cache)
+        errs = metrics.error_images(truth.buffers, bufs, depth_shape)
+        for c, (img, title) in enumerate((
+            (_picture(truth.buffers, case.kind, exposure), "truth (Mitsuba)"),
+            (_picture(bufs, case.kind, exposure), f"{case.method}, {n} steps"),
+        )):
+            axes[r][c].imshow(img)
+            axes[r][c].set_title(title, fontsize=9)
+        ax = axes[r][2]
+        if case.kind == "silhouette":
+            colors = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
+            ax.imshow(colors[errs["silhouette"].astype(int)])
+            ax.set_title("red: false surface, blue: hole", fontsize=9)
+        elif case.kind == "shadow" and "shadow_err" in errs:
+            im = ax.imshow(errs["shadow_err"], cmap="magma", vmin=0, vmax=1)
+            ax.set_title("|visibility difference|", fontsize=9)
+            fig.colorbar(im, ax=ax, fraction=0.046)
+        else:
+            im = ax.imshow(np.minimum(errs["uv_err"], 8), cmap="magma", vmin=0, vmax=8)
+            ax.set_title("UV error (texels, clipped at 8)", fontsize=9)
+            fig.colorbar(im, ax=ax, fraction=0.046)
+        for a in axes[r]:
+            a.set_xticks([])
+            a.set_yticks([])
+    fig.suptitle(f"{case.kind}: {case.scene} / {case.view}"
+                 f"{' / ' + case.light if case.light else ''}", fontsize=10)
+    path = out / f"strip_{case.kind}.png"
+    _savefig(fig, path)
+    return path
+
+
+def _picture(b: dict[str, np.ndarray], kind: str, exposure: float = 1.0) -> np.ndarray:
+    if kind == "shadow" and "visibility" in b:
+        img = np.repeat(b["visibility"][..., None], 3, axis=-1) * 0.85 + 0.15
+    elif "radiance" in b and float(b["radiance"].max()) > 0:
+        img = np.clip(b["radiance"] * exposure, 0, 1) ** (1 / 2.2)
+    else:
+        uv = b["uv"]
+        img = np.stack([uv[..., 0], uv[..., 1], 0.5 * np.ones_like(uv[..., 0])], -1)
+    return np.where(b["coverage"][..., None], np.clip(img, 0, 1), 0.0)
+
+
+# -- tables ------------------------------------------------------------------------------
+
+
+def table_steps_needed(df, threshold: float) -> tuple[list[str], list[list[Any]]]:
+    """Fewest swept steps at which a method's p95 UV error is <= threshold in *every*
+    setting at that elevation (worst case over scenes, azimuths and lights)."""
+    elevations = sorted(df["elevation"].unique(), reverse=True)
+    header = ["method"] + [f"{e:g} deg" for e in elevations]
+    rows = []
+    for m in step_methods(df):
+        row: list[Any] = [m]
+        for el in elevations:
+            sub = df[(df["method"] == m) & (df["elevation"] == el) & df["steps"].notna()]
+            worst = sub.groupby("steps")["uv_err_p95"].max()
+            ok = worst[worst <= threshold]
+            row.append(int(ok.index.min()) if len(ok) else f"> {int(worst.index.max())}")
+        rows.append(row)
+    return header, rows
+
+
+def steps_needed(df, method: str, elevation: float, threshold: float) -> int | None:
+    sub = df[(df["method"] == method) & (df["elevation"] == elevation) & df["steps"].notna()]
+    worst = sub.groupby("steps")["uv_err_p95"].max()
+    ok = worst[worst <= threshold]
+    return int(ok.index.min()) if len(ok) else None
+
+
+# -- words -------------------------------------------------------------------------------
+
+
+def findings(df, front) -> list[str]:
+    """Sentences answering the study's question, each computed from the table."""
+    out = []
+    elevations = sorted(df["elevation"].unique(), reverse=True)
+    methods = step_methods(df)
+    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
+    for el in elevations:
+        parts = []
+        for m in methods:
+            n1 = steps_needed(df, m, el, 1.0)
+            n05 = steps_needed(df, m, el, 0.5)
+            parts.append(f"{m} {n1 if n1 else f'> {max_steps}'}"
+                         f" ({n05 if n05 else f'> {max_steps}'} for 0.5)")
+        out.append(f"**Steps needed at {el:g} deg** for p95 UV error <= 1 texel in every "
+                   f"setting: " + ", ".join(parts) + ".")
+    # where each method fails at its largest step count
+    if max_steps:
+        top = df[df["steps"] == max_steps]
+        for m in methods:
+            g = top[top["method"] == m].groupby("elevation")[["uv_err_p95", "sil_1miou"]].max()
+            bad = g[g["uv_err_p95"] > 1.0]
+            if len(bad):
+                out.append(f"**{m} fails** even at {max_steps} steps at elevation "
+                           f"{', '.join(f'{e:g}' for e in bad.index)} deg (worst p95 UV error "
+                           f"{fmt(bad['uv_err_p95'].max())} texels).")
+    # baselines: what no parallax at all costs
+    for b in baseline_methods(df):
+        g = df[df["method"] == b].groupby("elevation")["uv_err_p95"].mean()
+        out.append(f"**{b}** (no search) has mean p95 UV error "
+                   + ", ".join(f"{fmt(v)} at {e:g} deg" for e, v in g.sort_index(
+                       ascending=False).items()) + ".")
+    # silhouettes
+    if max_steps:
+        top = df[(df["steps"] == max_steps)]
+        g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
+        for el, r in g.sort_index(ascending=False).iterrows():
+            if r["sil_hole_px"] + r["sil_false_px"] < 1:
+                out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
+                           "truth (less than one wrong pixel per view on average).")
+                continue
+            worse = "holes (the truth sees relief entering through the patch's side, which "
+            worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
+                else "false surface (POM keeps fragments whose ray the truth sees leave)"
+            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
+                       f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
+                       f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
+                       f"mostly {worse}; more steps do not remove them.")
+    # shadows
+    sh = df[df["shadow_mad"].notna() & df["steps"].notna()]
+    if len(sh):
+        g = sh.groupby("steps")["shadow_mad"].mean()
+        f = sh.groupby("steps")["fetches_mean"].mean()
+        lo, hi = int(g.index.min()), int(g.index.max())
+        out.append(f"**Shadows**: mean |visibility difference| falls from {fmt(g[lo])} at "
+                   f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march steps = "
+                   "view steps), "
+                   f"while fetches per pixel grow from {fmt(f[lo])} to {fmt(f[hi])}; the "
+                   "residual is the shadow bias and the mesh floor, not the step count.")
+    if front:
+        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
+                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
+                   + ".")
+    ad = adaptive_rows(df)
+    for m in sorted(ad["method"].unique()):
+        g = ad[ad["method"] == m].groupby("elevation")[["uv_err_p95", "fetches_mean"]].mean()
+        out.append(f"**{m} with its own adaptive step count**: "
+                   + ", ".join(f"{fmt(r['uv_err_p95'])} texels for {fmt(r['fetches_mean'])} "
+                               f"fetches at {e:g} deg"
+                               for e, r in g.sort_index(ascending=False).iterrows()) + ".")
+    return out
+
+
+# -- the report --------------------------------------------------------------------------
+
+
+def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
+                 preset_name: str | None = None) -> Path:
+    """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from study.scene import load_preset
+
+    df, floor, run = load_results(results_dir)
+    preset_name = preset_name or run.get("preset") or results_dir.name
+    preset = load_preset(preset_name)
+    cache = cache or Cache()
+    figs = report_dir / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    run_cmd = f"pom-study run --preset {preset_name}"
+    rep_cmd = f"pom-study report --preset {preset_name}"
+
+    doc = Doc()
+    doc.h(1, "How many steps does parallax occlusion mapping need?")
+    doc.p(f"Preset `{preset_name}`: {df['scene'].nunique()} scenes, "
+          f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings "
+          f"(scene x view x light), {len(df)} renders, view elevations "
+          f"{', '.join(f'{e:g}' for e in sorted(df['elevation'].unique(), reverse=True))} deg. "
+          "Every render is compared per pixel with a Mitsuba 3 ray trace of the same "
+          "heightfield displaced into a mesh by pymeshlab, from the same camera. "
+          f"Made by `{run_cmd}`; this page by `{rep_cmd}`.")
+
+    path, front = fig_error_vs_cost(df, figs)
+    doc.h(2, "Findings")
+    doc.bullets(findings(df, front))
+
+    doc.h(2, "Error against step count")
+    doc.figure(str(fig_error_vs_steps(df, figs).relative_to(report_dir)),
+               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
+               "dashed lines: methods without a search.", rep_cmd)
+    doc.h(2, "Error against cost")
+    doc.figure(str(path.relative_to(report_dir)),
+               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
+               "time (llvmpipe, noisy), with the Pareto frontier.", rep_cmd)
+    doc.h(2, "Error against view elevation")
+    doc.figure(str(fig_error_vs_elevation(df, figs).relative_to(report_dir)),
+               "Error against elevation at 16 steps, down to grazing.", rep_cmd)
+
+    doc.h(2, "Steps needed")
+    for th in THRESHOLDS:
+        header, rows = table_steps_needed(df, th)
+        doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
+              "elevation (worst case over scenes, azimuths, lights):")
+        doc.table(header, rows)
+
+    doc.h(2, "What the errors look like")
+    for case in pick_strip_cases(df):
+        try:
+            p = fig_strip(case, preset, cache, figs)
+        except (StopIteration, KeyError):
+            continue
+        doc.figure(str(p.relative_to(report_dir)),
+                   f"{case.kind}: the setting where POM at 8 steps shows it most "
+                   f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
+                   rep_cmd)
+
+    doc.h(2, "The reference floor")
+    if floor is not None and len(floor):
+        doc.p("How well the references agree with the surface function and with each other: "
+              f"the truth mesh deviates from the bilinear surface by at most "
+              f"{fmt(floor['mesh_floor_max'].max())} depth units (mean "
+              f"{fmt(floor['mesh_floor_mean'].mean())}); the same mesh drawn as GL geometry "
+              f"disagrees with Mitsuba's coverage on at most "
+              f"{int(floor['gl_mesh_coverage_mismatch'].max())} pixels of a view "
+              f"(p95 UV difference at most {fmt(floor['gl_mesh_uv_p95'].max())} texels). "
+              "Errors below these are not resolved by this study.")
+        doc.table(["scene", "view", "light", "faces", "mesh floor max", "mesh floor mean",
+                   "truth px", "GL mesh mismatch px", "GL mesh UV p95"],
+                  [[r["scene"], r["view"], r["light"], int(r["mesh_faces"]),
+                    r["mesh_floor_max"], r["mesh_floor_mean"], int(r["truth_covered_px"]),
+                    int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
+                   for _, r in floor.iterrows()])
+
+    doc.h(2, "Environment")
+    versions = run.get("versions", {})
+    doc.bullets([
+        f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "
+        f"({run.get('variant_reason', '')})",
+        f"GL renderer: `{run.get('gl_renderer', df['gl_renderer'].iloc[0])}` (frame times on "
+        "llvmpipe are CPU times, useful only as ratios; GPU timer queries are recorded only "
+        "where they mean something)",
+        f"git commit `{run.get('git_commit')}`, pom-study {run.get('package_version')}",
+        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        f"run: {run.get('renders_done', '?')} renders done, {run.get('rows_from_cache', '?')} "
+        f"rows from the cache, {run.get('seconds_total', '?')} s; stages (s): "
+        + ", ".join(f"{k} {v}" for k, v in run.get("seconds_by_stage", {}).items()),
+        f"results: `{results_dir}/results.parquet`, `results.csv`, `floor.csv`, `run.json`",
+    ])
+
+    report_dir.mkdir(parents=True, exist_ok=True)
+    md = report_dir / "index.md"
+    write_text_atomic(md, doc.markdown())
+    write_text_atomic(report_dir / "index.html", doc.html("pom-study report"))
+    print(f"wrote {md} and {report_dir / 'index.html'}")
+    return md
+
+
+def main(args) -> int:
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    write_report(Path(args.results) / args.preset, Path(args.report_dir), cache=cache,
+                 preset_name=args.preset)
+    return 0
