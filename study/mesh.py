@@ -308,6 +308,11 @@ def _checksum(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def mesh_checksum(mesh: DisplacedMesh) -> str:
+    """sha256 of a mesh's arrays (the one in ``stats["checksum"]`` when present)."""
+    return mesh.stats.get("checksum") or _checksum(_arrays_of(mesh))
+
+
 def check_mesh(arrays: dict[str, np.ndarray], stats: dict[str, Any] | None = None) -> None:
     """Raise :class:`MeshError` unless the arrays form a sane mesh (and match the checksum
     in ``stats``, when it has one)."""

@@ -22,10 +22,13 @@ Buffers (DESIGN record, row 0 at the top, uncovered pixels 0):
   numpy row 0 is v = 0 as in a GL upload), ``directional`` emitter(s) of irradiance E, box
   pixel filter, fixed seed: reruns are bit-identical. So ``L = albedo/pi * E * max(0, n.l)
   * V``, averaged over the pixel's area at ``spp`` samples (a pixel-center-only renderer
-  differs at texture and shading edges by that filtering). For an angular radius > 0 the
-  light becomes ``shadow_rays`` directional emitters of ``E / N`` each along the same
-  directions as the visibility rays; Mitsuba picks one per sample, so the penumbra carries
-  sampling noise that falls as ``1/sqrt(spp)``.
+  differs at texture and shading edges by that filtering). The light is ``shadow_rays``
+  directional emitters of ``E / N`` each: for an angular radius > 0 along the same
+  directions as the visibility rays (Mitsuba picks one per sample, so the penumbra carries
+  sampling noise that falls as ``1/sqrt(spp)``), for a hard light all along its direction.
+  The scene (mesh, BVH, emitters) does not depend on the view or the light: the last one is
+  kept in the process and re-aimed (:func:`set_light`), the sensor is given to
+  ``mi.render``, so a sweep builds each mesh's BVH once.
 * optionally ``radiance_gi``: the ``path`` integrator (global illumination), kept beside
   the buffers, never in them.
 
@@ -54,7 +57,7 @@ from study import __version__
 from study import buffers as buffers_mod
 from study.cache import Cache, hash_inputs, write_bytes_atomic
 from study.camera import Camera
-from study.mesh import DisplacedMesh, build_mesh, mesh_inputs
+from study.mesh import DisplacedMesh, build_mesh, mesh_checksum, mesh_inputs
 from study.scene import Light
 from study.variant import active_variant, mitsuba
 
@@ -160,34 +163,74 @@ def mitsuba_mesh(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO):
     return m
 
 
-def build_scene(
-    mi,
-    mesh: DisplacedMesh,
-    camera: Camera,
-    light: Light | None,
-    albedo: Albedo = DEFAULT_ALBEDO,
-    *,
-    shadow_rays: int = 64,
-    spp: int = 64,
-    seed: int = 0,
-):
-    """The Mitsuba scene: the mesh, the camera's sensor, the ``direct`` integrator and the
-    light as directional emitter(s) (see the module doc)."""
+def build_scene(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO, emitters: int = 1):
+    """The Mitsuba scene of a mesh: the mesh with its diffuse BSDF, the ``direct``
+    integrator and ``emitters`` directional emitters (0 for geometry only), all dark until
+    :func:`set_light` aims them. No sensor: it is passed to ``mi.render`` per view, so one
+    scene (one BVH) serves every view and light of a mesh."""
     scene: dict[str, Any] = {
         "type": "scene",
         "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
-        "sensor": camera.mitsuba_sensor(mi, spp=spp, seed=seed),
         "heightfield": mitsuba_mesh(mi, mesh, albedo),
     }
-    if light is not None:
-        dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
-        for i, d in enumerate(dirs):
-            scene[f"light_{i:03d}"] = {
-                "type": "directional",
-                "direction": [float(-c) for c in d],  # the direction light travels
-                "irradiance": {"type": "rgb", "value": [light.irradiance / len(dirs)] * 3},
-            }
+    for i in range(emitters):
+        scene[f"light_{i:03d}"] = {
+            "type": "directional",
+            "direction": [0.0, 0.0, -1.0],
+            "irradiance": {"type": "rgb", "value": [0.0, 0.0, 0.0]},
+        }
     return mi.load_dict(scene)
+
+
+def set_light(mi, scene, light: Light, shadow_rays: int) -> np.ndarray:
+    """Aim the scene's N directional emitters at ``light``: for an angular radius > 0 one
+    per :func:`cone_directions` direction, ``E / N`` each; for a hard light all N along the
+    light's direction (``E / N`` each: the same image as one emitter of E). Returns the
+    directions (N, 3) toward the light."""
+    params = mi.traverse(scene)
+    names = sorted(k[: -len(".to_world")] for k in params.keys()
+                   if k.startswith("light_") and k.endswith(".to_world"))
+    n = len(names)
+    if n == 0:
+        raise ValueError("the scene has no emitters to aim")
+    dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
+    if len(dirs) == 1:
+        dirs = np.repeat(dirs, n, axis=0)
+    if len(dirs) != n:
+        raise ValueError(f"scene has {n} emitters, light needs {len(dirs)}")
+    for name, d in zip(names, dirs, strict=True):
+        travel = -d  # Mitsuba's emitter points the way light travels
+        helper = np.array([1.0, 0.0, 0.0]) if abs(travel[0]) < 0.9 else np.array([0, 1.0, 0])
+        up = np.cross(travel, helper)
+        params[f"{name}.to_world"] = mi.Transform4f().look_at(
+            origin=[0.0, 0.0, 0.0], target=[float(c) for c in travel],
+            up=[float(c) for c in up],
+        )
+        params[f"{name}.irradiance.value"] = mi.Color3f(float(light.irradiance) / n)
+    params.update()
+    return dirs
+
+
+_SCENE_MEMO: dict[tuple, Any] = {}
+
+
+def scene_for(mi, mesh: DisplacedMesh, albedo: Albedo, emitters: int, reuse: bool = True):
+    """:func:`build_scene`, keeping the last scene built in this process for reuse (the BVH
+    of a 2M-triangle mesh takes about 1 s); keyed by variant, mesh checksum, albedo and
+    emitter count."""
+    key = (mi.variant(), mesh_checksum(mesh), hash_inputs(_albedo_key(albedo)), emitters)
+    if reuse and key in _SCENE_MEMO:
+        return _SCENE_MEMO[key]
+    _SCENE_MEMO.clear()  # one at a time: a big scene holds hundreds of MB
+    scene = build_scene(mi, mesh, albedo, emitters)
+    if reuse:
+        _SCENE_MEMO[key] = scene
+    return scene
+
+
+def clear_scene_memo() -> None:
+    """Drop the kept Mitsuba scene (frees its memory)."""
+    _SCENE_MEMO.clear()
 
 
 # -- geometry buffers ----------------------------------------------------------------------
@@ -327,6 +370,7 @@ def render_truth(
     gi_max_depth: int = 8,
     cache: Cache | None = None,
     scene_hash: str | None = None,
+    reuse_scene: bool = True,
 ) -> Truth:
     """The truth buffers of one view.
 
@@ -336,6 +380,8 @@ def render_truth(
     ``refine`` / ``max_error`` (see :func:`study.mesh.build_mesh`) unless ``mesh`` is given.
     ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
     path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
+    ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or light
+    (same result, bit for bit; see :func:`scene_for`).
     """
     if shadow_rays < 1 or spp < 1:
         raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
@@ -347,13 +393,13 @@ def render_truth(
         "mesh": (
             mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
             if mesh is None
-            else {"checksum": mesh.stats.get("checksum"), "depth": depth,
+            else {"checksum": mesh_checksum(mesh), "depth": depth,
                   "depth_scale": float(depth_scale), "patch_size": float(patch_size)}
         ),
         "camera": camera.to_json(),
         "light": None if light is None else light.to_json(),
         "albedo": _albedo_key(albedo) if do_radiance or do_gi else None,
-        "shadow_rays": int(shadow_rays) if light is not None and light.angular_radius > 0 else 1,
+        "shadow_rays": int(shadow_rays) if light is not None else None,
         "spp": int(spp) if do_radiance or do_gi else None,
         "seed": int(seed),
         "radiance": do_radiance,
@@ -388,28 +434,31 @@ def render_truth(
 
     mi = mitsuba()
     t1 = time.perf_counter()
-    scene = build_scene(
-        mi, mesh, camera, light, albedo, shadow_rays=shadow_rays, spp=spp, seed=seed
-    )
+    emitters = int(shadow_rays) if light is not None else 0
+    scene = scene_for(mi, mesh, albedo, emitters, reuse=reuse_scene)
+    light_dirs = None
+    if light is not None:
+        set_light(mi, scene, light, shadow_rays)
+        light_dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
     timing["scene"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    light_dirs = None
-    if light is not None:
-        light_dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
     raw = trace_geometry(mi, scene, camera, light_dirs)
     timing["geometry"] = time.perf_counter() - t1
 
+    sensor = None
+    if do_radiance or do_gi:
+        sensor = mi.load_dict(camera.mitsuba_sensor(mi, spp=int(spp), seed=int(seed)))
     if do_radiance:
         t1 = time.perf_counter()
-        img = mi.render(scene, spp=int(spp), seed=int(seed))
+        img = mi.render(scene, sensor=sensor, spp=int(spp), seed=int(seed))
         raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
         timing["radiance"] = time.perf_counter() - t1
     gi_img = None
     if do_gi:
         t1 = time.perf_counter()
         path = mi.load_dict({"type": "path", "max_depth": int(gi_max_depth)})
-        img = mi.render(scene, integrator=path, spp=int(spp), seed=int(seed))
+        img = mi.render(scene, sensor=sensor, integrator=path, spp=int(spp), seed=int(seed))
         cov = raw["coverage"][..., None]
         gi_img = np.where(cov, np.asarray(img, dtype=np.float32)[..., :3], 0.0)
         gi_img = np.nan_to_num(gi_img).astype(np.float32)
@@ -433,7 +482,9 @@ def render_truth(
         "depth_scale": float(depth_scale),
         "patch_size": float(patch_size),
         "map_shape": list(depth.shape),
-        "shadow_rays": inputs["shadow_rays"] if light is not None else None,
+        "shadow_rays": inputs["shadow_rays"],
+        "shadow_rays_cast": (None if light is None else
+                             1 if light.angular_radius <= 0 else int(shadow_rays)),
         "spp": int(spp) if do_radiance or do_gi else None,
         "seed": int(seed),
         "albedo": "bitmap" if isinstance(albedo, np.ndarray) else [float(c) for c in albedo],
@@ -592,24 +643,34 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
                 f"floor max {m.stats['floor_max']:.4g} mean {m.stats['floor_mean']:.3g}"
             )
         depth = bench_depth(map_sizes[-1])
-        cases = [("geometry+hard shadow", hard, False), (f"+ direct {spp} spp", hard, True)]
+        other = View("bench2", elevation=60.0, azimuth=120.0, distance=1.8, fov=40.0,
+                     width=image, height=image).camera(1.0)
+        # (label, camera, light, radiance, reuse the kept scene)
+        cases = [
+            ("buffers, hard shadow, first call", camera, hard, False, False),
+            ("buffers, hard shadow", camera, hard, False, False),
+            (f"buffers + direct {spp} spp", camera, hard, True, False),
+            ("buffers, hard shadow, scene kept for the next call", other, hard, False, True),
+            (f"buffers + direct {spp} spp, next view on the kept scene", camera, hard, True,
+             True),
+        ]
         if soft:
-            cases.append(("geometry+soft shadow (64 rays)", soft_light, False))
-        for label, light, rad in cases:
-            for run in ("first", "warm"):
-                t0 = time.perf_counter()
-                m = build_mesh(depth, 0.08, cache=cache)  # a cache hit
-                t_load = time.perf_counter() - t0
-                tr = render_truth(depth, 0.08, camera, light, mesh=m, spp=spp, radiance=rad)
-                dt = time.perf_counter() - t0
-                tm = tr.meta["timing_s"]
-                results["truth_s"][f"{label} ({run})"] = dt
-                parts = ", ".join(f"{k} {v:.3f}" for k, v in tm.items() if k not in ("mesh",))
-                print(
-                    f"truth {image}^2, {map_sizes[-1]}^2 map ({m.vertex_count} vertices), "
-                    f"{label}, {run}: {dt:.3f} s (mesh load {t_load:.3f}; {parts}); "
-                    f"coverage {tr.buffers['coverage'].mean():.3f}"
-                )
+            cases.append(("buffers, soft shadow 64 rays", camera, soft_light, False, False))
+        clear_scene_memo()
+        for label, cam, light, rad, reuse in cases:
+            t0 = time.perf_counter()
+            m = build_mesh(depth, 0.08, cache=cache)  # a cache hit
+            t_load = time.perf_counter() - t0
+            tr = render_truth(depth, 0.08, cam, light, mesh=m, spp=spp, radiance=rad,
+                              reuse_scene=reuse)
+            dt = time.perf_counter() - t0
+            tm = tr.meta["timing_s"]
+            results["truth_s"][label] = dt
+            parts = ", ".join(f"{k} {v:.3f}" for k, v in tm.items() if k not in ("mesh",))
+            print(
+                f"truth {image}^2 of the {map_sizes[-1]}^2 map ({m.vertex_count} vertices), "
+                f"{label}: {dt:.3f} s (mesh load {t_load:.3f}; {parts})"
+            )
     return results
 
 

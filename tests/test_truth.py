@@ -74,15 +74,49 @@ def test_flat_map_radiance_is_albedo_over_pi_times_e_cos():
     tr = render_truth(depth, 0.08, cam, light, albedo, spp=8)
     cov = tr.buffers["coverage"]
     # fully covered pixels (all 8 neighbours covered): the box filter sees only the plane
-    inner = cov.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(cov, dy, 0), dx, 1)
-    inner[[0, -1], :] = inner[:, [0, -1]] = False
+    inner = _interior(cov)
     expected = np.array(albedo) / math.pi * 3.0 * math.sin(math.radians(30.0))
     np.testing.assert_allclose(tr.buffers["radiance"][inner], np.tile(expected, (inner.sum(), 1)),
                                rtol=1e-5)
     assert inner.sum() > 1000
+
+
+def _interior(mask: np.ndarray) -> np.ndarray:
+    """Pixels of ``mask`` whose 8 neighbours are in it too (not on the image border)."""
+    out = mask.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            out &= np.roll(np.roll(mask, dy, 0), dx, 1)
+    out[[0, -1], :] = out[:, [0, -1]] = False
+    return out
+
+
+def test_radiance_follows_the_lambert_convention_on_a_curved_map():
+    # On a smooth map, away from shadow edges and the outline, Mitsuba's pixel average of
+    # albedo / pi * E * max(0, n.l) equals the formula evaluated with the buffers' shading
+    # normal at the pixel center, up to the normal's variation across one pixel; inside a
+    # shadow it is black.
+    i, j = np.meshgrid(np.arange(32), np.arange(32), indexing="ij")
+    depth = (0.5 + 0.5 * np.sin(2 * np.pi * j / 32) * np.cos(2 * np.pi * i / 32)).astype(
+        np.float32)
+    cam = View("v", elevation=55.0, azimuth=20.0, distance=2.0, fov=40.0,
+               width=96, height=96).camera()
+    high = Light("high", elevation=40.0, azimuth=250.0, irradiance=2.5)
+    low = Light("low", elevation=8.0, azimuth=250.0, irradiance=2.5)  # casts shadows
+    for light in (high, low):
+        b = render_truth(depth, 0.06, cam, light, (0.7, 0.7, 0.7), spp=16, refine=2).buffers
+        lit = _interior(b["coverage"] & (b["visibility"] == 1.0))
+        cos = np.maximum(0.0, b["normal"] @ light.direction())
+        expected = 0.7 / math.pi * 2.5 * cos
+        if light is high:
+            assert lit.sum() > 3000
+            np.testing.assert_allclose(b["radiance"][..., 0][lit], expected[lit], rtol=0.01,
+                                       atol=1e-3)
+        else:
+            core = _interior(b["coverage"] & (b["visibility"] == 0.0))
+            assert core.sum() > 50 and lit.sum() > 1000
+            assert (b["radiance"][core] == 0.0).all()
+            np.testing.assert_allclose(b["radiance"][..., 0][lit], expected[lit], atol=4e-3)
 
 
 def test_albedo_bitmap_is_bilinear_clamped_with_row_zero_at_v_zero():
@@ -355,9 +389,12 @@ def test_two_runs_give_bit_identical_buffers():
                width=64, height=64).camera()
     light = Light("sun", elevation=35.0, azimuth=200.0, angular_radius=3.0)
     albedo = np.random.default_rng(4).random((16, 16, 3)).astype(np.float32)
-    runs = [render_truth(depth, 0.1, cam, light, albedo, spp=8, shadow_rays=16, gi=True)
-            for _ in range(2)]
-    a, b = runs
+    opts = dict(spp=8, shadow_rays=16, gi=True)
+    a = render_truth(depth, 0.1, cam, light, albedo, reuse_scene=False, **opts)
+    # the kept scene, re-aimed at another light and another view, then back: same bits
+    other = View("o", elevation=70.0, distance=2.5, width=32, height=32).camera()
+    render_truth(depth, 0.1, other, Light("l2", 60.0, 10.0), albedo, **opts)
+    b = render_truth(depth, 0.1, cam, light, albedo, **opts)
     assert set(a.buffers) == {"coverage", "uv", "t", "normal", "visibility", "radiance"}
     for name in a.buffers:
         assert np.array_equal(a.buffers[name], b.buffers[name]), name
@@ -423,8 +460,6 @@ def test_hand_built_rays_match_the_mitsuba_sensor():
     # the radiance comes from Mitsuba's sensor, the geometry buffers from Camera.primary_rays:
     # through pixel centers both must be the same rays (the sensor's origin sits on the near
     # plane, on the same line)
-    from study.mesh import build_mesh
-    from study.truth import build_scene
     from study.variant import mitsuba
 
     mi = mitsuba()
@@ -434,8 +469,7 @@ def test_hand_built_rays_match_the_mitsuba_sensor():
 
     cam = View("v", elevation=35.0, azimuth=70.0, distance=2.0, fov=50.0,
                width=40, height=24).camera()
-    scene = build_scene(mi, build_mesh(np.zeros((4, 4), np.float32), 0.1), cam, None)
-    sensor = scene.sensors()[0]
+    sensor = mi.load_dict(cam.mitsuba_sensor(mi))
     idx = dr.arange(mi.UInt32, cam.width * cam.height)
     pos = mi.Point2f((mi.Float(idx % cam.width) + 0.5) / cam.width,
                      (mi.Float(idx // cam.width) + 0.5) / cam.height)
