@@ -1,0 +1,60 @@
+"""pom_gl: the moderngl parallax-occlusion-mapping renderer of pom-study.
+
+Headless OpenGL 4.5 core (EGL); one context per process. It draws the flat patch quad and
+runs a parallax *method* (one GLSL file in ``pom_gl/shaders/methods/``, or a user's file)
+in the fragment shader, and returns the DESIGN buffers as numpy arrays, row 0 at the top.
+It does not import ``study``: it takes matrices, textures and parameters.
+
+Public API::
+
+    get_context() -> moderngl.Context
+    list_methods() -> list[str]
+    method_params(name_or_path) -> dict[str, int | float | bool]     # name -> default
+    method_info(name_or_path) -> MethodInfo   # title, doc, params, main_param, sources
+    r = Renderer()
+    hf = r.heightfield(depth: (H, W) float32 in [0, 1], albedo: (Ha, Wa, 3) float32 | None)
+    buffers, stats = r.render(
+        hf, view (4, 4), proj (4, 4), eye (3,), width, height, *,
+        depth_scale, patch_size=1.0, method="pom", params=None,
+        light_dir=None, irradiance=0.0, light_angular_radius=0.0 (degrees),
+        shadows=None | "hard" | "soft", method_file=None, precision="f32" | "f16",
+        lod_distance=None)
+    buffers, stats = r.render_mesh(vertices (N, 3), faces (M, 3), uv (N, 2),
+                                   normals (N, 3), view, proj, eye, width, height)
+
+Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.camera.Camera``'s
+``view_matrix()`` and ``projection_matrix(near, far)``. ``buffers`` is the DESIGN dict
+(``coverage`` bool; ``uv``, ``t``, ``normal``, ``visibility``, ``radiance``,
+``fetches_view``, ``fetches_light`` float32; the mesh pass gives the first four);
+``stats`` has ``wall_ms`` (render + ``ctx.finish()``), ``gpu_ms`` (GL timer query,
+meaningless on llvmpipe: ``gpu_ms_meaningful``), ``gl_renderer``, ``params`` (resolved)
+and ``loop_budget_px``.
+
+Errors: :class:`ShaderCompileError` (names the file and line), :class:`MethodRefused`
+(a method file that reads a sampler, or a parameter without default),
+:class:`ShaderError` (includes, unknown method or parameter).
+
+How a method file plugs in: ``docs/methods.md``. The numpy twin of the linear-search
+march: :mod:`pom_gl.reference`. Frame-time ratios: ``python -m pom_gl.bench``.
+"""
+
+from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
+from pom_gl.glsl import MethodRefused, ShaderCompileError, ShaderError
+from pom_gl.methods import MethodInfo, list_methods, method_info, method_params
+from pom_gl.renderer import Heightfield, Renderer, bake_normal_map
+
+__all__ = [
+    "Heightfield",
+    "MethodInfo",
+    "MethodRefused",
+    "Renderer",
+    "ShaderCompileError",
+    "ShaderError",
+    "bake_normal_map",
+    "get_context",
+    "gl_renderer",
+    "list_methods",
+    "method_info",
+    "method_params",
+    "timer_queries_meaningful",
+]

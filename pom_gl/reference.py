@@ -1,0 +1,249 @@
+"""A numpy twin of the frame and of ``shaders/march.glsl``, for tests.
+
+Same conventions and, where it matters, the same float32 arithmetic in the same order as
+the shader, so a GL method and its reference agree to rounding, pixel by pixel:
+
+* :func:`sample_depth` is the surface function ``D(uv)``: bilinear on texel centers with
+  clamp to edge, what ``textureLod(tex, uv, 0)`` returns for a LINEAR, CLAMP_TO_EDGE
+  texture (texel ``[i, j]`` centered at ``((j + .5)/W, (i + .5)/H)``).
+* :func:`entry_points` casts the pixel-center rays of a view/projection pair onto the
+  reference plane z = 0: the entry UV and the unit tangent-space direction toward the eye.
+* :func:`march` runs the linear search (samples at depth ``i / n``, the entry fetched) and
+  the refinement of ``steep``, ``pom``, ``relief``, ``secant`` or ``contact``; it returns
+  the visible UV, the ray depth, the fetch count and whether the UV stayed in [0, 1]^2.
+* :func:`exact_hit` is the first intersection of the ray with the surface function in
+  float64 (a dense search plus bisection): what every method converges to.
+
+All per-pixel arrays are flat or (H, W); UVs (..., 2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+F32 = np.float32
+
+
+def sample_depth(depth: np.ndarray, uv: np.ndarray, dtype=np.float32) -> np.ndarray:
+    """``D(uv)``: bilinear on texel centers, clamp to edge. uv (..., 2) -> (...)."""
+    depth = np.asarray(depth, dtype=dtype)
+    h, w = depth.shape
+    uv = np.asarray(uv, dtype=dtype)
+    x = uv[..., 0] * dtype(w) - dtype(0.5)
+    y = uv[..., 1] * dtype(h) - dtype(0.5)
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    fx = (x - x0).astype(dtype)
+    fy = (y - y0).astype(dtype)
+    j0 = np.clip(x0.astype(np.int64), 0, w - 1)
+    j1 = np.clip(x0.astype(np.int64) + 1, 0, w - 1)
+    i0 = np.clip(y0.astype(np.int64), 0, h - 1)
+    i1 = np.clip(y0.astype(np.int64) + 1, 0, h - 1)
+    top = depth[i0, j0] + fx * (depth[i0, j1] - depth[i0, j0])
+    bot = depth[i1, j0] + fx * (depth[i1, j1] - depth[i1, j0])
+    return (top + fy * (bot - top)).astype(dtype)
+
+
+def entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int,
+                 height: int, patch_size: float = 1.0):
+    """Pixel-center rays onto z = 0. Returns ``(uv0, view_ts, inside)``.
+
+    uv0 (H, W, 2) and view_ts (H, W, 3) float64 (unit, toward the eye), row 0 at the top;
+    ``inside`` (H, W) bool: the ray meets z = 0 inside the patch from above.
+    """
+    eye = np.asarray(eye, dtype=np.float64)
+    inv = np.linalg.inv(np.asarray(proj, dtype=np.float64) @ np.asarray(view, dtype=np.float64))
+    xs = (np.arange(width) + 0.5) / width * 2.0 - 1.0
+    ys = 1.0 - (np.arange(height) + 0.5) / height * 2.0
+    ndc = np.stack(np.broadcast_arrays(xs[None, :], ys[:, None], np.ones((height, width)),
+                                       np.ones((height, width))), axis=-1)
+    far = ndc @ inv.T
+    far = far[..., :3] / far[..., 3:4]
+    d = far - eye
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -eye[2] / d[..., 2]
+    p = eye + d * s[..., None]
+    uv0 = p[..., :2] / patch_size + 0.5
+    inside = (s > 0) & np.all((uv0 >= 0) & (uv0 <= 1), axis=-1) & (eye[2] > 0)
+    uv0 = np.where(inside[..., None], uv0, 0.5)
+    return uv0, -d, inside
+
+
+def _as_f32(uv0, view_ts, depth_scale):
+    uv0 = np.asarray(uv0, dtype=F32).reshape(-1, 2)
+    v = np.asarray(view_ts, dtype=F32).reshape(-1, 3)
+    delta = (v[:, :2] / v[:, 2:3] * F32(depth_scale)).astype(F32)
+    return uv0, delta
+
+
+def linear_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int) -> dict:
+    """march.glsl ``linearSearch`` for flat arrays uv0 (P, 2), delta (P, 2) float32.
+
+    Returns d_above, h_above, d_below, h_below (P,) float32 and fetches (P,) int.
+    """
+    p = uv0.shape[0]
+    h = sample_depth(depth, uv0)
+    fetches = np.ones(p, dtype=np.int64)
+    d_above = np.zeros(p, F32)
+    h_above = h.copy()
+    d_below = np.zeros(p, F32)
+    h_below = h.copy()
+    active = ~(h <= 0)
+    d_prev = np.zeros(p, F32)
+    h_prev = h.copy()
+    for i in range(1, n + 1):
+        if not active.any():
+            break
+        idx = np.nonzero(active)[0]
+        d = F32(i) / F32(n)
+        hi = sample_depth(depth, uv0[idx] - delta[idx] * d)
+        fetches[idx] += 1
+        hit = hi <= d
+        hidx = idx[hit]
+        d_above[hidx] = d_prev[hidx]
+        h_above[hidx] = h_prev[hidx]
+        d_below[hidx] = d
+        h_below[hidx] = hi[hit]
+        active[hidx] = False
+        midx = idx[~hit]
+        d_prev[midx] = d
+        h_prev[midx] = hi[~hit]
+    return {"d_above": d_above, "h_above": h_above, "d_below": d_below,
+            "h_below": h_below, "fetches": fetches}
+
+
+def _segment(dA, hA, dB, hB):
+    fA = (hA - dA).astype(F32)
+    fB = (hB - dB).astype(F32)
+    denom = (fA - fB).astype(F32)
+    ok = denom > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(ok, fA / np.where(ok, denom, F32(1)), F32(0)).astype(F32)
+    return np.where(ok, dA + w * (dB - dA), dB).astype(F32)
+
+
+def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
+          method: str, steps: int, refine: int = 0) -> dict:
+    """The view march of a built-in searching method, as in march.glsl.
+
+    ``method``: ``steep``, ``pom`` (fixed ``steps``), ``relief`` (``refine`` binary steps),
+    ``secant`` (``refine`` secant steps) or ``contact`` (``refine`` second-pass steps).
+    uv0 (..., 2), view_ts (..., 3). Returns uv (..., 2), depth (...), fetches (...),
+    covered (...) (the final UV in [0, 1]^2), all float32 / int / bool.
+    """
+    shape = np.shape(uv0)[:-1]
+    depth = np.asarray(depth, dtype=F32)
+    uv0f, delta = _as_f32(uv0, view_ts, depth_scale)
+    r = linear_search(depth, uv0f, delta, steps)
+    dA, hA, dB, hB, fetches = (r[k] for k in ("d_above", "h_above", "d_below", "h_below",
+                                              "fetches"))
+    bracket = dB > dA
+    if method == "steep":
+        d = dB
+    elif method == "pom":
+        d = _segment(dA, hA, dB, hB)
+    elif method == "relief":
+        lo, hi = dA.copy(), dB.copy()
+        idx = np.nonzero(bracket)[0]
+        for _ in range(refine):
+            mid = (F32(0.5) * (lo[idx] + hi[idx])).astype(F32)
+            h = sample_depth(depth, uv0f[idx] - delta[idx] * mid[:, None])
+            fetches[idx] += 1
+            below = h <= mid
+            hi[idx[below]] = mid[below]
+            lo[idx[~below]] = mid[~below]
+        d = np.where(bracket, F32(0.5) * (lo + hi), dB).astype(F32)
+    elif method == "secant":
+        a, fa = dA.copy(), (hA - dA).astype(F32)
+        b, fb = dB.copy(), (hB - dB).astype(F32)
+        active = bracket.copy()
+        for _ in range(refine):
+            denom = (fa - fb).astype(F32)
+            active &= denom > 0
+            idx = np.nonzero(active)[0]
+            if idx.size == 0:
+                break
+            ds = (a[idx] + fa[idx] / denom[idx] * (b[idx] - a[idx])).astype(F32)
+            fs = (sample_depth(depth, uv0f[idx] - delta[idx] * ds[:, None]) - ds).astype(F32)
+            fetches[idx] += 1
+            up = fs > 0
+            a[idx[up]], fa[idx[up]] = ds[up], fs[up]
+            b[idx[~up]], fb[idx[~up]] = ds[~up], fs[~up]
+        denom = (fa - fb).astype(F32)
+        ok = denom > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = (a + fa / np.where(ok, denom, F32(1)) * (b - a)).astype(F32)
+        d = np.where(bracket, np.where(ok, root, b), dB).astype(F32)
+    elif method == "contact":
+        step = ((dB - dA) / F32(refine)).astype(F32)
+        sA, sHA, sB, sHB = dA.copy(), hA.copy(), dB.copy(), hB.copy()
+        d_prev, h_prev = dA.copy(), hA.copy()
+        active = bracket.copy()
+        for j in range(1, refine + 1):
+            idx = np.nonzero(active)[0]
+            if idx.size == 0:
+                break
+            dj = (dA[idx] + F32(j) * step[idx]).astype(F32)
+            hj = sample_depth(depth, uv0f[idx] - delta[idx] * dj[:, None])
+            fetches[idx] += 1
+            hit = hj <= dj
+            hidx = idx[hit]
+            sA[hidx], sHA[hidx] = d_prev[hidx], h_prev[hidx]
+            sB[hidx], sHB[hidx] = dj[hit], hj[hit]
+            active[hidx] = False
+            midx = idx[~hit]
+            d_prev[midx], h_prev[midx] = dj[~hit], hj[~hit]
+        d = np.where(bracket, _segment(sA, sHA, sB, sHB), dB).astype(F32)
+    else:
+        raise ValueError(f"no numpy reference for method {method!r}")
+    uv = (uv0f - delta * d[:, None]).astype(F32)
+    covered = np.all((uv >= 0) & (uv <= 1), axis=-1)
+    return {"uv": uv.reshape(*shape, 2), "depth": d.reshape(shape),
+            "fetches": fetches.reshape(shape), "covered": covered.reshape(shape)}
+
+
+def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
+              samples: int = 2048, bisections: int = 40) -> dict:
+    """First intersection of each ray with the surface function, float64.
+
+    A linear search of ``samples`` steps brackets the first crossing (features thinner
+    than 1/samples of the depth range can be missed), bisection refines it. Returns uv
+    (..., 2), depth (...), covered (...).
+    """
+    shape = np.shape(uv0)[:-1]
+    depth = np.asarray(depth, dtype=np.float64)
+    uv0 = np.asarray(uv0, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(view_ts, dtype=np.float64).reshape(-1, 3)
+    delta = v[:, :2] / v[:, 2:3] * depth_scale
+    p = uv0.shape[0]
+    h0 = sample_depth(depth, uv0, np.float64)
+    lo = np.zeros(p)
+    hi = np.zeros(p)
+    active = h0 > 0
+    prev = np.zeros(p)
+    for i in range(1, samples + 1):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        d = i / samples
+        hit = sample_depth(depth, uv0[idx] - delta[idx] * d, np.float64) <= d
+        hidx = idx[hit]
+        lo[hidx] = prev[hidx]
+        hi[hidx] = d
+        active[hidx] = False
+        prev[idx[~hit]] = d
+    bracket = hi > lo
+    idx = np.nonzero(bracket)[0]
+    a, b = lo[idx], hi[idx]
+    for _ in range(bisections):
+        mid = 0.5 * (a + b)
+        below = sample_depth(depth, uv0[idx] - delta[idx] * mid[:, None], np.float64) <= mid
+        b = np.where(below, mid, b)
+        a = np.where(below, a, mid)
+    dhit = hi.copy()
+    dhit[idx] = 0.5 * (a + b)
+    uv = uv0 - delta * dhit[:, None]
+    covered = np.all((uv >= 0) & (uv <= 1), axis=-1)
+    return {"uv": uv.reshape(*shape, 2), "depth": dhit.reshape(shape),
+            "covered": covered.reshape(shape)}

@@ -1,0 +1,484 @@
+"""The renderer: heightfield textures, program cache, the patch pass and the mesh pass.
+
+Both passes draw into the same four float32 render targets and read them back flipped
+once (GL row 0 is the bottom; every returned array has row 0 at the **top**):
+
+====  =============================  ===========================================
+RT    channels                       buffers
+====  =============================  ===========================================
+0     u, v, t, coverage              ``uv``, ``t``, ``coverage``
+1     nx, ny, nz, visibility         ``normal``, ``visibility``
+2     R, G, B, loop budget flag      ``radiance`` (flag -> stats)
+3     fetches_view, fetches_light,   ``fetches_view``, ``fetches_light``
+      ray depth, 1                   (ray depth -> stats)
+====  =============================  ===========================================
+
+Targets are cleared to 0, so uncovered pixels hold 0 in every buffer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
+from pom_gl.glsl import (
+    Composed,
+    ShaderCompileError,
+    ShaderError,
+    compose,
+    load_builtin,
+    map_log,
+)
+from pom_gl.methods import is_method_path, load_method, method_info
+
+SHADOW_MODES = {None: 0, "none": 0, "hard": 1, "soft": 2}
+PRECISIONS = {"f32": "f4", "f16": "f2"}
+
+
+@dataclass
+class Heightfield:
+    """A depth map and its albedo uploaded to GL; made by :meth:`Renderer.heightfield`.
+
+    ``depth``: (H, W) float32 in [0, 1], row 0 at v = 0; ``albedo``: (Ha, Wa, 3) float32.
+    Textures are created once: the f32 (and, on first use, f16) height texture, the
+    albedo, and one baked normal map per depth_scale used.
+    """
+
+    key: str
+    depth: np.ndarray
+    albedo: np.ndarray
+    textures: dict[str, moderngl.Texture] = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape  # type: ignore[return-value]
+
+
+@dataclass
+class _Mesh:
+    key: str
+    vao: moderngl.VertexArray
+    buffers: list[moderngl.Buffer]
+    faces: int
+
+
+def _hash_arrays(*arrays: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _check_matrix(m: np.ndarray, name: str) -> np.ndarray:
+    m = np.asarray(m, dtype=np.float64)
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        raise ValueError(f"{name} must be a finite (4, 4) matrix, got shape {m.shape}")
+    return m
+
+
+def _gl_mat(m: np.ndarray) -> bytes:
+    """A column-vector numpy matrix as the column-major float32 bytes GL expects."""
+    return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
+
+
+def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
+    """Unit normals at texel centers by central differences with clamped neighbours.
+
+    (H, W, 3) float32: ``normalize(ds * dD/du, ds * dD/dv, 1)`` with
+    ``dD/du = (D[i, j+1] - D[i, j-1]) * W / 2`` (indices clamped), which is exactly what
+    the frame's ``heightNormal`` gives at a texel center.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    pad = np.pad(d, 1, mode="edge")
+    du = (pad[1:-1, 2:] - pad[1:-1, :-2]) * (w / 2.0)
+    dv = (pad[2:, 1:-1] - pad[:-2, 1:-1]) * (h / 2.0)
+    n = np.stack([depth_scale * du, depth_scale * dv, np.ones_like(d)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return n.astype(np.float32)
+
+
+class Renderer:
+    """Draws the patch with a parallax method, or a triangle mesh, into the DESIGN buffers.
+
+    One per process is enough; all renderers share :func:`pom_gl.get_context`.
+    """
+
+    def __init__(self, ctx: moderngl.Context | None = None):
+        self.ctx = ctx or get_context()
+        self._heightfields: dict[str, Heightfield] = {}
+        self._programs: dict[str, moderngl.Program] = {}
+        self._patch_vaos: dict[int, moderngl.VertexArray] = {}
+        self._fbos: dict[tuple[int, int], moderngl.Framebuffer] = {}
+        self._meshes: dict[str, _Mesh] = {}
+        self._mesh_program: moderngl.Program | None = None
+        self._quad = self.ctx.buffer(
+            np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4").tobytes()
+        )
+        self.uploads = 0  # texture uploads so far (tests check "once per heightfield")
+
+    # -- resources ------------------------------------------------------------------------
+
+    def heightfield(self, depth: np.ndarray, albedo: np.ndarray | None = None) -> Heightfield:
+        """Upload a depth map (and albedo) once; the same content returns the same handle.
+
+        ``depth``: (H, W) float in [0, 1], uploaded as-is (row 0 first, so texel [i, j] is
+        centered at uv = ((j + .5)/W, (i + .5)/H)). ``albedo``: (Ha, Wa, 3) linear RGB,
+        any size, or None for albedo 1.
+        """
+        depth = np.ascontiguousarray(depth, dtype=np.float32)
+        if depth.ndim != 2 or min(depth.shape) < 1:
+            raise ValueError(f"depth must be a (H, W) array, got shape {depth.shape}")
+        if not np.isfinite(depth).all():
+            raise ValueError("depth holds NaN or Inf")
+        if depth.min() < 0.0 or depth.max() > 1.0:
+            raise ValueError(f"depth must lie in [0, 1], got [{depth.min()}, {depth.max()}]")
+        if albedo is None:
+            albedo = np.ones((1, 1, 3), dtype=np.float32)
+        albedo = np.ascontiguousarray(albedo, dtype=np.float32)
+        if albedo.ndim != 3 or albedo.shape[2] != 3:
+            raise ValueError(f"albedo must be (H, W, 3), got shape {albedo.shape}")
+        key = _hash_arrays(depth, albedo)
+        hf = self._heightfields.get(key)
+        if hf is None:
+            hf = Heightfield(key=key, depth=depth, albedo=albedo)
+            hf.textures["albedo"] = self._texture(albedo, 3, "f4")
+            self._heightfields[key] = hf
+        return hf
+
+    def _texture(self, data: np.ndarray, components: int, dtype: str) -> moderngl.Texture:
+        h, w = data.shape[:2]
+        np_dtype = np.float16 if dtype == "f2" else np.float32
+        tex = self.ctx.texture((w, h), components, data=data.astype(np_dtype).tobytes(),
+                               dtype=dtype)
+        tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        tex.repeat_x = False  # CLAMP_TO_EDGE
+        tex.repeat_y = False
+        self.uploads += 1
+        return tex
+
+    def _height_texture(self, hf: Heightfield, precision: str) -> moderngl.Texture:
+        if precision not in PRECISIONS:
+            raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
+        name = f"height_{precision}"
+        if name not in hf.textures:
+            hf.textures[name] = self._texture(hf.depth, 1, PRECISIONS[precision])
+        return hf.textures[name]
+
+    def _normal_texture(self, hf: Heightfield, depth_scale: float) -> moderngl.Texture:
+        name = f"normal_map_{float(depth_scale)!r}"
+        if name not in hf.textures:
+            hf.textures[name] = self._texture(bake_normal_map(hf.depth, depth_scale), 3, "f4")
+        return hf.textures[name]
+
+    def _fbo(self, width: int, height: int) -> moderngl.Framebuffer:
+        key = (width, height)
+        if key not in self._fbos:
+            color = [self.ctx.renderbuffer((width, height), 4, dtype="f4") for _ in range(4)]
+            depth = self.ctx.depth_renderbuffer((width, height))
+            self._fbos[key] = self.ctx.framebuffer(color_attachments=color,
+                                                   depth_attachment=depth)
+        return self._fbos[key]
+
+    def _compile(self, composed: dict[str, Composed]) -> moderngl.Program:
+        key = hashlib.sha256("".join(c.key() for c in composed.values()).encode()).hexdigest()
+        prog = self._programs.get(key)
+        if prog is not None:
+            return prog
+        try:
+            prog = self.ctx.program(**{stage: c.source for stage, c in composed.items()})
+        except moderngl.Error as exc:
+            files = []
+            for c in composed.values():
+                files = c.files if len(c.files) > len(files) else files
+            # every stage numbers its files from 0; map with the stage that failed
+            log = str(exc)
+            for stage, c in composed.items():
+                if stage in log:
+                    files = c.files
+            raise ShaderCompileError("GLSL compile failed:\n" + map_log(log, files)) from None
+        self._programs[key] = prog
+        return prog
+
+    def _method_program(self, method: str | Path) -> moderngl.Program:
+        src = load_method(method)
+        composed = {
+            "vertex_shader": compose(load_builtin("patch.vert.glsl")),
+            "fragment_shader": compose(load_builtin("frame.frag.glsl"), method=src),
+        }
+        return self._compile(composed)
+
+    # -- the patch pass -------------------------------------------------------------------
+
+    def render(
+        self,
+        hf: Heightfield,
+        view: np.ndarray,
+        proj: np.ndarray,
+        eye: np.ndarray,
+        width: int,
+        height: int,
+        *,
+        depth_scale: float,
+        patch_size: float = 1.0,
+        method: str | Path = "pom",
+        params: dict[str, Any] | None = None,
+        light_dir: np.ndarray | None = None,
+        irradiance: float = 0.0,
+        light_angular_radius: float = 0.0,
+        shadows: str | None = None,
+        method_file: str | Path | None = None,
+        precision: str = "f32",
+        lod_distance: float | None = None,
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Draw the patch quad with a parallax method; return (buffers, stats).
+
+        ``view``, ``proj``: (4, 4) float64, column vectors (``M @ p``); ``eye``: (3,) world.
+        ``method``: a built-in name (:func:`pom_gl.list_methods`) or a method file path;
+        ``method_file`` (a path) overrides it. ``params`` override the method's defaults
+        (:func:`pom_gl.method_params`); an unknown name is an error. ``light_dir``: unit
+        world vector toward the light (None: no light, E = 0); ``light_angular_radius`` in
+        degrees; ``shadows``: None, ``'hard'`` or ``'soft'``. ``precision``: ``'f16'``
+        samples an R16F copy of the heightfield (arithmetic stays f32). ``lod_distance``:
+        None (off) or the eye distance beyond which step counts fall off as
+        ``lod_distance / distance``.
+
+        buffers: the DESIGN dict (row 0 at the top, uncovered pixels 0). stats:
+        ``wall_ms`` (render + finish), ``gpu_ms`` (timer query; see
+        ``gpu_ms_meaningful``), ``gl_renderer``, ``method``, ``params`` (all, resolved),
+        ``loop_budget_px`` (pixels whose loops hit the iteration budget), ``ray_depth``
+        ((H, W) float32, the returned depth in [0, 1]).
+        """
+        if method_file is not None:
+            method = Path(method_file)
+        if shadows not in SHADOW_MODES:
+            raise ValueError(f"shadows must be None, 'hard' or 'soft', got {shadows!r}")
+        width, height = int(width), int(height)
+        if width < 1 or height < 1:
+            raise ValueError(f"film must be at least 1x1, got {width}x{height}")
+        if not (depth_scale >= 0.0 and math.isfinite(depth_scale)):
+            raise ValueError(f"depth_scale must be finite and >= 0, got {depth_scale}")
+        if not (patch_size > 0.0):
+            raise ValueError(f"patch_size must be > 0, got {patch_size}")
+        view = _check_matrix(view, "view")
+        proj = _check_matrix(proj, "proj")
+        eye = np.asarray(eye, dtype=np.float64).reshape(3)
+
+        info = method_info(method)
+        resolved = dict(info.params)
+        for name, value in (params or {}).items():
+            if name not in resolved:
+                raise ShaderError(f"method {info.name!r} has no parameter {name!r}; "
+                                  f"its parameters: {resolved}")
+            default = resolved[name]
+            resolved[name] = type(default)(value)
+
+        if light_dir is None:
+            light = np.array([0.0, 0.0, 1.0])
+            irradiance = 0.0
+        else:
+            light = np.asarray(light_dir, dtype=np.float64).reshape(3)
+            norm = float(np.linalg.norm(light))
+            if not (norm > 0.0 and math.isfinite(norm)):
+                raise ValueError(f"light_dir must be a non-zero vector, got {light_dir!r}")
+            light = light / norm
+
+        prog = self._method_program(method)
+        uniforms: dict[str, Any] = {
+            "_pom_view_proj": _gl_mat(proj @ view),
+            "_pom_eye": tuple(eye),
+            "_pom_patch_size": float(patch_size),
+            "_pom_depth_scale": float(depth_scale),
+            "_pom_height_size": (float(hf.shape[1]), float(hf.shape[0])),
+            "_pom_light_dir": tuple(light),
+            "_pom_irradiance": float(irradiance),
+            "_pom_light_radius": math.radians(float(light_angular_radius)),
+            "_pom_shadow_mode": SHADOW_MODES[shadows],
+            "_pom_lod_distance": float(lod_distance) if lod_distance else 0.0,
+            **resolved,
+        }
+        for name, value in uniforms.items():
+            u = prog.get(name, None)
+            if u is None:
+                continue  # optimized out
+            if isinstance(value, bytes):
+                u.write(value)
+            else:
+                u.value = value
+        textures = {
+            "_pom_height": self._height_texture(hf, precision),
+            "_pom_albedo": hf.textures["albedo"],
+            "_pom_normal_map": self._normal_texture(hf, depth_scale),
+        }
+        for unit, (name, tex) in enumerate(textures.items()):
+            u = prog.get(name, None)
+            if u is not None:
+                u.value = unit
+            tex.use(location=unit)
+
+        vao = self._patch_vaos.get(prog.glo)
+        if vao is None:
+            vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
+            self._patch_vaos[prog.glo] = vao
+        targets, timing = self._draw(width, height,
+                                     lambda: vao.render(moderngl.TRIANGLE_STRIP))
+        rt0, rt1, rt2, rt3 = targets
+        coverage = rt0[..., 3] > 0.5
+        buffers = {
+            "coverage": coverage,
+            "uv": rt0[..., 0:2].copy(),
+            "t": rt0[..., 2].copy(),
+            "normal": rt1[..., 0:3].copy(),
+            "visibility": rt1[..., 3].copy(),
+            "radiance": rt2[..., 0:3].copy(),
+            "fetches_view": rt3[..., 0].copy(),
+            "fetches_light": rt3[..., 1].copy(),
+        }
+        stats = {
+            **timing,
+            "method": info.name,
+            "method_path": str(info.path),
+            "params": resolved,
+            "shadows": shadows,
+            "precision": precision,
+            "lod_distance": lod_distance,
+            "loop_budget_px": int((rt2[..., 3] > 0.5).sum()),
+            "ray_depth": rt3[..., 2].copy(),
+        }
+        return buffers, stats
+
+    def _draw(self, width: int, height: int, draw) -> tuple[list[np.ndarray], dict[str, Any]]:
+        fbo = self._fbo(width, height)
+        fbo.use()
+        self.ctx.viewport = (0, 0, width, height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self.ctx.enable_only(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        self.ctx.finish()
+        query = self.ctx.query(time=True)
+        start = time.perf_counter()
+        with query:
+            draw()
+        self.ctx.finish()
+        wall_ms = (time.perf_counter() - start) * 1e3
+        gpu_ms = query.elapsed / 1e6
+        targets = []
+        for k in range(4):
+            raw = fbo.read(components=4, attachment=k, dtype="f4")
+            arr = np.frombuffer(raw, dtype=np.float32).reshape(height, width, 4)
+            targets.append(np.ascontiguousarray(arr[::-1]))  # GL row 0 is the bottom
+        timing = {
+            "wall_ms": wall_ms,
+            "gpu_ms": gpu_ms,
+            "gpu_ms_meaningful": timer_queries_meaningful(),
+            "gl_renderer": gl_renderer(),
+        }
+        return targets, timing
+
+    # -- the mesh pass (GL displacement reference) ----------------------------------------
+
+    def _mesh_prog(self) -> moderngl.Program:
+        if self._mesh_program is None:
+            self._mesh_program = self._compile({
+                "vertex_shader": compose(load_builtin("mesh.vert.glsl")),
+                "geometry_shader": compose(load_builtin("mesh.geom.glsl")),
+                "fragment_shader": compose(load_builtin("mesh.frag.glsl")),
+            })
+        return self._mesh_program
+
+    def _mesh(self, vertices, faces, uv, normals) -> _Mesh:
+        vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+        faces = np.ascontiguousarray(faces, dtype=np.uint32)
+        uv = np.ascontiguousarray(uv, dtype=np.float32)
+        normals = np.ascontiguousarray(normals, dtype=np.float32)
+        n = vertices.shape[0]
+        if vertices.shape != (n, 3) or uv.shape != (n, 2) or normals.shape != (n, 3):
+            raise ValueError(f"need vertices (N, 3), uv (N, 2), normals (N, 3); got "
+                             f"{vertices.shape}, {uv.shape}, {normals.shape}")
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise ValueError(f"faces must be (M, 3), got {faces.shape}")
+        if faces.size and int(faces.max()) >= n:
+            raise ValueError("faces index past the vertex array")
+        key = _hash_arrays(vertices, faces, uv, normals)
+        mesh = self._meshes.get(key)
+        if mesh is None:
+            prog = self._mesh_prog()
+            bufs = [self.ctx.buffer(a.tobytes()) for a in (vertices, uv, normals)]
+            ibo = self.ctx.buffer(faces.tobytes())
+            vao = self.ctx.vertex_array(
+                prog,
+                [(bufs[0], "3f", "in_position"), (bufs[1], "2f", "in_uv"),
+                 (bufs[2], "3f", "in_normal")],
+                index_buffer=ibo,
+                index_element_size=4,
+            )
+            # keep one mesh resident: the truth meshes are large
+            for old in self._meshes.values():
+                old.vao.release()
+                for b in old.buffers:
+                    b.release()
+            self._meshes = {key: _Mesh(key=key, vao=vao, buffers=[*bufs, ibo],
+                                       faces=faces.shape[0])}
+            mesh = self._meshes[key]
+        return mesh
+
+    def render_mesh(
+        self,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        uv: np.ndarray,
+        normals: np.ndarray,
+        view: np.ndarray,
+        proj: np.ndarray,
+        eye: np.ndarray,
+        width: int,
+        height: int,
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Draw a triangle mesh as real geometry with the same camera; return (buffers, stats).
+
+        ``vertices`` (N, 3) world, ``faces`` (M, 3) indices, ``uv`` (N, 2), ``normals``
+        (N, 3) per-vertex. A pixel is covered when its nearest fragment is on the upper
+        side of its triangle (the side whose geometric normal has z > 0, whatever the
+        winding); a nearer underside fragment blocks and leaves the pixel uncovered.
+        buffers: ``coverage``, ``uv``, ``t`` (eye distance), ``normal`` (normalized
+        interpolated vertex normal). stats: ``wall_ms``, ``gpu_ms``, ``gl_renderer``,
+        ``faces``.
+        """
+        width, height = int(width), int(height)
+        view = _check_matrix(view, "view")
+        proj = _check_matrix(proj, "proj")
+        eye = np.asarray(eye, dtype=np.float64).reshape(3)
+        mesh = self._mesh(vertices, faces, uv, normals)
+        prog = self._mesh_prog()
+        prog["_pom_view_proj"].write(_gl_mat(proj @ view))
+        prog["_pom_eye"].value = tuple(eye)
+        targets, timing = self._draw(
+            width, height, lambda: mesh.vao.render(moderngl.TRIANGLES, vertices=3 * mesh.faces)
+        )
+        rt0, rt1 = targets[0], targets[1]
+        buffers = {
+            "coverage": rt0[..., 3] > 0.5,
+            "uv": rt0[..., 0:2].copy(),
+            "t": rt0[..., 2].copy(),
+            "normal": rt1[..., 0:3].copy(),
+        }
+        return buffers, {**timing, "faces": mesh.faces}
+
+    # -- bookkeeping ----------------------------------------------------------------------
+
+    def method_program_source(self, method: str | Path) -> str:
+        """The composed fragment source of a method (for inspection and debugging)."""
+        return compose(load_builtin("frame.frag.glsl"), method=load_method(method)).source
+
+
+__all__ = ["Heightfield", "Renderer", "bake_normal_map", "is_method_path"]

@@ -1,0 +1,147 @@
+#version 450 core
+// The common frame of every parallax method (docs/methods.md).
+//
+// Per fragment of the patch quad: entry point on z = 0 -> method's parallax() -> discard if
+// the UV left [0,1]^2 -> normal -> method's shadow() -> Lambertian shading -> buffers.
+// Tangent frame = world axes (tangent +x, bitangent +y, normal +z), so tangent-space
+// vectors are world vectors; UV units and world units differ by the uniform scale S, which
+// leaves directions unchanged. A ray from entry uv with unit viewTS reaches depth d at
+//     uv - viewTS.xy / viewTS.z * depthScale * d.
+//
+// The public API a method may use: fetchDepth, heightTexelSize, heightNormal,
+// normalMapNormal, lodSteps, clampSteps, shadowMode, lightAngularRadius, POM_MAX_STEPS.
+// Everything named _pom* is private to the frame.
+
+#define POM_MAX_STEPS 1024      // every step count is clamped to [1, POM_MAX_STEPS]
+#define POM_LOOP_BUDGET 4096    // loop iterations per fragment, all loops of the method
+#define POM_PI 3.14159265358979
+
+in vec3 v_world;
+
+layout(location = 0) out vec4 out_uv_t_cov;   // u, v, t, coverage
+layout(location = 1) out vec4 out_normal_vis; // nx, ny, nz, visibility
+layout(location = 2) out vec4 out_radiance;   // R, G, B, loop budget exhausted (0/1)
+layout(location = 3) out vec4 out_cost;       // fetches_view, fetches_light, ray depth, 1
+
+uniform sampler2D _pom_height;      // R32F or R16F depth D, LINEAR, CLAMP_TO_EDGE, no mips
+uniform sampler2D _pom_albedo;      // RGB albedo, LINEAR, CLAMP_TO_EDGE
+uniform sampler2D _pom_normal_map;  // baked unit normals for this depth_scale (normal_map)
+uniform vec2 _pom_height_size;      // (W, H) texels
+uniform mat4 _pom_view_proj;
+uniform vec3 _pom_eye;              // world
+uniform float _pom_patch_size;      // S
+uniform float _pom_depth_scale;     // depth of the height volume in UV units
+uniform vec3 _pom_light_dir;        // unit, world, toward the light
+uniform float _pom_irradiance;      // E
+uniform float _pom_light_radius;    // angular radius, radians
+uniform int _pom_shadow_mode;       // 0 none, 1 hard, 2 soft
+uniform float _pom_lod_distance;    // <= 0: LOD off
+
+// ---- the one fetch counter ---------------------------------------------------------------
+float _pom_fetch_count;   // reset by main() before parallax() and before shadow()
+int _pom_ticks;           // loop iterations spent in this fragment
+float _pom_entry_distance;
+
+// Loop guard: the preprocessor appends `&& _pom_tick()` to every loop condition of a
+// method file, so all loops of a fragment together run at most POM_LOOP_BUDGET times.
+bool _pom_tick() {
+    _pom_ticks += 1;
+    return _pom_ticks <= POM_LOOP_BUDGET;
+}
+
+// The surface function D(uv): bilinear on texel centers, clamp to edge. Counts one fetch.
+float fetchDepth(vec2 uv) {
+    _pom_fetch_count += 1.0;
+    return textureLod(_pom_height, uv, 0.0).r;
+}
+
+vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
+
+// Shading normal from the heightfield by central differences one texel apart; the world
+// normal of z = -ds*S*D(x/S + 1/2, y/S + 1/2) is normalize(ds*dD/du, ds*dD/dv, 1).
+// These four taps are not ray fetches and are not counted.
+vec3 heightNormal(vec2 uv, float depthScale) {
+    vec2 h = heightTexelSize();
+    float du = textureLod(_pom_height, uv + vec2(h.x, 0.0), 0.0).r
+             - textureLod(_pom_height, uv - vec2(h.x, 0.0), 0.0).r;
+    float dv = textureLod(_pom_height, uv + vec2(0.0, h.y), 0.0).r
+             - textureLod(_pom_height, uv - vec2(0.0, h.y), 0.0).r;
+    vec2 grad = vec2(du / (2.0 * h.x), dv / (2.0 * h.y));
+    return normalize(vec3(depthScale * grad, 1.0));
+}
+
+// The baked normal map (per texel center, same central differences), bilinear, renormalized.
+vec3 normalMapNormal(vec2 uv) {
+    vec3 n = textureLod(_pom_normal_map, uv, 0.0).xyz;
+    return normalize(n);
+}
+
+int clampSteps(int n) { return clamp(n, 1, POM_MAX_STEPS); }
+
+// LOD: with _pom_lod_distance > 0, step counts fall off as lod_distance / eye distance.
+int lodSteps(int steps) {
+    if (_pom_lod_distance <= 0.0) return steps;
+    float f = min(1.0, _pom_lod_distance / max(_pom_entry_distance, 1e-6));
+    return max(1, int(ceil(float(steps) * f)));
+}
+
+int shadowMode() { return _pom_shadow_mode; }          // 1 hard, 2 soft
+float lightAngularRadius() { return _pom_light_radius; } // radians
+
+// ---- the method --------------------------------------------------------------------------
+#include <method>
+
+// ---- main --------------------------------------------------------------------------------
+void main() {
+    _pom_fetch_count = 0.0;
+    _pom_ticks = 0;
+    float S = _pom_patch_size;
+    float ds = _pom_depth_scale;
+    vec2 uv0 = v_world.xy / S + 0.5;
+    vec3 toEye = _pom_eye - v_world;
+    _pom_entry_distance = length(toEye);
+    vec3 viewTS = toEye / _pom_entry_distance;
+    if (!(viewTS.z > 0.0)) discard;  // the quad seen from below: the underside, no coverage
+
+    vec3 hit = parallax(uv0, viewTS, ds);
+    float fetchesView = _pom_fetch_count;
+    if (any(isnan(hit)) || any(isinf(hit))) discard;
+    vec2 uv = hit.xy;
+    // silhouettes: the ray left the patch
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) discard;
+    float d = clamp(hit.z, 0.0, 1.0);
+
+#ifdef METHOD_NORMAL
+    vec3 n = methodNormal(uv, ds);
+#else
+    vec3 n = heightNormal(uv, ds);
+#endif
+
+    // the marched point, its distance from the eye and its depth (pixel depth offset)
+    vec3 P = vec3((uv - 0.5) * S, -ds * S * d);
+    float t = length(P - _pom_eye);
+    vec4 clip = _pom_view_proj * vec4(P, 1.0);
+    gl_FragDepth = clamp(0.5 * clip.z / clip.w + 0.5, 0.0, 1.0);
+
+    vec3 L = _pom_light_dir;
+    float ndotl = dot(n, L);
+    float vis = 1.0;
+    float fetchesLight = 0.0;
+    if (_pom_shadow_mode != 0) {
+        if (ndotl <= 0.0 || L.z <= 0.0) {
+            vis = 0.0;  // faces away from the light: no march
+        } else {
+            _pom_fetch_count = 0.0;
+            vis = clamp(shadow(uv, d, L, ds), 0.0, 1.0);
+            fetchesLight = _pom_fetch_count;
+            if (isnan(vis)) vis = 0.0;
+        }
+    }
+    vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
+    vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
+
+    out_uv_t_cov = vec4(uv, t, 1.0);
+    out_normal_vis = vec4(n, vis);
+    out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
+    out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
+}

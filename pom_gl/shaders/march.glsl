@@ -1,0 +1,117 @@
+// Shared view-ray searches for the parallax methods (included by method files; it obeys
+// the method rules: heights only through fetchDepth). pom_gl/reference.py repeats this
+// arithmetic in numpy, operation for operation.
+//
+// Depth units: the ray enters at depth 0 and reaches depth d at uv0 - delta * d, with
+// delta = viewTS.xy / viewTS.z * depthScale (the UV offset at depth 1). Along the ray,
+// f(d) = D(uv(d)) - d is positive above the surface and <= 0 at or below it.
+
+#ifndef POM_MARCH_GLSL
+#define POM_MARCH_GLSL
+
+struct RayBracket {
+    float dAbove;  // last sampled ray depth above the surface (f > 0) ...
+    float hAbove;  // ... and the surface depth D there
+    float dBelow;  // first sampled ray depth at or below the surface (f <= 0) ...
+    float hBelow;  // ... and D there
+    bool found;    // false only if the loop budget ran out
+};
+
+vec2 rayDelta(vec3 viewTS, float depthScale) {
+    return viewTS.xy / viewTS.z * depthScale;
+}
+
+// Linear search: samples at d_i = i / n for i = 0, 1, ..., n (i = 0 is the entry point,
+// fetched, not assumed at the top); stops at the first i with D <= d_i.
+// Fetches: i_hit + 1. A hit at i = 0 (D(uv0) = 0) gives dAbove = dBelow = 0.
+RayBracket linearSearch(vec2 uv0, vec2 delta, int n) {
+    RayBracket r;
+    float h = fetchDepth(uv0);
+    r.dAbove = 0.0; r.hAbove = h; r.dBelow = 0.0; r.hBelow = h;
+    r.found = h <= 0.0;
+    if (r.found) return r;
+    float dPrev = 0.0;
+    float hPrev = h;
+    for (int i = 1; i <= n; ++i) {
+        float d = float(i) / float(n);
+        float hi = fetchDepth(uv0 - delta * d);
+        if (hi <= d) {
+            r.dAbove = dPrev; r.hAbove = hPrev; r.dBelow = d; r.hBelow = hi;
+            r.found = true;
+            return r;
+        }
+        dPrev = d;
+        hPrev = hi;
+    }
+    r.dAbove = dPrev; r.hAbove = hPrev; r.dBelow = dPrev; r.hBelow = hPrev;
+    return r;
+}
+
+// Where the segment between the bracket's two samples crosses the surface (POM's
+// intersection): f is taken linear between them, w = fA / (fA - fB).
+float segmentIntersection(RayBracket r) {
+    float fA = r.hAbove - r.dAbove;
+    float fB = r.hBelow - r.dBelow;
+    float denom = fA - fB;
+    if (!(denom > 0.0)) return r.dBelow;
+    float w = fA / denom;
+    return r.dAbove + w * (r.dBelow - r.dAbove);
+}
+
+// Binary search inside the bracket, m halvings (m fetches); returns the final midpoint.
+float binaryRefine(RayBracket r, vec2 uv0, vec2 delta, int m) {
+    float lo = r.dAbove;
+    float hi = r.dBelow;
+    for (int k = 0; k < m; ++k) {
+        float mid = 0.5 * (lo + hi);
+        float h = fetchDepth(uv0 - delta * mid);
+        if (h <= mid) hi = mid; else lo = mid;
+    }
+    return 0.5 * (lo + hi);
+}
+
+// Secant refinement inside the bracket, m iterations (m fetches): each takes the secant
+// root of the current bracket and keeps the side of the root's sign; the result is the
+// secant root of the final bracket. With m = 0 this is segmentIntersection.
+float secantRefine(RayBracket r, vec2 uv0, vec2 delta, int m) {
+    float dA = r.dAbove, fA = r.hAbove - r.dAbove;
+    float dB = r.dBelow, fB = r.hBelow - r.dBelow;
+    for (int k = 0; k < m; ++k) {
+        float denom = fA - fB;
+        if (!(denom > 0.0)) break;
+        float dS = dA + fA / denom * (dB - dA);
+        float fS = fetchDepth(uv0 - delta * dS) - dS;
+        if (fS > 0.0) { dA = dS; fA = fS; } else { dB = dS; fB = fS; }
+    }
+    float denom = fA - fB;
+    if (!(denom > 0.0)) return dB;
+    return dA + fA / denom * (dB - dA);
+}
+
+// Contact refinement: a second linear pass of m steps from the last sample above the
+// surface to the first below (m fetches at most), then the segment intersection.
+float contactRefine(RayBracket r, vec2 uv0, vec2 delta, int m) {
+    if (!(r.dBelow > r.dAbove)) return r.dBelow;
+    float dStep = (r.dBelow - r.dAbove) / float(m);
+    RayBracket s = r;
+    float dPrev = r.dAbove;
+    float hPrev = r.hAbove;
+    for (int j = 1; j <= m; ++j) {
+        float d = r.dAbove + float(j) * dStep;
+        float h = fetchDepth(uv0 - delta * d);
+        if (h <= d) {
+            s.dAbove = dPrev; s.hAbove = hPrev; s.dBelow = d; s.hBelow = h;
+            break;
+        }
+        dPrev = d;
+        hPrev = h;
+    }
+    return segmentIntersection(s);
+}
+
+// A ray depth d as the method's return value: (uv of that ray point, d).
+vec3 rayPoint(vec2 uv0, vec2 delta, float d) {
+    return vec3(uv0 - delta * d, d);
+}
+
+#endif

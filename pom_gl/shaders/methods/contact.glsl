@@ -1,0 +1,33 @@
+// Contact refinement
+//
+// Source: no single paper; a refinement used in game-engine POM implementations (often
+// called "contact refinement parallax mapping"). Implemented as issue 3 of this project
+// specifies it.
+//
+// Linear search along the view ray (march.glsl, linearSearch), then a second, finer linear
+// pass of `refine_steps` steps from the last sample above the surface to the first below
+// (contactRefine), then POM's segment intersection on the finer bracket. The effective
+// step is 1 / (steps * refine_steps) near the hit at the cost of steps + refine_steps.
+// Fetches: i_hit + 1 + j_hit <= steps + 1 + refine_steps. Shadows: shadow.glsl.
+//
+// Parameters:
+//   steps         16  first-pass linear search steps (clamped to [1, POM_MAX_STEPS])
+//   refine_steps  8   second-pass steps inside the bracket (clamped to [1, POM_MAX_STEPS])
+// Main parameter: steps
+
+#include "march.glsl"
+#include "shadow.glsl"
+
+uniform int steps = 16;
+uniform int refine_steps = 8;
+
+vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
+    vec2 delta = rayDelta(viewTS, depthScale);
+    RayBracket r = linearSearch(uv, delta, clampSteps(lodSteps(steps)));
+    float d = contactRefine(r, uv, delta, clampSteps(refine_steps));
+    return rayPoint(uv, delta, d);
+}
+
+float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
+    return shadowMarch(uv, depth, lightTS, depthScale);
+}

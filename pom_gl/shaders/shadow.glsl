@@ -1,0 +1,61 @@
+// Self-shadowing from the visible point toward the light (included by the parallax
+// methods' shadow()). Heights only through fetchDepth; every fetch counts as a light fetch.
+//
+// Hard: Brawley & Tatarchuk 2004 / Policarpo et al. 2005: march the light ray from the
+// visible point (uv, depth) up to the reference plane; the point is shadowed if any sample
+// finds the surface above the ray by more than shadow_bias.
+// Soft: after Tatarchuk 2006 (section 5, "soft shadows"): the penumbra is estimated from
+// the same samples, from the largest blocker height above the light ray relative to its
+// distance from the point (Tatarchuk weights blocker heights by inverse distance with a
+// hand-tuned factor). Here that ratio is turned into the blocker's angle above the light
+// direction, alpha_max, and visibility is the part of a disc light of the given angular
+// radius rho that lies above a straight horizon at alpha_max:
+//     x = clamp(alpha_max / rho, -1, 1),  V = (acos(x) - x * sqrt(1 - x^2)) / pi.
+// So rho -> 0 gives the hard result (without the soft/hard bias difference).
+//
+// Samples: n = shadow_steps, at climbed depth t_k = depth * (k + 0.5) / n, k = 0..n-1
+// (none at the start point, none at the top where nothing can occlude); the ray point
+// there is uv + lightTS.xy / lightTS.z * depthScale * t_k at depth depth - t_k.
+// Fetches: n, fewer on an early exit (hard: first blocker; soft: fully occluded).
+// A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
+//
+// Parameters:
+//   shadow_steps  16    samples along the light ray (hard and soft)
+//   shadow_bias   0.01  depth units a blocker must rise above the ray to count
+
+#ifndef POM_SHADOW_GLSL
+#define POM_SHADOW_GLSL
+
+uniform int shadow_steps = 16;
+uniform float shadow_bias = 0.01;
+
+float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
+    if (depth <= 0.0) return 1.0;
+    int n = clampSteps(lodSteps(shadow_steps));
+    vec2 delta = lightTS.xy / lightTS.z * depthScale;
+    float rho = lightAngularRadius();
+    bool soft = shadowMode() == 2 && rho > 0.0;
+    float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
+    float alphaMax = -1e9;
+    for (int k = 0; k < n; ++k) {
+        float t = depth * (float(k) + 0.5) / float(n);
+        float h = fetchDepth(uv + delta * t);
+        float excess = (depth - t) - h - shadow_bias;  // > 0: surface above the light ray
+        if (!soft) {
+            if (excess > 0.0) return 0.0;
+        } else {
+            // blocker top relative to the point: lightTS * s + (0, 0, ds * excess), s the
+            // distance along the light ray (UV units) to the sample
+            float s = depthScale * t / lightTS.z;
+            float e = depthScale * excess;
+            float alpha = atan(e * cosEl, s + e * lightTS.z);
+            alphaMax = max(alphaMax, alpha);
+            if (alphaMax >= rho) return 0.0;
+        }
+    }
+    if (!soft) return 1.0;
+    float x = clamp(alphaMax / rho, -1.0, 1.0);
+    return (acos(x) - x * sqrt(1.0 - x * x)) / POM_PI;
+}
+
+#endif
