@@ -531,7 +531,7 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
 
     df, floor, run = load_results(results_dir)
     preset_name = preset_name or run.get("preset") or results_dir.name
-    preset = load_preset(preset_name)
+    preset = load_preset(run.get("preset_path") or preset_name)
     cache = cache or Cache()
     figs = report_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)

@@ -195,6 +195,7 @@ class RunStats:
     rows_cached: int = 0
     truths: int = 0
     seconds: dict[str, float] = field(default_factory=dict)
+    floors: list[dict[str, Any]] = field(default_factory=list)
 
     def add(self, stage: str, dt: float) -> None:
         self.seconds[stage] = self.seconds.get(stage, 0.0) + dt
@@ -213,6 +214,7 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
     commit = git_commit()
     stats = RunStats()
     rows: list[dict[str, Any]] = []
+    floors: list[dict[str, Any]] = []
     bar = tqdm(total=plan.total, disable=not progress, unit="render", dynamic_ncols=True,
                file=sys.stderr)
     for setting, jobs in plan.groups:
@@ -272,7 +274,11 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
             bar.update()
             if on_row is not None:
                 on_row(stats.renders)
+        t0 = time.perf_counter()
+        floors.append(drive.reference_floor(setting, cache, truth))
+        stats.add("floor", time.perf_counter() - t0)
     bar.close()
+    stats.floors = floors
     return rows, stats
 
 
@@ -347,6 +353,10 @@ def main(args) -> int:
     rows, stats = run_plan(plan, cache, out_dir)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)
+    import pandas as pd
+
+    with atomic_path(out_dir / "floor.csv") as tmp:
+        pd.DataFrame(stats.floors).to_csv(tmp, index=False)
     elapsed = time.perf_counter() - t_start
     summary = (f"renders done: {stats.renders}, rows from cache: {stats.rows_cached}, "
                f"truths computed: {stats.truths}; {cache.summary()}")
@@ -355,6 +365,7 @@ def main(args) -> int:
     run_info = {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study run",
         "preset": preset.name,
+        "preset_path": str(preset.path),
         "options": {k: v for k, v in vars(args).items() if k != "handler"},
         "mitsuba_variant": choice.name,
         "variant_reason": choice.reason,

@@ -1,0 +1,133 @@
+"""The sweep end to end on a tiny preset: table, report, cache, resume."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from study import sweep
+from study.cache import Cache
+from study.cli import main as cli_main
+from study.metrics import METRIC_COLUMNS
+from study.scene import load_preset
+
+TIMING = ["wall_ms", "gpu_ms", "git_commit"]
+
+
+@pytest.fixture()
+def tiny(tmp_path: Path) -> Path:
+    (tmp_path / "tiny_bricks.toml").write_text(textwrap.dedent("""\
+        depth_scale = 0.08
+        [heightfield]
+        generator = "bricks"
+        resolution = 32
+        seed = 1
+        [albedo]
+        checker = 4
+        [exercises]
+        shadows = true
+        image_metrics = true
+        [[views]]
+        name = "oblique"
+        elevation = 35
+        azimuth = 30
+        width = 64
+        height = 64
+        [[lights]]
+        name = "sun"
+        elevation = 40
+        azimuth = 200
+        """))
+    preset = tmp_path / "tiny.toml"
+    preset.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{tmp_path / 'tiny_bricks.toml'}"]
+        methods = ["pom", "relief"]
+        steps = [2, 8]
+        truth_spp = 4
+        shadow_rays = 4
+        """))
+    return preset
+
+
+def run_cli(preset: Path, tmp_path: Path, *extra: str) -> int:
+    return cli_main(["run", "--preset", str(preset), "--results", str(tmp_path / "results"),
+                     "--report-dir", str(tmp_path / "report"), "--cache-dir",
+                     str(tmp_path / "cache"), *extra])
+
+
+@pytest.mark.slow
+def test_tiny_sweep_writes_table_and_report_and_reruns_from_cache(tiny, tmp_path, capsys):
+    assert run_cli(tiny, tmp_path) == 0
+    out_dir = tmp_path / "results" / "tiny"
+    df = pd.read_parquet(out_dir / "results.parquet")
+    # pom: steps 2, 8 and its own adaptive default (steps = 0 is not in the list); relief:
+    # 2 and 8 (its default, 16, is not swept... and is added as "default")
+    assert set(zip(df["method"], df["steps"].astype("float").fillna(-1), strict=True)) == {
+        ("pom", 2), ("pom", 8), ("pom", -1), ("relief", 2), ("relief", 8), ("relief", -1)}
+    assert list(df.columns) == list(sweep.COLUMNS)
+    assert df["uv_err_p95"].notna().all() and df["flip_mean"].notna().all()
+    assert (df["mitsuba_variant"] != "").all() and df["gl_renderer"].notna().all()
+    # more steps, less error: POM at 8 steps beats POM at 2 on this bricks view
+    pom = df[df["method"] == "pom"].set_index("steps")
+    assert pom.loc[8, "uv_err_mean"] < pom.loc[2, "uv_err_mean"]
+    assert (out_dir / "results.csv").exists() and (out_dir / "floor.csv").exists()
+    assert len(list((out_dir / "images").rglob("*.png"))) == len(df)
+    md = (tmp_path / "report" / "index.md").read_text()
+    assert "Steps needed" in md and "figures/error_vs_steps.png" in md
+    assert (tmp_path / "report" / "index.html").exists()
+    for fig in ("error_vs_steps", "error_vs_cost", "error_vs_elevation"):
+        assert (tmp_path / "report" / "figures" / f"{fig}.png").stat().st_size > 1000
+
+    # a rerun with nothing changed renders nothing and computes no truth
+    first = capsys.readouterr().out
+    assert "renders done: 6" in first
+    assert run_cli(tiny, tmp_path, "--no-report") == 0
+    second = capsys.readouterr().out
+    assert "renders done: 0, rows from cache: 6, truths computed: 0" in second
+    run = json.loads((out_dir / "run.json").read_text())
+    assert run["renders_done"] == 0 and run["rows_from_cache"] == 6
+    again = pd.read_parquet(out_dir / "results.parquet")
+    pd.testing.assert_frame_equal(df, again)
+
+
+@pytest.mark.slow
+def test_interrupted_sweep_resumes_to_the_same_table(tiny, tmp_path):
+    preset = load_preset(tiny)
+    plan = sweep.build_plan(preset)
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_3(n: int) -> None:
+        if n == 3:
+            raise Stop
+
+    cache = Cache(tmp_path / "cache_a")
+    with pytest.raises(Stop):
+        sweep.run_plan(plan, cache, tmp_path / "a", progress=False, on_row=stop_after_3)
+    resumed_rows, stats = sweep.run_plan(plan, Cache(tmp_path / "cache_a"), tmp_path / "a",
+                                         progress=False)
+    assert stats.renders == 3 and stats.rows_cached == 3  # only the missing half rendered
+    fresh_rows, _ = sweep.run_plan(plan, Cache(tmp_path / "cache_b"), tmp_path / "b",
+                                   progress=False)
+    resumed = sweep.to_frame(resumed_rows).drop(columns=TIMING)
+    fresh = sweep.to_frame(fresh_rows).drop(columns=TIMING)
+    pd.testing.assert_frame_equal(resumed, fresh)
+    assert set(METRIC_COLUMNS) - set(TIMING) <= set(resumed.columns)
+
+
+def test_dry_run_prints_plan_without_rendering(tiny, tmp_path, capsys):
+    assert run_cli(tiny, tmp_path, "--dry-run") == 0
+    out = capsys.readouterr().out
+    assert "1 settings, 6 renders" in out and "0 of 6 rows cached" in out
+    assert not (tmp_path / "results").exists()
+
+
+def test_unknown_method_is_named(tiny, tmp_path, capsys):
+    assert run_cli(tiny, tmp_path, "--methods", "pomm", "--dry-run") == 1
+    assert "unknown method 'pomm'" in capsys.readouterr().err
