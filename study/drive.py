@@ -291,3 +291,51 @@ def truth_main(args) -> int:
     for p in paths.values():
         print(f"wrote {p}")
     return 0
+
+
+# -- the reference floor -----------------------------------------------------------------
+
+FLOOR_SOURCES = ("study/drive.py", "study/mesh.py", "study/truth.py", "study/metrics.py",
+                 "pom_gl/renderer.py", "pom_gl/shaders")
+
+
+def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any]:
+    """How far the references agree with each other, for one setting (cached):
+
+    ``mesh_floor_max`` / ``mesh_floor_mean``: the truth mesh's deviation from the bilinear
+    surface (depth units); ``gl_mesh_coverage_mismatch``: pixels where the same mesh drawn
+    as GL geometry and Mitsuba's truth disagree on coverage; ``gl_mesh_uv_p95`` /
+    ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover.
+    """
+    from study import mesh as mesh_mod
+    from study import metrics
+
+    inputs = {"setting": setting}
+
+    def compute() -> dict[str, Any]:
+        t = truth if truth is not None else truth_of(setting, cache)
+        scene = setting.scene
+        depth = depth_map(scene, cache)
+        mesh = mesh_mod.build_mesh(depth, scene.depth_scale, scene.patch_size,
+                                   refine=setting.mesh_refine, cache=cache)
+        g = gl_inputs(setting)
+        bufs, _ = renderer().render_mesh(
+            mesh.vertices, mesh.faces, mesh.uv, mesh.normals, g["view"], g["proj"], g["eye"],
+            g["width"], g["height"],
+        )
+        both = bufs["coverage"] & t.buffers["coverage"]
+        err = metrics.uv_error_texels(bufs["uv"][both], t.buffers["uv"][both], depth.shape)
+        return {
+            "scene": scene.name, "view": setting.view.name,
+            "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
+            "light": setting.light.name if setting.light else None,
+            "mesh_faces": mesh.face_count,
+            "mesh_floor_max": mesh.stats.get("floor_max"),
+            "mesh_floor_mean": mesh.stats.get("floor_mean"),
+            "truth_covered_px": int(t.buffers["coverage"].sum()),
+            "gl_mesh_coverage_mismatch": int((bufs["coverage"] != t.buffers["coverage"]).sum()),
+            "gl_mesh_uv_p95": float(np.percentile(err, 95)) if err.size else None,
+            "gl_mesh_uv_max": float(err.max()) if err.size else None,
+        }
+
+    return cache.json("floor", inputs, FLOOR_SOURCES, compute)
