@@ -8,8 +8,10 @@ preprocessor here is all there is between the files and the GL compiler:
   ``pom_gl/shaders/``; includes nest at most :data:`MAX_INCLUDE_DEPTH` deep and a cycle is
   an error naming the chain. ``#include <method>`` in the frame marks where the method file
   goes.
-* ``#line L S`` is injected around every included file, so a compile error names the right
-  file and line; :func:`map_log` turns the GL log's ``S:L(col)`` back into ``path:L:col``.
+* ``#line`` is injected around every included file, so a compile error names the right
+  file and line: file number ``S`` line ``L`` is compiled as line ``S * LINE_BASE + L``
+  (source string ``S``), and :func:`map_log` turns the GL log's locations back into
+  ``path:L:col``.
 * A ``#define`` override (``defines={"NAME": value}``) replaces the value of an existing
   ``#define NAME``; an override for a name no file defines is an error.
 
@@ -182,6 +184,22 @@ def check_method_text(src: SourceFile, stripped: str) -> None:
             )
 
 
+_REQUIRED = {
+    "parallax": (re.compile(r"\bvec3\s+parallax\s*\("),
+                 "vec3 parallax(vec2 uv, vec3 viewTS, float depthScale)"),
+    "shadow": (re.compile(r"\bfloat\s+shadow\s*\("),
+               "float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale)"),
+}
+
+
+def check_interface(method: SourceFile, texts: list[str]) -> None:
+    """Refuse a method whose files do not define both interface functions."""
+    for name, (pattern, signature) in _REQUIRED.items():
+        if not any(pattern.search(t) for t in texts):
+            raise MethodRefused(f"{method.name}: a method file must define `{signature}` "
+                                f"(itself or in a file it includes); no `{name}` found")
+
+
 def parse_params(stripped: str) -> dict[str, int | float | bool]:
     """Scalar uniforms with defaults in a (comment-stripped) method-side file, in order."""
     params: dict[str, int | float | bool] = {}
@@ -258,6 +276,15 @@ def guard_loops(stripped: str) -> str:
     return "".join(out)
 
 
+LINE_BASE = 1_000_000  # file k's line L is compiled as line k * LINE_BASE + L
+
+
+def _line_directive(line: int, sid: int) -> str:
+    # The file is encoded in the line number as well as the source-string number: Mesa
+    # reports some errors (overload resolution) with source string 0 but the right line.
+    return f"#line {sid * LINE_BASE + line} {sid}"
+
+
 class _Composer:
     def __init__(self, method: SourceFile | None, defines: dict[str, object] | None):
         self.method = method
@@ -308,7 +335,7 @@ class _Composer:
                 raise ShaderError(f"{src.name}:1: a program's root file must start with #version")
             out.append(first)
             start = 1
-        out.append(f"#line {start + 1} {sid}")
+        out.append(_line_directive(start + 1, sid))
         for k in range(start, len(lines)):
             line = lines[k]
             m = _INCLUDE.match(line)
@@ -325,7 +352,7 @@ class _Composer:
                                           f"{m.group(1)!r}: {exc}") from None
                     child_method_side = method_side
                 out.extend(self.expand(child, (*chain, src.name), child_method_side))
-                out.append(f"#line {k + 2} {sid}")
+                out.append(_line_directive(k + 2, sid))
                 continue
             d = _DEFINE.match(line)
             if d:
@@ -376,16 +403,25 @@ def method_tree(method: SourceFile) -> list[tuple[SourceFile, str]]:
                 walk(child, (*chain, src.name))
 
     walk(method, ())
+    check_interface(method, [t for _, t in seen])
     return seen
 
 
-def map_log(log: str, files: list[SourceFile]) -> str:
-    """Rewrite ``S:L(C)`` locations of a GL info log into ``path:L:C``."""
+def map_log(log: str, files: list[SourceFile], max_errors: int = 8) -> str:
+    """Rewrite ``S:L(C)`` locations of a GL info log into ``path:L:C``; keep the error
+    lines (not warnings, not overload candidate lists), at most ``max_errors``."""
 
     def repl(m: re.Match) -> str:
-        sid, line, col = (int(g) for g in m.groups())
+        _, line, col = (int(g) for g in m.groups())
+        sid, line = divmod(line, LINE_BASE)
         if sid < len(files):
             return f"{files[sid].name}:{line}:{col}"
         return m.group(0)
 
-    return _LOG_LOC.sub(repl, log)
+    lines = [ln for ln in log.splitlines() if "error" in ln and not re.search(r"error:\s{2,}", ln)]
+    lines = [ln for ln in lines if _LOG_LOC.search(ln)] or [ln for ln in log.splitlines() if ln]
+    more = len(lines) - max_errors
+    out = [_LOG_LOC.sub(repl, ln) for ln in lines[:max_errors]]
+    if more > 0:
+        out.append(f"... and {more} more")
+    return "\n".join(out)

@@ -125,6 +125,7 @@ class Renderer:
         self._quad = self.ctx.buffer(
             np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4").tobytes()
         )
+        self._query = self.ctx.query(time=True)
         self.uploads = 0  # texture uploads so far (tests check "once per heightfield")
 
     # -- resources ------------------------------------------------------------------------
@@ -365,7 +366,7 @@ class Renderer:
         self.ctx.enable_only(moderngl.DEPTH_TEST)
         self.ctx.depth_func = "<"
         self.ctx.finish()
-        query = self.ctx.query(time=True)
+        query = self._query
         start = time.perf_counter()
         with query:
             draw()

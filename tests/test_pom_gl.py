@@ -455,6 +455,36 @@ def test_syntax_error_names_the_file_and_line(renderer, tmp_path):
     assert "syntax error" in str(exc.value)
 
 
+def test_type_error_names_the_user_file_not_the_frame(renderer, tmp_path):
+    # Mesa reports overload-resolution errors with source string 0 (the frame); the line
+    # number alone still carries the file (file k's line L is compiled as k * 10^6 + L).
+    path = tmp_path / "typo.glsl"
+    path.write_text("// line 1\n"
+                    "vec3 parallax(vec2 uv, vec3 v, float s) { return vec3(clamp(uv, 0.0), 0.0); }\n"
+                    "float shadow(vec2 uv, float d, vec3 l, float s) { return 1.0; }\n")
+    hf = renderer.heightfield(np.zeros((4, 4), np.float32))
+    with pytest.raises(pom_gl.ShaderCompileError) as exc:
+        renderer.render(hf, **view_args(60, size=16), depth_scale=DS, method_file=path)
+    msg = str(exc.value)
+    assert f"{path}:2:" in msg and "clamp" in msg and "frame.frag.glsl" not in msg
+
+
+def test_missing_interface_function_is_refused(tmp_path):
+    path = tmp_path / "half.glsl"
+    path.write_text("vec3 parallax(vec2 uv, vec3 v, float s) { return vec3(uv, 0.0); }\n")
+    with pytest.raises(pom_gl.MethodRefused, match="must define `float shadow"):
+        pom_gl.method_params(path)
+
+
+def test_frame_private_names_are_refused(tmp_path):
+    path = tmp_path / "sneaky.glsl"
+    path.write_text("vec3 parallax(vec2 uv, vec3 v, float s) {\n"
+                    "    _pom_fetch_count = 0.0;\n    return vec3(uv, 0.0);\n}\n"
+                    "float shadow(vec2 uv, float d, vec3 l, float s) { return 1.0; }\n")
+    with pytest.raises(pom_gl.MethodRefused, match="sneaky.glsl:2: .*private name"):
+        pom_gl.method_params(path)
+
+
 def test_error_in_included_file_names_that_file(renderer, tmp_path):
     (tmp_path / "helper.glsl").write_text("// helper\nfloat helper(float x) {\n"
                                           "    return x * undefinedThing;\n}\n")

@@ -38,9 +38,9 @@ uniform int _pom_shadow_mode;       // 0 none, 1 hard, 2 soft
 uniform float _pom_lod_distance;    // <= 0: LOD off
 
 // ---- the one fetch counter ---------------------------------------------------------------
-float _pom_fetch_count;   // reset by main() before parallax() and before shadow()
-int _pom_ticks;           // loop iterations spent in this fragment
-float _pom_entry_distance;
+float _pom_fetch_count = 0.0;   // reset by main() before parallax() and before shadow()
+int _pom_ticks = 0;             // loop iterations spent in this fragment
+float _pom_entry_distance = 1.0;
 
 // Loop guard: the preprocessor appends `&& _pom_tick()` to every loop condition of a
 // method file, so all loops of a fragment together run at most POM_LOOP_BUDGET times.
