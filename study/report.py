@@ -471,12 +471,16 @@ def findings(df, front) -> list[str]:
                 out.append(f"**{m} fails** even at {max_steps} steps at elevation "
                            f"{', '.join(f'{e:g}' for e in bad.index)} deg (worst p95 UV error "
                            f"{fmt(bad['uv_err_p95'].max())} texels).")
-    # baselines: what no parallax at all costs
+    # baselines: what no parallax at all costs; methods with the same numbers share a line
+    groups: dict[str, list[str]] = {}
     for b in baseline_methods(df):
         g = df[df["method"] == b].groupby("elevation")["uv_err_p95"].mean()
-        out.append(f"**{b}** (no search) has mean p95 UV error "
-                   + ", ".join(f"{fmt(v)} at {e:g} deg" for e, v in g.sort_index(
-                       ascending=False).items()) + ".")
+        text = ", ".join(f"{fmt(v)} at {e:g} deg" for e, v in g.sort_index(ascending=False).items())
+        groups.setdefault(text, []).append(b)
+    for text, names in groups.items():
+        what = " and ".join(f"**{n}**" for n in names)
+        out.append(f"{what} (no search) {'have' if len(names) > 1 else 'has'} mean p95 UV "
+                   f"error {text}.")
     # silhouettes
     if max_steps:
         top = df[(df["steps"] == max_steps)]
@@ -499,11 +503,17 @@ def findings(df, front) -> list[str]:
         g = sh.groupby("steps")["shadow_mad"].mean()
         f = sh.groupby("steps")["fetches_mean"].mean()
         lo, hi = int(g.index.min()), int(g.index.max())
-        out.append(f"**Shadows**: mean |visibility difference| falls from {fmt(g[lo])} at "
-                   f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march steps = "
-                   "view steps), "
-                   f"while fetches per pixel grow from {fmt(f[lo])} to {fmt(f[hi])}; the "
-                   "residual is the shadow bias and the mesh floor, not the step count.")
+        mid = [int(n) for n in g.index if n >= 32]
+        plateau = ""
+        if len(mid) >= 2:
+            spread = float(g[mid].max() - g[mid].min())
+            plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
+                       "does not come from the step count (the strips show it along shadow "
+                       "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
+        out.append(f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
+                   f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
+                   f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
+                   f"{fmt(f[hi])}.{plateau}")
     if front:
         out.append("**Pareto frontier** (mean p95 UV error against fetches): "
                    + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
