@@ -91,6 +91,27 @@ def _gl_mat(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
 
 
+def _param_value(method: str, name: str, default: Any, value: Any) -> int | float | bool:
+    """``value`` as the type of the parameter's default; refuse a lossy conversion."""
+    bad = ShaderError(f"method {method!r}: parameter {name!r} must be "
+                      f"{type(default).__name__}, got {value!r}")
+    if isinstance(default, bool):
+        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
+            return bool(value)
+        raise bad
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        raise bad from None
+    if not math.isfinite(f):
+        raise bad
+    if isinstance(default, int):
+        if not f.is_integer():
+            raise bad
+        return int(f)
+    return f
+
+
 def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     """Unit normals at texel centers by central differences with clamped neighbours.
 
@@ -281,8 +302,7 @@ class Renderer:
             if name not in resolved:
                 raise ShaderError(f"method {info.name!r} has no parameter {name!r}; "
                                   f"its parameters: {resolved}")
-            default = resolved[name]
-            resolved[name] = type(default)(value)
+            resolved[name] = _param_value(info.name, name, resolved[name], value)
 
         if light_dir is None:
             light = np.array([0.0, 0.0, 1.0])
@@ -317,15 +337,16 @@ class Renderer:
             else:
                 u.value = value
         textures = {
-            "_pom_height": self._height_texture(hf, precision),
-            "_pom_albedo": hf.textures["albedo"],
-            "_pom_normal_map": self._normal_texture(hf, depth_scale),
+            "_pom_height": lambda: self._height_texture(hf, precision),
+            "_pom_albedo": lambda: hf.textures["albedo"],
+            "_pom_normal_map": lambda: self._normal_texture(hf, depth_scale),
         }
-        for unit, (name, tex) in enumerate(textures.items()):
+        for unit, (name, texture) in enumerate(textures.items()):
             u = prog.get(name, None)
-            if u is not None:
-                u.value = unit
-            tex.use(location=unit)
+            if u is None:
+                continue  # unused by this method (the normal map is baked only when used)
+            u.value = unit
+            texture().use(location=unit)
 
         vao = self._patch_vaos.get(prog.glo)
         if vao is None:

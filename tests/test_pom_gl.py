@@ -79,6 +79,32 @@ def test_unknown_method_and_param_are_errors(renderer):
                         params={"stepz": 3})
 
 
+def test_fetch_is_the_bilinear_surface_function(renderer, tmp_path):
+    # A method that returns (uv, fetchDepth(uv)) exposes D(uv) at every entry point. On a
+    # non-square 5 x 7 map it must equal reference.sample_depth: bilinear on texel
+    # centers ((j + .5)/W, (i + .5)/H), row 0 at v = 0, clamped at the edges.
+    path = tmp_path / "probe.glsl"
+    path.write_text("vec3 parallax(vec2 uv, vec3 v, float s) { return vec3(uv, fetchDepth(uv)); }\n"
+                    "float shadow(vec2 uv, float d, vec3 l, float s) { return 1.0; }\n")
+    d = np.random.default_rng(7).random((5, 7)).astype(np.float32)
+    args = view_args(70, size=64)
+    _, stats = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
+                               method_file=path)
+    uv0, _, inside = entry(args)
+    want = ref.sample_depth(d, uv0)
+    np.testing.assert_allclose(stats["ray_depth"][inside], want[inside], atol=2e-6)
+
+
+def test_param_types_are_checked(renderer):
+    hf = renderer.heightfield(np.zeros((4, 4), np.float32))
+    with pytest.raises(pom_gl.ShaderError, match="must be int"):
+        renderer.render(hf, **view_args(60, size=16), depth_scale=DS, method="steep",
+                        params={"steps": 8.5})
+    _, stats = renderer.render(hf, **view_args(60, size=16), depth_scale=DS, method="steep",
+                               params={"steps": 8.0, "shadow_bias": 0})
+    assert stats["params"]["steps"] == 8 and isinstance(stats["params"]["shadow_bias"], float)
+
+
 def test_textures_uploaded_once(renderer):
     d = bumpy_map(8, seed=11)
     hf = renderer.heightfield(d)
@@ -174,6 +200,15 @@ def test_constant_depth_hit_is_exact(renderer):
     np.testing.assert_allclose(stats["ray_depth"][ok], c, atol=1e-6)
     s = (args["eye"][2] + DS * c) / vts[..., 2]  # ray length from the eye to z = -ds*c
     np.testing.assert_allclose(buf["t"][ok], s[ok], rtol=3e-6)
+    # gl_FragDepth is the window depth of that point, not of the quad at z = 0
+    p = np.concatenate([expect - 0.5, np.full(expect.shape[:2] + (1,), -DS * c),
+                        np.ones(expect.shape[:2] + (1,))], axis=-1)
+    clip = p @ (args["proj"] @ args["view"]).T
+    want_depth = 0.5 * clip[..., 2] / clip[..., 3] + 0.5
+    fbo = renderer._fbos[(args["width"], args["height"])]
+    depth = np.frombuffer(fbo.read(attachment=-1, components=1, dtype="f4"), np.float32)
+    depth = depth.reshape(args["height"], args["width"])[::-1]
+    np.testing.assert_allclose(depth[ok], want_depth[ok], atol=2e-6)
 
 
 # -- the numpy twin and convergence -----------------------------------------------------
