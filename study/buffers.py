@@ -133,3 +133,40 @@ def from_arrays(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     out = dict(arrays)
     out["coverage"] = out["coverage"].astype(bool)
     return out
+
+
+def srgb(linear: np.ndarray) -> np.ndarray:
+    """Linear values in [0, 1] (clipped) to sRGB-encoded floats in [0, 1]."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+def picture(buffers: dict[str, np.ndarray], kind: str = "shaded", exposure: float = 1.0
+            ) -> np.ndarray:
+    """A displayable (H, W, 3) float image in [0, 1] of a buffers dict, black where
+    uncovered. ``kind``: ``"shaded"`` (sRGB radiance times ``exposure``; falls back to
+    ``"uv"`` when there is no radiance), ``"uv"`` (u red, v green, darkened in shadow),
+    ``"visibility"`` (gray)."""
+    cov = buffers["coverage"][..., None]
+    if kind == "shaded" and ("radiance" not in buffers or float(buffers["radiance"].max()) <= 0):
+        kind = "uv"
+    if kind == "shaded":
+        img = srgb(buffers["radiance"] * exposure)
+    elif kind == "visibility" and "visibility" in buffers:
+        img = np.repeat(buffers["visibility"][..., None], 3, axis=-1) * 0.85 + 0.15
+    else:
+        uv = buffers["uv"]
+        img = np.stack([uv[..., 0], uv[..., 1], np.full_like(uv[..., 0], 0.5)], -1)
+        if "visibility" in buffers:
+            img = img * (0.35 + 0.65 * buffers["visibility"][..., None])
+    return np.where(cov, np.clip(img, 0.0, 1.0), 0.0)
+
+
+def save_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write an (H, W, 3) float image in [0, 1] as PNG, atomically."""
+    import matplotlib.image
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        matplotlib.image.imsave(tmp, np.clip(image, 0, 1), format="png")
+    return path

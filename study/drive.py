@@ -259,7 +259,9 @@ def render_main(args) -> int:
     }
     path = buffers_mod.save(out / "pom.exr", bufs, meta)
     _write_depth(out, depth_map(setting.scene, cache))
-    print(f"wrote {path}, {path.with_suffix('.json')}, {out / 'depth.npy'}")
+    png = buffers_mod.save_png(out / "pom.png", buffers_mod.picture(bufs))
+    print(f"{setting.label()}: {stats.get('method')} {json.dumps(stats.get('params', {}))}")
+    print(f"wrote {path}, {path.with_suffix('.json')}, {out / 'depth.npy'}, {png}")
     return 0
 
 

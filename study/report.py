@@ -357,6 +357,9 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     import matplotlib.pyplot as plt
 
     from study import drive, metrics
+    from study.buffers import picture
+
+    look = "visibility" if case.kind == "shadow" else "shaded"
 
     scene = next(s for s in preset.load_scenes() if s.name == case.scene)
     setting = next(st for st in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
@@ -377,8 +380,8 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
         bufs, _ = drive.render_pom(setting, case.method, params, cache)
         errs = metrics.error_images(truth.buffers, bufs, depth_shape)
         for c, (img, title) in enumerate((
-            (_picture(truth.buffers, case.kind, exposure), "truth (Mitsuba)"),
-            (_picture(bufs, case.kind, exposure), f"{case.method}, {n} steps"),
+            (picture(truth.buffers, look, exposure), "truth (Mitsuba)"),
+            (picture(bufs, look, exposure), f"{case.method}, {n} steps"),
         )):
             axes[r][c].imshow(img)
             axes[r][c].set_title(title, fontsize=9)
@@ -403,17 +406,6 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     path = out / f"strip_{case.kind}.png"
     _savefig(fig, path)
     return path
-
-
-def _picture(b: dict[str, np.ndarray], kind: str, exposure: float = 1.0) -> np.ndarray:
-    if kind == "shadow" and "visibility" in b:
-        img = np.repeat(b["visibility"][..., None], 3, axis=-1) * 0.85 + 0.15
-    elif "radiance" in b and float(b["radiance"].max()) > 0:
-        img = np.clip(b["radiance"] * exposure, 0, 1) ** (1 / 2.2)
-    else:
-        uv = b["uv"]
-        img = np.stack([uv[..., 0], uv[..., 1], 0.5 * np.ones_like(uv[..., 0])], -1)
-    return np.where(b["coverage"][..., None], np.clip(img, 0, 1), 0.0)
 
 
 # -- tables ------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from study import __version__, drive, metrics
+from study import buffers as buffers_mod
 from study.cache import Cache, atomic_path, hash_inputs, write_text_atomic
 from study.scene import Preset, load_preset
 
@@ -165,28 +166,14 @@ def error_strip(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
     """truth | method | UV error | silhouette, (H, 4W, 3) float in [0, 1], for one render."""
     import matplotlib
 
-    def picture(b: dict[str, np.ndarray]) -> np.ndarray:
-        if "radiance" in b and float(b["radiance"].max()) > 0:
-            img = np.clip(b["radiance"], 0, 1) ** (1 / 2.2)
-        else:
-            uv = b["uv"]
-            img = np.stack([uv[..., 0], uv[..., 1], np.zeros_like(uv[..., 0])], -1)
-            if "visibility" in b:
-                img = img * (0.35 + 0.65 * b["visibility"][..., None])
-        return np.where(b["coverage"][..., None], img, 0.0)
-
     errs = metrics.error_images(truth, pom, map_shape)
     heat = matplotlib.colormaps["magma"](np.clip(errs["uv_err"] / 4.0, 0, 1))[..., :3]
     sil_colors = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
     sil = sil_colors[errs["silhouette"].astype(int)]
-    return np.concatenate([picture(truth), picture(pom), heat, sil], axis=1)
-
-
-def save_png(path: Path, image: np.ndarray) -> None:
-    import matplotlib.image
-
-    with atomic_path(path) as tmp:
-        matplotlib.image.imsave(tmp, np.clip(image, 0, 1), format="png")
+    lit = truth["radiance"][truth["coverage"]] if "radiance" in truth else np.zeros(0)
+    exposure = 1.0 / max(float(np.percentile(lit, 99)), 1e-3) if lit.size else 1.0
+    return np.concatenate([buffers_mod.picture(truth, exposure=exposure),
+                           buffers_mod.picture(pom, exposure=exposure), heat, sil], axis=1)
 
 
 @dataclass
@@ -266,7 +253,7 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
                 img = out_dir / "images" / setting.scene.name / \
                     f"{setting.view.name}__{row['light'] or 'nolight'}" / \
                     f"{job.label.replace(' ', '_')}.png"
-                save_png(img, error_strip(truth.buffers, bufs, depth_shape))
+                buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape))
                 stats.add("images", time.perf_counter() - t0)
             cache.save_json("row", key, _json_safe(row))
             rows.append(_json_safe(row))
