@@ -334,6 +334,29 @@ def step_edge(n: int = 256, low: float = 0.5) -> np.ndarray:
     return d
 
 
+def test_occluded_band_behind_a_step(renderer):
+    # Plateau D = 0 for u > 1/2, floor D = 0.5 for u < 1/2, seen from +x at 30 deg through
+    # a narrow lens (rays nearly parallel). A ray grazing the plateau's edge at u = 1/2
+    # reaches the floor's depth 0.5 a further 0.5 * ds / tan(30) = 0.0866 toward -u, so
+    # the floor band u in (0.5 - 0.0866, 0.5) is hidden behind the step: no pixel shows it,
+    # while the floor beyond it and the plateau are seen.
+    d = np.zeros((8, 256), np.float32)
+    d[:, :128] = 0.5
+    hf = renderer.heightfield(d)
+    args = view_args(30, azimuth=0, size=96, distance=8.0, fov=8.0)
+    _, vts, inside = entry(args)
+    bands = 0.5 * DS * np.abs(vts[..., 0] / vts[..., 2])[inside]
+    band_lo, band_hi = bands.min(), bands.max()  # the band's width over the film
+    assert band_lo < 0.0866 < band_hi and band_hi - band_lo < 0.015
+    for m in ("pom", "relief", "secant", "contact"):
+        buf, _ = renderer.render(hf, **args, depth_scale=DS, method=m, params={"steps": 64})
+        u = buf["uv"][..., 0][buf["coverage"]]
+        hidden = (u > 0.5 - band_lo + 0.004) & (u < 0.5 - 1.5 / 256)
+        assert not hidden.any(), (m, np.sort(u[hidden])[:5])
+        assert ((u > 0.5 - band_hi - 0.03) & (u < 0.5 - band_hi)).sum() > 20, m
+        assert (u > 0.5 + 1.5 / 256).sum() > 100, m
+
+
 def test_hard_shadow_band_behind_a_step(renderer):
     # Light from -x at elevation 30 deg over a step from D = 0 (u < 1/2) down to D = 0.5.
     # The light ray moves ds / tan(30) in u per unit of depth it climbs, so from a point on
