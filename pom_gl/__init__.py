@@ -27,8 +27,9 @@ Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.camera.
 (``coverage`` bool; ``uv``, ``t``, ``normal``, ``visibility``, ``radiance``,
 ``fetches_view``, ``fetches_light`` float32; the mesh pass gives the first four);
 ``stats`` has ``wall_ms`` (render + ``ctx.finish()``), ``gpu_ms`` (GL timer query,
-meaningless on llvmpipe: ``gpu_ms_meaningful``), ``gl_renderer``, ``params`` (resolved)
-and ``loop_budget_px``.
+meaningless on llvmpipe: ``gpu_ms_meaningful``), ``gl_renderer``, ``params`` (resolved),
+``loop_budget_px`` (pixels whose loops hit the iteration budget; 0 for a sane method) and
+``ray_depth`` ((H, W) float32, the depth in [0, 1] the method returned).
 
 Errors: :class:`ShaderCompileError` (names the file and line), :class:`MethodRefused`
 (a method file that reads a sampler, or a parameter without default),

@@ -127,6 +127,7 @@ def load_user(path: str | Path) -> SourceFile:
     return SourceFile(name=str(p), text=p.read_text(encoding="utf-8"), builtin=False, path=p)
 
 
+@functools.lru_cache(maxsize=256)
 def strip_comments(text: str) -> str:
     """Blank ``//`` and ``/* */`` comments, keeping every newline where it was."""
     out: list[str] = []
@@ -251,6 +252,7 @@ def _split_top(text: str, sep: str) -> list[str]:
     return parts
 
 
+@functools.lru_cache(maxsize=256)
 def guard_loops(stripped: str) -> str:
     """Rewrite every loop condition to ``(cond) && _pom_tick()`` (newlines untouched)."""
     out, pos = [], 0
