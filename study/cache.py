@@ -114,6 +114,10 @@ def content_key(kind: str, inputs: Any, sources: Iterable[str | Path]) -> str:
     ).hexdigest()[:32]
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
 def atomic_path(path: Path):
     """Yield a temporary path beside ``path``; rename it into place on success.
@@ -129,6 +133,7 @@ def atomic_path(path: Path):
         raise CacheError(f"cannot write to {path.parent}: {exc.strerror or exc}") from exc
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; products are for everyone
         os.replace(tmp, path)
     except OSError as exc:
         with contextlib.suppress(OSError):
