@@ -20,6 +20,7 @@ Examples:
   pom-study run --preset full            # the report-grade sweep
   pom-study run --dry-run                # print the plan: what is cached, what would run
   pom-study run --scenes bricks --methods pom relief
+  pom-study run --workers 2              # settings in parallel on a Dask LocalCluster
   pom-study render bricks --view oblique --method pom --param steps=32 --out out/pom
   pom-study truth bricks --view oblique --out out/truth
   pom-study report                       # rebuild report/ from results/quick
@@ -112,6 +113,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-dir", default="report", help="where the report is written")
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.add_argument("--dry-run", action="store_true", help="print the plan and what is cached")
+    p.add_argument("--workers", type=int, default=0,
+                   help="run settings on a Dask LocalCluster of this many worker processes "
+                        "(0: in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster (tcp://host:8786)")
 
     p = verb("report", "write report/index.md and index.html from a results table", _cmd_report)
     p.add_argument("--preset", default="quick", help="which results/<preset> to report on")

@@ -524,16 +524,19 @@ def findings(df, front) -> list[str]:
 
 
 def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
-                 preset_name: str | None = None) -> Path:
-    """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results."""
+                 preset_name: str | None = None, run_info: dict | None = None) -> Path:
+    """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results.
+
+    ``run_info`` (the run's options, versions and timings) defaults to ``run.json``."""
     import matplotlib
 
     matplotlib.use("Agg")
     from study.scene import load_preset
 
     df, floor, run = load_results(results_dir)
-    preset_name = preset_name or run.get("preset") or results_dir.name
-    preset = load_preset(run.get("preset_path") or preset_name)
+    run = run_info or run
+    preset = load_preset(preset_name or run.get("preset_path") or results_dir.name)
+    preset_name = preset.name
     cache = cache or Cache()
     figs = report_dir / "figures"
     figs.mkdir(parents=True, exist_ok=True)

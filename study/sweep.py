@@ -188,85 +188,191 @@ class RunStats:
         self.seconds[stage] = self.seconds.get(stage, 0.0) + dt
 
 
-def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
-             on_row: Callable[[int], None] | None = None, write_images: bool = True
-             ) -> tuple[list[dict[str, Any]], RunStats]:
-    """Run every job of ``plan``; returns (rows, stats). ``on_row(n)`` is called after each
-    computed render (tests use it to interrupt a sweep)."""
-    from tqdm import tqdm
+@dataclass
+class GroupResult:
+    """What running one setting's jobs produced: rows in job order, counts, the floor."""
 
+    rows: list[dict[str, Any]]
+    stats: RunStats
+    floor: dict[str, Any]
+    hits: dict[str, int]
+    misses: dict[str, int]
+
+
+def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Path,
+              write_images: bool = True, commit: str | None = None,
+              on_render: Callable[[Job, bool], None] | None = None) -> GroupResult:
+    """Run one setting: its truth at most once, then every job not yet cached.
+
+    ``on_render(job, computed)`` is called after each job (progress, interruption tests).
+    """
     from study.variant import active_variant
 
-    variant = active_variant().name
-    commit = git_commit()
     stats = RunStats()
+    hits0, misses0 = dict(cache.hits), dict(cache.misses)
+    t0 = time.perf_counter()
+    depth_shape = drive.depth_map(setting.scene, cache).shape
+    stats.add("heightfield", time.perf_counter() - t0)
     rows: list[dict[str, Any]] = []
-    floors: list[dict[str, Any]] = []
+    truth = None
+    for job in jobs:
+        key = row_key(cache, setting, job)
+        row = cache.load_json("row", key)
+        if row is not None:
+            cache.hits["row"] += 1
+            stats.rows_cached += 1
+            rows.append(row)
+            if on_render is not None:
+                on_render(job, False)
+            continue
+        cache.misses["row"] += 1
+        if truth is None:
+            t0 = time.perf_counter()
+            n_before = cache.misses["truth"]
+            truth = drive.truth_of(setting, cache)
+            dt = time.perf_counter() - t0
+            if cache.misses["truth"] > n_before:
+                stats.truths += 1
+                mesh_s = float(truth.meta.get("timing_s", {}).get("mesh", 0.0))
+                stats.add("mesh", mesh_s)
+                dt -= mesh_s
+            stats.add("truth", dt)
+        t0 = time.perf_counter()
+        bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
+        stats.add("gl", time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        m = metrics.compute(
+            truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
+            setting.scene.patch_size,
+            metrics.MetricOptions(
+                shadows=setting.shadows,
+                hard_light=setting.light is not None and setting.light.angular_radius == 0,
+                image=setting.image,
+            ),
+            timing={"wall_ms": rstats.get("wall_ms"),
+                    "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None},
+        )
+        stats.add("metrics", time.perf_counter() - t0)
+        row = _json_safe({
+            **_identity(setting, job, rstats.get("params", job.params_dict())),
+            **m,
+            "git_commit": commit,
+            "package_version": __version__,
+            "gl_renderer": rstats.get("gl_renderer"),
+            "mitsuba_variant": truth.meta.get("mitsuba_variant", active_variant().name),
+        })
+        if write_images:
+            t0 = time.perf_counter()
+            img = out_dir / "images" / setting.scene.name / \
+                f"{setting.view.name}__{row['light'] or 'nolight'}" / \
+                f"{job.label.replace(' ', '_')}.png"
+            buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape))
+            stats.add("images", time.perf_counter() - t0)
+        cache.save_json("row", key, row)
+        rows.append(row)
+        stats.renders += 1
+        if on_render is not None:
+            on_render(job, True)
+    t0 = time.perf_counter()
+    floor = drive.reference_floor(setting, cache, truth)
+    stats.add("floor", time.perf_counter() - t0)
+    hits = {k: v - hits0.get(k, 0) for k, v in cache.hits.items()}
+    misses = {k: v - misses0.get(k, 0) for k, v in cache.misses.items()}
+    return GroupResult(rows, stats, floor, hits, misses)
+
+
+def _remote_group(setting: drive.Setting, jobs: list[Job], cache_root: str, enabled: bool,
+                  out_dir: str, write_images: bool, commit: str | None) -> GroupResult:
+    """A Dask task: one setting in a worker process, with that worker's own GL context and
+    Mitsuba scenes (module-level in :mod:`study.drive` and :mod:`study.truth`)."""
+    return run_group(setting, jobs, Cache(cache_root, enabled=enabled), Path(out_dir),
+                     write_images, commit)
+
+
+def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
+             on_row: Callable[[int], None] | None = None, write_images: bool = True,
+             workers: int = 0, scheduler: str | None = None
+             ) -> tuple[list[dict[str, Any]], RunStats]:
+    """Run every job of ``plan``; returns (rows in plan order, stats).
+
+    In this process by default; on a Dask LocalCluster of ``workers`` processes, or on the
+    existing cluster at ``scheduler``, one task per setting. ``on_row(n)`` is called after
+    each computed render in-process (tests use it to interrupt a sweep).
+    """
+    from tqdm import tqdm
+
+    commit = git_commit()
+    total = RunStats()
     bar = tqdm(total=plan.total, disable=not progress, unit="render", dynamic_ncols=True,
                file=sys.stderr)
-    for setting, jobs in plan.groups:
-        keys = [row_key(cache, setting, j) for j in jobs]
-        cached = [cache.load_json("row", k) for k in keys]
-        truth = None
-        for job, key, row in zip(jobs, keys, cached, strict=True):
-            bar.set_description(f"{setting.label()} {job.label}")
-            if row is not None:
-                cache.hits["row"] += 1
-                stats.rows_cached += 1
-                rows.append(row)
+    results: list[GroupResult | None] = [None] * len(plan.groups)
+
+    def merge(res: GroupResult) -> None:
+        total.renders += res.stats.renders
+        total.rows_cached += res.stats.rows_cached
+        total.truths += res.stats.truths
+        for k, v in res.stats.seconds.items():
+            total.add(k, v)
+
+    if workers <= 0 and scheduler is None:
+        rendered = 0
+
+        for i, (setting, jobs) in enumerate(plan.groups):
+            def tick(job: Job, computed: bool, label: str = setting.label()) -> None:
+                nonlocal rendered
+                bar.set_description(f"{label} {job.label}")
                 bar.update()
-                continue
-            cache.misses["row"] += 1
-            if truth is None:
-                t0 = time.perf_counter()
-                n_before = cache.misses["truth"]
-                truth = drive.truth_of(setting, cache)
-                stats.truths += cache.misses["truth"] - n_before
-                stats.add("truth", time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
-            stats.add("gl", time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            depth_shape = drive.depth_map(setting.scene, cache).shape
-            m = metrics.compute(
-                truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
-                setting.scene.patch_size,
-                metrics.MetricOptions(
-                    shadows=setting.shadows,
-                    hard_light=setting.light is not None and setting.light.angular_radius == 0,
-                    image=setting.image,
-                ),
-                timing={"wall_ms": rstats.get("wall_ms"),
-                        "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None},
-            )
-            stats.add("metrics", time.perf_counter() - t0)
-            row = {
-                **_identity(setting, job, rstats.get("params", job.params_dict())),
-                **m,
-                "git_commit": commit,
-                "package_version": __version__,
-                "gl_renderer": rstats.get("gl_renderer"),
-                "mitsuba_variant": truth.meta.get("variant", variant),
-            }
-            if write_images:
-                t0 = time.perf_counter()
-                img = out_dir / "images" / setting.scene.name / \
-                    f"{setting.view.name}__{row['light'] or 'nolight'}" / \
-                    f"{job.label.replace(' ', '_')}.png"
-                buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape))
-                stats.add("images", time.perf_counter() - t0)
-            cache.save_json("row", key, _json_safe(row))
-            rows.append(_json_safe(row))
-            stats.renders += 1
-            bar.update()
-            if on_row is not None:
-                on_row(stats.renders)
-        t0 = time.perf_counter()
-        floors.append(drive.reference_floor(setting, cache, truth))
-        stats.add("floor", time.perf_counter() - t0)
+                if computed:
+                    rendered += 1
+                    if on_row is not None:
+                        on_row(rendered)
+
+            results[i] = run_group(setting, jobs, cache, out_dir, write_images, commit, tick)
+            merge(results[i])
+    else:
+        results = _run_dask(plan, cache, out_dir, write_images, commit, workers, scheduler,
+                            bar, merge)
     bar.close()
-    stats.floors = floors
-    return rows, stats
+    rows = [row for res in results for row in res.rows]
+    total.floors = [res.floor for res in results]
+    return rows, total
+
+
+def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commit: str | None,
+              workers: int, scheduler: str | None, bar, merge) -> list[GroupResult]:
+    """One Dask task per setting; results in plan order, cache counters merged back."""
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = {
+            client.submit(_remote_group, setting, jobs, str(cache.root), cache.enabled,
+                          str(out_dir), write_images, commit, pure=False): i
+            for i, (setting, jobs) in enumerate(plan.groups)
+        }
+        results: list[GroupResult | None] = [None] * len(plan.groups)
+        for fut in as_completed(futures):
+            i = futures[fut]
+            res = fut.result()
+            results[i] = res
+            merge(res)
+            for k, v in res.hits.items():
+                cache.hits[k] += v
+            for k, v in res.misses.items():
+                cache.misses[k] += v
+            bar.set_description(plan.groups[i][0].label())
+            bar.update(len(plan.groups[i][1]))
+        return results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _json_safe(row: dict[str, Any]) -> dict[str, Any]:
@@ -337,19 +443,38 @@ def main(args) -> int:
 
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     out_dir = Path(args.results) / preset.name
-    rows, stats = run_plan(plan, cache, out_dir)
+    rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)
     import pandas as pd
 
     with atomic_path(out_dir / "floor.csv") as tmp:
         pd.DataFrame(stats.floors).to_csv(tmp, index=False)
-    elapsed = time.perf_counter() - t_start
     summary = (f"renders done: {stats.renders}, rows from cache: {stats.rows_cached}, "
                f"truths computed: {stats.truths}; {cache.summary()}")
     print(summary)
-    print(f"wrote {pq} and {csv} ({len(df)} rows) in {elapsed:.1f} s")
-    run_info = {
+    print(f"wrote {pq} and {csv} ({len(df)} rows)")
+    if not args.no_report:
+        from study import report
+
+        t0 = time.perf_counter()
+        report.write_report(out_dir, Path(args.report_dir), cache=cache,
+                            preset_name=str(preset.path), run_info=_run_info(
+                                args, preset, choice, stats, t_start, plan))
+        stats.add("report", time.perf_counter() - t0)
+    info = _run_info(args, preset, choice, stats, t_start, plan)
+    write_text_atomic(out_dir / "run.json", json.dumps(info, indent=1, default=str))
+    write_text_atomic(out_dir / "log.txt", "\n".join([
+        choice.line(), summary, f"total {info['seconds_total']:.1f} s", ""]))
+    print(f"done in {info['seconds_total']:.1f} s")
+    return 0
+
+
+def _run_info(args, preset: Preset, choice, stats: RunStats, t_start: float, plan: Plan
+              ) -> dict[str, Any]:
+    import pom_gl
+
+    return {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study run",
         "preset": preset.name,
         "preset_path": str(preset.path),
@@ -364,17 +489,9 @@ def main(args) -> int:
         "rows_from_cache": stats.rows_cached,
         "truths_computed": stats.truths,
         "seconds_by_stage": {k: round(v, 3) for k, v in stats.seconds.items()},
-        "seconds_total": round(elapsed, 3),
+        "seconds_total": round(time.perf_counter() - t_start, 3),
         "plan_hash": hash_inputs([(s.label(), [j.label for j in js]) for s, js in plan.groups]),
     }
-    write_text_atomic(out_dir / "run.json", json.dumps(run_info, indent=1, default=str))
-    write_text_atomic(out_dir / "log.txt", "\n".join([choice.line(), summary,
-                                                     f"total {elapsed:.1f} s", ""]))
-    if not args.no_report:
-        from study import report
-
-        report.write_report(out_dir, Path(args.report_dir), cache=cache)
-    return 0
 
 
 def _versions() -> dict[str, str]:

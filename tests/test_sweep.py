@@ -131,3 +131,47 @@ def test_dry_run_prints_plan_without_rendering(tiny, tmp_path, capsys):
 def test_unknown_method_is_named(tiny, tmp_path, capsys):
     assert run_cli(tiny, tmp_path, "--methods", "pomm", "--dry-run") == 1
     assert "unknown method 'pomm'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_table(tmp_path):
+    # Two settings (two views), so both workers get a task; each worker process opens its
+    # own GL context and Mitsuba scene. The table must equal the in-process one.
+    (tmp_path / "two_views.toml").write_text(textwrap.dedent("""\
+        depth_scale = 0.08
+        [heightfield]
+        generator = "sine"
+        resolution = 32
+        [exercises]
+        shadows = true
+        [[views]]
+        name = "a"
+        elevation = 50
+        width = 48
+        height = 48
+        [[views]]
+        name = "b"
+        elevation = 25
+        azimuth = 120
+        width = 48
+        height = 48
+        [[lights]]
+        name = "sun"
+        elevation = 40
+        """))
+    preset_path = tmp_path / "p.toml"
+    preset_path.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{tmp_path / 'two_views.toml'}"]
+        methods = ["pom", "steep"]
+        steps = [4, 16]
+        """))
+    plan = sweep.build_plan(load_preset(preset_path))
+    local, _ = sweep.run_plan(plan, Cache(tmp_path / "c1"), tmp_path / "r1", progress=False,
+                              write_images=False)
+    cache = Cache(tmp_path / "c2")
+    distributed, stats = sweep.run_plan(plan, cache, tmp_path / "r2", progress=False,
+                                        write_images=False, workers=2)
+    assert stats.renders == len(local) and cache.misses["row"] == len(local)
+    pd.testing.assert_frame_equal(sweep.to_frame(local).drop(columns=TIMING),
+                                  sweep.to_frame(distributed).drop(columns=TIMING))
