@@ -28,7 +28,9 @@ ERROR_METRICS = {
 }
 THRESHOLDS = (1.0, 0.5)
 STRIP_STEPS = (2, 8, 32)
-EPS = 1e-4  # floor for log axes: errors below it are drawn at it
+# Errors below this are drawn at it and count as equal on the Pareto frontier: a thousandth
+# of a texel is below what the references resolve (see the reference floor section).
+EPS = 1e-3
 
 
 # -- the document model: blocks rendered to both Markdown and HTML ------------------------
@@ -236,20 +238,22 @@ def pareto_front(points: list[tuple[float, float, str]]) -> list[tuple[float, fl
     """The points no other point beats in both cost and error (lower is better)."""
     front = []
     best = math.inf
-    for cost, err, label in sorted(points, key=lambda p: (p[0], p[1])):
-        if err < best:
+    for cost, err, label in sorted(points, key=lambda p: (p[0], max(p[1], EPS))):
+        if max(err, EPS) < best:
             front.append((cost, err, label))
-            best = err
+            best = max(err, EPS)
     return front
 
 
 def cost_points(df, cost: str, metric: str = "uv_err_p95") -> list[tuple[float, float, str]]:
     """(mean cost, mean error, label) per method and step count, over all settings."""
     pts = []
+    swept = set(step_methods(df))
     for (m, s), g in df.groupby(["method", df["steps"].astype("float").fillna(-1)]):
         c, e = g[cost].mean(), g[metric].mean()
         if not (math.isnan(c) or math.isnan(e)):
-            pts.append((float(c), float(e), f"{m} {int(s)}" if s >= 0 else f"{m} default"))
+            label = f"{m} {int(s)}" if s >= 0 else (f"{m} default" if m in swept else m)
+            pts.append((float(c), float(e), label))
     return pts
 
 
