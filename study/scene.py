@@ -405,6 +405,9 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     lights = _named_list(data.get("lights", []), LIGHT_KEYS, f"{where}: lights", Light)
     if (exercises.shadows or exercises.soft_shadows) and not lights:
         raise SceneError(f"{where}: exercises.shadows needs at least one [[lights]]")
+    if exercises.image_metrics and not lights:
+        raise SceneError(f"{where}: exercises.image_metrics needs at least one [[lights]] "
+                         "to shade with")
     if exercises.soft_shadows and not any(lt.angular_radius > 0 for lt in lights):
         raise SceneError(
             f"{where}: exercises.soft_shadows needs a light with angular_radius > 0"

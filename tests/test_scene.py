@@ -122,6 +122,8 @@ BAD_SCENES = [
      ["lights[0].angular_radius = -1", "[0, 45]"]),
     ("shadows_without_light", GOOD.split("[[lights]]")[0],
      ["exercises.shadows needs at least one [[lights]]"]),
+    ("image_without_light", GOOD.split("[[lights]]")[0] + "[exercises]\nshadows = false\n"
+     "image_metrics = true\n", ["exercises.image_metrics needs at least one [[lights]]"]),
     ("soft_without_radius", GOOD + "[exercises]\nsoft_shadows = true\n",
      ["soft_shadows needs a light with angular_radius > 0"]),
     ("albedo_out_of_range", GOOD + "[albedo]\nconstant = [0.5, 1.5, 0.2]\n",
