@@ -13,6 +13,7 @@ study: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+	$(BIN)/pom-study check
 
 setup: $(STAMP)
 

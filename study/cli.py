@@ -10,7 +10,6 @@ from collections.abc import Callable
 NOT_YET = {
     "bench": "issue 6 (benchmarks)",
     "stress": "issue 7 (the numerical stress test)",
-    "check": "issue 8 (the regression gate)",
     "grade": "issue 8 (grading a student's shader)",
 }
 
@@ -24,6 +23,9 @@ Examples:
   pom-study render bricks --view oblique --method pom --param steps=32 --out out/pom
   pom-study truth bricks --view oblique --out out/truth
   pom-study report                       # rebuild report/ from results/quick
+  pom-study check                        # the regression gate against tests/baseline/
+  pom-study check --update               # rewrite the baseline, print the diff
+  pom-study check --method-file pom=my_pom.glsl   # would this shader pass the gate?
   pom-study cache info                   # entries and bytes per product kind
   pom-study cache clear
 """
@@ -64,6 +66,12 @@ def _cmd_truth(args: argparse.Namespace) -> int:
     from study import drive
 
     return drive.truth_main(args)
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from study import check
+
+    return check.main(args)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
@@ -140,10 +148,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=16, help="samples per pixel of the shaded image")
     p.add_argument("--out", required=True, help="output folder")
 
-    for name in ("bench", "stress", "check", "grade"):
+    for name in ("bench", "stress", "grade"):
         p = verb(name, f"not implemented yet ({NOT_YET[name]})", _not_yet(name))
         if name == "grade":
             p.add_argument("file", nargs="?", help="the user's method .glsl file")
+
+    p = verb("check", "regression gate: render the fixed check suite, compare every metric "
+             "with the committed baseline under per-metric tolerances; exit 1 on a regression",
+             _cmd_check)
+    p.add_argument("--baseline", default="tests/baseline/check.json",
+                   help="the baseline file (JSON)")
+    p.add_argument("--update", action="store_true",
+                   help="rewrite the baseline from this run (atomically) and print the diff")
+    p.add_argument("--method-file", action="append", default=[], metavar="NAME=PATH",
+                   help="render suite method NAME from this .glsl file instead (repeatable)")
+    p.add_argument("--out", default="results/check",
+                   help="where error strips of failing renders are written")
+    p.add_argument("--dry-run", action="store_true", help="list the suite and what is cached")
+
 
     p = verb("cache", "inspect or clear the content-keyed cache", _cmd_cache)
     p.add_argument("action", choices=("info", "clear"), help="what to do")
