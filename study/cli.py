@@ -10,7 +10,6 @@ from collections.abc import Callable
 NOT_YET = {
     "bench": "issue 6 (benchmarks)",
     "stress": "issue 7 (the numerical stress test)",
-    "grade": "issue 8 (grading a student's shader)",
 }
 
 EXAMPLES = """\
@@ -26,6 +25,8 @@ Examples:
   pom-study check                        # the regression gate against tests/baseline/
   pom-study check --update               # rewrite the baseline, print the diff
   pom-study check --method-file pom=my_pom.glsl   # would this shader pass the gate?
+  pom-study grade my_method.glsl         # grade a parallax method; HTML feedback page
+  pom-study grade relief --json          # a built-in, machine-readable
   pom-study cache info                   # entries and bytes per product kind
   pom-study cache clear
 """
@@ -72,6 +73,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from study import check
 
     return check.main(args)
+
+
+def _cmd_grade(args: argparse.Namespace) -> int:
+    from study import grade
+
+    return grade.main(args)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
@@ -148,10 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=16, help="samples per pixel of the shaded image")
     p.add_argument("--out", required=True, help="output folder")
 
-    for name in ("bench", "stress", "grade"):
-        p = verb(name, f"not implemented yet ({NOT_YET[name]})", _not_yet(name))
-        if name == "grade":
-            p.add_argument("file", nargs="?", help="the user's method .glsl file")
+    for name in ("bench", "stress"):
+        verb(name, f"not implemented yet ({NOT_YET[name]})", _not_yet(name))
 
     p = verb("check", "regression gate: render the fixed check suite, compare every metric "
              "with the committed baseline under per-metric tolerances; exit 1 on a regression",
@@ -166,6 +171,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where error strips of failing renders are written")
     p.add_argument("--dry-run", action="store_true", help="list the suite and what is cached")
 
+    p = verb("grade", "grade a parallax method (a .glsl file or a built-in name) against the "
+             "truth on a fixed suite: points per criterion, total, HTML feedback", _cmd_grade)
+    p.add_argument("file", help="the method: a .glsl file (docs/assignment.md) or a built-in name")
+    p.add_argument("--out", default=None,
+                   help="folder of the feedback page (default: results/grade/<file stem>)")
+    p.add_argument("--json", action="store_true",
+                   help="print the grade as JSON on stdout instead of the table")
 
     p = verb("cache", "inspect or clear the content-keyed cache", _cmd_cache)
     p.add_argument("action", choices=("info", "clear"), help="what to do")

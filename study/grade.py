@@ -1,0 +1,1020 @@
+"""Grading a parallax method against the truth: ``pom-study grade FILE.glsl``.
+
+A user's method (the DESIGN plug-in interface, ``docs/assignment.md``), or a built-in by
+name, is rendered with its default parameters on a fixed suite, the scenes
+``scenes/suites/grade_*.toml`` (a flat map; bricks, sine waves and stairs seen from above,
+at 45 degrees and at 15 degrees, lit by a low hard light), and compared with the
+ray-traced truth of every view. Each criterion of :data:`RUBRIC` turns measured numbers
+into points between two stated thresholds; the total is out of 100.
+
+Everything is judged from the truth and the camera alone, never from the shader's text:
+the entry point of every pixel (where its ray meets the reference plane, from the camera)
+and the truth's visible point give the true parallax shift, the truth's depth there, its
+coverage and its shadows. From these the grader also names the *symptom* of a lost
+criterion (an offset not divided by viewTS.z, a march that stops before the deepest
+layers, a step count that does not grow at grazing views, a shadow that never darkens),
+because those are the defects engines have shipped.
+
+A file that does not compile, is refused (it reads a sampler, misses a function), loops
+without end (pom_gl stops every loop after ``POM_LOOP_BUDGET`` iterations and counts the
+pixels) or returns NaN (found by rendering it a second time through a small wrapper that
+turns NaN into a visible point) gets a clear message and zero on the criteria it fails;
+the grader itself never crashes or hangs on it.
+
+Outputs: a text table (or ``--json``), and an HTML page with the user's images beside the
+truth and the error maps, each criterion explained with its numbers and thresholds.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study import drive, metrics
+from study.cache import Cache, write_text_atomic
+from study.scene import SCENES_DIR, load_scene
+
+SUITE_DIR = SCENES_DIR / "suites"
+FLAT_SCENE = "grade_flat"
+RELIEF_SCENES = ("grade_bricks", "grade_sine", "grade_stairs")
+TRUTH_OPTIONS = {"truth_spp": 4, "shadow_rays": 4, "mesh_refine": 2}
+
+# thresholds, in one place (docs/assignment.md repeats them)
+FLAT_UV_TOL = 0.01          # texels: "unchanged" on the flat map
+FLAT_DEPTH_TOL = 0.01       # depth units
+UV_FULL_P95 = 0.05          # texels: full points at or below this p95 UV error
+MIN_COVERAGE = 0.5          # a view covering less of the truth's surface scores 0
+DEEP_DEPTH = 0.75           # a visible point this deep is a "deep feature"
+DEEP_TOL = 0.05             # depth units: a deep pixel is reached within this
+DEEP_FULL = 0.95            # fraction of deep pixels reached for full points
+SIL_FULL = 0.01             # in-patch silhouette error for full points
+SHADOW_FULL = 0.15          # wrong shadow pixels per truth-shadowed pixel, full points
+SHADOW_ZERO = 1.0           # ... zero points (what a shadow that never darkens scores)
+FETCH_BUDGET = 64.0         # fetches per pixel (view + light), full points
+FETCH_ZERO = 256.0          # ... zero points
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """One line of the rubric: ``views`` are the view names it is measured on."""
+
+    name: str
+    title: str
+    points: float
+    views: tuple[str, ...]
+    explanation: str
+    thresholds: str
+
+
+RUBRIC: tuple[Criterion, ...] = (
+    Criterion(
+        "flat", "Flat map unchanged", 10, ("moderate", "grazing"),
+        "On a map of depth 0 everywhere there is no relief: every parallax method must give "
+        "exactly plain texturing (the entry point's UV, depth 0, the same coverage). A method "
+        "that moves anything here has a convention wrong (depth read as height, a constant "
+        "offset).",
+        f"points in proportion to the pixels unchanged (coverage equal, UV within "
+        f"{FLAT_UV_TOL} texel, depth within {FLAT_DEPTH_TOL}); full at 99.9%",
+    ),
+    Criterion(
+        "parallax_moderate", "Parallax error at a moderate view (45 degrees)", 20,
+        ("moderate",),
+        "Where the visible point lies on the surface: the 95th percentile of the UV distance "
+        "between your visible point and the truth's, in texels, over the pixels both cover, "
+        "on bricks, sine waves and stairs seen at 45 degrees. Scored on a log scale per view "
+        "and averaged.",
+        f"per view: full at p95 <= {UV_FULL_P95} texel, zero at the p95 error of no parallax "
+        "at all (plain texturing) on that view, log-linear between",
+    ),
+    Criterion(
+        "parallax_grazing", "Parallax error at a grazing view (15 degrees)", 20, ("grazing",),
+        "The same measure at 15 degrees, where the ray crosses many texels per unit of depth: "
+        "an offset of the wrong length, a coarse march or one that does not add steps toward "
+        "grazing angles shows here first.",
+        f"per view: full at p95 <= {UV_FULL_P95} texel, zero at the p95 error of no parallax, "
+        "log-linear between",
+    ),
+    Criterion(
+        "depth", "Depth reached on deep features", 15, ("top", "moderate"),
+        f"Pixels whose true visible point is deeper than {DEEP_DEPTH} (mortar grooves, the "
+        "lower stairs, wave troughs), seen from above and at 45 degrees: the depth your "
+        f"parallax() returns must be within {DEEP_TOL} of the truth's. A march that cannot "
+        "reach the bottom of the height volume fails here.",
+        f"points in proportion to the deep pixels reached; full at {DEEP_FULL:.0%}",
+    ),
+    Criterion(
+        "silhouette", "Silhouette clipping", 10, ("moderate", "grazing"),
+        "Inside the patch's outline, rays that leave the height volume through its sides see "
+        "nothing: the frame discards a fragment whose returned UV leaves [0,1]^2. Measured as "
+        "1 - IoU of your coverage and the truth's over the pixels the patch quad covers (what "
+        "no quad-based method can cover, outside it, is not counted).",
+        f"full at <= {SIL_FULL}, zero at the error of plain texturing (no clipping at all), "
+        "linear between",
+    ),
+    Criterion(
+        "shadow", "Self-shadowing", 15, ("top", "moderate"),
+        "A low hard light casts shadows into grooves and down the stairs. Over the pixels "
+        "whose visible point you find within a texel and that face the light in both your "
+        "normal and the truth's: missed shadows plus false shadows, per pixel the truth shows "
+        "in cast shadow. A method without self-shadowing (shadow() returns 1) scores zero.",
+        f"full at <= {SHADOW_FULL} wrong pixels per truth-shadowed pixel, zero at "
+        f">= {SHADOW_ZERO}, linear between",
+    ),
+    Criterion(
+        "cost", "Cost within the fetch budget", 10, ("top", "moderate", "grazing"),
+        "Height fetches per covered pixel, view ray plus light ray (fetchDepth calls, counted "
+        "exactly by the frame), averaged over the relief views. A loop that never ends is "
+        "stopped by pom_gl's loop budget and scores zero.",
+        f"full at <= {FETCH_BUDGET:g} fetches per pixel, zero at >= {FETCH_ZERO:g}, linear "
+        "between",
+    ),
+)
+MAX_TOTAL = sum(c.points for c in RUBRIC)
+
+
+# -- scoring helpers -------------------------------------------------------------------
+
+
+def log_score(value: float, full_at: float, zero_at: float) -> float:
+    """1 at or below ``full_at``, 0 at or above ``zero_at``, log-linear between."""
+    if not math.isfinite(value):
+        return 0.0
+    if value <= full_at:
+        return 1.0
+    if value >= zero_at or zero_at <= full_at:
+        return 0.0
+    return math.log(zero_at / value) / math.log(zero_at / full_at)
+
+
+def linear_score(value: float, full_at: float, zero_at: float) -> float:
+    """1 at ``full_at``, 0 at ``zero_at`` (either order), linear between, clamped."""
+    if not math.isfinite(value):
+        return 0.0
+    if full_at == zero_at:
+        return 1.0 if value == full_at else 0.0
+    return float(min(1.0, max(0.0, (value - zero_at) / (full_at - zero_at))))
+
+
+# -- the suite ---------------------------------------------------------------------------
+
+
+def suite_settings() -> list[drive.Setting]:
+    """The grading views, flat map first: one setting per (scene, view)."""
+    out = []
+    for name in (FLAT_SCENE, *RELIEF_SCENES):
+        scene = load_scene(SUITE_DIR / f"{name}.toml")
+        out.extend(drive.settings_of(scene, **TRUTH_OPTIONS))
+    return out
+
+
+# -- the NaN probe ---------------------------------------------------------------------------
+
+PROBE_TEMPLATE = """\
+// NaN probe of pom-study grade (generated): the method under test, with NaN or Inf
+// results turned into something visible, so that a second render shows where they were.
+#define parallax gradeUserParallax
+#define shadow gradeUserShadow
+#include "{path}"
+#undef parallax
+#undef shadow
+
+vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {{
+    vec3 hit = gradeUserParallax(uv, viewTS, depthScale);
+    if (any(isnan(hit)) || any(isinf(hit))) return vec3(uv, 0.0);
+    return hit;
+}}
+
+float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {{
+    float v = gradeUserShadow(uv, depth, lightTS, depthScale);
+    if (isnan(v) || isinf(v)) return 0.5;
+    return v;
+}}
+"""
+
+
+def write_probe(method_path: Path, folder: Path) -> Path | None:
+    """The probe wrapper of a method file, or None where its path cannot be included."""
+    s = str(Path(method_path).resolve())
+    if '"' in s or "\n" in s:
+        return None
+    path = folder / "nan_probe.glsl"
+    path.write_text(PROBE_TEMPLATE.format(path=s))
+    return path
+
+
+# -- per-view measurement --------------------------------------------------------------------
+
+
+@dataclass
+class ViewMeasure:
+    """What the grader measured on one view (numbers only; JSON-able)."""
+
+    label: str
+    scene: str
+    view: str
+    elevation: float
+    metrics: dict[str, Any]
+    covered_px: int = 0
+    truth_quad_px: int = 0
+    coverage: float = 0.0
+    nan_px: int = 0
+    shadow_nan_px: int = 0
+    loop_budget_px: int = 0
+    uv_p95: float | None = None
+    uv_mean: float | None = None
+    no_parallax_p95: float | None = None
+    shift_ratio: float | None = None
+    deep_px: int = 0
+    deep_reached: int = 0
+    deepest_returned: float | None = None
+    deepest_truth: float | None = None
+    sil_false_px: int = 0
+    sil_holes_in_px: int = 0
+    sil_union_in_px: int = 0
+    quad_false_px: int = 0
+    quad_union_px: int = 0
+    shadowed_px: int = 0
+    shadow_missed_px: int = 0
+    shadow_false_px: int = 0
+    shadow_dark_px: int = 0
+    fetches_mean: float | None = None
+    fetches_view_max: float | None = None
+    layer_texels: float | None = None
+    flat_unchanged: float | None = None
+    flat_uv_max: float | None = None
+    flat_depth_max: float | None = None
+    flat_coverage_diff_px: int = 0
+    images: dict[str, str] = field(default_factory=dict)
+
+
+def _entry(setting: drive.Setting):
+    from pom_gl import reference
+
+    g = drive.gl_inputs(setting)
+    uv0, _, inside = reference.entry_points(g["view"], g["proj"], g["eye"], g["width"],
+                                            g["height"], setting.scene.patch_size)
+    return uv0, inside
+
+
+def shadow_masks(setting: drive.Setting, truth_bufs: dict[str, np.ndarray],
+                 bufs: dict[str, np.ndarray], uv_err: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(evaluated, truth dark, yours dark), each (H, W) bool. Evaluated: both cover, UV error
+    under a texel, and the point faces the light (n . l > 0.1) in both normals, so that only
+    cast shadows count (the frame darkens points facing away without calling shadow())."""
+    light = np.asarray(setting.light.direction(), np.float64)
+    faces = ((bufs["normal"] @ light) > 0.1) & ((truth_bufs["normal"] @ light) > 0.1)
+    ev = truth_bufs["coverage"] & bufs["coverage"] & (uv_err < 1.0) & faces
+    return ev, truth_bufs["visibility"] < 0.5, bufs["visibility"] < 0.5
+
+
+def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np.ndarray],
+                 stats: dict[str, Any], probe: dict[str, np.ndarray] | None,
+                 plain: dict[str, np.ndarray] | None) -> ViewMeasure:
+    """Every number the rubric needs from one render of one view."""
+    from pom_gl import reference
+
+    scene = setting.scene
+    depth = drive.depth_map(scene, cache)
+    h, w = depth.shape
+    gt = truth.buffers["coverage"]
+    cov = bufs["coverage"]
+    uv0, inside = _entry(setting)
+    both = gt & cov
+    m = metrics.compute(truth.buffers, bufs, depth.shape, scene.depth_scale, scene.patch_size,
+                        metrics.MetricOptions(shadows=setting.shadows, hard_light=True))
+    vm = ViewMeasure(label=setting.label(), scene=scene.name, view=setting.view.name,
+                     elevation=setting.view.elevation,
+                     metrics={k: v for k, v in m.items() if k not in ("gpu_ms", "wall_ms")})
+    vm.covered_px = int(cov.sum())
+    truth_quad = gt & inside
+    vm.truth_quad_px = int(truth_quad.sum())
+    vm.coverage = float((truth_quad & cov).sum() / max(vm.truth_quad_px, 1))
+    vm.loop_budget_px = int(stats.get("loop_budget_px", 0))
+    if probe is not None:
+        vm.nan_px = int((probe["coverage"] & ~cov).sum())
+        vm.shadow_nan_px = int((probe["coverage"] & cov
+                                & (probe["visibility"] != bufs["visibility"])).sum())
+
+    texels = np.array([w, h], np.float64)
+    err = metrics.uv_error_texels(bufs["uv"], truth.buffers["uv"], depth.shape)
+    if both.any():
+        vm.uv_p95 = float(np.percentile(err[both], 95))
+        vm.uv_mean = float(err[both].mean())
+    true_shift = (truth.buffers["uv"] - uv0) * texels
+    if truth_quad.any():
+        vm.no_parallax_p95 = float(np.percentile(np.hypot(true_shift[..., 0],
+                                                          true_shift[..., 1])[truth_quad], 95))
+    shift = (bufs["uv"] - uv0) * texels
+    big = both & inside & (np.hypot(true_shift[..., 0], true_shift[..., 1]) > 0.5)
+    if big.sum() >= 10:
+        ratio = (shift * true_shift).sum(-1)[big] / (true_shift * true_shift).sum(-1)[big]
+        vm.shift_ratio = float(np.median(ratio))
+
+    # depth reached
+    d_truth = reference.sample_depth(depth, truth.buffers["uv"])
+    returned = stats["ray_depth"]
+    deep = truth_quad & (d_truth >= DEEP_DEPTH)
+    vm.deep_px = int(deep.sum())
+    vm.deep_reached = int((deep & cov & (np.abs(returned - d_truth) <= DEEP_TOL)).sum())
+    if cov.any():
+        vm.deepest_returned = float(returned[cov].max())
+    if truth_quad.any():
+        vm.deepest_truth = float(d_truth[truth_quad].max())
+
+    # silhouettes inside the quad's outline
+    vm.sil_false_px = int((cov & ~gt).sum())
+    vm.sil_holes_in_px = int((truth_quad & ~cov).sum())
+    vm.sil_union_in_px = int((truth_quad | cov).sum())
+    vm.quad_false_px = int((inside & ~gt).sum())
+    vm.quad_union_px = int((truth_quad | inside).sum())
+
+    # cast shadows
+    if setting.shadows:
+        ev, t_dark, m_dark = shadow_masks(setting, truth.buffers, bufs, err)
+        vm.shadowed_px = int((ev & t_dark).sum())
+        vm.shadow_missed_px = int((ev & t_dark & ~m_dark).sum())
+        vm.shadow_false_px = int((ev & ~t_dark & m_dark).sum())
+        vm.shadow_dark_px = int((ev & m_dark).sum())
+
+    # cost
+    if cov.any():
+        fetches = bufs["fetches_view"] + bufs["fetches_light"]
+        vm.fetches_mean = float(fetches[cov].mean())
+        vm.fetches_view_max = float(bufs["fetches_view"][cov].max())
+        el = math.radians(setting.view.elevation)
+        if el < math.radians(89.0):
+            ray_texels = scene.depth_scale * max(h, w) / math.tan(el)
+            vm.layer_texels = float(ray_texels / max(vm.fetches_view_max - 1.0, 1.0))
+
+    # flat map: plain texturing, exactly
+    if plain is not None:
+        same_cov = cov == plain["coverage"]
+        pc = plain["coverage"] & cov
+        uv_move = metrics.uv_error_texels(bufs["uv"], plain["uv"], depth.shape)
+        ok = same_cov & (~pc | ((uv_move <= FLAT_UV_TOL)
+                                & (np.abs(returned) <= FLAT_DEPTH_TOL)))
+        union = cov | plain["coverage"]
+        vm.flat_unchanged = float(ok[union].mean()) if union.any() else 1.0
+        vm.flat_uv_max = float(uv_move[pc].max()) if pc.any() else None
+        vm.flat_depth_max = float(np.abs(returned[cov]).max()) if cov.any() else None
+        vm.flat_coverage_diff_px = int((~same_cov).sum())
+    return vm
+
+
+# -- criteria ------------------------------------------------------------------------------
+
+
+@dataclass
+class CriterionResult:
+    name: str
+    title: str
+    points: float
+    max_points: float
+    explanation: str
+    thresholds: str
+    measured: dict[str, Any] = field(default_factory=dict)
+    symptoms: list[str] = field(default_factory=list)
+    views: list[str] = field(default_factory=list)
+    zeroed: str | None = None
+
+
+def _views_of(c: Criterion, views: list[ViewMeasure]) -> list[ViewMeasure]:
+    scenes = (FLAT_SCENE,) if c.name == "flat" else RELIEF_SCENES
+    return [v for v in views if v.scene in scenes and v.view in c.views]
+
+
+def _r(x: float | None, nd: int = 3) -> float | None:
+    return None if x is None else float(round(x, nd))
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}%"
+
+
+def _where(items: list[tuple[str, int]]) -> str:
+    total = sum(n for _, n in items)
+    shown = ", ".join(f"{lbl}: {n}" for lbl, n in items[:3])
+    more = f", ... ({len(items)} views)" if len(items) > 3 else ""
+    return f"{total} px ({shown}{more})"
+
+
+def _gate(c: Criterion, vs: list[ViewMeasure]) -> str | None:
+    """Why a criterion is zero whatever its numbers: NaN or a loop that did not end."""
+    reasons = []
+    nan = [(v.label, v.nan_px) for v in vs if v.nan_px]
+    if nan:
+        reasons.append(f"parallax() returned NaN or Inf at {_where(nan)}")
+    if c.name == "shadow":
+        snan = [(v.label, v.shadow_nan_px) for v in vs if v.shadow_nan_px]
+        if snan:
+            reasons.append(f"shadow() returned NaN or Inf at {_where(snan)}")
+    loops = [(v.label, v.loop_budget_px) for v in vs if v.loop_budget_px]
+    if loops:
+        reasons.append(f"a loop did not end at {_where(loops)}; pom_gl stopped it after "
+                       "POM_LOOP_BUDGET = 4096 iterations")
+    return "; ".join(reasons) or None
+
+
+def score_flat(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
+    fracs = [v.flat_unchanged if v.flat_unchanged is not None else 0.0 for v in vs]
+    frac = float(np.mean(fracs)) if fracs else 0.0
+    res.measured = {"unchanged": {v.label: _r(v.flat_unchanged, 4) for v in vs},
+                    "uv_move_max_texels": {v.label: _r(v.flat_uv_max, 4) for v in vs},
+                    "depth_returned_max": {v.label: _r(v.flat_depth_max, 4) for v in vs},
+                    "coverage_changed_px": {v.label: v.flat_coverage_diff_px for v in vs}}
+    if frac < 0.999:
+        uv = max((v.flat_uv_max or 0.0) for v in vs)
+        dmax = max((v.flat_depth_max or 0.0) for v in vs)
+        cov = sum(v.flat_coverage_diff_px for v in vs)
+        parts = []
+        if uv > FLAT_UV_TOL:
+            parts.append(f"the UV moves by up to {uv:.2f} texels")
+        if dmax > FLAT_DEPTH_TOL:
+            parts.append(f"the returned depth reaches {dmax:.2f}")
+        if cov:
+            parts.append(f"{cov} px change coverage")
+        res.symptoms.append(
+            f"On the flat map (depth 0 everywhere) {', '.join(parts) or 'pixels change'}: "
+            "where D = 0 a method must return the entry point itself at depth 0. Is the depth "
+            "read as a height (1 - D), or an offset added that does not scale with D?")
+    return 1.0 if frac >= 0.999 else frac
+
+
+def score_parallax(c: Criterion, vs: list[ViewMeasure], all_views: list[ViewMeasure],
+                   res: CriterionResult) -> float:
+    scores = {}
+    for v in vs:
+        if v.coverage < MIN_COVERAGE or v.uv_p95 is None:
+            scores[v.label] = 0.0
+            res.symptoms.append(f"At {v.label} your method covers only {_pct(v.coverage)} of "
+                                "the surface the truth sees through the patch: the view "
+                                "scores 0.")
+            continue
+        scores[v.label] = log_score(v.uv_p95, UV_FULL_P95, v.no_parallax_p95 or 0.0)
+    res.measured = {
+        "uv_err_p95_texels": {v.label: _r(v.uv_p95) for v in vs},
+        "uv_err_mean_texels": {v.label: _r(v.uv_mean) for v in vs},
+        "full_at_texels": UV_FULL_P95,
+        "zero_at_texels": {v.label: _r(v.no_parallax_p95) for v in vs},
+        "shift_ratio": {v.label: _r(v.shift_ratio) for v in vs},
+        "coverage": {v.label: _r(v.coverage) for v in vs},
+        "view_scores": {k: _r(s) for k, s in scores.items()},
+    }
+    score = float(np.mean(list(scores.values()))) if scores else 0.0
+    if score >= 0.9:
+        return score
+    # the shift's length, from the truth: too short, too long, shrinking toward grazing
+    moderate = [v.shift_ratio for v in all_views
+                if v.view == "moderate" and v.scene in RELIEF_SCENES and v.shift_ratio is not None]
+    grazing = [v.shift_ratio for v in all_views
+               if v.view == "grazing" and v.scene in RELIEF_SCENES and v.shift_ratio is not None]
+    mine = [v.shift_ratio for v in vs if v.shift_ratio is not None]
+    r_mod = float(np.median(moderate)) if moderate else None
+    r_graz = float(np.median(grazing)) if grazing else None
+    r = float(np.median(mine)) if mine else None
+    if r_mod is not None and r_graz is not None and r_graz < 0.8 and r_graz < r_mod - 0.1:
+        res.symptoms.append(
+            f"The parallax shift is too short, and more so at grazing views: x{r_mod:.2f} of "
+            f"the truth's at 45 degrees, x{r_graz:.2f} at 15 degrees. A shift that shrinks "
+            "with the view angle like viewTS.z (sin 45 = 0.71, sin 15 = 0.26) is the "
+            "signature of an offset not divided by viewTS.z: the ray must move "
+            "viewTS.xy / viewTS.z * depthScale in UV per unit of depth.")
+    elif r is not None and r < 0.05:
+        res.symptoms.append("There is no parallax shift at all: the visible point is the "
+                            "entry point, wherever the truth's moves.")
+    elif r is not None and r < 0.85:
+        res.symptoms.append(f"The parallax shift is too short: x{r:.2f} of the truth's "
+                            "(median over the pixels that move).")
+    elif r is not None and r > 1.2:
+        res.symptoms.append(
+            f"The parallax shift overshoots: x{r:.2f} of the truth's. The UV moves too far "
+            "along the view ray, as single-step parallax mapping does wherever the depth "
+            "changes along the ray.")
+    # how the march samples the ray
+    if c.name == "parallax_grazing":
+        tops = [v.fetches_view_max for v in all_views if v.view == "top"
+                and v.scene in RELIEF_SCENES and v.fetches_view_max is not None]
+        graz = [v for v in vs if v.fetches_view_max is not None and v.layer_texels is not None]
+        if graz:
+            f_graz = max(v.fetches_view_max for v in graz)
+            layer = float(np.median([v.layer_texels for v in graz]))
+            f_top = max(tops) if tops else None
+            if f_graz <= 2:
+                res.symptoms.append(
+                    "One height fetch per pixel on the view ray: the method does not march, "
+                    "so it cannot find where the ray meets the surface; occlusion is missed "
+                    "and the error grows at grazing views.")
+            elif f_top is not None and f_graz <= 1.25 * f_top and layer > 2.0:
+                res.symptoms.append(
+                    f"The view march takes at most {f_graz:.0f} fetches at 15 degrees, about as "
+                    f"many as looking straight down ({f_top:.0f}): a layer then spans about "
+                    f"{layer:.1f} texels along the ray and the march steps over features. The "
+                    "step count should grow toward grazing views (Tatarchuk 2006: "
+                    "mix(max_steps, min_steps, viewTS.z)); is it pinned at its minimum?")
+            elif layer > 2.0:
+                res.symptoms.append(
+                    f"At 15 degrees a layer of the view march spans about {layer:.1f} texels "
+                    "along the ray: too coarse to resolve the relief; take more steps at "
+                    "grazing views or refine the hit.")
+    if not res.symptoms:
+        worst = max(vs, key=lambda v: v.uv_p95 or 0.0)
+        res.symptoms.append(
+            f"The visible point is off by up to {worst.uv_p95:.2f} texels (p95, "
+            f"{worst.label}) although the shift has the right length on average: the hit "
+            "is found only to within a layer of the march. Refine between the last sample "
+            "above the surface and the first below (POM's segment intersection, a binary or "
+            "secant search).")
+    return score
+
+
+def score_depth(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
+    deep = sum(v.deep_px for v in vs)
+    reached = sum(v.deep_reached for v in vs)
+    frac = reached / deep if deep else 1.0
+    returned = [v.deepest_returned for v in vs if v.deepest_returned is not None]
+    truth = [v.deepest_truth for v in vs if v.deepest_truth is not None]
+    res.measured = {
+        "deep_px": {v.label: v.deep_px for v in vs},
+        "reached_px": {v.label: v.deep_reached for v in vs},
+        "reached": _r(frac, 4),
+        "deepest_returned": _r(max(returned)) if returned else None,
+        "deepest_truth": _r(max(truth)) if truth else None,
+        "full_at": DEEP_FULL,
+    }
+    if frac < DEEP_FULL:
+        d_ret = max(returned) if returned else 0.0
+        d_gt = max(truth) if truth else 1.0
+        if d_ret <= 0.0:
+            res.symptoms.append(
+                "parallax() always returns depth 0: the visible point never leaves the "
+                "reference plane, so no deep feature is reached.")
+        elif d_ret < d_gt - 0.1:
+            res.symptoms.append(
+                f"The deepest point your parallax() returns is at depth {d_ret:.2f}, while the "
+                f"truth's visible points reach {d_gt:.2f}: the march stops before the deepest "
+                "layers of the height volume (its layers must span depths 0 to 1).")
+        else:
+            res.symptoms.append(
+                f"Only {_pct(frac)} of the deep pixels come out within {DEEP_TOL} of the "
+                "truth's depth: the ray is stopped at the wrong depth there (a march that "
+                "skips the first crossing, or no refinement between layers).")
+    return min(1.0, frac / DEEP_FULL)
+
+
+def score_silhouette(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
+    false_px = sum(v.sil_false_px for v in vs)
+    holes = sum(v.sil_holes_in_px for v in vs)
+    union = sum(v.sil_union_in_px for v in vs)
+    err = (false_px + holes) / union if union else 0.0
+    zero = sum(v.quad_false_px for v in vs) / max(sum(v.quad_union_px for v in vs), 1)
+    res.measured = {
+        "false_surface_px": {v.label: v.sil_false_px for v in vs},
+        "holes_in_patch_px": {v.label: v.sil_holes_in_px for v in vs},
+        "error_in_patch": _r(err, 4),
+        "full_at": SIL_FULL,
+        "zero_at": _r(zero, 4),
+        "sil_1miou": {v.label: _r(v.metrics.get("sil_1miou"), 4) for v in vs},
+    }
+    score = linear_score(err, SIL_FULL, zero) if zero > SIL_FULL else float(err <= SIL_FULL)
+    if score < 0.9 and union:
+        if false_px > 0.005 * union:
+            res.symptoms.append(
+                f"{false_px} px are kept where the truth sees nothing: there the ray leaves "
+                "the height volume through the patch's side, and the returned UV should lie "
+                "outside [0,1]^2 (the frame then discards the fragment). A shift that is too "
+                "short near the edges keeps them.")
+        if holes > 0.005 * union:
+            res.symptoms.append(
+                f"{holes} px inside the patch are discarded where the truth sees the surface: "
+                "the returned UV left [0,1]^2 (a shift too long) or was not a number.")
+    return score
+
+
+def score_shadow(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
+    shadowed = sum(v.shadowed_px for v in vs)
+    missed = sum(v.shadow_missed_px for v in vs)
+    false_px = sum(v.shadow_false_px for v in vs)
+    dark = sum(v.shadow_dark_px for v in vs)
+    err = (missed + false_px) / shadowed if shadowed else 0.0
+    res.measured = {
+        "truth_shadowed_px": {v.label: v.shadowed_px for v in vs},
+        "missed_px": {v.label: v.shadow_missed_px for v in vs},
+        "false_px": {v.label: v.shadow_false_px for v in vs},
+        "wrong_per_shadowed_px": _r(err, 4),
+        "full_at": SHADOW_FULL,
+        "zero_at": SHADOW_ZERO,
+        "shadow_disagree": {v.label: _r(v.metrics.get("shadow_disagree"), 4) for v in vs},
+    }
+    if shadowed and dark == 0:
+        res.symptoms.append(
+            f"shadow() never darkens: none of the {shadowed} pixels the truth shows in cast "
+            "shadow is dark. Self-shadowing is not implemented, or its occlusion test can "
+            "never succeed (compare the light ray's depth with the surface's depth, both in "
+            "[0, 1]).")
+        return 0.0
+    if shadowed and missed > 0.3 * shadowed:
+        res.symptoms.append(f"{_pct(missed / shadowed)} of the cast shadows are missed: the "
+                            "light march does not find the blockers (too few steps, or it "
+                            "marches away from the light).")
+    if shadowed and false_px > 0.3 * shadowed:
+        res.symptoms.append(
+            f"{false_px} px are dark where the truth is lit ({false_px / shadowed:.2f} per "
+            "truth-shadowed pixel): shadow acne. The light march starts below the surface (a "
+            "view march that returns the first sample under it) or has no bias.")
+    return linear_score(err, SHADOW_FULL, SHADOW_ZERO)
+
+
+def score_cost(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
+    per_view = [v.fetches_mean for v in vs if v.fetches_mean is not None]
+    mean = float(np.mean(per_view)) if per_view else 0.0
+    res.measured = {
+        "fetches_per_px": _r(mean, 2),
+        "fetches_per_px_by_view": {v.label: _r(v.fetches_mean, 2) for v in vs},
+        "fetches_max": {v.label: v.metrics.get("fetches_max") for v in vs},
+        "full_at": FETCH_BUDGET,
+        "zero_at": FETCH_ZERO,
+    }
+    if mean > FETCH_BUDGET:
+        res.symptoms.append(f"{mean:.1f} height fetches per pixel on average, over the budget "
+                            f"of {FETCH_BUDGET:g}: fewer linear steps with a refinement "
+                            "(secant or binary) reach the same accuracy for less.")
+    return linear_score(mean, FETCH_BUDGET, FETCH_ZERO)
+
+
+def score_criteria(views: list[ViewMeasure]) -> list[CriterionResult]:
+    out = []
+    for c in RUBRIC:
+        vs = _views_of(c, views)
+        res = CriterionResult(c.name, c.title, 0.0, c.points, c.explanation, c.thresholds,
+                              views=[v.label for v in vs])
+        if c.name == "flat":
+            s = score_flat(c, vs, res)
+        elif c.name.startswith("parallax"):
+            s = score_parallax(c, vs, views, res)
+        elif c.name == "depth":
+            s = score_depth(c, vs, res)
+        elif c.name == "silhouette":
+            s = score_silhouette(c, vs, res)
+        elif c.name == "shadow":
+            s = score_shadow(c, vs, res)
+        else:
+            s = score_cost(c, vs, res)
+        gate = _gate(c, vs)
+        if gate:
+            res.zeroed = gate
+            res.symptoms = [f"Zero points: {gate}."]
+            s = 0.0
+        res.points = round(c.points * s, 1)
+        out.append(res)
+    return out
+
+
+# -- the grade ---------------------------------------------------------------------------
+
+
+@dataclass
+class Grade:
+    """The result of grading one method file."""
+
+    file: str
+    method: str
+    status: str                      # "graded", "does not compile", "refused"
+    total: float
+    max_total: float
+    criteria: list[CriterionResult]
+    messages: list[str] = field(default_factory=list)
+    views: list[ViewMeasure] = field(default_factory=list)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    page: str | None = None
+    seconds: float = 0.0
+
+    def criterion(self, name: str) -> CriterionResult:
+        return next(c for c in self.criteria if c.name == name)
+
+    def to_json(self) -> dict[str, Any]:
+        return _json_safe(asdict(self))
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, np.generic):
+        return _json_safe(x.item())
+    return x
+
+
+def _zero_grade(file: str, method: str, status: str, message: str) -> Grade:
+    criteria = [CriterionResult(c.name, c.title, 0.0, c.points, c.explanation, c.thresholds,
+                                symptoms=[f"Zero points: {status}."], zeroed=status)
+                for c in RUBRIC]
+    return Grade(file=file, method=method, status=status, total=0.0, max_total=MAX_TOTAL,
+                 criteria=criteria, messages=[message])
+
+
+def resolve_method(name_or_path: str | Path) -> tuple[str, Path | None]:
+    """(what to render, the file) for a built-in name or a path; FileNotFoundError for a
+    path that does not exist."""
+    import pom_gl
+
+    s = str(name_or_path)
+    if s in pom_gl.list_methods():
+        return s, pom_gl.method_info(s).path
+    p = Path(s).expanduser()
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no such method file (and not a built-in method: "
+                                f"{', '.join(pom_gl.list_methods())})")
+    return str(p.resolve()), p.resolve()
+
+
+def _provenance() -> dict[str, Any]:
+    from study.check import provenance
+
+    return provenance()
+
+
+def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -> Grade:
+    """Grade one method (a built-in name or a .glsl path) on the fixed suite; with
+    ``out_dir``, also write the feedback page, its images and ``grade.json`` there."""
+    import pom_gl
+
+    t0 = time.perf_counter()
+    method, path = resolve_method(name_or_path)
+    shown = str(name_or_path)
+    name = Path(method).stem if path is not None and method not in pom_gl.list_methods() \
+        else method
+    try:
+        pom_gl.method_info(method)
+    except pom_gl.MethodRefused as exc:
+        g = _zero_grade(shown, name, "refused", f"Method file refused: {exc}")
+        return _finish(g, out_dir, t0)
+    except pom_gl.ShaderError as exc:
+        g = _zero_grade(shown, name, "refused", f"Method file cannot be composed: {exc}")
+        return _finish(g, out_dir, t0)
+
+    views: list[ViewMeasure] = []
+    strips: dict[str, dict[str, np.ndarray]] = {}
+    messages: list[str] = []
+    with tempfile.TemporaryDirectory(prefix="pom-grade-") as tmp:
+        probe_file = write_probe(path, Path(tmp)) if path is not None else None
+        if probe_file is None:
+            messages.append("NaN probe skipped: the file's path cannot be #included.")
+        for setting in suite_settings():
+            truth = drive.truth_of(setting, cache)
+            try:
+                bufs, stats = drive.render_pom(setting, method, {}, cache)
+            except pom_gl.ShaderCompileError as exc:
+                g = _zero_grade(shown, name, "does not compile", f"Does not compile:\n{exc}")
+                return _finish(g, out_dir, t0)
+            except pom_gl.ShaderError as exc:
+                g = _zero_grade(shown, name, "refused", f"Cannot be rendered: {exc}")
+                return _finish(g, out_dir, t0)
+            probe = None
+            if probe_file is not None:
+                try:
+                    probe, _ = drive.render_pom(setting, str(probe_file), {}, cache)
+                except pom_gl.ShaderError as exc:
+                    messages.append(f"NaN probe failed to build ({exc}); NaN not checked.")
+                    probe_file = None
+            plain = None
+            if setting.scene.name == FLAT_SCENE:
+                plain, _ = drive.render_pom(setting, "flat", {}, cache)
+            vm = measure_view(setting, cache, truth, bufs, stats, probe, plain)
+            views.append(vm)
+            if out_dir is not None:
+                strips[vm.label] = _images(setting, cache, truth, bufs)
+    criteria = score_criteria(views)
+    nan = sum(v.nan_px for v in views)
+    if nan:
+        messages.append(f"parallax() returned NaN or Inf at {nan} pixels (those fragments are "
+                        "discarded): every criterion measured on such a view scores zero.")
+    snan = sum(v.shadow_nan_px for v in views)
+    if snan:
+        messages.append(f"shadow() returned NaN or Inf at {snan} pixels.")
+    loops = sum(v.loop_budget_px for v in views)
+    if loops:
+        messages.append(f"A loop did not end at {loops} pixels: pom_gl stopped it after "
+                        "POM_LOOP_BUDGET = 4096 iterations. Every loop must advance toward "
+                        "its exit; every criterion measured on such a view scores zero.")
+    g = Grade(file=shown, method=name, status="graded",
+              total=round(sum(c.points for c in criteria), 1), max_total=MAX_TOTAL,
+              criteria=criteria, messages=messages, views=views)
+    return _finish(g, out_dir, t0, strips)
+
+
+def _finish(g: Grade, out_dir: Path | None, t0: float,
+            strips: dict[str, dict[str, np.ndarray]] | None = None) -> Grade:
+    g.provenance = _provenance()
+    if out_dir is not None:
+        from study import buffers as buffers_mod
+
+        out_dir = Path(out_dir)
+        for v in g.views:
+            for kind, img in (strips or {}).get(v.label, {}).items():
+                rel = f"images/{v.scene}__{v.view}_{kind}.png"
+                buffers_mod.save_png(out_dir / rel, img)
+                v.images[kind] = rel
+        page = out_dir / "index.html"
+        g.page = str(page)
+        g.seconds = time.perf_counter() - t0
+        write_text_atomic(page, render_html(g))
+        write_text_atomic(out_dir / "grade.json", json.dumps(g.to_json(), indent=1) + "\n")
+    g.seconds = time.perf_counter() - t0
+    return g
+
+
+# -- pictures and the page -------------------------------------------------------------------
+
+
+def _images(setting: drive.Setting, cache: Cache, truth, bufs) -> dict[str, np.ndarray]:
+    """``view``: truth | yours (UV colors, darkened in shadow) | UV error | silhouette (the
+    truth's pixels outside the patch quad, which no quad method covers, in dim blue);
+    ``shadow``: truth visibility | yours | disagreement on the evaluated pixels (red
+    missed, blue false; others dark gray)."""
+    from study import buffers as buffers_mod
+    from study.sweep import error_strip
+
+    shape = drive.depth_map(setting.scene, cache).shape
+    no_rad = {k: v for k, v in bufs.items() if k != "radiance"}
+    t_no_rad = {k: v for k, v in truth.buffers.items() if k != "radiance"}
+    strip = error_strip(t_no_rad, no_rad, shape)
+    _, inside = _entry(setting)
+    w = bufs["coverage"].shape[1]
+    sil = strip[:, 3 * w:]
+    sil[truth.buffers["coverage"] & ~inside & ~bufs["coverage"]] = (0.1, 0.2, 0.4)
+    out = {"view": strip}
+    shadow_views = next(c.views for c in RUBRIC if c.name == "shadow")
+    if setting.shadows and setting.view.name in shadow_views:
+        err = metrics.uv_error_texels(bufs["uv"], truth.buffers["uv"], shape)
+        ev, t_dark, m_dark = shadow_masks(setting, truth.buffers, bufs, err)
+        diff = np.zeros((*ev.shape, 3))
+        diff[truth.buffers["coverage"] & bufs["coverage"]] = 0.2
+        diff[ev] = 0.45
+        diff[ev & t_dark & ~m_dark] = (1.0, 0.2, 0.1)
+        diff[ev & ~t_dark & m_dark] = (0.1, 0.5, 1.0)
+        out["shadow"] = np.concatenate([
+            buffers_mod.picture(truth.buffers, "visibility"),
+            buffers_mod.picture(bufs, "visibility"), diff], axis=1)
+    return out
+
+
+CSS = """
+body { font-family: system-ui, sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
+       color: #222; line-height: 1.45; }
+table { border-collapse: collapse; margin: 0.6em 0; }
+th, td { border-bottom: 1px solid #ddd; padding: 0.25em 0.7em; text-align: left;
+         vertical-align: top; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; }
+.total { font-size: 1.4em; font-weight: bold; }
+.lost { color: #a40; }
+.symptom { background: #fff4e5; border-left: 4px solid #e80; padding: 0.3em 0.7em;
+           margin: 0.4em 0; }
+.message { background: #fde; border-left: 4px solid #c03; padding: 0.3em 0.7em;
+           white-space: pre-wrap; font-family: monospace; }
+img { image-rendering: pixelated; width: 100%; max-width: 60em; display: block; }
+figure { margin: 0.6em 0 1.2em 0; }
+figcaption { font-size: 0.9em; color: #555; }
+"""
+
+
+def _e(x: Any) -> str:
+    return html.escape(str(x))
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def render_html(g: Grade) -> str:
+    """The feedback page: the total, the rubric table, then one section per criterion with
+    its explanation, numbers, thresholds, symptoms and the images of its views."""
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>Grade: {_e(g.method)}"
+             f"</title><style>{CSS}</style></head><body>",
+             f"<h1>Grade of <code>{_e(g.file)}</code></h1>",
+             f"<p class='total'>{g.total:g} / {g.max_total:g} points</p>",
+             f"<p>Status: {_e(g.status)}. Graded by <code>pom-study grade</code> against the "
+             "ray-traced truth (Mitsuba 3) of each view; the assignment and the rubric are in "
+             "<code>docs/assignment.md</code>.</p>"]
+    for m in g.messages:
+        parts.append(f"<div class='message'>{_e(m)}</div>")
+    parts.append("<table><tr><th>criterion</th><th>points</th><th>thresholds</th></tr>")
+    for c in g.criteria:
+        lost = " class='num lost'" if c.points < c.max_points else " class='num'"
+        parts.append(f"<tr><td><a href='#{c.name}'>{_e(c.title)}</a></td>"
+                     f"<td{lost}>{c.points:g} / {c.max_points:g}</td><td>{_e(c.thresholds)}</td></tr>")
+    parts.append(f"<tr><th>total</th><th class='num'>{g.total:g} / {g.max_total:g}</th><th></th>"
+                 "</tr></table>")
+    parts.append("<p>Images: truth | yours (UV as red/green, darkened in shadow) | UV error "
+                 "(magma, 0 to 4 texels) | silhouette (gray both, red: you cover and the truth "
+                 "does not, blue: the truth covers and you do not). Shadow images: truth "
+                 "visibility | yours | disagreement (red: shadow missed, blue: false shadow)."
+                 "</p>")
+    views = {v.label: v for v in g.views}
+    for c in g.criteria:
+        parts.append(f"<h2 id='{c.name}'>{_e(c.title)}: {c.points:g} / {c.max_points:g}</h2>")
+        parts.append(f"<p>{_e(c.explanation)}</p><p><b>Thresholds:</b> {_e(c.thresholds)}</p>")
+        for s in c.symptoms:
+            parts.append(f"<div class='symptom'>{_e(s)}</div>")
+        if c.measured:
+            parts.append(_measured_table(c.measured))
+        for label in c.views:
+            v = views.get(label)
+            if v is None:
+                continue
+            kind = "shadow" if c.name == "shadow" and "shadow" in v.images else "view"
+            if kind in v.images:
+                parts.append(f"<figure><img src='{_e(v.images[kind])}' alt='{_e(label)}'>"
+                             f"<figcaption>{_e(label)} (elevation {v.elevation:g} degrees)"
+                             "</figcaption></figure>")
+    prov = ", ".join(f"{k}: {v}" for k, v in g.provenance.items())
+    parts.append(f"<hr><p><small>Rerun: <code>pom-study grade {_e(g.file)}</code>. {_e(prov)}. "
+                 f"{g.seconds:.1f} s.</small></p></body></html>")
+    return "\n".join(parts)
+
+
+def _measured_table(measured: dict[str, Any]) -> str:
+    scalars = {k: v for k, v in measured.items() if not isinstance(v, dict)}
+    per_view = {k: v for k, v in measured.items() if isinstance(v, dict)}
+    rows = []
+    if per_view:
+        labels = list(dict.fromkeys(lbl for d in per_view.values() for lbl in d))
+        rows.append("<table><tr><th>measured</th>"
+                    + "".join(f"<th>{_e(lbl)}</th>" for lbl in labels) + "</tr>")
+        for k, d in per_view.items():
+            rows.append(f"<tr><td>{_e(k)}</td>"
+                        + "".join(f"<td class='num'>{_e(_fmt(d.get(lbl)))}</td>" for lbl in labels)
+                        + "</tr>")
+        rows.append("</table>")
+    if scalars:
+        rows.append("<table>" + "".join(f"<tr><td>{_e(k)}</td><td class='num'>{_e(_fmt(v))}"
+                                        "</td></tr>" for k, v in scalars.items()) + "</table>")
+    return "\n".join(rows)
+
+
+def format_text(g: Grade) -> str:
+    """The grade as a terminal table with the symptoms under it."""
+    lines = [f"pom-study grade {g.file}: {g.status}"]
+    lines.extend(f"  ! {line}" for m in g.messages for line in m.splitlines())
+    width = max(len(c.title) for c in g.criteria)
+    for c in g.criteria:
+        lines.append(f"  {c.title:<{width}}  {c.points:>5g} / {c.max_points:<3g}  "
+                     f"{_headline(c)}")
+    lines.append(f"  {'total':<{width}}  {g.total:>5g} / {g.max_total:<3g}")
+    symptoms = [(c.title, s) for c in g.criteria for s in c.symptoms]
+    if symptoms and g.status == "graded":
+        lines.append("what lost points:")
+        lines.extend(f"  - {t}: {s}" for t, s in symptoms)
+    return "\n".join(lines)
+
+
+def _headline(c: CriterionResult) -> str:
+    m = c.measured
+    if not m:
+        return ""
+    if c.name == "flat":
+        return "unchanged: " + ", ".join(_fmt(v) for v in m["unchanged"].values())
+    if c.name.startswith("parallax"):
+        return ("uv p95 " + "/".join(_fmt(v) for v in m["uv_err_p95_texels"].values())
+                + f" texels (full <= {UV_FULL_P95}, zero at "
+                + "/".join(_fmt(v) for v in m["zero_at_texels"].values()) + ")")
+    if c.name == "depth":
+        return f"deep pixels reached {_fmt(m['reached'])} (full >= {DEEP_FULL})"
+    if c.name == "silhouette":
+        return (f"in-patch 1-IoU {_fmt(m['error_in_patch'])} (full <= {SIL_FULL}, zero at "
+                f"{_fmt(m['zero_at'])})")
+    if c.name == "shadow":
+        return (f"wrong per shadowed px {_fmt(m['wrong_per_shadowed_px'])} "
+                f"(full <= {SHADOW_FULL}, zero >= {SHADOW_ZERO})")
+    return f"{_fmt(m['fetches_per_px'])} fetches/px (full <= {FETCH_BUDGET:g}, zero >= {FETCH_ZERO:g})"
+
+
+# -- the verb --------------------------------------------------------------------------------
+
+
+def main(args) -> int:
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    stem = Path(str(args.file)).stem
+    out_dir = Path(args.out) if args.out else Path("results") / "grade" / stem
+    g = grade(args.file, cache, out_dir)
+    if args.json:
+        print(json.dumps(g.to_json(), indent=1))
+    else:
+        print(format_text(g))
+        print(f"feedback page: {g.page} ({g.seconds:.1f} s)")
+    return 0

@@ -1,0 +1,211 @@
+"""Grading a parallax method: built-in ordering, defects engines shipped, broken files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from study import grade as grade_mod
+from study.cache import Cache
+from study.cli import main as cli_main
+
+FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
+STARTER = Path(__file__).parent.parent / "docs" / "starter_method.glsl"
+BUILTINS = ("normal_map", "parallax", "steep", "pom", "relief")
+
+
+@pytest.fixture(scope="session")
+def cache(tmp_path_factory) -> Cache:
+    """One cache for the session: the suite's truths are traced once."""
+    return Cache(tmp_path_factory.mktemp("grade-cache"))
+
+
+@pytest.fixture(scope="session")
+def graded(cache):
+    """Grades by name or fixture file, computed once per session."""
+    memo: dict[str, grade_mod.Grade] = {}
+
+    def get(name: str) -> grade_mod.Grade:
+        if name not in memo:
+            target = name if name in BUILTINS else str(FIXTURES / f"{name}.glsl")
+            memo[name] = grade_mod.grade(target, cache)
+        return memo[name]
+
+    return get
+
+
+def points(g: grade_mod.Grade, name: str) -> float:
+    return g.criterion(name).points
+
+
+def symptoms(g: grade_mod.Grade, name: str) -> str:
+    return " ".join(g.criterion(name).symptoms)
+
+
+def test_scores_between_thresholds():
+    assert grade_mod.log_score(0.05, 0.05, 5.0) == 1.0
+    assert grade_mod.log_score(5.0, 0.05, 5.0) == 0.0
+    assert grade_mod.log_score(0.5, 0.05, 5.0) == pytest.approx(0.5)  # halfway in decades
+    assert grade_mod.log_score(float("nan"), 0.05, 5.0) == 0.0
+    assert grade_mod.linear_score(0.15, 0.15, 1.0) == 1.0
+    assert grade_mod.linear_score(0.575, 0.15, 1.0) == pytest.approx(0.5)
+    assert grade_mod.linear_score(2.0, 0.15, 1.0) == 0.0
+    assert grade_mod.MAX_TOTAL == 100
+
+
+def test_builtin_methods_order_on_the_parallax_criteria(graded):
+    # normal mapping has no parallax at all; single-step parallax mapping is right only where
+    # the depth does not change along the ray; steep is quantized to its layers; POM and
+    # relief refine the hit, relief (linear + binary) at least as well as POM
+    by = {m: graded(m) for m in BUILTINS}
+    for crit in ("parallax_moderate", "parallax_grazing"):
+        p = [points(by[m], crit) for m in BUILTINS]
+        assert p[0] < p[1] < p[2] < p[3] <= p[4], (crit, p)
+    assert points(by["normal_map"], "parallax_moderate") == 0
+    assert points(by["relief"], "parallax_moderate") == 20
+    for m in BUILTINS:
+        g = by[m]
+        assert g.status == "graded" and not g.messages, (m, g.messages)
+        assert points(g, "flat") == 10, m  # every method is plain texturing on a flat map
+    assert by["relief"].total >= by["pom"].total > by["steep"].total > by["parallax"].total \
+        > by["normal_map"].total
+
+
+def test_no_division_by_view_z_loses_parallax_points_most_at_grazing(graded):
+    pom, bad = graded("pom"), graded("pom_no_divide_z")
+    assert points(bad, "parallax_grazing") < points(pom, "parallax_grazing") - 10
+    assert points(bad, "parallax_moderate") < points(pom, "parallax_moderate") - 10
+    ratios = bad.criterion("parallax_grazing").measured["shift_ratio"]
+    assert all(r < 0.6 for r in ratios.values())  # ~ viewTS.z = sin 15 deg = 0.26 .. 0.5
+    assert "not divided by viewTS.z" in symptoms(bad, "parallax_grazing")
+    assert "not divided by viewTS.z" not in symptoms(pom, "parallax_grazing")
+
+
+def test_march_that_stops_at_half_depth_loses_the_depth_criterion(graded):
+    pom, bad = graded("pom"), graded("pom_half_depth")
+    assert points(pom, "depth") == 15
+    assert points(bad, "depth") == 0
+    assert bad.criterion("depth").measured["deepest_returned"] == pytest.approx(0.5, abs=0.01)
+    assert "stops before the deepest layers" in symptoms(bad, "depth")
+
+
+def test_step_count_pinned_at_its_minimum_loses_at_grazing_views(graded):
+    pom, bad = graded("pom"), graded("pom_pinned_steps")
+    assert points(bad, "parallax_grazing") < points(pom, "parallax_grazing") - 5
+    # head-on it is POM with few steps, which is enough: nothing else is lost
+    for crit in ("flat", "depth", "silhouette", "shadow", "cost"):
+        assert points(bad, crit) == points(pom, crit), crit
+    assert "pinned at its minimum" in symptoms(bad, "parallax_grazing")
+    assert "pinned" not in symptoms(pom, "parallax_grazing")
+
+
+def test_shadow_that_never_darkens_loses_the_shadow_criterion(graded):
+    pom, bad = graded("pom"), graded("pom_shadow_never_dark")
+    assert points(pom, "shadow") == 15
+    assert points(bad, "shadow") == 0
+    for crit in ("flat", "parallax_moderate", "parallax_grazing", "depth", "silhouette"):
+        assert points(bad, crit) == points(pom, crit), crit
+    assert "never darkens" in symptoms(bad, "shadow")
+    assert "never darkens" in symptoms(graded("normal_map"), "shadow")  # no shadows at all
+
+
+def test_a_file_that_does_not_compile_gets_its_compiler_message(graded):
+    g = graded("broken_compile")
+    assert g.status == "does not compile" and g.total == 0
+    assert "broken_compile.glsl:9:" in g.messages[0] and "depthh" in g.messages[0]
+
+
+def test_a_file_that_reads_the_sampler_is_refused(graded):
+    g = graded("broken_sampler")
+    assert g.status == "refused" and g.total == 0
+    assert "broken_sampler.glsl:6" in g.messages[0] and "sampler" in g.messages[0]
+    assert "fetchDepth" in g.messages[0]
+
+
+def test_a_loop_without_end_is_stopped_and_scores_zero_where_it_ran(graded):
+    g = graded("broken_endless_loop")
+    assert g.status == "graded"
+    assert any("did not end" in m and "4096" in m for m in g.messages)
+    assert all(v.loop_budget_px > 0 for v in g.views if v.scene != grade_mod.FLAT_SCENE)
+    # on the flat map the loop's condition is false at once: that criterion is earned
+    assert points(g, "flat") == 10
+    for c in g.criteria:
+        if c.name != "flat":
+            assert c.points == 0 and "did not end" in c.zeroed, c.name
+
+
+def test_a_method_returning_nan_scores_zero_with_a_message(graded):
+    g = graded("broken_nan")
+    assert g.status == "graded" and g.total == 0
+    assert any("NaN" in m for m in g.messages)
+    assert all(v.nan_px > 0 for v in g.views)
+    assert all("NaN" in (c.zeroed or "") for c in g.criteria)
+
+
+def test_nan_only_in_shadow_zeroes_only_the_shadow_criterion(cache, tmp_path):
+    src = (FIXTURES / "pom_shadow_never_dark.glsl").read_text()
+    src = src.replace("    return 1.0;\n}", "    return sqrt(-1.0 - depth);  // NaN\n}")
+    path = tmp_path / "shadow_nan.glsl"
+    path.write_text(src)
+    g = grade_mod.grade(path, cache)
+    assert points(g, "shadow") == 0 and "shadow() returned NaN" in g.criterion("shadow").zeroed
+    assert points(g, "parallax_moderate") == 20 and points(g, "depth") == 15
+    assert any("shadow() returned NaN" in m for m in g.messages)
+
+
+def test_a_file_missing_a_function_is_refused(cache, tmp_path):
+    path = tmp_path / "no_shadow.glsl"
+    path.write_text("vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {\n"
+                    "    return vec3(uv, 0.0);\n}\n")
+    g = grade_mod.grade(path, cache)
+    assert g.status == "refused" and g.total == 0 and "float shadow(" in g.messages[0]
+
+
+def test_the_starter_compiles_and_grades_low(cache):
+    g = grade_mod.grade(STARTER, cache)
+    assert g.status == "graded" and not g.messages
+    assert 0 < g.total <= 30
+    assert points(g, "flat") == 10  # plain texturing is right on a flat map
+
+
+def test_name_or_path_grade_the_same(graded, cache):
+    from pom_gl import method_info
+
+    by_path = grade_mod.grade(method_info("pom").path, cache)
+    assert by_path.total == graded("pom").total
+    assert [c.points for c in by_path.criteria] == [c.points for c in graded("pom").criteria]
+
+
+def test_feedback_page_shows_images_numbers_thresholds_and_symptoms(cache, tmp_path, capsys):
+    out = tmp_path / "page"
+    shader = FIXTURES / "pom_pinned_steps.glsl"
+    assert cli_main(["grade", str(shader), "--out", str(out), "--cache-dir",
+                     str(cache.root)]) == 0
+    text = capsys.readouterr().out
+    assert "total" in text and "pinned at its minimum" in text and str(out / "index.html") in text
+    page = (out / "index.html").read_text()
+    for c in grade_mod.RUBRIC:
+        assert c.title in page and c.thresholds.replace("<", "&lt;").replace(">", "&gt;") in page
+    assert "pinned at its minimum" in page and "uv_err_p95_texels" in page
+    images = sorted(p.name for p in (out / "images").glob("*.png"))
+    assert "grade_bricks__grazing_view.png" in images
+    assert "grade_stairs__moderate_shadow.png" in images
+    assert all(f"images/{name}" in page for name in images)
+    data = json.loads((out / "grade.json").read_text())
+    assert data["total"] == pytest.approx(sum(c["points"] for c in data["criteria"]))
+
+
+def test_json_output_is_machine_readable(cache, tmp_path, capsys):
+    assert cli_main(["grade", "relief", "--json", "--out", str(tmp_path / "relief"),
+                     "--cache-dir", str(cache.root)]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["total"] == 100 and data["status"] == "graded"
+    assert {c["name"] for c in data["criteria"]} == {c.name for c in grade_mod.RUBRIC}
+    assert all("measured" in c and "thresholds" in c for c in data["criteria"])
+
+
+def test_a_missing_file_is_a_usage_error(tmp_path, capsys):
+    assert cli_main(["grade", str(tmp_path / "nope.glsl"), "--cache-dir", str(tmp_path)]) == 1
+    assert "no such method file" in capsys.readouterr().err
