@@ -32,7 +32,7 @@ IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", 
 PROVENANCE_COLUMNS = ("git_commit", "package_version", "gl_renderer", "mitsuba_variant")
 COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + PROVENANCE_COLUMNS
 ROW_SOURCES = (
-    "study/drive.py", "study/metrics.py", "study/sweep.py", "study/truth.py", "study/mesh.py",
+    "pom_gl", "study/drive.py", "study/metrics.py", "study/sweep.py", "study/truth.py", "study/mesh.py",
     "study/heightfield.py", "study/camera.py", "study/scene.py",
 )
 
