@@ -6,10 +6,14 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PRESET ?= quick
 
-.PHONY: study test setup clean lint
+.PHONY: study test bench setup clean lint
 
 study: setup
 	$(BIN)/pom-study run --preset $(PRESET)
+
+# The benchmark (run time against error, the study cold and warm): not part of `make test`.
+bench: setup
+	$(BIN)/pom-study bench --preset $(PRESET)
 
 test: setup
 	$(BIN)/python -m pytest -q

@@ -28,7 +28,7 @@ from pom_gl.methods import list_methods, method_info
 from pom_gl.renderer import Renderer
 
 ORDER = ["flat", "bump", "normal_map", "parallax", "offset_limiting", "steep", "pom",
-         "relief", "secant", "contact"]
+         "relief", "secant", "contact", "relaxed_cone", "quadtree"]
 
 
 def bench_depth(size: int = 256, seed: int = 0) -> np.ndarray:

@@ -30,7 +30,7 @@ class MethodInfo:
 
     ``params``: name -> default, in declaration order; ``main_param``: the parameter the
     study sweeps as ``steps`` (None where the method has none); ``sources``: every file the
-    composed program reads, frame included (for cache keys).
+    composed program reads, frame included, and ``accel.py`` (for cache keys).
     """
 
     name: str
@@ -98,6 +98,8 @@ def method_info(name_or_path: str | Path) -> MethodInfo:
     if main is not None and main not in params:
         raise ShaderError(f"{src.name}: main parameter {main!r} is not a parameter")
     frame = tuple(load_builtin(f).path for f in FRAME_FILES)
+    # accel.py makes the auxiliary maps (min-depth pyramid, cone map) the frame can bind
+    frame += (Path(__file__).with_name("accel.py"),)
     sources = tuple(f.path for f, _ in tree if f.path is not None) + frame
     return MethodInfo(
         name=src.path.stem if is_method_path(name_or_path) else str(name_or_path),

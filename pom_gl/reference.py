@@ -77,22 +77,43 @@ def _as_f32(uv0, view_ts, depth_scale):
     return uv0, delta
 
 
-def linear_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int) -> dict:
+def linear_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int,
+                  start_at_min: bool = True) -> dict:
     """march.glsl ``linearSearch`` for flat arrays uv0 (P, 2), delta (P, 2) float32.
 
+    With the shader's early exits: the search starts at ``i0 = max(0, floor(dmin n) - 1)``
+    (``dmin``: the map's minimum depth), and a constant map fetches nothing;
+    ``start_at_min=False`` runs the full search from the entry point (for comparison).
     Returns d_above, h_above, d_below, h_below (P,) float32 and fetches (P,) int.
     """
     p = uv0.shape[0]
-    h = sample_depth(depth, uv0)
+    depth = np.asarray(depth, dtype=F32)
+    dmin, dmax = F32(depth.min()), F32(depth.max())
+    fn = F32(n)
+    if not start_at_min:
+        dmin = F32(0)
+    if dmax <= dmin and start_at_min:  # constant map: the bracket is known
+        i = int(min(max(np.ceil(dmin * fn), 0), n))
+        if i > 0 and dmin <= F32(i - 1) / fn:
+            i -= 1
+        if i < n and not dmin <= F32(i) / fn:
+            i += 1
+        full = np.full(p, dmin, F32)
+        return {"d_above": np.full(p, F32(i - 1) / fn if i > 0 else F32(0), F32),
+                "h_above": full, "d_below": np.full(p, F32(i) / fn, F32),
+                "h_below": full.copy(), "fetches": np.zeros(p, dtype=np.int64)}
+    i0 = max(0, int(np.floor(dmin * fn)) - 1) if dmin > 0 else 0
+    d0 = F32(i0) / fn
+    h = sample_depth(depth, uv0 if i0 == 0 else uv0 - delta * d0)
     fetches = np.ones(p, dtype=np.int64)
-    d_above = np.zeros(p, F32)
+    d_above = np.full(p, d0, F32)
     h_above = h.copy()
-    d_below = np.zeros(p, F32)
+    d_below = np.full(p, d0, F32)
     h_below = h.copy()
-    active = ~(h <= 0)
-    d_prev = np.zeros(p, F32)
+    active = ~(h <= d0)
+    d_prev = np.full(p, d0, F32)
     h_prev = h.copy()
-    for i in range(1, n + 1):
+    for i in range(i0 + 1, n + 1):
         if not active.any():
             break
         idx = np.nonzero(active)[0]

@@ -28,6 +28,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from pom_gl import accel
 from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import (
     Composed,
@@ -49,13 +50,16 @@ class Heightfield:
 
     ``depth``: (H, W) float32 in [0, 1], row 0 at v = 0; ``albedo``: (Ha, Wa, 3) float32.
     Textures are created once: the f32 (and, on first use, f16) height texture, the
-    albedo, and one baked normal map per depth_scale used.
+    albedo, and one baked normal map per depth_scale used. ``aux``: the auxiliary maps of
+    the accelerated methods (:mod:`pom_gl.accel`) by kind, built on first use or given by
+    :meth:`Renderer.set_aux`.
     """
 
     key: str
     depth: np.ndarray
     albedo: np.ndarray
     textures: dict[str, moderngl.Texture] = field(default_factory=dict)
+    aux: dict[str, Any] = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -203,6 +207,58 @@ class Renderer:
             hf.textures[name] = self._texture(bake_normal_map(hf.depth, depth_scale), 3, "f4")
         return hf.textures[name]
 
+    # -- auxiliary maps of the accelerated methods ----------------------------------------
+
+    AUX_UNIFORMS = {"min_pyramid": "_pom_min_pyramid", "cone_map": "_pom_cone_map"}
+
+    def aux_kinds(self, method: str | Path) -> list[str]:
+        """The auxiliary maps (:data:`pom_gl.accel.AUX_KINDS`) a method's program reads."""
+        prog = self._method_program(method)
+        return [k for k, u in self.AUX_UNIFORMS.items() if prog.get(u, None) is not None]
+
+    def set_aux(self, hf: Heightfield, kind: str, value: Any) -> None:
+        """Give ``hf`` a precomputed auxiliary map (what :func:`pom_gl.accel.build` makes
+        of ``hf.depth``), so the renderer does not build it."""
+        if kind not in accel.AUX_KINDS:
+            raise ValueError(f"unknown auxiliary map {kind!r}; kinds: {accel.AUX_KINDS}")
+        hf.aux[kind] = value
+
+    def _sampled_depth(self, hf: Heightfield, precision: str) -> np.ndarray:
+        """The depth map as the height texture of ``precision`` stores it (f32 values)."""
+        if precision == "f32":
+            return hf.depth
+        name = f"depth_{precision}"
+        if name not in hf.aux:
+            hf.aux[name] = hf.depth.astype(np.float16).astype(np.float32)
+        return hf.aux[name]
+
+    def _aux(self, hf: Heightfield, kind: str, precision: str) -> Any:
+        name = kind if precision == "f32" else f"{kind}_{precision}"
+        if name not in hf.aux:
+            hf.aux[name] = accel.build(kind, self._sampled_depth(hf, precision))
+        return hf.aux[name]
+
+    def _aux_texture(self, hf: Heightfield, kind: str, precision: str) -> moderngl.Texture:
+        name = f"{kind}_{precision}"
+        if name in hf.textures:
+            return hf.textures[name]
+        value = self._aux(hf, kind, precision)
+        if kind == "min_pyramid":
+            levels = [np.ascontiguousarray(lv, np.float32) for lv in value]
+            p = levels[0].shape[0]
+            tex = self.ctx.texture((p, p), 1, data=levels[0].tobytes(), dtype="f4")
+            tex.build_mipmaps(0, len(levels) - 1)
+            for k, lv in enumerate(levels[1:], start=1):
+                tex.write(lv.tobytes(), level=k)
+            tex.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
+            tex.repeat_x = tex.repeat_y = False
+            self.uploads += 1
+        else:
+            tex = self._texture(accel.cone_texture(self._sampled_depth(hf, precision), value),
+                                2, "f4")
+        hf.textures[name] = tex
+        return tex
+
     def _fbo(self, width: int, height: int) -> moderngl.Framebuffer:
         key = (width, height)
         if key not in self._fbos:
@@ -326,6 +382,9 @@ class Renderer:
             "_pom_light_radius": math.radians(float(light_angular_radius)),
             "_pom_shadow_mode": SHADOW_MODES[shadows],
             "_pom_lod_distance": float(lod_distance) if lod_distance else 0.0,
+            "_pom_depth_min": float(self._sampled_depth(hf, precision).min()),
+            "_pom_depth_max": float(self._sampled_depth(hf, precision).max()),
+            "_pom_pyramid_top": max(0, math.ceil(math.log2(max(hf.shape) + 1))),
             **resolved,
         }
         for name, value in uniforms.items():
@@ -340,6 +399,8 @@ class Renderer:
             "_pom_height": lambda: self._height_texture(hf, precision),
             "_pom_albedo": lambda: hf.textures["albedo"],
             "_pom_normal_map": lambda: self._normal_texture(hf, depth_scale),
+            "_pom_min_pyramid": lambda: self._aux_texture(hf, "min_pyramid", precision),
+            "_pom_cone_map": lambda: self._aux_texture(hf, "cone_map", precision),
         }
         for unit, (name, texture) in enumerate(textures.items()):
             u = prog.get(name, None)

@@ -8,7 +8,6 @@ import textwrap
 from collections.abc import Callable
 
 NOT_YET = {
-    "bench": "issue 6 (benchmarks)",
     "stress": "issue 7 (the numerical stress test)",
 }
 
@@ -27,6 +26,7 @@ Examples:
   pom-study check --method-file pom=my_pom.glsl   # would this shader pass the gate?
   pom-study grade my_method.glsl         # grade a parallax method; HTML feedback page
   pom-study grade relief --json          # a built-in, machine-readable
+  pom-study bench                        # run time against error; cold and warm study time
   pom-study cache info                   # entries and bytes per product kind
   pom-study cache clear
 """
@@ -79,6 +79,12 @@ def _cmd_grade(args: argparse.Namespace) -> int:
     from study import grade
 
     return grade.main(args)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from study import bench
+
+    return bench.main(args)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
@@ -155,8 +161,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=16, help="samples per pixel of the shaded image")
     p.add_argument("--out", required=True, help="output folder")
 
-    for name in ("bench", "stress"):
-        verb(name, f"not implemented yet ({NOT_YET[name]})", _not_yet(name))
+    p = verb("bench", "run time against error: fetches, frame time and error per method and "
+             "step count on a preset's scenes; renders/s at 512^2, truth s/view, the study's "
+             "time by stage cold and warm; writes <out>/bench.csv, bench.json and "
+             "<figures>/bench_*.png. Examples: pom-study bench; pom-study bench --scenes "
+             "spikes --methods pom quadtree --elevations 30 20 10 --no-study-timing",
+             _cmd_bench)
+    p.add_argument("--preset", default="quick", help="preset whose scenes are benchmarked")
+    p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
+    p.add_argument("--methods", nargs="+", default=None,
+                   help="methods (names or .glsl paths; default: every built-in method)")
+    p.add_argument("--steps", nargs="+", type=int, default=None,
+                   help="step counts (default: the preset's)")
+    p.add_argument("--elevations", nargs="+", type=float, default=None,
+                   help="replace the views' elevations (default: the preset's views)")
+    p.add_argument("--size", type=int, default=256, help="image width = height, pixels")
+    p.add_argument("--repeats", type=int, default=5, help="timed frames per render (median)")
+    p.add_argument("--threshold", type=float, default=0.5,
+                   help="p95 UV error (texels) of the fetch-ratio comparison")
+    p.add_argument("--rate-size", type=int, default=512,
+                   help="image size of the renders-per-second measurement (0: skip)")
+    p.add_argument("--no-study-timing", action="store_true",
+                   help="skip timing `pom-study run` cold and warm")
+    p.add_argument("--study-preset", default=None,
+                   help="preset timed cold and warm (default: --preset)")
+    p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
+    p.add_argument("--figures", default="report/figures", help="where bench_*.png go")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    verb("stress", f"not implemented yet ({NOT_YET['stress']})", _not_yet("stress"))
 
     p = verb("check", "regression gate: render the fixed check suite, compare every metric "
              "with the committed baseline under per-metric tolerances; exit 1 on a regression",

@@ -194,15 +194,46 @@ def gl_inputs(setting: Setting) -> dict[str, Any]:
     }
 
 
+AUX_SOURCES = ("pom_gl/accel.py",)
+
+
+def aux_map(depth: np.ndarray, kind: str, cache: Cache):
+    """An auxiliary map of the accelerated methods (``pom_gl.accel``: ``min_pyramid``, a
+    list of (P/2^k, P/2^k) float32 levels, or ``cone_map``, (H, W) float32), cached under
+    the depth map's content."""
+    from pom_gl import accel
+
+    inputs = {"depth": depth}
+
+    def compute() -> dict[str, np.ndarray]:
+        value = accel.build(kind, depth)
+        if kind == "min_pyramid":
+            return {f"level_{k}": lv for k, lv in enumerate(value)}
+        return {kind: value}
+
+    memo = (id(cache), kind, hash_inputs(inputs))
+    if memo not in _MEMO:
+        arrays = cache.arrays(kind, inputs, AUX_SOURCES, compute)
+        if kind == "min_pyramid":
+            _MEMO[memo] = [arrays[f"level_{k}"] for k in range(len(arrays))]
+        else:
+            _MEMO[memo] = arrays[kind]
+    return _MEMO[memo]
+
+
 def render_pom(
     setting: Setting, method: str | Path, params: dict[str, Any], cache: Cache
 ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Render one method on one setting with pom_gl: (buffers, stats)."""
+    """Render one method on one setting with pom_gl: (buffers, stats). The auxiliary maps
+    a method reads (min-depth pyramid, cone map) come from the cache."""
     scene = setting.scene
     depth = depth_map(scene, cache)
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
     r = renderer()
     hf = r.heightfield(depth, albedo)
+    for kind in r.aux_kinds(method):
+        if kind not in hf.aux:
+            r.set_aux(hf, kind, aux_map(depth, kind, cache))
     return r.render(hf, method=method, params=params, **gl_inputs(setting))
 
 

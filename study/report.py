@@ -608,6 +608,8 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
                     int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
                    for _, r in floor.iterrows()])
 
+    section_performance(doc, results_dir, report_dir)
+
     doc.h(2, "Environment")
     versions = run.get("versions", {})
     doc.bullets([
@@ -630,6 +632,76 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     write_text_atomic(report_dir / "index.html", doc.html("pom-study report"))
     print(f"wrote {md} and {report_dir / 'index.html'}")
     return md
+
+
+def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
+    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
+    (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
+    drawn here from bench.csv (``study.bench.fig_bench_error_vs_cost``)."""
+    from study import bench
+
+    bench_dir = Path(results_dir).parent / "bench"
+    df = bench.load_table(bench_dir)
+    if df is None or not len(df):
+        return
+    info = json.loads((bench_dir / "bench.json").read_text()) if (
+        bench_dir / "bench.json").exists() else {}
+    cmd = info.get("command") or "pom-study bench"
+    figs = Path(report_dir) / "figures"
+    doc.h(2, "Performance")
+    doc.p(f"{len(df)} renders: {df['method'].nunique()} methods at their step counts on "
+          f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings of "
+          f"{df['scene'].nunique()} scenes at {int(df['size'].iloc[0])} px, each timed as the "
+          f"median of {int(df['repeats'].iloc[0])} frames (wall clock around the draw and "
+          f"`ctx.finish()`, GL renderer `{df['gl_renderer'].iloc[0]}`"
+          + ("" if info.get("timer_queries_meaningful") else
+             "; a software rasterizer, so times are CPU times, useful as ratios")
+          + f"). Made by `{cmd}`; table `{bench_dir / 'bench.csv'}`.")
+    for cost, caption in (("wall_ms", "p95 UV error against frame time"),
+                          ("fetches_view_mean", "p95 UV error against view-ray fetches")):
+        path = bench.fig_bench_error_vs_cost(df, figs, cost)
+        doc.figure(str(path.relative_to(report_dir)),
+                   f"{caption}, one curve per method over its step counts (mean over "
+                   "settings); stars: a method's own default.", cmd)
+    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
+    th = info.get("threshold", 0.5)
+    if ratios:
+        doc.p(f"Fetch ratio of the accelerated methods to POM: per elevation, the cheapest "
+              f"configuration of each whose p95 UV error is at most {th:g} texel in every "
+              "setting at that elevation, its mean view-ray fetches over POM's (same rule); "
+              "the goal is at most 1/4 at 30 deg and below.")
+        doc.table(["elevation", "method", "steps", "fetches", "POM steps", "POM fetches",
+                   "fetch ratio", "frame-time ratio", "goal (<= 30 deg)"],
+                  [[r["elevation"], r["method"], _steps_cell(r["steps"], r["fetches_view_mean"]),
+                    r["fetches_view_mean"],
+                    _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"]),
+                    r["pom_fetches_view_mean"], r["fetch_ratio"], r["wall_ratio"],
+                    "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
+                   for r in ratios])
+    rates = info.get("render_rates") or []
+    if rates:
+        doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "
+              f"parameters ({rates[0]['setting']}):")
+        doc.table(["method", "frame ms", "renders / s"],
+                  [[r["method"], r["wall_ms"], r["renders_per_s"]] for r in rates])
+    truth = [t for t in info.get("truth_times") or [] if t.get("truth_s_per_view") is not None]
+    lines = []
+    if truth:
+        per = sorted(t["truth_s_per_view"] for t in truth)
+        lines.append(f"truth: {fmt(per[len(per) // 2])} s per view (median of {len(per)} "
+                     f"views at {truth[0]['size']} px; the mesh, shared by a scene's views, "
+                     f"at most {fmt(max(t['mesh_s'] for t in truth))} s)")
+    for r in info.get("study_timing") or []:
+        stages = ", ".join(f"{k} {fmt(v)}" for k, v in r["seconds_by_stage"].items())
+        lines.append(f"study {r['run']} (`{r['command']}`): {fmt(r['seconds_total'])} s, "
+                     f"{r['renders_done']} renders, {r['rows_from_cache']} rows from the "
+                     f"cache; by stage (s): {stages}")
+    if lines:
+        doc.bullets(lines)
+
+
+def _steps_cell(steps: Any, cost: Any) -> str:
+    return "" if cost is None else ("default" if steps is None else str(steps))
 
 
 def main(args) -> int:

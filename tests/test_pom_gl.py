@@ -19,7 +19,7 @@ from study.camera import Camera, direction_from_angles
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
 ALL_METHODS = ["bump", "contact", "flat", "normal_map", "offset_limiting", "parallax", "pom",
-               "relief", "secant", "steep"]
+               "quadtree", "relaxed_cone", "relief", "secant", "steep"]
 SEARCHING = ["steep", "pom", "relief", "secant", "contact"]
 DS = 0.1  # depth_scale used throughout
 
@@ -263,23 +263,28 @@ def test_searches_converge_to_exact_hit(renderer):
 
 
 def test_fetch_counts_on_constant_depth(renderer):
-    # D = 0.3, n = 8 steps: samples at d = 0, 1/8, 2/8, 3/8, ...; the first with
-    # 0.3 <= d is i = ceil(0.3 * 8) = 3, so the linear search fetches i + 1 = 4 times.
-    # Relief adds binary_steps, secant adds secant_steps. Contact's second pass runs from
-    # d = 2/8 in steps of 1/32: the first j with 0.3 <= 0.25 + j/32 is j = 2 (2 fetches).
-    # Parallax mapping fetches once, the baselines never. Hard shadows with shadow_steps =
-    # 5 from a point found at the surface (depth 0.3): D = 0.3 stays below the climbing
-    # light ray, so all 5 samples are taken. Steep's point is the layer d = 3/8, 0.075 below
-    # the surface: its first light sample (climbed 3/80) is still 0.0375 under the surface,
-    # more than the bias 0.01, so it is self-shadowed after 1 fetch (steep's acne).
+    # D = 0.3 everywhere, n = 8 steps. The map is constant (min = max = 0.3), so the linear
+    # search fetches nothing (march.glsl's early exit): the first sample with 0.3 <= i/8 is
+    # i = ceil(0.3 * 8) = 3 and the bracket is [2/8, 3/8] with D = 0.3 at both ends, what the
+    # full search would find. Steep and POM stop there (0 fetches); relief adds its
+    # binary_steps, secant its secant_steps. Contact's second pass runs from d = 2/8 in steps
+    # of 1/32: the first j with 0.3 <= 0.25 + j/32 is j = 2 (2 fetches). The quadtree and
+    # relaxed cones answer a plane analytically (0). Parallax mapping fetches once, the
+    # baselines never. Hard shadows with shadow_steps = 5 from a point at the surface (depth
+    # 0.3, or relief's 0.3047): the first light sample is already above the map's minimum
+    # depth plus the bias (0.3 - 0.03 < 0.3 + 0.01), so the light ray ends lit, 0 fetches.
+    # Steep's point is the layer d = 3/8, 0.075 below the surface: its first light sample
+    # (climbed 3/80) is still 0.0375 under the surface, more than the bias 0.01, so it is
+    # self-shadowed after 1 fetch (steep's acne).
     hf = renderer.heightfield(np.full((8, 8), 0.3, np.float32))
     args = view_args(60, size=48)
     light = dict(light_dir=direction_from_angles(45, 10), irradiance=1.0, shadows="hard")
     expected = {
-        "pom": ({"steps": 8}, 4), "steep": ({"steps": 8}, 4),
-        "relief": ({"steps": 8, "binary_steps": 3}, 7),
-        "secant": ({"steps": 8, "secant_steps": 2}, 6),
-        "contact": ({"steps": 8, "refine_steps": 4}, 6),
+        "pom": ({"steps": 8}, 0), "steep": ({"steps": 8}, 0),
+        "relief": ({"steps": 8, "binary_steps": 3}, 3),
+        "secant": ({"steps": 8, "secant_steps": 2}, 2),
+        "contact": ({"steps": 8, "refine_steps": 4}, 2),
+        "quadtree": ({}, 0), "relaxed_cone": ({}, 0),
         "parallax": ({}, 1), "offset_limiting": ({}, 1),
         "flat": ({}, 0), "bump": ({}, 0), "normal_map": ({}, 0),
     }
@@ -291,15 +296,20 @@ def test_fetch_counts_on_constant_depth(renderer):
         cov = buf["coverage"]
         assert cov.sum() > 300
         assert np.all(buf["fetches_view"][cov] == n_view), m
-        n_light = (1 if m == "steep" else 5) if has_shadow else 0
+        n_light = (1 if m == "steep" else 0) if has_shadow else 0
         assert np.all(buf["fetches_light"][cov] == n_light), m
         assert not buf["fetches_view"][~cov].any()
 
 
 def test_pom_adaptive_steps_follow_view_angle(renderer):
-    # steps = 0: n = int(mix(50, 8, viewTS.z)) per pixel; on D = 0.3 it fetches
-    # ceil(0.3 n) + 1 (see above). viewTS.z comes from the same pixel-center rays.
-    hf = renderer.heightfield(np.full((8, 8), 0.3, np.float32))
+    # steps = 0: n = int(mix(50, 8, viewTS.z)) per pixel; on D = 0.3 the full linear search
+    # fetches ceil(0.3 n) + 1 (samples 0 .. ceil(0.3 n)). One texel at D = 0 in a corner of
+    # a 64 x 64 map keeps the map's minimum depth at 0, so no early exit shortens the search
+    # (tests/test_fast_methods.py covers that); its footprint, under 1% of the
+    # pixels, is inside the 2% allowed. viewTS.z comes from the same pixel-center rays.
+    depth = np.full((64, 64), 0.3, np.float32)
+    depth[0, 0] = 0.0
+    hf = renderer.heightfield(depth)
     args = view_args(30, size=48)
     buf, _ = renderer.render(hf, **args, depth_scale=DS, method="pom")
     _, vts, inside = entry(args)

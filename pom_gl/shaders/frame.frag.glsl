@@ -9,7 +9,9 @@
 //     uv - viewTS.xy / viewTS.z * depthScale * d.
 //
 // The public API a method may use: fetchDepth, heightTexelSize, heightNormal,
-// normalMapNormal, lodSteps, clampSteps, shadowMode, lightAngularRadius, POM_MAX_STEPS.
+// normalMapNormal, lodSteps, clampSteps, shadowMode, lightAngularRadius, POM_MAX_STEPS;
+// for early exits and the accelerated methods mapMinDepth, mapMaxDepth, cellCoord,
+// minPyramidTop, fetchMinDepth, fetchCellCorners, fetchConeDepth.
 // Everything named _pom* is private to the frame.
 
 #define POM_MAX_STEPS 1024      // every step count is clamped to [1, POM_MAX_STEPS]
@@ -36,6 +38,12 @@ uniform float _pom_irradiance;      // E
 uniform float _pom_light_radius;    // angular radius, radians
 uniform int _pom_shadow_mode;       // 0 none, 1 hard, 2 soft
 uniform float _pom_lod_distance;    // <= 0: LOD off
+uniform float _pom_depth_min;       // min and max of the depth map (early exits)
+uniform float _pom_depth_max;
+uniform sampler2D _pom_min_pyramid; // R32F min-depth pyramid, one mip level per level (quadtree)
+uniform int _pom_pyramid_top;       // its last level (1 x 1)
+uniform sampler2D _pom_cone_map;    // RG32F (depth D, relaxed cone ratio), LINEAR, CLAMP_TO_EDGE
+
 
 // ---- the one fetch counter ---------------------------------------------------------------
 float _pom_fetch_count = 0.0;   // reset by main() before parallax() and before shadow()
@@ -87,6 +95,42 @@ int lodSteps(int steps) {
 
 int shadowMode() { return _pom_shadow_mode; }          // 1 hard, 2 soft
 float lightAngularRadius() { return _pom_light_radius; } // radians
+
+// ---- the map's range and the auxiliary maps of the accelerated methods (pom_gl/accel.py) --
+// The min and max depth are constants of the map (not fetches): a ray above mapMinDepth()
+// cannot meet the surface, and a map with mapMaxDepth() <= mapMinDepth() is a plane.
+float mapMinDepth() { return _pom_depth_min; }
+float mapMaxDepth() { return _pom_depth_max; }
+
+// Cell coordinates of a UV: s = uv * (W, H) + 1/2. Cell [ci, cj] = floor(s).yx spans the
+// bilinear patch between texel centers [ci - 1 .. ci, cj - 1 .. cj] (clamped at the border).
+vec2 cellCoord(vec2 uv) { return uv * _pom_height_size + 0.5; }
+
+// The min-depth pyramid: the shallowest depth of the surface over a node of 2^level x
+// 2^level cells (level 0: one cell); 1 (never blocks) outside the pyramid. Counts one fetch.
+int minPyramidTop() { return _pom_pyramid_top; }
+float fetchMinDepth(ivec2 node, int level) {
+    _pom_fetch_count += 1.0;
+    int n = 1 << (_pom_pyramid_top - level);
+    if (any(lessThan(node, ivec2(0))) || any(greaterThanEqual(node, ivec2(n)))) return 1.0;
+    return texelFetch(_pom_min_pyramid, node, level).r;
+}
+
+// The four corner depths of a level-0 cell, (c00, c10, c01, c11) with c_xy at
+// (s, t) = (cj + x, ci + y): one textureGather of the height texture, clamped to edge.
+// Counts one fetch (one texture instruction, like a bilinear fetch of the same 4 texels).
+vec4 fetchCellCorners(ivec2 cell) {
+    _pom_fetch_count += 1.0;
+    vec4 g = textureGather(_pom_height, vec2(cell) / _pom_height_size, 0);
+    return vec4(g.w, g.z, g.x, g.y);
+}
+
+// (D(uv), relaxed cone ratio at uv): one bilinear fetch of the cone map. Counts one fetch.
+vec2 fetchConeDepth(vec2 uv) {
+    _pom_fetch_count += 1.0;
+    return textureLod(_pom_cone_map, uv, 0.0).rg;
+}
+
 
 // ---- the method --------------------------------------------------------------------------
 #include <method>

@@ -23,16 +23,35 @@ vec2 rayDelta(vec3 viewTS, float depthScale) {
 
 // Linear search: samples at d_i = i / n for i = 0, 1, ..., n (i = 0 is the entry point,
 // fetched, not assumed at the top); stops at the first i with D <= d_i.
-// Fetches: i_hit + 1. A hit at i = 0 (D(uv0) = 0) gives dAbove = dBelow = 0.
+// A hit at i = 0 (D(uv0) = 0) gives dAbove = dBelow = 0.
+// Early exits, with the same result as the full search: no sample shallower than the map's
+// minimum depth can be at or below the surface (D >= mapMinDepth() > d_i), so the search
+// starts at i0 = max(0, floor(dMin n) - 1), the last sample certainly above it (fetched as
+// the bracket's upper end; the margin of one step absorbs rounding). On a constant map
+// (min = max = c) nothing is fetched: the first sample with c <= d_i is known, and so is the
+// bracket (both ends at depth c).
+// Fetches: i_hit - i0 + 1; 0 on a constant map.
 RayBracket linearSearch(vec2 uv0, vec2 delta, int n) {
     RayBracket r;
-    float h = fetchDepth(uv0);
-    r.dAbove = 0.0; r.hAbove = h; r.dBelow = 0.0; r.hBelow = h;
-    r.found = h <= 0.0;
+    float dMin = mapMinDepth();
+    float fn = float(n);
+    if (mapMaxDepth() <= dMin) {
+        int i = clamp(int(ceil(dMin * fn)), 0, n);
+        if (i > 0 && dMin <= float(i - 1) / fn) i -= 1;   // the first i with c <= i / n,
+        if (i < n && !(dMin <= float(i) / fn)) i += 1;    // as the search compares it
+        r.dAbove = i > 0 ? float(i - 1) / fn : 0.0; r.hAbove = dMin;
+        r.dBelow = float(i) / fn; r.hBelow = dMin;
+        r.found = true;
+        return r;
+    }
+    int i0 = dMin > 0.0 ? max(0, int(floor(dMin * fn)) - 1) : 0;
+    float dPrev = float(i0) / fn;
+    float h = fetchDepth(i0 == 0 ? uv0 : uv0 - delta * dPrev);
+    r.dAbove = dPrev; r.hAbove = h; r.dBelow = dPrev; r.hBelow = h;
+    r.found = h <= dPrev;
     if (r.found) return r;
-    float dPrev = 0.0;
     float hPrev = h;
-    for (int i = 1; i <= n; ++i) {
+    for (int i = i0 + 1; i <= n; ++i) {
         float d = float(i) / float(n);
         float hi = fetchDepth(uv0 - delta * d);
         if (hi <= d) {

@@ -16,7 +16,8 @@
 // Samples: n = shadow_steps, at climbed depth t_k = depth * (k + 0.5) / n, k = 0..n-1
 // (none at the start point, none at the top where nothing can occlude); the ray point
 // there is uv + lightTS.xy / lightTS.z * depthScale * t_k at depth depth - t_k.
-// Fetches: n, fewer on an early exit (hard: first blocker; soft: fully occluded).
+// Fetches: n, fewer on an early exit (hard: first blocker; soft: fully occluded; both:
+// the light ray above the map's minimum depth).
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
 //
 // Parameters:
@@ -39,6 +40,18 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float alphaMax = -1e9;
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
+        // Early exit: once the light ray is above the map's minimum depth (plus the bias),
+        // no sample from here on can find a blocker (D >= mapMinDepth()). Hard: lit. Soft:
+        // the blocker angles of the remaining samples are at most that of a blocker at the
+        // minimum depth here, which only falls as t grows; stop once it cannot raise
+        // alphaMax (or alphaMax cannot matter, below -rho). The result is unchanged.
+        float top = (depth - t) - mapMinDepth() - shadow_bias;
+        if (top <= 0.0) {
+            if (!soft) return 1.0;
+            float eTop = depthScale * top;
+            float alphaTop = atan(eTop * cosEl, depthScale * t / lightTS.z + eTop * lightTS.z);
+            if (alphaTop <= max(alphaMax, -rho)) break;
+        }
         float h = fetchDepth(uv + delta * t);
         float excess = (depth - t) - h - shadow_bias;  // > 0: surface above the light ray
         if (!soft) {

@@ -1,0 +1,144 @@
+"""Auxiliary maps of the accelerated methods, precomputed in numpy once per heightfield.
+
+Both describe the surface function ``D(u, v)`` (bilinear on texel centers, clamp to edge) in
+the depth convention (0 = top, 1 = deepest):
+
+* :func:`min_pyramid`: the **min-depth pyramid** of the ``quadtree`` method (maximum mipmaps,
+  Tevs et al. 2008; quadtree displacement mapping, Drobot 2009). Level 0 has one entry per
+  *cell between texel centers*: with cell coordinates ``s = u W + 1/2``, ``t = v H + 1/2``,
+  cell ``[ci, cj]`` covers ``s in [cj, cj + 1]``, ``t in [ci, ci + 1]``, where ``D`` is the
+  bilinear patch of texels ``[ci - 1 .. ci, cj - 1 .. cj]`` (indices clamped: the border
+  cells hold the clamped halves). A bilinear patch lies between its corner values, so the
+  minimum of the four corners is the exact shallowest depth of the cell. Level ``k + 1`` is
+  the minimum of 2 x 2 entries of level ``k``. Level 0 is padded to a power of two ``P``
+  with 1 (the deepest depth: padding never blocks a ray, and it lies outside the patch).
+  Every level's entry is a conservative bound: no point of the surface over a node is
+  shallower than it.
+* :func:`relaxed_cone_map`: the **relaxed cone ratio** per texel of the ``relaxed_cone``
+  method (Policarpo & Oliveira, GPU Gems 3 ch. 18, 2007), in UV units per unit of depth.
+
+The renderer builds them on first use (``Renderer.aux_map``); ``study`` passes cached copies
+(``Renderer.set_aux``) so each is computed once per heightfield.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+AUX_KINDS = ("min_pyramid", "cone_map")
+
+
+def min_pyramid(depth: np.ndarray) -> list[np.ndarray]:
+    """The min-depth pyramid of a depth map: a list of (P / 2^k, P / 2^k) float32 levels.
+
+    ``depth``: (H, W) in [0, 1]. Level 0 is the (H + 1, W + 1) grid of cell minima (see the
+    module docstring) padded with 1 to P x P, P the smallest power of two >= max(H, W) + 1;
+    the last level is 1 x 1 and holds the map's minimum depth.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {d.shape}")
+    h, w = d.shape
+    pad = np.pad(d, 1, mode="edge")  # (H + 2, W + 2): clamped neighbours
+    # cell [ci, cj] has corners texels [ci-1..ci, cj-1..cj] = pad[ci..ci+1, cj..cj+1]
+    cells = np.minimum(np.minimum(pad[:-1, :-1], pad[:-1, 1:]),
+                       np.minimum(pad[1:, :-1], pad[1:, 1:]))  # (H + 1, W + 1)
+    p = 1 << max(0, math.ceil(math.log2(max(h, w) + 1)))
+    level = np.ones((p, p), np.float32)
+    level[: h + 1, : w + 1] = cells
+    levels = [level]
+    while level.shape[0] > 1:
+        level = np.minimum(np.minimum(level[0::2, 0::2], level[0::2, 1::2]),
+                           np.minimum(level[1::2, 0::2], level[1::2, 1::2]))
+        levels.append(level)
+    return levels
+
+
+def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
+    """Relaxed cone ratios, (H, W) float32, UV units per unit of depth, in [0, max_ratio].
+
+    Policarpo & Oliveira's relaxed cone at texel A (apex on the surface at A, opening
+    upward) is the widest cone that a viewing ray entering it from above crosses the
+    surface at most once inside: it is limited only by the points where a ray from the top
+    of A's column, (a, depth 0), *leaves* the solid. A surface point q is such an exit point
+    when, along the direction o = q - a, the surface falls away faster than that ray
+    descends: D'(q; o) > D(q) / |o|. On the bilinear surface the shallowest exits of a face
+    lie on its upper edge, at texel centers, where the one-sided derivative leaving q along o
+    is ``(|o_x| dD_x + |o_y| dD_y) / |o|`` (dD: the difference to the next texel in the
+    direction of o, 0 beyond the map's edge: clamp). So, in texel units,
+
+        exit(a, q)  <=>  |o_x| dD_x(q) + |o_y| dD_y(q) > D(q),
+        ratio(A)    =    min over exits q with D(q) < D(A) of |o|_uv / (D(A) - D(q)),
+
+    capped at ``max_ratio``; |o|_uv = |(o_x / W, o_y / H)|. Vectorized over texels, one pass
+    per offset o in order of length, stopping at the length no texel's ratio can still
+    undercut (ratio(A) <= |o|_uv / (D(A) - min D)).
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {d.shape}")
+    h, w = d.shape
+    dmin, dmax = float(d.min()), float(d.max())
+    ratio = np.full((h, w), np.float32(max_ratio), np.float32)
+    if dmax <= dmin:
+        return ratio
+    # one-sided differences to the next texel in +x, -x, +y, -y (0 beyond the edge)
+    dxp = np.zeros_like(d)
+    dxm = np.zeros_like(d)
+    dyp = np.zeros_like(d)
+    dym = np.zeros_like(d)
+    dxp[:, :-1] = d[:, 1:] - d[:, :-1]
+    dxm[:, 1:] = d[:, :-1] - d[:, 1:]
+    dyp[:-1, :] = d[1:, :] - d[:-1, :]
+    dym[1:, :] = d[:-1, :] - d[1:, :]
+    # offsets within the largest radius any ratio could need, by increasing UV length
+    reach = max_ratio * (dmax - dmin)  # UV
+    rx, ry = min(w - 1, int(math.ceil(reach * w))), min(h - 1, int(math.ceil(reach * h)))
+    oy, ox = np.mgrid[-ry:ry + 1, -rx:rx + 1]
+    length = np.hypot(ox / w, oy / h)
+    keep = (length > 0) & (length <= reach)
+    order = np.argsort(length[keep], kind="stable")
+    offsets = np.stack([oy[keep][order], ox[keep][order], length[keep][order]], axis=1)
+    headroom = d - np.float32(dmin)  # D(A) - min D
+    need = float((ratio * headroom).max())
+    for k, (dy_, dx_, dist) in enumerate(offsets):
+        if k % 256 == 0:
+            need = float((ratio * headroom).max())
+        if dist >= need:
+            break
+        dy_, dx_ = int(dy_), int(dx_)
+        # A = [i0:i1, j0:j1], q = A + (dy_, dx_)
+        i0, i1 = max(0, -dy_), min(h, h - dy_)
+        j0, j1 = max(0, -dx_), min(w, w - dx_)
+        if i0 >= i1 or j0 >= j1:
+            continue
+        q = d[i0 + dy_:i1 + dy_, j0 + dx_:j1 + dx_]
+        fx = (dxp if dx_ > 0 else dxm)[i0 + dy_:i1 + dy_, j0 + dx_:j1 + dx_]
+        fy = (dyp if dy_ > 0 else dym)[i0 + dy_:i1 + dy_, j0 + dx_:j1 + dx_]
+        exits = (abs(dx_) * fx + abs(dy_) * fy) > q
+        a = d[i0:i1, j0:j1]
+        rise = a - q
+        ok = exits & (rise > 0)
+        if not ok.any():
+            continue
+        cand = np.where(ok, np.float32(dist) / np.where(ok, rise, 1.0), np.inf)
+        block = ratio[i0:i1, j0:j1]
+        np.minimum(block, cand.astype(np.float32), out=block)
+    return ratio
+
+
+def cone_texture(depth: np.ndarray, cone: np.ndarray) -> np.ndarray:
+    """(H, W, 2) float32: depth and cone ratio, the RG texture ``fetchConeDepth`` reads."""
+    return np.ascontiguousarray(np.stack([np.asarray(depth, np.float32),
+                                          np.asarray(cone, np.float32)], axis=-1))
+
+
+def build(kind: str, depth: np.ndarray):
+    """The auxiliary map ``kind`` (:data:`AUX_KINDS`) of a depth map."""
+    if kind == "min_pyramid":
+        return min_pyramid(depth)
+    if kind == "cone_map":
+        return relaxed_cone_map(depth)
+    raise ValueError(f"unknown auxiliary map {kind!r}; kinds: {AUX_KINDS}")

@@ -1,0 +1,126 @@
+// Quadtree traversal of a min-depth pyramid (maximum mipmaps)
+//
+// Source: A. Tevs, I. Ihrke, H.-P. Seidel, "Maximum Mipmaps for Fast, Accurate, and
+// Scalable Dynamic Height Field Rendering", I3D 2008; M. Drobot, "Quadtree Displacement
+// Mapping with Height Blending", GPU Pro, 2010 (GDC Europe 2009).
+//
+// The ray walks down a pyramid of the shallowest depth over nodes of 2^k x 2^k cells
+// (pom_gl/accel.py min_pyramid; built once per heightfield). Level-0 cells are the bilinear
+// patches between texel centers, so the bound is exact for the surface function. At a node
+// whose minimum the ray does not reach before leaving it, the ray skips the whole node and
+// climbs a level; otherwise it advances to the node's minimum depth and descends. In a cell
+// it meets the bilinear patch analytically: along the ray D - d is a quadratic in d, and the
+// first root in the cell is the visible point (one textureGather of the 4 corners). So the
+// hit is the first intersection with the surface function, to float32 rounding, found in
+// about (levels + cells crossed near the surface) fetches instead of a fixed step count. The
+// ray starts at the map's minimum depth, at a level set by the length of its way down
+// (straight down: level 0, one fetch); a constant map is answered without a fetch. A ray
+// that leaves the patch first is discarded (its returned UV is outside [0, 1]^2).
+// Fetches: one per node visited (fetchMinDepth, or fetchCellCorners in a cell); at most
+// `steps` when steps > 0. Shadows: shadow.glsl.
+//
+// Parameters:
+//   steps  0  node visits before giving up (the deepest point known above the surface is
+//             returned); 0 = until the hit (at most 2048)
+// Main parameter: steps
+
+#include "march.glsl"
+#include "shadow.glsl"
+
+uniform int steps = 0;
+
+// First ray depth in [d0, d1] where the ray meets the bilinear patch of a cell, or -1.
+// Corners c = (c00, c10, c01, c11); the ray is p(d) = p0 + dir * d in cell coordinates and
+// the cell's origin corner is `origin`. With local coordinates f(d) = p(d) - origin,
+// D(f) = c00 + bx fx + by fy + bxy fx fy, so g(tau) = D(p(d0 + tau)) - (d0 + tau) is
+// g0 + g1 tau + g2 tau^2; the first root in [0, d1 - d0] is taken (g0 > 0 above).
+float cellHit(vec2 p0, vec2 dir, vec2 origin, vec4 c, float d0, float d1) {
+    vec2 f = p0 + dir * d0 - origin;
+    float bx = c.y - c.x;
+    float by = c.z - c.x;
+    float bxy = c.x - c.y - c.z + c.w;
+    float g0 = c.x + bx * f.x + by * f.y + bxy * f.x * f.y - d0;
+    if (g0 <= 0.0) return d0;
+    float g1 = bx * dir.x + by * dir.y + bxy * (f.x * dir.y + f.y * dir.x) - 1.0;
+    float g2 = bxy * dir.x * dir.y;
+    float len = d1 - d0;
+    float tau = -1.0;
+    if (abs(g2) * len <= 1e-7 * max(abs(g1), 1e-30)) {
+        if (g1 < 0.0) tau = -g0 / g1;
+    } else {
+        float disc = g1 * g1 - 4.0 * g2 * g0;
+        if (disc >= 0.0) {
+            float q = -0.5 * (g1 + (g1 >= 0.0 ? 1.0 : -1.0) * sqrt(disc));
+            float r1 = q / g2;
+            float r2 = q != 0.0 ? g0 / q : -1.0;
+            float lo = min(r1, r2);
+            float hi = max(r1, r2);
+            tau = lo >= 0.0 ? lo : hi;
+        }
+    }
+    if (tau >= 0.0 && tau <= len) return d0 + tau;
+    return -1.0;
+}
+
+// After leaving `node` at depth d: 1 if the ray also left the node's parent (climb a
+// level, as in Tevs et al.), else 0 (stay: the next node is a sibling).
+int climb(vec2 p0, vec2 dir, vec2 nudge, vec2 node, float d, float cellSize) {
+    vec2 next = floor((p0 + dir * d + nudge) / cellSize);
+    return any(notEqual(floor(next * 0.5), floor(node * 0.5))) ? 1 : 0;
+}
+
+vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
+    vec2 delta = rayDelta(viewTS, depthScale);
+    float d = mapMinDepth();                      // nothing is shallower: start there
+    if (mapMaxDepth() <= d) return rayPoint(uv, delta, d);  // a plane: the hit is analytic
+    vec2 size = 1.0 / heightTexelSize();
+    vec2 p0 = cellCoord(uv);                      // the entry point in cell coordinates
+    vec2 dir = -delta * size;                     // cells per unit of depth
+    vec2 nudge = sign(dir) * 1e-3;                // on a boundary, pick the cell ahead
+    vec2 lo = vec2(0.5);                          // the patch [0, 1]^2 in cell coordinates
+    vec2 hi = size + 0.5;
+    int top = minPyramidTop();
+    // Start at half the level whose nodes span the ray's whole way down to depth 1 (nodes
+    // 2^k wide for a way of 4^k cells): coarser nodes only help a ray that falls deep, finer
+    // ones find a hit near the entry in fewer fetches (measured by pom-study bench: fewer
+    // mean fetches than starting at the full level or at level 0 on the quick scenes).
+    float travel = length(dir) * (1.0 - d);
+    int level = clamp(int(ceil(0.5 * log2(max(travel, 1.0)))), 0, top);
+    int n = steps > 0 ? clampSteps(lodSteps(steps)) : 2 * POM_MAX_STEPS;
+    for (int it = 0; it < n; ++it) {
+        vec2 p = p0 + dir * d;
+        if (any(lessThan(p, lo)) || any(greaterThan(p, hi))) break;  // left the patch
+        float cellSize = float(1 << level);
+        vec2 node = floor((p + nudge) / cellSize);
+        // depth at which the ray leaves the node (its far sides in the direction of travel)
+        vec2 far = (node + step(0.0, dir)) * cellSize;
+        vec2 tExit = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
+                          dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+        float dExit = max(min(tExit.x, tExit.y), d);
+        if (level == 0) {
+            vec4 c = fetchCellCorners(ivec2(node));
+            float cmin = min(min(c.x, c.y), min(c.z, c.w));
+            if (cmin <= min(dExit, 1.0)) {
+                float dHit = cellHit(p0, dir, node, c, d, min(dExit, 1.0));
+                if (dHit >= 0.0) return rayPoint(uv, delta, dHit);
+            }
+            d = dExit;
+            level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+        } else {
+            float m = fetchMinDepth(ivec2(node), level);
+            if (m >= dExit) {
+                d = dExit;                        // passes over the whole node
+                level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+            } else {
+                d = max(d, m);                    // cannot meet the surface above m here
+                level -= 1;
+            }
+        }
+        if (d > 1.0) break;
+    }
+    return rayPoint(uv, delta, d);
+}
+
+float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
+    return shadowMarch(uv, depth, lightTS, depthScale);
+}

@@ -1,0 +1,496 @@
+"""``pom-study bench``: run time against error, per method and step count.
+
+For every setting (scene x view x light) of a preset's scenes, rendered at ``--size``
+pixels, and every method at every step count (as the sweep plans them, shadow steps =
+steps), the bench measures
+
+* fetches per pixel (view ray, light ray, both: deterministic),
+* frame time: the median over ``--repeats`` frames of pom_gl's ``wall_ms`` (wall clock
+  around the draw and ``ctx.finish()``), after one warm-up frame; ``gpu_ms`` (GL timer
+  query) only where it means something (not on llvmpipe),
+* error against the truth of the same view (``study.metrics``: silhouette, UV, shadow,
+  depth; no image metrics, which cost more than the render),
+
+and writes ``<out>/bench.csv`` (one row per render), ``bench.json`` (summary) and the
+figures ``bench_error_vs_time.png`` / ``bench_error_vs_fetches.png`` (one curve per method).
+It also measures GL renders per second at ``--rate-size`` (512) per method, the truth's
+seconds per view (from the truth's own timing record), and, unless ``--no-study-timing``,
+the whole study's time by stage: ``pom-study run`` of ``--study-preset`` in a subprocess with
+a fresh cache and results folder (cold), then again (warm), read from its ``run.json``.
+
+The **fetch ratio** is the bench's answer to "how much cheaper is an accelerated method at
+the same accuracy": per elevation, each method's cheapest configuration whose p95 UV error is
+at most ``--threshold`` texels in every setting at that elevation, its mean view fetches
+divided by POM's (same rule). It is a measurement, never asserted in a timed test.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study import drive, metrics
+from study.cache import Cache, atomic_path, write_text_atomic
+
+CSV_COLUMNS = (
+    "scene", "view", "elevation", "azimuth", "light", "method", "steps", "params", "size",
+    "repeats", "fetches_view_mean", "fetches_light_mean", "fetches_mean", "fetches_p95",
+    "fetches_max", "wall_ms", "wall_ms_min", "gpu_ms", "wall_ratio_flat", "covered_px",
+    "sil_1miou", "uv_err_mean", "uv_err_p95", "uv_err_p99", "uv_err_max", "uv_frac_gt1",
+    "shadow_mad", "depth_err_mean", "loop_budget_px", "gl_renderer", "git_commit",
+)
+FAST_METHODS = ("quadtree", "relaxed_cone")
+BASELINE = "pom"
+STAGES = ("heightfield", "mesh", "truth", "gl", "metrics", "images", "floor", "report")
+
+
+# -- the settings and the renders ---------------------------------------------------------
+
+
+def bench_settings(preset, scenes: list[str] | None, size: int,
+                   elevations: list[float] | None = None) -> list[drive.Setting]:
+    """The preset's settings with every view rendered at ``size`` x ``size`` pixels;
+    ``elevations`` replaces the views' elevations (one view per elevation and azimuth)."""
+    chosen = preset.load_scenes()
+    if scenes:
+        unknown = sorted(set(scenes) - {s.name for s in chosen})
+        if unknown:
+            raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
+                             f"({', '.join(s.name for s in chosen)})")
+        chosen = [s for s in chosen if s.name in scenes]
+    out = []
+    for scene in chosen:
+        views = scene.views
+        if elevations:
+            azimuths = sorted({v.azimuth for v in views})
+            views = tuple(replace(views[0], name=f"el{el:g}_az{az:g}", elevation=float(el),
+                                  azimuth=az) for el in elevations for az in azimuths)
+        views = tuple(replace(v, width=size, height=size) for v in views)
+        out.extend(drive.settings_of(replace(scene, views=views), preset.truth_spp,
+                                     preset.shadow_rays, preset.mesh_refine))
+    return out
+
+
+def _median(values: list[float]) -> float:
+    return float(statistics.median(values))
+
+
+def time_render(setting: drive.Setting, method: str, params: dict[str, Any], cache: Cache,
+                repeats: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """One warm-up frame, then ``repeats`` timed frames; (buffers, stats) of the last, with
+    ``wall_ms`` / ``gpu_ms`` replaced by their medians and ``wall_ms_min`` added."""
+    drive.render_pom(setting, method, params, cache)  # compile, upload, warm caches
+    walls, gpus = [], []
+    bufs, stats = {}, {}
+    for _ in range(max(1, repeats)):
+        bufs, stats = drive.render_pom(setting, method, params, cache)
+        walls.append(stats["wall_ms"])
+        gpus.append(stats["gpu_ms"])
+    stats = {**stats, "wall_ms": _median(walls), "wall_ms_min": float(min(walls)),
+             "gpu_ms": _median(gpus) if stats.get("gpu_ms_meaningful") else None}
+    return bufs, stats
+
+
+def bench_rows(settings: list[drive.Setting], methods: list[str], steps: tuple[int, ...],
+               cache: Cache, repeats: int, progress: bool = True) -> list[dict[str, Any]]:
+    """One row per (setting, method, step count): cost, frame time and error."""
+    from tqdm import tqdm
+
+    from study import sweep
+
+    commit = sweep.git_commit()
+    plan = [(s, j) for s in settings
+            for m in methods for j in sweep.jobs_for(m, steps, True, s.shadows)]
+    rows = []
+    bar = tqdm(total=len(plan), disable=not progress, unit="render", file=sys.stderr,
+               dynamic_ncols=True)
+    truths: dict[str, Any] = {}
+    for setting, job in plan:
+        bar.set_description(f"{setting.label()} {job.label}")
+        label = setting.label()
+        if label not in truths:
+            truths[label] = drive.truth_of(setting, cache)
+        truth = truths[label]
+        bufs, stats = time_render(setting, job.method, job.params_dict(), cache, repeats)
+        depth_shape = drive.depth_map(setting.scene, cache).shape
+        light = setting.light
+        m = metrics.compute(
+            truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
+            setting.scene.patch_size,
+            metrics.MetricOptions(shadows=setting.shadows,
+                                  hard_light=light is not None and light.angular_radius == 0,
+                                  image=False))
+        cov = bufs["coverage"]
+        fv = bufs["fetches_view"][cov].astype(np.float64)
+        fl = bufs["fetches_light"][cov].astype(np.float64)
+        rows.append({
+            "scene": setting.scene.name, "view": setting.view.name,
+            "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
+            "light": light.name if light else None,
+            "method": job.method, "steps": job.steps,
+            "params": json.dumps(stats.get("params", job.params_dict()), sort_keys=True),
+            "size": setting.view.width, "repeats": repeats,
+            "fetches_view_mean": float(fv.mean()) if fv.size else None,
+            "fetches_light_mean": float(fl.mean()) if fl.size else None,
+            "fetches_mean": m["fetches_mean"], "fetches_p95": m["fetches_p95"],
+            "fetches_max": m["fetches_max"],
+            "wall_ms": stats["wall_ms"], "wall_ms_min": stats["wall_ms_min"],
+            "gpu_ms": stats["gpu_ms"], "wall_ratio_flat": None,
+            "covered_px": int(cov.sum()),
+            **{k: m[k] for k in ("sil_1miou", "uv_err_mean", "uv_err_p95", "uv_err_p99",
+                                 "uv_err_max", "uv_frac_gt1", "shadow_mad", "depth_err_mean")},
+            "loop_budget_px": stats.get("loop_budget_px"),
+            "gl_renderer": stats.get("gl_renderer"), "git_commit": commit,
+        })
+        bar.update()
+    bar.close()
+    # frame time as a ratio to flat texturing of the same setting (where flat was timed)
+    flat = {(r["scene"], r["view"], r["light"]): r["wall_ms"] for r in rows
+            if r["method"] == "flat"}
+    for r in rows:
+        base = flat.get((r["scene"], r["view"], r["light"]))
+        r["wall_ratio_flat"] = r["wall_ms"] / base if base else None
+    return rows
+
+
+def to_frame(rows: list[dict[str, Any]]):
+    import pandas as pd
+
+    df = pd.DataFrame(rows, columns=list(CSV_COLUMNS))
+    df["steps"] = df["steps"].astype("Int64")
+    return df
+
+
+def load_table(bench_dir: Path):
+    """``bench.csv`` of a bench folder as a DataFrame, or None."""
+    import pandas as pd
+
+    path = Path(bench_dir) / "bench.csv"
+    if not path.exists():
+        return None
+    df = pd.read_csv(path)
+    df["steps"] = df["steps"].astype("Int64")
+    return df
+
+
+# -- summaries ----------------------------------------------------------------------------
+
+
+def configs(df) -> list[tuple[str, Any]]:
+    """(method, steps) pairs in the table; steps is None for a method's own default."""
+    keys = zip(df["method"], df["steps"].astype("Float64").fillna(-1), strict=True)
+    return [(m, None if s == -1 else int(s)) for m, s in sorted(set(keys))]
+
+
+def _rows_of(df, method: str, steps):
+    sel = df["method"] == method
+    sel &= df["steps"].isna() if steps is None else (df["steps"] == steps)
+    return df[sel.fillna(False)]
+
+
+def cheapest_passing(df, method: str, threshold: float) -> dict[str, Any] | None:
+    """The configuration of ``method`` with the fewest mean view fetches whose p95 UV error
+    is <= ``threshold`` texels in every setting of ``df`` (all of them rendered); None if
+    none passes."""
+    best = None
+    for m, steps in configs(df):
+        if m != method:
+            continue
+        rows = _rows_of(df, m, steps)
+        if rows["uv_err_p95"].isna().any() or not len(rows):
+            continue
+        if float(rows["uv_err_p95"].max()) > threshold:
+            continue
+        cost = float(rows["fetches_view_mean"].mean())
+        if best is None or cost < best["fetches_view_mean"]:
+            best = {"method": m, "steps": steps, "fetches_view_mean": cost,
+                    "fetches_mean": float(rows["fetches_mean"].mean()),
+                    "wall_ms": float(rows["wall_ms"].mean()),
+                    "uv_err_p95_worst": float(rows["uv_err_p95"].max())}
+    return best
+
+
+def fetch_ratios(df, threshold: float = 0.5, methods=FAST_METHODS,
+                 baseline: str = BASELINE) -> list[dict[str, Any]]:
+    """Per elevation and method: the cheapest passing configuration of the method and of
+    the baseline (POM) and the ratio of their mean view fetches (see the module doc)."""
+    out = []
+    for el in sorted(df["elevation"].unique(), reverse=True):
+        sub = df[df["elevation"] == el]
+        base = cheapest_passing(sub, baseline, threshold)
+        for m in methods:
+            if m not in set(sub["method"]):
+                continue
+            mine = cheapest_passing(sub, m, threshold)
+            ratio = (mine["fetches_view_mean"] / base["fetches_view_mean"]
+                     if mine and base and base["fetches_view_mean"] > 0 else None)
+            out.append({
+                "elevation": float(el), "method": m, "threshold": threshold,
+                "steps": mine["steps"] if mine else None,
+                "fetches_view_mean": mine["fetches_view_mean"] if mine else None,
+                "pom_steps": base["steps"] if base else None,
+                "pom_fetches_view_mean": base["fetches_view_mean"] if base else None,
+                "fetch_ratio": ratio,
+                "wall_ratio": (mine["wall_ms"] / base["wall_ms"] if mine and base else None),
+                "goal_met": None if ratio is None or el > 30 else bool(ratio <= 0.25),
+            })
+    return out
+
+
+def frame_time_ratios(df) -> list[dict[str, Any]]:
+    """Per (method, steps): the median over settings of frame time / flat texturing's."""
+    out = []
+    for m, steps in configs(df):
+        rows = _rows_of(df, m, steps)
+        r = rows["wall_ratio_flat"].dropna()
+        out.append({"method": m, "steps": steps,
+                    "wall_ms_median": float(rows["wall_ms"].median()),
+                    "wall_ratio_flat_median": float(r.median()) if len(r) else None,
+                    "fetches_view_mean": float(rows["fetches_view_mean"].mean()),
+                    "uv_err_p95_mean": float(rows["uv_err_p95"].mean())})
+    return out
+
+
+def render_rates(setting: drive.Setting, methods: list[str], cache: Cache, size: int,
+                 repeats: int) -> list[dict[str, Any]]:
+    """GL renders per second at ``size`` x ``size`` per method (its default parameters):
+    1000 / median frame time (render + finish), on one setting."""
+    s = replace(setting, view=replace(setting.view, width=size, height=size))
+    out = []
+    for m in methods:
+        _, stats = time_render(s, m, {}, cache, repeats)
+        out.append({"method": m, "size": size, "setting": s.label(),
+                    "params": json.dumps(stats.get("params", {}), sort_keys=True),
+                    "wall_ms": stats["wall_ms"], "renders_per_s": 1000.0 / stats["wall_ms"],
+                    "gpu_ms": stats["gpu_ms"], "gl_renderer": stats.get("gl_renderer")})
+    return out
+
+
+def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, Any]]:
+    """The truth's seconds per view, from the timing each truth recorded when it was
+    computed (``meta.timing_s``): per view (scene build + trace + shaded image) and the
+    mesh it shares with the scene's other views."""
+    out = []
+    for s in settings:
+        t = drive.truth_of(s, cache).meta.get("timing_s", {})
+        total = float(t.get("total", float("nan")))
+        mesh = float(t.get("mesh", 0.0))
+        out.append({"setting": s.label(), "size": s.view.width,
+                    "truth_s_per_view": total - mesh, "mesh_s": mesh,
+                    "geometry_s": t.get("geometry"), "radiance_s": t.get("radiance")})
+    return out
+
+
+def study_timing(preset: str, keep: Path | None = None) -> list[dict[str, Any]]:
+    """``pom-study run --preset PRESET`` twice in a subprocess with a fresh cache and
+    results folder: cold, then warm. Each entry: run, seconds_total, seconds_by_stage,
+    renders_done, rows_from_cache, wall_s (the subprocess, imports included)."""
+    tmp = Path(tempfile.mkdtemp(prefix="pom-bench-", dir=keep))
+    out = []
+    for run in ("cold", "warm"):
+        cmd = [sys.executable, "-m", "study.cli", "run", "--preset", preset,
+               "--cache-dir", str(tmp / "cache"), "--results", str(tmp / "results"),
+               "--report-dir", str(tmp / "report")]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True,
+                              cwd=Path(__file__).resolve().parent.parent)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
+                               f"{proc.stderr[-3000:]}")
+        name = json.loads(next((tmp / "results").glob("*/run.json")).read_text())
+        out.append({"run": run, "command": " ".join(["pom-study", *cmd[3:]]),
+                    "seconds_total": name.get("seconds_total"),
+                    "seconds_by_stage": name.get("seconds_by_stage", {}),
+                    "renders_done": name.get("renders_done"),
+                    "rows_from_cache": name.get("rows_from_cache"),
+                    "truths_computed": name.get("truths_computed"),
+                    "wall_s": round(wall, 3)})
+    return out
+
+
+# -- figures ------------------------------------------------------------------------------
+
+
+def _curves(df, cost: str) -> dict[str, tuple[list[float], list[float], list[Any]]]:
+    """Per method: mean cost and mean p95 UV error over settings, by step count."""
+    out: dict[str, tuple[list[float], list[float], list[Any]]] = {}
+    for m, steps in configs(df):
+        rows = _rows_of(df, m, steps)
+        x, y = rows[cost].mean(), rows["uv_err_p95"].mean()
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        xs, ys, ss = out.setdefault(m, ([], [], []))
+        xs.append(float(x))
+        ys.append(float(y))
+        ss.append(steps)
+    return out
+
+
+def fig_bench_error_vs_cost(df, out: Path, cost: str = "wall_ms") -> Path:
+    """p95 UV error (mean over settings) against ``cost`` (``wall_ms`` or
+    ``fetches_view_mean``), one curve per method over its step counts; a method's own
+    default (POM adaptive, quadtree until the hit) and methods without steps are markers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from study.report import EPS, _colors, _savefig
+
+    curves = _curves(df, cost)
+    colors = _colors(list(curves))
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    for m, (xs, ys, ss) in curves.items():
+        stepped = [(x, y, s) for x, y, s in zip(xs, ys, ss, strict=True) if s is not None]
+        stepped.sort(key=lambda p: p[2])
+        if stepped:
+            ax.plot([p[0] for p in stepped], [max(p[1], EPS) for p in stepped], "o-", ms=3,
+                    color=colors[m], label=m)
+        for x, y, s in zip(xs, ys, ss, strict=True):
+            if s is None:
+                ax.plot([x], [max(y, EPS)], "*" if stepped else "s", ms=9 if stepped else 6,
+                        color=colors[m], label=None if stepped else m)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.axhline(0.5, color="0.6", lw=0.8, ls="--")
+    ax.set_xlabel({"wall_ms": "frame time, ms (median, render + finish)",
+                   "fetches_view_mean": "view-ray fetches per covered pixel"}.get(cost, cost))
+    ax.set_ylabel("p95 UV error, texels (mean over settings)")
+    size = int(df["size"].iloc[0]) if len(df) else 0
+    ax.set_title(f"error against {'frame time' if cost == 'wall_ms' else 'fetches'} "
+                 f"({df['scene'].nunique()} scenes, {len(df.groupby(['scene', 'view', 'light'], dropna=False))} "
+                 f"settings, {size} px); star: the method's default")
+    ax.legend(fontsize=7, ncol=2)
+    name = "bench_error_vs_time.png" if cost == "wall_ms" else "bench_error_vs_fetches.png"
+    path = Path(out) / name
+    _savefig(fig, path)
+    return path
+
+
+# -- the verb -----------------------------------------------------------------------------
+
+
+def run_bench(args) -> dict[str, Any]:
+    """Everything ``pom-study bench`` does; returns the summary written to bench.json."""
+    import pom_gl
+    from study.scene import load_preset
+    from study.sweep import resolve_methods
+
+    preset = load_preset(args.preset)
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    methods = resolve_methods(args.methods or ["all"])
+    steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
+    settings = bench_settings(preset, args.scenes, args.size, args.elevations)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    rows = bench_rows(settings, methods, steps, cache, args.repeats,
+                      progress=not getattr(args, "quiet", False))
+    bench_s = time.perf_counter() - t0
+    df = to_frame(rows)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "bench.csv") as tmp:
+        df.to_csv(tmp, index=False)
+    figures = Path(args.figures)
+    figs = [fig_bench_error_vs_cost(df, figures, "wall_ms"),
+            fig_bench_error_vs_cost(df, figures, "fetches_view_mean")]
+    rates = []
+    if args.rate_size > 0:
+        rates = render_rates(settings[0], methods, cache, args.rate_size, args.repeats)
+    summary: dict[str, Any] = {
+        "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study bench",
+        "preset": preset.name, "size": args.size, "repeats": args.repeats,
+        "methods": methods, "steps": list(steps), "settings": [s.label() for s in settings],
+        "gl_renderer": pom_gl.gl_renderer(),
+        "timer_queries_meaningful": pom_gl.timer_queries_meaningful(),
+        "bench_seconds": round(bench_s, 2),
+        "threshold": args.threshold,
+        "fetch_ratios": fetch_ratios(df, args.threshold),
+        "frame_time_ratios": frame_time_ratios(df),
+        "render_rates": rates,
+        "truth_times": truth_times(settings, cache),
+        "study_timing": [] if args.no_study_timing else study_timing(args.study_preset
+                                                                     or args.preset),
+        "figures": [str(p) for p in figs],
+    }
+    write_text_atomic(out / "bench.json", json.dumps(summary, indent=1, default=_json_default))
+    return summary
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    return str(v)
+
+
+def _fmt(v: Any, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def _steps(steps: int | None, cost: float | None) -> str:
+    """A configuration's step count; ``dflt`` for the method's default, ``-`` for none."""
+    return "-" if cost is None else ("dflt" if steps is None else str(steps))
+
+
+def print_summary(summary: dict[str, Any], out: Path) -> None:
+    print(f"GL renderer: {summary['gl_renderer']}"
+          + ("" if summary["timer_queries_meaningful"] else
+             " (timer queries meaningless here: frame times are wall clock)"))
+    print(f"{len(summary['settings'])} settings at {summary['size']} px, median of "
+          f"{summary['repeats']} frames; {summary['bench_seconds']} s")
+    print(f"\nfetch ratio at p95 UV error <= {summary['threshold']:g} texel "
+          f"(cheapest passing config in every setting; view-ray fetches):")
+    print(f"{'elevation':>9} {'method':14} {'steps':>5} {'fetches':>8} {'pom steps':>9} "
+          f"{'pom fetches':>11} {'ratio':>6} {'time ratio':>10} goal")
+    for r in summary["fetch_ratios"]:
+        goal = "" if r["goal_met"] is None else ("met" if r["goal_met"] else "NOT met")
+        print(f"{r['elevation']:9g} {r['method']:14} "
+              f"{_steps(r['steps'], r['fetches_view_mean']):>5} "
+              f"{_fmt(r['fetches_view_mean'], '.2f'):>8} "
+              f"{_steps(r['pom_steps'], r['pom_fetches_view_mean']):>9} "
+              f"{_fmt(r['pom_fetches_view_mean'], '.2f'):>11} {_fmt(r['fetch_ratio'], '.3f'):>6} "
+              f"{_fmt(r['wall_ratio'], '.3f'):>10} {goal}")
+    print("\nframe time / flat texturing (median over settings):")
+    for r in summary["frame_time_ratios"]:
+        steps = "dflt" if r["steps"] is None else r["steps"]
+        print(f"  {r['method']:16} {steps!s:>5} {r['wall_ms_median']:8.2f} ms "
+              f"x{_fmt(r['wall_ratio_flat_median'], '.2f'):>6} flat, "
+              f"{r['fetches_view_mean']:7.2f} fetches, p95 UV {r['uv_err_p95_mean']:.3f}")
+    if summary["render_rates"]:
+        print(f"\nGL renders per second at {summary['render_rates'][0]['size']}^2 "
+              f"(default parameters, {summary['render_rates'][0]['setting']}):")
+        for r in summary["render_rates"]:
+            print(f"  {r['method']:16} {r['renders_per_s']:8.1f} /s ({r['wall_ms']:.2f} ms)")
+    tt = summary["truth_times"]
+    if tt:
+        per = [t["truth_s_per_view"] for t in tt if np.isfinite(t["truth_s_per_view"])]
+        print(f"\ntruth: {statistics.median(per):.3f} s per view (median of {len(per)}, "
+              f"{tt[0]['size']} px; mesh {max(t['mesh_s'] for t in tt):.2f} s at most, "
+              "shared by a scene's views)")
+    for r in summary["study_timing"]:
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in r["seconds_by_stage"].items())
+        print(f"\nstudy {r['run']}: {r['seconds_total']} s ({r['renders_done']} renders, "
+              f"{r['rows_from_cache']} rows from cache; subprocess {r['wall_s']} s)\n"
+              f"  by stage (s): {stages}\n  {r['command']}")
+    print(f"\nwrote {out / 'bench.csv'}, {out / 'bench.json'}, "
+          + ", ".join(summary["figures"]))
+
+
+def main(args) -> int:
+    summary = run_bench(args)
+    print_summary(summary, Path(args.out))
+    return 0

@@ -1,0 +1,82 @@
+"""``pom-study bench`` end to end on a tiny configuration (the real bench is not a test)."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import pandas as pd
+
+from study import bench
+from study.cli import main as cli_main
+from study.report import Doc, section_performance
+
+
+def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
+    # One scene, one view at 64 px, two methods at 2 step counts (plus each method's own
+    # default, as the sweep plans it), no cold/warm study timing; renders/s at 64 px.
+    (tmp_path / "tiny_bricks.toml").write_text(textwrap.dedent("""\
+        depth_scale = 0.08
+        [heightfield]
+        generator = "bricks"
+        resolution = 32
+        seed = 1
+        [exercises]
+        shadows = true
+        [[views]]
+        name = "oblique"
+        elevation = 25
+        azimuth = 30
+        [[lights]]
+        name = "sun"
+        elevation = 40
+        azimuth = 200
+        """))
+    preset = tmp_path / "tiny.toml"
+    preset.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{tmp_path / 'tiny_bricks.toml'}"]
+        methods = ["pom"]
+        steps = [2, 8]
+        truth_spp = 4
+        shadow_rays = 4
+        """))
+    out, figs = tmp_path / "results" / "bench", tmp_path / "report" / "figures"
+    assert cli_main(["bench", "--preset", str(preset), "--size", "64", "--methods", "pom",
+                     "quadtree", "--steps", "2", "8", "--repeats", "2", "--rate-size", "64",
+                     "--no-study-timing", "--out", str(out), "--figures", str(figs),
+                     "--cache-dir", str(tmp_path / "cache"), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "fetch ratio at p95 UV error <= 0.5" in printed and "renders per second" in printed
+
+    df = pd.read_csv(out / "bench.csv")
+    assert list(df.columns) == list(bench.CSV_COLUMNS)
+    # pom: 2, 8 and its adaptive default; quadtree: 2, 8 and its default (until the hit)
+    configs = set(zip(df["method"], df["steps"].fillna(-1).astype(int), strict=True))
+    assert configs == {("pom", 2), ("pom", 8), ("pom", -1), ("quadtree", 2), ("quadtree", 8),
+                       ("quadtree", -1)}
+    assert (df["size"] == 64).all() and (df["wall_ms"] > 0).all()
+    assert df["uv_err_p95"].notna().all() and (df["fetches_view_mean"] > 0).all()
+    # a node budget of 2 is at most 2 view fetches; the exact default is far more accurate
+    qt = df[df["method"] == "quadtree"]
+    qt = qt.set_index(qt["steps"].fillna(-1).astype(int))
+    assert qt.loc[2, "fetches_view_mean"] <= 2
+    assert qt.loc[-1, "uv_err_p95"] < 0.05 and qt.loc[-1, "uv_err_p95"] < qt.loc[2, "uv_err_p95"]
+
+    summary = json.loads((out / "bench.json").read_text())
+    assert [r["method"] for r in summary["render_rates"]] == ["pom", "quadtree"]
+    assert all(r["renders_per_s"] > 0 for r in summary["render_rates"])
+    assert summary["truth_times"][0]["truth_s_per_view"] > 0
+    assert summary["study_timing"] == []
+    assert [r["method"] for r in summary["fetch_ratios"]] == ["quadtree"]
+    for name in ("bench_error_vs_time.png", "bench_error_vs_fetches.png"):
+        assert (figs / name).stat().st_size > 1000
+
+    # the report's performance section reads the same folder (results root / bench)
+    doc = Doc()
+    report_dir = tmp_path / "report"
+    section_performance(doc, tmp_path / "results" / "quick", report_dir)
+    md = doc.markdown()
+    assert "## Performance" in md and "figures/bench_error_vs_time.png" in md
+    assert "Fetch ratio" in md and "renders per second" in md
