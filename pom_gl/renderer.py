@@ -6,7 +6,7 @@ once (GL row 0 is the bottom; every returned array has row 0 at the **top**):
 ====  =============================  ===========================================
 RT    channels                       buffers
 ====  =============================  ===========================================
-0     u, v, t, coverage              ``uv``, ``t``, ``coverage``
+0     u, v, t, coverage              ``uv``, ``t`` (patch pass: t / S), ``coverage``
 1     nx, ny, nz, visibility         ``normal``, ``visibility``
 2     R, G, B, loop budget flag      ``radiance`` (flag -> stats)
 3     fetches_view, fetches_light,   ``fetches_view``, ``fetches_light``
@@ -114,6 +114,23 @@ def _param_value(method: str, name: str, default: Any, value: Any) -> int | floa
             raise bad
         return int(f)
     return f
+
+
+def _uv_offset(uv_offset: tuple[float, float] | None) -> tuple[float, float]:
+    """The ``_pom_uv_offset`` uniform: (0, 0) when off, else the offset's fraction.
+
+    The frame samples the height function at ``uv - offset``, so shifting the offset by
+    whole units changes no result, while float32 arithmetic on UVs near 1e5 resolves only
+    1/128 (a quarter texel of a 64-texel map per rounding; found by ``pom-study stress``).
+    Reducing the offset modulo 1 in float64 keeps every GPU UV within [0, 2).
+    """
+    if uv_offset is None:
+        return (0.0, 0.0)
+    off = np.asarray(uv_offset, dtype=np.float64).reshape(2)
+    if not np.isfinite(off).all():
+        raise ValueError(f"uv_offset must be finite, got {uv_offset!r}")
+    off = off - np.floor(off)
+    return (float(off[0]), float(off[1]))
 
 
 def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
@@ -259,10 +276,10 @@ class Renderer:
         hf.textures[name] = tex
         return tex
 
-    def _fbo(self, width: int, height: int) -> moderngl.Framebuffer:
-        key = (width, height)
+    def _fbo(self, width: int, height: int, dtype: str = "f4") -> moderngl.Framebuffer:
+        key = (width, height) if dtype == "f4" else (width, height, dtype)
         if key not in self._fbos:
-            color = [self.ctx.renderbuffer((width, height), 4, dtype="f4") for _ in range(4)]
+            color = [self.ctx.renderbuffer((width, height), 4, dtype=dtype) for _ in range(4)]
             depth = self.ctx.depth_renderbuffer((width, height))
             self._fbos[key] = self.ctx.framebuffer(color_attachments=color,
                                                    depth_attachment=depth)
@@ -318,6 +335,8 @@ class Renderer:
         method_file: str | Path | None = None,
         precision: str = "f32",
         lod_distance: float | None = None,
+        uv_offset: tuple[float, float] | None = None,
+        targets: str = "f32",
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Draw the patch quad with a parallax method; return (buffers, stats).
 
@@ -329,7 +348,10 @@ class Renderer:
         degrees; ``shadows``: None, ``'hard'`` or ``'soft'``. ``precision``: ``'f16'``
         samples an R16F copy of the heightfield (arithmetic stays f32). ``lod_distance``:
         None (off) or the eye distance beyond which step counts fall off as
-        ``lod_distance / distance``.
+        ``lod_distance / distance``. ``uv_offset``: None (off) or the UV the method sees at
+        the patch's uv (0, 0), as on a surface tiled far from the origin (the stress test
+        uses 1e3 and 1e5); returned UVs stay patch UVs. ``targets``: ``'f16'`` renders into
+        RGBA16F targets instead of RGBA32F (the buffers come back as float32 either way).
 
         buffers: the DESIGN dict (row 0 at the top, uncovered pixels 0). stats:
         ``wall_ms`` (render + finish), ``gpu_ms`` (timer query; see
@@ -382,6 +404,7 @@ class Renderer:
             "_pom_light_radius": math.radians(float(light_angular_radius)),
             "_pom_shadow_mode": SHADOW_MODES[shadows],
             "_pom_lod_distance": float(lod_distance) if lod_distance else 0.0,
+            "_pom_uv_offset": _uv_offset(uv_offset),
             "_pom_depth_min": float(self._sampled_depth(hf, precision).min()),
             "_pom_depth_max": float(self._sampled_depth(hf, precision).max()),
             "_pom_pyramid_top": max(0, math.ceil(math.log2(max(hf.shape) + 1))),
@@ -413,14 +436,18 @@ class Renderer:
         if vao is None:
             vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
             self._patch_vaos[prog.glo] = vao
+        if targets not in PRECISIONS:
+            raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
+        target_precision = targets
         targets, timing = self._draw(width, height,
-                                     lambda: vao.render(moderngl.TRIANGLE_STRIP))
+                                     lambda: vao.render(moderngl.TRIANGLE_STRIP),
+                                     PRECISIONS[target_precision])
         rt0, rt1, rt2, rt3 = targets
         coverage = rt0[..., 3] > 0.5
         buffers = {
             "coverage": coverage,
             "uv": rt0[..., 0:2].copy(),
-            "t": rt0[..., 2].copy(),
+            "t": rt0[..., 2] * np.float32(patch_size),  # frame writes t / S
             "normal": rt1[..., 0:3].copy(),
             "visibility": rt1[..., 3].copy(),
             "radiance": rt2[..., 0:3].copy(),
@@ -435,13 +462,16 @@ class Renderer:
             "shadows": shadows,
             "precision": precision,
             "lod_distance": lod_distance,
+            "uv_offset": uv_offset,
+            "targets": target_precision,
             "loop_budget_px": int((rt2[..., 3] > 0.5).sum()),
             "ray_depth": rt3[..., 2].copy(),
         }
         return buffers, stats
 
-    def _draw(self, width: int, height: int, draw) -> tuple[list[np.ndarray], dict[str, Any]]:
-        fbo = self._fbo(width, height)
+    def _draw(self, width: int, height: int, draw, dtype: str = "f4"
+              ) -> tuple[list[np.ndarray], dict[str, Any]]:
+        fbo = self._fbo(width, height, dtype)
         fbo.use()
         self.ctx.viewport = (0, 0, width, height)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -457,8 +487,9 @@ class Renderer:
         gpu_ms = query.elapsed / 1e6
         targets = []
         for k in range(4):
-            raw = fbo.read(components=4, attachment=k, dtype="f4")
-            arr = np.frombuffer(raw, dtype=np.float32).reshape(height, width, 4)
+            raw = fbo.read(components=4, attachment=k, dtype=dtype)
+            arr = np.frombuffer(raw, dtype=np.float16 if dtype == "f2" else np.float32)
+            arr = arr.reshape(height, width, 4).astype(np.float32)
             targets.append(np.ascontiguousarray(arr[::-1]))  # GL row 0 is the bottom
         timing = {
             "wall_ms": wall_ms,

@@ -38,17 +38,21 @@ uniform float _pom_irradiance;      // E
 uniform float _pom_light_radius;    // angular radius, radians
 uniform int _pom_shadow_mode;       // 0 none, 1 hard, 2 soft
 uniform float _pom_lod_distance;    // <= 0: LOD off
+uniform vec2 _pom_uv_offset;        // method UV of the patch's uv (0, 0); 0 = off (tiled UVs)
 uniform float _pom_depth_min;       // min and max of the depth map (early exits)
 uniform float _pom_depth_max;
 uniform sampler2D _pom_min_pyramid; // R32F min-depth pyramid, one mip level per level (quadtree)
 uniform int _pom_pyramid_top;       // its last level (1 x 1)
 uniform sampler2D _pom_cone_map;    // RG32F (depth D, relaxed cone ratio), LINEAR, CLAMP_TO_EDGE
 
-
 // ---- the one fetch counter ---------------------------------------------------------------
 float _pom_fetch_count = 0.0;   // reset by main() before parallax() and before shadow()
 int _pom_ticks = 0;             // loop iterations spent in this fragment
 float _pom_entry_distance = 1.0;
+
+// Methods work in the UV space of a surface whose patch starts at _pom_uv_offset (0 unless
+// tiled UVs are stressed); every frame function that samples a texture maps back here.
+vec2 _pom_patch_uv(vec2 uv) { return uv - _pom_uv_offset; }
 
 // Loop guard: the preprocessor appends `&& _pom_tick()` to every loop condition of a
 // method file, so all loops of a fragment together run at most POM_LOOP_BUDGET times.
@@ -60,7 +64,7 @@ bool _pom_tick() {
 // The surface function D(uv): bilinear on texel centers, clamp to edge. Counts one fetch.
 float fetchDepth(vec2 uv) {
     _pom_fetch_count += 1.0;
-    return textureLod(_pom_height, uv, 0.0).r;
+    return textureLod(_pom_height, _pom_patch_uv(uv), 0.0).r;
 }
 
 vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
@@ -70,6 +74,7 @@ vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
 // These four taps are not ray fetches and are not counted.
 vec3 heightNormal(vec2 uv, float depthScale) {
     vec2 h = heightTexelSize();
+    uv = _pom_patch_uv(uv);
     float du = textureLod(_pom_height, uv + vec2(h.x, 0.0), 0.0).r
              - textureLod(_pom_height, uv - vec2(h.x, 0.0), 0.0).r;
     float dv = textureLod(_pom_height, uv + vec2(0.0, h.y), 0.0).r
@@ -80,7 +85,7 @@ vec3 heightNormal(vec2 uv, float depthScale) {
 
 // The baked normal map (per texel center, same central differences), bilinear, renormalized.
 vec3 normalMapNormal(vec2 uv) {
-    vec3 n = textureLod(_pom_normal_map, uv, 0.0).xyz;
+    vec3 n = textureLod(_pom_normal_map, _pom_patch_uv(uv), 0.0).xyz;
     return normalize(n);
 }
 
@@ -104,7 +109,7 @@ float mapMaxDepth() { return _pom_depth_max; }
 
 // Cell coordinates of a UV: s = uv * (W, H) + 1/2. Cell [ci, cj] = floor(s).yx spans the
 // bilinear patch between texel centers [ci - 1 .. ci, cj - 1 .. cj] (clamped at the border).
-vec2 cellCoord(vec2 uv) { return uv * _pom_height_size + 0.5; }
+vec2 cellCoord(vec2 uv) { return _pom_patch_uv(uv) * _pom_height_size + 0.5; }
 
 // The min-depth pyramid: the shallowest depth of the surface over a node of 2^level x
 // 2^level cells (level 0: one cell); 1 (never blocks) outside the pyramid. Counts one fetch.
@@ -128,9 +133,8 @@ vec4 fetchCellCorners(ivec2 cell) {
 // (D(uv), relaxed cone ratio at uv): one bilinear fetch of the cone map. Counts one fetch.
 vec2 fetchConeDepth(vec2 uv) {
     _pom_fetch_count += 1.0;
-    return textureLod(_pom_cone_map, uv, 0.0).rg;
+    return textureLod(_pom_cone_map, _pom_patch_uv(uv), 0.0).rg;
 }
-
 
 // ---- the method --------------------------------------------------------------------------
 #include <method>
@@ -141,7 +145,7 @@ void main() {
     _pom_ticks = 0;
     float S = _pom_patch_size;
     float ds = _pom_depth_scale;
-    vec2 uv0 = v_world.xy / S + 0.5;
+    vec2 uv0 = v_world.xy / S + 0.5 + _pom_uv_offset;
     vec3 toEye = _pom_eye - v_world;
     _pom_entry_distance = length(toEye);
     vec3 viewTS = toEye / _pom_entry_distance;
@@ -150,15 +154,16 @@ void main() {
     vec3 hit = parallax(uv0, viewTS, ds);
     float fetchesView = _pom_fetch_count;
     if (any(isnan(hit)) || any(isinf(hit))) discard;
-    vec2 uv = hit.xy;
+    vec2 uvHit = hit.xy;             // method UV space
+    vec2 uv = _pom_patch_uv(uvHit);  // patch UV
     // silhouettes: the ray left the patch
     if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) discard;
     float d = clamp(hit.z, 0.0, 1.0);
 
 #ifdef METHOD_NORMAL
-    vec3 n = methodNormal(uv, ds);
+    vec3 n = methodNormal(uvHit, ds);
 #else
-    vec3 n = heightNormal(uv, ds);
+    vec3 n = heightNormal(uvHit, ds);
 #endif
 
     // the marched point, its distance from the eye and its depth (pixel depth offset)
@@ -176,7 +181,7 @@ void main() {
             vis = 0.0;  // faces away from the light: no march
         } else {
             _pom_fetch_count = 0.0;
-            vis = clamp(shadow(uv, d, L, ds), 0.0, 1.0);
+            vis = clamp(shadow(uvHit, d, L, ds), 0.0, 1.0);
             fetchesLight = _pom_fetch_count;
             if (isnan(vis)) vis = 0.0;
         }
@@ -184,7 +189,9 @@ void main() {
     vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
     vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
 
-    out_uv_t_cov = vec4(uv, t, 1.0);
+    // t in patch sizes: eye distances of large worlds stay inside half-float range
+    // (65504) with RGBA16F targets; the renderer scales it back by S
+    out_uv_t_cov = vec4(uv, t / S, 1.0);
     out_normal_vis = vec4(n, vis);
     out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
     out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
