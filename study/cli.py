@@ -7,9 +7,7 @@ import sys
 import textwrap
 from collections.abc import Callable
 
-NOT_YET = {
-    "stress": "issue 7 (the numerical stress test)",
-}
+NOT_YET: dict[str, str] = {}
 
 EXAMPLES = """\
 Examples:
@@ -85,6 +83,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from study import bench
 
     return bench.main(args)
+
+
+def _cmd_stress(args: argparse.Namespace) -> int:
+    from study import stress
+
+    return stress.main(args)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
@@ -189,7 +193,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figures", default="report/figures", help="where bench_*.png go")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    verb("stress", f"not implemented yet ({NOT_YET['stress']})", _not_yet("stress"))
+    p = verb("stress", "numerical stress test: every method at grazing views (to 0.5 deg), "
+             "depth scales 0.001..0.5, steps 1..4096, maps 1x1..4096^2 (8/16-bit, float, "
+             "stairs, spikes), UVs near 1e5, f16 heights and targets; writes <out>/stress.csv; "
+             "exit 3 when a render holds NaN/Inf, leaves the patch or the ray, drifts, or "
+             "its error grows with steps. Examples: pom-study stress --quick; "
+             "pom-study stress --families angles steps --methods pom relief", _cmd_stress)
+    p.add_argument("--quick", action="store_true",
+                   help="a subset of the cases (under a minute; the test suite runs it)")
+    p.add_argument("--out", default="results/stress", help="where stress.csv and run.json go")
+    p.add_argument("--methods", nargs="+", default=None,
+                   help="methods (names or .glsl paths; default: every built-in method)")
+    p.add_argument("--families", nargs="+", default=None,
+                   help="only these case families: angles depth steps maps uv_offset precision")
+    p.add_argument("--aux-budget", type=float, default=30.0,
+                   help="seconds an accelerated method's auxiliary map may take to build; "
+                        "past it the method is skipped on that map (a row says so)")
+    p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
 
     p = verb("check", "regression gate: render the fixed check suite, compare every metric "
              "with the committed baseline under per-metric tolerances; exit 1 on a regression",
