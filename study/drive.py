@@ -72,10 +72,13 @@ def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
     inputs = {"spec": spec, "file_sha": _file_digest(spec.file), "resolution": resolution}
 
     def compute() -> dict[str, np.ndarray]:
-        return {"albedo": heightfield.make_albedo(
-            constant=spec.constant, checker=spec.checker, file=spec.file, texture=spec.texture,
-            resolution=resolution, base_dir=scene.path.parent,
-        )}
+        try:
+            return {"albedo": heightfield.make_albedo(
+                constant=spec.constant, checker=spec.checker, file=spec.file,
+                texture=spec.texture, resolution=resolution, base_dir=scene.path.parent,
+            )}
+        except ValueError as exc:  # a missing or corrupt albedo file: name the scene too
+            raise ValueError(f"{scene.path}: {exc}") from None
 
     return _memo(cache, "albedo", inputs, compute)
 
@@ -278,7 +281,12 @@ def render_main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
     out = Path(args.out)
-    bufs, stats = render_pom(setting, args.method, parse_params(args.param), cache)
+    from pom_gl import ShaderError
+
+    try:
+        bufs, stats = render_pom(setting, args.method, parse_params(args.param), cache)
+    except ShaderError as exc:  # unknown method or parameter, a refused or broken file
+        raise ValueError(f"--method {args.method}: {exc}") from None
     meta = {
         "camera": setting.camera.to_json(),
         "light": None if setting.light is None else setting.light.to_json(),

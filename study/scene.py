@@ -316,6 +316,9 @@ def _resolve_file(path: Path, value: str, where: str) -> Path:
         p = path.parent / p
     if not p.exists():
         raise SceneError(f"{where} = {_fmt(value)}: no such file {p}")
+    if not p.is_file():
+        what = "is a directory" if p.is_dir() else "is not a regular file"
+        raise SceneError(f"{where} = {_fmt(value)}: {p} {what}, not a file")
     return p
 
 
