@@ -351,12 +351,12 @@ def fig_bench_error_vs_cost(df, out: Path, cost: str = "wall_ms") -> Path:
     curves = _curves(df, cost)
     colors = _colors(list(curves))
     fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    for m, (xs, ys, ss) in curves.items():
+    for i, (m, (xs, ys, ss)) in enumerate(curves.items()):
         stepped = [(x, y, s) for x, y, s in zip(xs, ys, ss, strict=True) if s is not None]
         stepped.sort(key=lambda p: p[2])
-        if stepped:
-            ax.plot([p[0] for p in stepped], [max(p[1], EPS) for p in stepped], "o-", ms=3,
-                    color=colors[m], label=m)
+        if stepped:  # tab10 repeats after 10 methods: dash the second round
+            ax.plot([p[0] for p in stepped], [max(p[1], EPS) for p in stepped],
+                    "o-" if i < 10 else "o--", ms=3, color=colors[m], label=m)
         for x, y, s in zip(xs, ys, ss, strict=True):
             if s is None:
                 ax.plot([x], [max(y, EPS)], "*" if stepped else "s", ms=9 if stepped else 6,
@@ -405,8 +405,9 @@ def run_bench(args) -> dict[str, Any]:
     figs = [fig_bench_error_vs_cost(df, figures, "wall_ms"),
             fig_bench_error_vs_cost(df, figures, "fetches_view_mean")]
     rates = []
-    if args.rate_size > 0:
-        rates = render_rates(settings[0], methods, cache, args.rate_size, args.repeats)
+    if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
+        middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
+        rates = render_rates(middle, methods, cache, args.rate_size, args.repeats)
     summary: dict[str, Any] = {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study bench",
         "preset": preset.name, "size": args.size, "repeats": args.repeats,
