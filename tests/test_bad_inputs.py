@@ -336,11 +336,14 @@ def test_the_table_is_big_enough():
     assert len({c.id for c in BAD}) == len(BAD)
 
 
-@pytest.mark.parametrize("case", BAD, ids=[c.id for c in BAD])
+# Cases whose bad input is a command-line option only have no in-process call to make;
+# they are checked by test_bad_input_through_the_cli below.
+IN_PROCESS = [c for c in BAD if c.exc is not type(None)]
+
+
+@pytest.mark.parametrize("case", IN_PROCESS, ids=[c.id for c in IN_PROCESS])
 def test_bad_input_raises_a_clear_error(case: Bad, tmp_path: Path, monkeypatch) -> None:
     build(case, tmp_path)
-    if case.exc is type(None):
-        pytest.skip("an option of the command line only (tested through the CLI)")
     if case.patch:
         case.patch(monkeypatch)
     with pytest.raises(case.exc) as err:
