@@ -61,13 +61,9 @@ def bench_settings(preset, scenes: list[str] | None, size: int,
                    elevations: list[float] | None = None) -> list[drive.Setting]:
     """The preset's settings with every view rendered at ``size`` x ``size`` pixels;
     ``elevations`` replaces the views' elevations (one view per elevation and azimuth)."""
-    chosen = preset.load_scenes()
-    if scenes:
-        unknown = sorted(set(scenes) - {s.name for s in chosen})
-        if unknown:
-            raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
-                             f"({', '.join(s.name for s in chosen)})")
-        chosen = [s for s in chosen if s.name in scenes]
+    from study.sweep import select_scenes
+
+    chosen = select_scenes(preset, scenes)
     out = []
     for scene in chosen:
         views = scene.views

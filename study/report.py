@@ -122,8 +122,8 @@ def _cell(v: Any) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return ""
     if isinstance(v, float):
-        if v == 0:
-            return "0"
+        if v.is_integer() and abs(v) < 1e6:
+            return str(int(v))
         if abs(v) >= 100 or abs(v) < 1e-3:
             return f"{v:.3g}"
         return f"{v:.3f}"
@@ -173,8 +173,12 @@ def adaptive_rows(df):
 def _colors(methods: list[str]) -> dict[str, Any]:
     import matplotlib
 
-    cmap = matplotlib.colormaps["tab10"]
-    return {m: cmap(i % 10) for i, m in enumerate(methods)}
+    if len(methods) <= 10:
+        cmap = matplotlib.colormaps["tab10"]
+        return {m: cmap(i) for i, m in enumerate(methods)}
+    cmap = matplotlib.colormaps["tab20"]  # dark shades first, then the light ones
+    order = [2 * i for i in range(10)] + [2 * i + 1 for i in range(10)]
+    return {m: cmap(order[i % 20]) for i, m in enumerate(methods)}
 
 
 def _savefig(fig, path: Path) -> None:
@@ -324,6 +328,7 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
         ax.invert_xaxis()
         ax.grid(alpha=0.3, which="both")
     axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
     path = out / "error_vs_elevation.png"
     _savefig(fig, path)
     return path
@@ -516,8 +521,11 @@ def findings(df, front) -> list[str]:
                    + ".")
     ad = adaptive_rows(df)
     for m in sorted(ad["method"].unique()):
-        g = ad[ad["method"] == m].groupby("elevation")[["uv_err_p95", "fetches_mean"]].mean()
-        out.append(f"**{m} with its own adaptive step count**: "
+        rows = ad[ad["method"] == m]
+        params = json.loads(rows["params"].iloc[0])
+        shown = ", ".join(f"{k} = {v}" for k, v in params.items() if not k.startswith("shadow"))
+        g = rows.groupby("elevation")[["uv_err_p95", "fetches_mean"]].mean()
+        out.append(f"**{m} at its defaults** ({shown}): "
                    + ", ".join(f"{fmt(r['uv_err_p95'])} texels for {fmt(r['fetches_mean'])} "
                                f"fetches at {e:g} deg"
                                for e, r in g.sort_index(ascending=False).iterrows()) + ".")
@@ -564,7 +572,9 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     doc.h(2, "Error against step count")
     doc.figure(str(fig_error_vs_steps(df, figs).relative_to(report_dir)),
                "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
-               "dashed lines: methods without a search.", rep_cmd)
+               "dashed lines: methods without a search. Shadow error counts only pixels whose "
+               "UV is within a texel of the truth's, so for the methods without a search it "
+               "covers little more than the top of the relief and is not comparable.", rep_cmd)
     doc.h(2, "Error against cost")
     doc.figure(str(path.relative_to(report_dir)),
                "p95 UV error against height fetches per pixel (deterministic) and wall frame "

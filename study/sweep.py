@@ -103,8 +103,8 @@ def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_s
     return jobs
 
 
-def build_plan(preset: Preset, scenes: list[str] | None = None,
-               methods: list[str] | None = None, steps: list[int] | None = None) -> Plan:
+def select_scenes(preset: Preset, scenes: list[str] | None = None) -> list:
+    """The preset's scenes (overrides applied), restricted to ``scenes`` when given."""
     chosen = preset.load_scenes()
     if scenes:
         unknown = sorted(set(scenes) - {s.name for s in chosen})
@@ -112,6 +112,12 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
             raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
                              f"({', '.join(s.name for s in chosen)})")
         chosen = [s for s in chosen if s.name in scenes]
+    return chosen
+
+
+def build_plan(preset: Preset, scenes: list[str] | None = None,
+               methods: list[str] | None = None, steps: list[int] | None = None) -> Plan:
+    chosen = select_scenes(preset, scenes)
     method_names = resolve_methods(methods or list(preset.methods))
     step_list = tuple(sorted(set(steps))) if steps else preset.steps
     if any(n < 1 for n in step_list):
