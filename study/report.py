@@ -532,6 +532,45 @@ def findings(df, front) -> list[str]:
     return out
 
 
+def shadow_breakdown(df, preset, cache: Cache, method: str = "pom") -> str | None:
+    """Where ``method`` at its largest step count still disagrees with the truth on a hard
+    shadow: the share of those pixels where the two normals (POM's central differences, the
+    mesh's vertex normals) disagree on whether the surface faces the light, and the share
+    that POM darkens while the truth is lit. One sentence, or None without hard shadows."""
+    from study import drive, metrics
+
+    sub = df[(df["method"] == method) & df["shadow_disagree"].notna()]
+    if sub.empty or sub["steps"].isna().all():
+        return None
+    steps = int(sub["steps"].max())
+    total = facing = pom_dark = 0
+    for scene in preset.load_scenes():
+        for st in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
+                                    preset.mesh_refine):
+            if not st.shadows or st.light.angular_radius > 0:
+                continue
+            truth = drive.truth_of(st, cache).buffers
+            bufs, _ = drive.render_pom(st, method, {"steps": steps, "shadow_steps": steps}, cache)
+            shape = drive.depth_map(scene, cache).shape
+            both = truth["coverage"] & bufs["coverage"]
+            close = both & (metrics.uv_error_texels(bufs["uv"], truth["uv"], shape) < 1.0)
+            lit_pom, lit_gt = bufs["visibility"] > 0.5, truth["visibility"] > 0.5
+            wrong = close & (lit_pom != lit_gt)
+            light = st.light.direction()
+            faces = ((bufs["normal"] @ light) > 0) != ((truth["normal"] @ light) > 0)
+            total += int(wrong.sum())
+            facing += int((wrong & faces).sum())
+            pom_dark += int((wrong & ~lit_pom).sum())
+    if total == 0:
+        return f"**Hard shadows** of {method} at {steps} steps agree with the truth everywhere."
+    return (f"**Where hard shadows still disagree** ({method}, {steps} steps, {total} pixels "
+            f"over all settings): {100 * pom_dark / total:.0f}% are dark in POM and lit in "
+            f"the truth, and {100 * facing / total:.0f}% lie where POM's central-difference "
+            "normal and the mesh's vertex normal disagree on facing the light, where a "
+            "normal, not a march, decides the answer (neither renderer marches toward a light "
+            "its surface faces away from).")
+
+
 # -- the report --------------------------------------------------------------------------
 
 
@@ -567,7 +606,11 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
 
     path, front = fig_error_vs_cost(df, figs)
     doc.h(2, "Findings")
-    doc.bullets(findings(df, front))
+    words = findings(df, front)
+    breakdown = shadow_breakdown(df, preset, cache)
+    if breakdown:
+        words.append(breakdown)
+    doc.bullets(words)
 
     doc.h(2, "Error against step count")
     doc.figure(str(fig_error_vs_steps(df, figs).relative_to(report_dir)),
