@@ -696,6 +696,9 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
 
     df = stress.load_table(Path(results_dir).parent / "stress")
     if df is None or not len(df):
+        doc.h(2, "Numerical stress test")
+        doc.p("Not run with these results: `pom-study stress` writes the table this section "
+              "is made from.")
         return
     failing = int((~df["ok"].astype(bool)).sum())
     skipped = int(stress._skipped(df).sum())
@@ -727,6 +730,9 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
     bench_dir = Path(results_dir).parent / "bench"
     df = bench.load_table(bench_dir)
     if df is None or not len(df):
+        doc.h(2, "Performance")
+        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
+              "table this section is made from.")
         return
     info = json.loads((bench_dir / "bench.json").read_text()) if (
         bench_dir / "bench.json").exists() else {}
