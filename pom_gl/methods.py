@@ -21,7 +21,7 @@ from pom_gl.glsl import (
     shader_root,
 )
 
-FRAME_FILES = ("patch.vert.glsl", "frame.frag.glsl")
+FRAME_FILES = ("patch.vert.glsl", "frame.frag.glsl", "surface.vert.glsl", "surface_main.glsl")
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,27 @@ class _Mesh:
     faces: int
 
 
+@dataclass
+class _SurfaceMesh:
+    """A curved base mesh resident on the GPU (:meth:`Renderer.render_surface`): vertex
+    buffers, index buffer, one VAO per method program, and its frame constants."""
+
+    key: str
+    buffers: list[tuple[moderngl.Buffer, str, str]]
+    ibo: moderngl.Buffer
+    faces: int
+    depth_unit: float
+    uv_max: tuple[float, float]
+    vaos: dict[int, moderngl.VertexArray] = field(default_factory=dict)
+
+    def release(self) -> None:
+        for vao in self.vaos.values():
+            vao.release()
+        for buf, _, _ in self.buffers:
+            buf.release()
+        self.ibo.release()
+
+
 def _hash_arrays(*arrays: np.ndarray) -> str:
     h = hashlib.sha256()
     for a in arrays:
@@ -164,6 +185,7 @@ class Renderer:
         self._fbos: dict[tuple[int, int], moderngl.Framebuffer] = {}
         self._meshes: dict[str, _Mesh] = {}
         self._mesh_program: moderngl.Program | None = None
+        self._surface: _SurfaceMesh | None = None
         self._quad = self.ctx.buffer(
             np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4").tobytes()
         )
@@ -305,12 +327,21 @@ class Renderer:
         self._programs[key] = prog
         return prog
 
-    def _method_program(self, method: str | Path) -> moderngl.Program:
+    def _method_program(self, method: str | Path, surface: bool = False) -> moderngl.Program:
+        """The method composed with the frame: the patch program, or with ``surface`` the
+        curved-surface one (surface.vert.glsl, the frame with POM_SURFACE 1)."""
         src = load_method(method)
-        composed = {
-            "vertex_shader": compose(load_builtin("patch.vert.glsl")),
-            "fragment_shader": compose(load_builtin("frame.frag.glsl"), method=src),
-        }
+        if surface:
+            composed = {
+                "vertex_shader": compose(load_builtin("surface.vert.glsl")),
+                "fragment_shader": compose(load_builtin("frame.frag.glsl"), method=src,
+                                           defines={"POM_SURFACE": 1}),
+            }
+        else:
+            composed = {
+                "vertex_shader": compose(load_builtin("patch.vert.glsl")),
+                "fragment_shader": compose(load_builtin("frame.frag.glsl"), method=src),
+            }
         return self._compile(composed)
 
     # -- the patch pass -------------------------------------------------------------------
@@ -337,6 +368,7 @@ class Renderer:
         lod_distance: float | None = None,
         uv_offset: tuple[float, float] | None = None,
         targets: str = "f32",
+        _surface: _SurfaceMesh | None = None,
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Draw the patch quad with a parallax method; return (buffers, stats).
 
@@ -392,7 +424,7 @@ class Renderer:
                 raise ValueError(f"light_dir must be a non-zero vector, got {light_dir!r}")
             light = light / norm
 
-        prog = self._method_program(method)
+        prog = self._method_program(method, surface=_surface is not None)
         uniforms: dict[str, Any] = {
             "_pom_view_proj": _gl_mat(proj @ view),
             "_pom_eye": tuple(eye),
@@ -410,6 +442,9 @@ class Renderer:
             "_pom_pyramid_top": max(0, math.ceil(math.log2(max(hf.shape) + 1))),
             **resolved,
         }
+        if _surface is not None:
+            uniforms["_pom_depth_unit"] = float(_surface.depth_unit)
+            uniforms["_pom_uv_max"] = _surface.uv_max
         for name, value in uniforms.items():
             u = prog.get(name, None)
             if u is None:
@@ -432,16 +467,24 @@ class Renderer:
             u.value = unit
             texture().use(location=unit)
 
-        vao = self._patch_vaos.get(prog.glo)
-        if vao is None:
-            vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
-            self._patch_vaos[prog.glo] = vao
+        if _surface is None:
+            vao = self._patch_vaos.get(prog.glo)
+            if vao is None:
+                vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
+                self._patch_vaos[prog.glo] = vao
+            draw = lambda: vao.render(moderngl.TRIANGLE_STRIP)  # noqa: E731
+        else:
+            surf = _surface
+            vao = surf.vaos.get(prog.glo)
+            if vao is None:
+                vao = self.ctx.vertex_array(prog, surf.buffers, index_buffer=surf.ibo,
+                                            index_element_size=4)
+                surf.vaos[prog.glo] = vao
+            draw = lambda: vao.render(moderngl.TRIANGLES, vertices=3 * surf.faces)  # noqa: E731
         if targets not in PRECISIONS:
             raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
         target_precision = targets
-        targets, timing = self._draw(width, height,
-                                     lambda: vao.render(moderngl.TRIANGLE_STRIP),
-                                     PRECISIONS[target_precision])
+        targets, timing = self._draw(width, height, draw, PRECISIONS[target_precision])
         rt0, rt1, rt2, rt3 = targets
         coverage = rt0[..., 3] > 0.5
         buffers = {
@@ -498,6 +541,82 @@ class Renderer:
             "gl_renderer": gl_renderer(),
         }
         return targets, timing
+
+    # -- the curved-surface pass (docs/curved.md) -----------------------------------------
+
+    def _surface_mesh(self, vertices, faces, uv, normals, tangents, uv_scale,
+                      depth_unit: float, uv_max: tuple[float, float]) -> _SurfaceMesh:
+        arrays = [np.ascontiguousarray(a, dtype=np.float32)
+                  for a in (vertices, normals, tangents, uv, uv_scale)]
+        faces = np.ascontiguousarray(faces, dtype=np.uint32)
+        n = arrays[0].shape[0]
+        widths = (3, 3, 3, 2, 2)
+        for name, a, w in zip(("vertices", "normals", "tangents", "uv", "uv_scale"),
+                              arrays, widths, strict=True):
+            if a.shape != (n, w):
+                raise ValueError(f"{name} must be ({n}, {w}), got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} hold NaN or Inf")
+        if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 1:
+            raise ValueError(f"faces must be (M, 3), got {faces.shape}")
+        if int(faces.max()) >= n:
+            raise ValueError("faces index past the vertex array")
+        if not (depth_unit > 0.0 and math.isfinite(depth_unit)):
+            raise ValueError(f"depth_unit must be finite and > 0, got {depth_unit}")
+        uv_max = (float(uv_max[0]), float(uv_max[1]))
+        key = _hash_arrays(*arrays, faces) + repr((float(depth_unit), uv_max))
+        if self._surface is not None and self._surface.key == key:
+            return self._surface
+        if self._surface is not None:  # keep one surface resident
+            self._surface.release()
+        names = ("in_position", "in_normal", "in_tangent", "in_uv", "in_uv_scale")
+        bufs = [(self.ctx.buffer(a.tobytes()), f"{w}f", name)
+                for a, w, name in zip(arrays, widths, names, strict=True)]
+        self._surface = _SurfaceMesh(key=key, buffers=bufs,
+                                     ibo=self.ctx.buffer(faces.tobytes()),
+                                     faces=int(faces.shape[0]), depth_unit=float(depth_unit),
+                                     uv_max=uv_max)
+        return self._surface
+
+    def render_surface(
+        self,
+        hf: Heightfield,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        uv: np.ndarray,
+        normals: np.ndarray,
+        tangents: np.ndarray,
+        uv_scale: np.ndarray,
+        view: np.ndarray,
+        proj: np.ndarray,
+        eye: np.ndarray,
+        width: int,
+        height: int,
+        *,
+        depth_scale: float,
+        depth_unit: float,
+        uv_max: tuple[float, float] = (1.0, 1.0),
+        **options: Any,
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Draw a curved base mesh with a parallax method in its tangent space; return
+        (buffers, stats) as :meth:`render` does (docs/curved.md).
+
+        Per vertex (N rows): ``vertices`` (N, 3) world, ``uv`` (N, 2), ``normals`` and
+        ``tangents`` (N, 3) unit (the bitangent is ``N x T``: the frame is right-handed),
+        ``uv_scale`` (N, 2) world length of one UV unit along T and along B. ``faces``
+        (M, 3), front faces are those whose normal faces the eye. ``depth_unit``: world
+        depth of unit depth per ``depth_scale`` (the volume is ``depth_scale * depth_unit``
+        deep). ``uv_max``: the surface's UV range is ``[0, uv_max]`` (its tiling); a ray
+        that leaves it is discarded. ``options``: :meth:`render`'s keyword options
+        (method, params, light, shadows, precision, ...); ``patch_size`` there only scales
+        the stored ``t`` for f16 targets (default 1, world units).
+        """
+        if "_surface" in options:
+            raise TypeError("render_surface() got an unexpected keyword argument '_surface'")
+        surf = self._surface_mesh(vertices, faces, uv, normals, tangents, uv_scale,
+                                  float(depth_unit), uv_max)
+        return self.render(hf, view, proj, eye, width, height, depth_scale=depth_scale,
+                           _surface=surf, **options)
 
     # -- the mesh pass (GL displacement reference) ----------------------------------------
 

@@ -3,6 +3,8 @@
 //
 // Per fragment of the patch quad: entry point on z = 0 -> method's parallax() -> discard if
 // the UV left [0,1]^2 -> normal -> method's shadow() -> Lambertian shading -> buffers.
+// (Composed with POM_SURFACE 1, main is surface_main.glsl instead: a curved base mesh with a
+// per-vertex frame; docs/curved.md.)
 // Tangent frame = world axes (tangent +x, bitangent +y, normal +z), so tangent-space
 // vectors are world vectors; UV units and world units differ by the uniform scale S, which
 // leaves directions unchanged. A ray from entry uv with unit viewTS reaches depth d at
@@ -17,6 +19,7 @@
 #define POM_MAX_STEPS 1024      // every step count is clamped to [1, POM_MAX_STEPS]
 #define POM_LOOP_BUDGET 4096    // loop iterations per fragment, all loops of the method
 #define POM_PI 3.14159265358979
+#define POM_SURFACE 0           // 1: a curved base surface (surface.vert.glsl, surface_main.glsl)
 
 in vec3 v_world;
 
@@ -140,6 +143,9 @@ vec2 fetchConeDepth(vec2 uv) {
 #include <method>
 
 // ---- main --------------------------------------------------------------------------------
+#if POM_SURFACE
+#include "surface_main.glsl"
+#else
 void main() {
     _pom_fetch_count = 0.0;
     _pom_ticks = 0;
@@ -196,3 +202,4 @@ void main() {
     out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
     out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
 }
+#endif

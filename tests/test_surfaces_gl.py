@@ -1,0 +1,127 @@
+"""pom_gl on curved surfaces (Renderer.render_surface): the methods in the surface's
+tangent space, checked against plain texturing, the Mitsuba truth and a known depth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pom_gl
+from study.buffers import validate
+from study.camera import Camera, direction_from_angles
+from study.surfaces import displace_surface, make_surface
+
+pytestmark = pytest.mark.usefixtures("gl_ctx")
+
+ALL_METHODS = pom_gl.list_methods()
+DS = 0.05
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_context):
+    return pom_gl.Renderer(gl_context)
+
+
+def camera_args(cam: Camera) -> dict:
+    near, far = cam.near_far((0.0, 0.0, 0.0), 2.5)
+    return {"view": cam.view_matrix(), "proj": cam.projection_matrix(near, far),
+            "eye": np.asarray(cam.eye), "width": cam.width, "height": cam.height}
+
+
+def geometry(s) -> tuple:
+    return (s.vertices, s.faces, s.uv, s.normals, s.tangents, s.texel_scale)
+
+
+# the seam (phi = 0, +x) faces away from an eye on -x
+SIDE_HIGH = Camera(eye=(-4.0, 0.0, 1.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
+                   fov_y_deg=40.0, width=64, height=64)
+SIDE = Camera(eye=(-4.0, 0.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
+              fov_y_deg=40.0, width=64, height=64)
+
+
+def test_cylinder_with_a_flat_map_every_method_equals_plain_texturing(renderer):
+    # D = 0: the surface is the base cylinder itself. Every search hits at its entry
+    # sample, the point is (uv0, 0), the normal the base frame's N (zero gradient), and no
+    # light march starts at depth 0, whatever the curvature: all buffers but fetches_view
+    # equal the flat method's.
+    rng = np.random.default_rng(0)
+    s = make_surface("cylinder", radius=1.0, segments=(48, 4), height=2.0)
+    hf = renderer.heightfield(np.zeros((16, 16), np.float32),
+                              rng.random((16, 16, 3)).astype(np.float32))
+    args = camera_args(SIDE_HIGH)
+    light = dict(light_dir=direction_from_angles(35, 200), irradiance=3.0)
+    base, _ = renderer.render_surface(hf, *geometry(s), **args, depth_scale=DS,
+                                      depth_unit=s.depth_unit, method="flat", **light,
+                                      shadows="hard")
+    assert base["coverage"].sum() > 1500
+    assert (base["radiance"].sum(axis=-1) > 0).sum() > 500  # part of it is lit
+    for m in ALL_METHODS:
+        for shadows in ("hard", "soft"):
+            buf, stats = renderer.render_surface(
+                hf, *geometry(s), **args, depth_scale=DS, depth_unit=s.depth_unit, method=m,
+                **light, shadows=shadows, light_angular_radius=2.0)
+            validate(buf)
+            assert stats["loop_budget_px"] == 0
+            for name in ("coverage", "uv", "t", "normal", "visibility", "radiance"):
+                np.testing.assert_allclose(buf[name], base[name], atol=1e-6,
+                                           err_msg=f"{m} {shadows} {name}")
+            assert not buf["fetches_light"].any()
+
+
+def test_cylinder_plain_texturing_matches_the_truth_of_the_undisplaced_cylinder(renderer):
+    # GL rasterizes the same triangles that Mitsuba traces (displace_surface with D = 0
+    # returns the base mesh), through the same pixel centers: the same pixels are covered,
+    # from the outside only (the open top shows the inside, which neither covers), with the
+    # same uv, t and (interpolated) normal up to float32 rounding.
+    from study.truth import render_truth
+
+    s = make_surface("cylinder", radius=1.0, segments=(48, 4), height=2.0)
+    depth = np.zeros((16, 16), np.float32)
+    hf = renderer.heightfield(depth)
+    gl, _ = renderer.render_surface(hf, *geometry(s), **camera_args(SIDE_HIGH),
+                                    depth_scale=DS, depth_unit=s.depth_unit, method="pom")
+    truth = render_truth(depth, DS, SIDE_HIGH, mesh=displace_surface(s, depth, DS),
+                         radiance=False).buffers
+    assert (gl["coverage"] != truth["coverage"]).sum() <= 2
+    both = gl["coverage"] & truth["coverage"]
+    assert both.sum() > 1500
+    assert np.abs(gl["uv"] - truth["uv"])[both].max() < 1e-5
+    assert np.abs(gl["t"] - truth["t"])[both].max() < 1e-5
+    assert np.abs(gl["normal"] - truth["normal"])[both].max() < 1e-5
+
+
+@pytest.mark.parametrize("kind", ["cylinder", "sphere"])
+def test_constant_depth_seen_along_the_normal_is_depth_scale_times_depth_unit_deeper(
+        renderer, kind):
+    # D = c: the eye on -x looks at the point phi = pi, v = 1/2 along -N. The ray enters
+    # the volume there and meets depth c after depth_scale * depth_unit * c world (the
+    # tangent plane and the surface agree to first order on the axis of view), so t grows by
+    # that much over plain texturing; the 4 pixels around the center are off axis by half a
+    # pixel (0.3 deg), which changes the length by under 1e-4 of it, and move the hit by a
+    # small fraction of a texel.
+    c = 0.5
+    s = make_surface(kind, radius=1.0, segments=(64, 32), height=2.0)
+    hf = renderer.heightfield(np.full((16, 16), c, np.float32))
+    args = camera_args(SIDE)
+    pom, _ = renderer.render_surface(hf, *geometry(s), **args, depth_scale=DS,
+                                     depth_unit=s.depth_unit, method="pom",
+                                     params={"steps": 32})
+    flat, _ = renderer.render_surface(hf, *geometry(s), **args, depth_scale=DS,
+                                      depth_unit=s.depth_unit, method="flat")
+    center = (slice(31, 33), slice(31, 33))
+    assert pom["coverage"][center].all() and flat["coverage"][center].all()
+    deeper = pom["t"][center] - flat["t"][center]
+    np.testing.assert_allclose(deeper, DS * s.depth_unit * c, rtol=1e-3)
+    texels = np.abs(pom["uv"][center] - flat["uv"][center]) * 16
+    assert texels.max() < 0.05
+
+
+def test_render_surface_refuses_bad_geometry(renderer):
+    s = make_surface("cylinder", segments=(8, 2))
+    hf = renderer.heightfield(np.zeros((4, 4), np.float32))
+    args = camera_args(SIDE)
+    with pytest.raises(ValueError):
+        renderer.render_surface(hf, s.vertices, s.faces, s.uv, s.normals[:-1], s.tangents,
+                                s.texel_scale, **args, depth_scale=DS, depth_unit=1.0)
+    with pytest.raises(ValueError):
+        renderer.render_surface(hf, *geometry(s), **args, depth_scale=DS, depth_unit=0.0)
