@@ -167,6 +167,29 @@ def make_surface(
     )
 
 
+def frame_at(surface: Surface, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The smooth base surface at texture coordinates ``uv`` (..., 2) (any points, not only
+    vertices): the outward unit normal (..., 3) and the world length of one UV unit along
+    u and v (..., 2), float64 (module docstring; the sphere's ``Su`` is 0 at the poles)."""
+    uv = np.asarray(uv, dtype=np.float64)
+    a = uv[..., 0] / surface.tiling[0]
+    b = uv[..., 1] / surface.tiling[1]
+    phi = 2.0 * math.pi * a
+    r = surface.radius
+    if surface.kind == "cylinder":
+        normal = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=-1)
+        su = np.full(a.shape, 2.0 * math.pi * r)
+        sv = np.full(a.shape, surface.height)
+    else:
+        theta = math.pi * (b - 0.5)
+        ct = np.cos(theta)
+        normal = np.stack([ct * np.cos(phi), ct * np.sin(phi), np.sin(theta)], axis=-1)
+        su = 2.0 * math.pi * r * ct
+        sv = np.full(a.shape, math.pi * r)
+    scale = np.stack([su / surface.tiling[0], sv / surface.tiling[1]], axis=-1)
+    return normal, scale
+
+
 def tile_local(uv: np.ndarray) -> np.ndarray:
     """Texture coordinates within their tile, float64: ``uv mod 1``, except that a
     positive whole number maps to 1 (so the last row and column of a tiled surface sample
@@ -254,4 +277,5 @@ def displace_surface(surface: Surface, depth: np.ndarray, depth_scale: float) ->
     return DisplacedMesh(stats=stats, **arrays)
 
 
-__all__ = ["SURFACE_KINDS", "Surface", "displace_surface", "make_surface", "tile_local"]
+__all__ = ["SURFACE_KINDS", "Surface", "displace_surface", "frame_at", "make_surface",
+           "tile_local"]

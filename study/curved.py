@@ -1,0 +1,97 @@
+"""Metrics of a render of a curved surface against its truth (issue 9, docs/curved.md).
+
+The DESIGN metrics (:func:`study.metrics.compute`) apply unchanged: silhouette
+(``sil_false_px``: POM covers, the truth does not; ``sil_hole_px``: the reverse; on a
+sphere or a cylinder these pixels lie along the outline, where the truth's silhouette is
+bumpy and POM's is the base mesh's), UV error in texels, shadows, depth. Depth errors are in
+units of ``depth_scale * depth_unit`` (the volume's thickness). This module adds what the
+curved study needs beside them:
+
+* ``uv_err_world``: the UV error as a world length on the surface, with the **local**
+  texel size at the truth's point, ``hypot(du * Su, dv * Sv)`` (``Su``, ``Sv``: world per
+  UV unit along T and B there, :func:`study.surfaces.frame_at`); on the sphere a texel
+  shrinks with cos(latitude), so texels alone overstate errors near the poles;
+* ``view_angle_deg``: per pixel, the angle between the direction toward the eye and the
+  *base* surface's normal at the truth's point (0: seen head-on, 90: at the outline);
+* :func:`by_view_angle`: those errors binned by view angle, the figure the issue asks for.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from study import metrics
+from study.camera import Camera
+from study.surfaces import Surface, frame_at
+
+ANGLE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0)
+
+
+def pixel_geometry(truth: dict[str, np.ndarray], surface: Surface, camera: Camera
+                   ) -> dict[str, np.ndarray]:
+    """Per pixel the truth covers: ``view_angle_deg`` (H, W) float64 (NaN where it does
+    not cover) and ``uv_scale`` (H, W, 2) float64, world per UV unit along u and v at the
+    truth's UV (0 where it does not cover)."""
+    cov = truth["coverage"].astype(bool)
+    normal, uv_scale = frame_at(surface, truth["uv"].astype(np.float64))
+    _, dirs = camera.primary_rays()
+    cos = np.clip(-np.sum(dirs * normal, axis=-1), -1.0, 1.0)
+    angle = np.where(cov, np.degrees(np.arccos(cos)), np.nan)
+    return {"view_angle_deg": angle, "uv_scale": np.where(cov[..., None], uv_scale, 0.0)}
+
+
+def uv_error_world(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
+                   uv_scale: np.ndarray) -> np.ndarray:
+    """(H, W) float64: ``hypot(du * Su, dv * Sv)`` world units, with the local scale at
+    the truth's point; meaningful where both cover."""
+    d = pom["uv"].astype(np.float64) - truth["uv"].astype(np.float64)
+    return np.hypot(d[..., 0] * uv_scale[..., 0], d[..., 1] * uv_scale[..., 1])
+
+
+def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface,
+            camera: Camera, map_shape: tuple[int, int], depth_scale: float,
+            options: metrics.MetricOptions | None = None,
+            ) -> dict[str, float | int | None]:
+    """The DESIGN metric columns (depth in units of ``depth_scale * depth_unit``; default
+    options: no shadows, no image metrics) plus ``uv_err_world_mean`` and
+    ``uv_err_world_p95`` (world units, local texel size)."""
+    if options is None:
+        options = metrics.MetricOptions(shadows=False)
+    out = metrics.compute(truth, pom, map_shape, depth_scale, surface.depth_unit, options)
+    geo = pixel_geometry(truth, surface, camera)
+    both = truth["coverage"].astype(bool) & pom["coverage"].astype(bool)
+    world = uv_error_world(truth, pom, geo["uv_scale"])[both]
+    out["uv_err_world_mean"] = float(world.mean()) if world.size else None
+    out["uv_err_world_p95"] = float(np.percentile(world, 95)) if world.size else None
+    return out
+
+
+def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface,
+                  camera: Camera, map_shape: tuple[int, int],
+                  bins: tuple[float, ...] = ANGLE_BINS) -> list[dict[str, float | int | None]]:
+    """One row per view-angle bin ``[lo, hi)`` (the last one closed) of the pixels the
+    truth covers: ``pixels``, ``both`` (POM covers too), ``hole_px`` (POM does not), and
+    over ``both`` the mean UV error in texels and in world units (local texel size).
+    POM's false-surface pixels have no truth point, hence no angle: see ``sil_false_px``."""
+    geo = pixel_geometry(truth, surface, camera)
+    angle = geo["view_angle_deg"]
+    gt = truth["coverage"].astype(bool)
+    both = gt & pom["coverage"].astype(bool)
+    texels = metrics.uv_error_texels(pom["uv"], truth["uv"], map_shape)
+    world = uv_error_world(truth, pom, geo["uv_scale"])
+    rows = []
+    for k, (lo, hi) in enumerate(zip(bins[:-1], bins[1:], strict=True)):
+        last = k == len(bins) - 2
+        inside = gt & (angle >= lo) & ((angle <= hi) if last else (angle < hi))
+        sel = inside & both
+        rows.append({
+            "angle_lo": float(lo), "angle_hi": float(hi),
+            "pixels": int(inside.sum()), "both": int(sel.sum()),
+            "hole_px": int((inside & ~both).sum()),
+            "uv_err_mean": float(texels[sel].mean()) if sel.any() else None,
+            "uv_err_world_mean": float(world[sel].mean()) if sel.any() else None,
+        })
+    return rows
+
+
+__all__ = ["ANGLE_BINS", "by_view_angle", "compute", "pixel_geometry", "uv_error_world"]

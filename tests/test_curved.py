@@ -1,0 +1,94 @@
+"""study.curved: metrics of a curved-surface render against its truth, by view angle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import pom_gl
+from study import curved
+from study.camera import Camera
+from study.surfaces import displace_surface, frame_at, make_surface
+from study.truth import render_truth
+
+pytestmark = pytest.mark.usefixtures("gl_ctx")
+
+DS = 0.02
+CAM = Camera(eye=(-4.0, 0.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
+             fov_y_deg=40.0, width=64, height=64)
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_context):
+    return pom_gl.Renderer(gl_context)
+
+
+def pom_and_truth(renderer, surface, depth, method="pom"):
+    near, far = CAM.near_far((0.0, 0.0, 0.0), 2.0)
+    hf = renderer.heightfield(depth)
+    buf, _ = renderer.render_surface(
+        hf, surface.vertices, surface.faces, surface.uv, surface.normals, surface.tangents,
+        surface.texel_scale, view=CAM.view_matrix(), proj=CAM.projection_matrix(near, far),
+        eye=np.asarray(CAM.eye), width=CAM.width, height=CAM.height, depth_scale=DS,
+        depth_unit=surface.depth_unit, method=method,
+        params={"steps": 64} if method == "pom" else None)
+    truth = render_truth(depth, DS, CAM, mesh=displace_surface(surface, depth, DS),
+                         radiance=False).buffers
+    return buf, truth
+
+
+def test_frame_at_matches_the_vertex_frame():
+    s = make_surface("sphere", radius=2.0, segments=(16, 8), tiling=(2.0, 3.0))
+    normal, scale = frame_at(s, s.uv)
+    assert np.allclose(normal, s.normals, atol=1e-12)
+    assert np.allclose(scale, s.texel_scale, atol=1e-12)
+
+
+def test_flat_map_no_error_and_the_angle_bins_hold_every_covered_pixel(renderer):
+    # D = 0: POM draws the truth's own mesh (see test_surfaces_gl), so every error is 0 up
+    # to float32. The view angle runs from near 0 at the image center to near 90 deg at
+    # the outline: a ray at angle a off the eye-center axis meets the sphere at angle
+    # asin(L sin(a) / R) from the normal there (the law of sines in the triangle eye,
+    # center, hit); the 4 center pixels are off axis by a = atan(sqrt(2) / 64 * tan(20 deg))
+    s = make_surface("sphere", radius=1.0, segments=(128, 64))
+    pom, truth = pom_and_truth(renderer, s, np.zeros((32, 32), np.float32))
+    out = curved.compute(truth, pom, s, CAM, (32, 32), DS)
+    assert out["sil_false_px"] == 0 and out["sil_hole_px"] == 0
+    assert out["uv_err_max"] < 1e-3 and out["uv_err_world_mean"] < 1e-5
+    rows = curved.by_view_angle(truth, pom, s, CAM, (32, 32))
+    assert sum(r["pixels"] for r in rows) == truth["coverage"].sum()
+    assert all(r["pixels"] > 0 for r in rows)
+    angle = curved.pixel_geometry(truth, s, CAM)["view_angle_deg"]
+    a = math.atan(math.sqrt(2.0) / 64.0 * math.tan(math.radians(20.0)))
+    expect = math.degrees(math.asin(4.0 * math.sin(a) / 1.0))  # 1.84 deg
+    np.testing.assert_allclose(angle[31:33, 31:33], expect, atol=0.01)
+    assert np.nanmax(angle) > 80.0
+
+
+def test_constant_map_on_a_sphere_pom_errs_by_the_flat_tangent_plane_assumption(renderer):
+    # D = c: on the flat patch POM's hit is exact for a constant map (a linear profile:
+    # test_pom_gl's test_constant_depth_hit_is_exact), so here all of its error is the
+    # curvature it ignores. The truth is the sphere of radius r = 1 - DS * pi * c; POM
+    # covers the base sphere's whole disc (its tangent plane never lets a ray out), so the
+    # false-surface pixels are the annulus between the two outlines,
+    # pi (R_px(1)^2 - R_px(r)^2) with R_px(r) = tan(asin(r / 4)) / tan(20 deg) * 32: 107 px,
+    # and there are no holes. The UV error grows with the view angle: the ray runs longer
+    # below the tangent plane, which falls away from the sphere as the square of the
+    # distance along it.
+    c = 0.5
+    s = make_surface("sphere", radius=1.0, segments=(128, 64))
+    pom, truth = pom_and_truth(renderer, s, np.full((32, 32), c, np.float32))
+
+    def r_px(r: float) -> float:
+        return math.tan(math.asin(r / 4.0)) / math.tan(math.radians(20.0)) * 32.0
+
+    annulus = math.pi * (r_px(1.0) ** 2 - r_px(1.0 - DS * math.pi * c) ** 2)
+    out = curved.compute(truth, pom, s, CAM, (32, 32), DS)
+    assert out["sil_false_px"] == pytest.approx(annulus, rel=0.1)
+    assert out["sil_hole_px"] == 0
+    rows = curved.by_view_angle(truth, pom, s, CAM, (32, 32))
+    errs = [r["uv_err_mean"] for r in rows]
+    assert all(a < b for a, b in zip(errs[:-1], errs[1:], strict=True)), errs
+    assert errs[0] < 0.01 and errs[-1] > 0.1  # texels: head-on vs near the outline
