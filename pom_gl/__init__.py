@@ -41,7 +41,13 @@ march: :mod:`pom_gl.reference`. Frame-time ratios: ``python -m pom_gl.bench``.
 
 from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import MethodRefused, ShaderCompileError, ShaderError
-from pom_gl.methods import MethodInfo, list_methods, method_info, method_params
+from pom_gl.methods import (
+    MethodInfo,
+    curved_method_path,
+    list_methods,
+    method_info,
+    method_params,
+)
 from pom_gl.renderer import Heightfield, Renderer, bake_normal_map
 
 __all__ = [
@@ -52,6 +58,7 @@ __all__ = [
     "ShaderCompileError",
     "ShaderError",
     "bake_normal_map",
+    "curved_method_path",
     "get_context",
     "gl_renderer",
     "list_methods",

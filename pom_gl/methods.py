@@ -43,6 +43,18 @@ class MethodInfo:
     sources: tuple[Path, ...]
 
 
+def curved_method_path(name: str = "pom_curved") -> Path:
+    """The path of a curvature-aware method (``shaders/curved/NAME.glsl``), outside the
+    registry (the flat sweep does not run it): give it to ``Renderer.render_surface`` as
+    ``method``."""
+    from pom_gl.glsl import builtin_path
+
+    path = builtin_path(f"curved/{name}.glsl")
+    if not path.is_file():
+        raise ShaderError(f"no curved method {name!r} ({path})")
+    return path
+
+
 def list_methods() -> list[str]:
     """Names of the built-in methods (file stems of ``shaders/methods/*.glsl``), sorted."""
     folder = shader_root() / "methods"

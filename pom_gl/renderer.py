@@ -477,8 +477,9 @@ class Renderer:
             surf = _surface
             vao = surf.vaos.get(prog.glo)
             if vao is None:
-                vao = self.ctx.vertex_array(prog, surf.buffers, index_buffer=surf.ibo,
-                                            index_element_size=4)
+                used = [b for b in surf.buffers if prog.get(b[2], None) is not None]
+                vao = self.ctx.vertex_array(prog, used, index_buffer=surf.ibo,
+                                            index_element_size=4)  # unread ones optimized out
                 surf.vaos[prog.glo] = vao
             draw = lambda: vao.render(moderngl.TRIANGLES, vertices=3 * surf.faces)  # noqa: E731
         if targets not in PRECISIONS:
@@ -544,15 +545,17 @@ class Renderer:
 
     # -- the curved-surface pass (docs/curved.md) -----------------------------------------
 
-    def _surface_mesh(self, vertices, faces, uv, normals, tangents, uv_scale,
+    def _surface_mesh(self, vertices, faces, uv, normals, tangents, uv_scale, curvature,
                       depth_unit: float, uv_max: tuple[float, float]) -> _SurfaceMesh:
+        n = np.asarray(vertices).shape[0]
+        if curvature is None:
+            curvature = np.zeros((n, 2), dtype=np.float32)
         arrays = [np.ascontiguousarray(a, dtype=np.float32)
-                  for a in (vertices, normals, tangents, uv, uv_scale)]
+                  for a in (vertices, normals, tangents, uv, uv_scale, curvature)]
         faces = np.ascontiguousarray(faces, dtype=np.uint32)
-        n = arrays[0].shape[0]
-        widths = (3, 3, 3, 2, 2)
-        for name, a, w in zip(("vertices", "normals", "tangents", "uv", "uv_scale"),
-                              arrays, widths, strict=True):
+        widths = (3, 3, 3, 2, 2, 2)
+        for name, a, w in zip(("vertices", "normals", "tangents", "uv", "uv_scale",
+                               "curvature"), arrays, widths, strict=True):
             if a.shape != (n, w):
                 raise ValueError(f"{name} must be ({n}, {w}), got {a.shape}")
             if not np.isfinite(a).all():
@@ -569,7 +572,8 @@ class Renderer:
             return self._surface
         if self._surface is not None:  # keep one surface resident
             self._surface.release()
-        names = ("in_position", "in_normal", "in_tangent", "in_uv", "in_uv_scale")
+        names = ("in_position", "in_normal", "in_tangent", "in_uv", "in_uv_scale",
+                 "in_curvature")
         bufs = [(self.ctx.buffer(a.tobytes()), f"{w}f", name)
                 for a, w, name in zip(arrays, widths, names, strict=True)]
         self._surface = _SurfaceMesh(key=key, buffers=bufs,
@@ -596,6 +600,7 @@ class Renderer:
         depth_scale: float,
         depth_unit: float,
         uv_max: tuple[float, float] = (1.0, 1.0),
+        curvature: np.ndarray | None = None,
         **options: Any,
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Draw a curved base mesh with a parallax method in its tangent space; return
@@ -607,14 +612,17 @@ class Renderer:
         (M, 3), front faces are those whose normal faces the eye. ``depth_unit``: world
         depth of unit depth per ``depth_scale`` (the volume is ``depth_scale * depth_unit``
         deep). ``uv_max``: the surface's UV range is ``[0, uv_max]`` (its tiling); a ray
-        that leaves it is discarded. ``options``: :meth:`render`'s keyword options
+        that leaves it is discarded. ``curvature``: (N, 2) normal curvature of the base
+        surface along T and along B, 1 / world units, convex > 0 (None: 0), which only
+        curvature-aware methods read (``surfaceCurvature()``, e.g.
+        :func:`pom_gl.curved_method_path`). ``options``: :meth:`render`'s keyword options
         (method, params, light, shadows, precision, ...); ``patch_size`` there only scales
         the stored ``t`` for f16 targets (default 1, world units).
         """
         if "_surface" in options:
             raise TypeError("render_surface() got an unexpected keyword argument '_surface'")
         surf = self._surface_mesh(vertices, faces, uv, normals, tangents, uv_scale,
-                                  float(depth_unit), uv_max)
+                                  curvature, float(depth_unit), uv_max)
         return self.render(hf, view, proj, eye, width, height, depth_scale=depth_scale,
                            _surface=surf, **options)
 

@@ -54,7 +54,9 @@ class Surface:
     ``texel_scale`` (N, 2) float64 world length of one UV unit along u and along v
     (``|dP/da| / tile_u``, ``|dP/db| / tile_v``; divide by the map's W, H for one texel).
     ``faces`` (F, 3) int64, counter-clockwise from outside. ``depth_unit``: world length of
-    the height volume's unit depth (module docstring).
+    the height volume's unit depth (module docstring). ``curvature`` (N, 2) float64: the
+    normal curvature along T and along B, 1 / world units, convex > 0 (cylinder (1/R, 0),
+    sphere (1/R, 1/R)).
     """
 
     kind: str
@@ -70,6 +72,7 @@ class Surface:
     texel_scale: np.ndarray
     faces: np.ndarray
     depth_unit: float
+    curvature: np.ndarray
 
     @property
     def vertex_count(self) -> int:
@@ -141,6 +144,7 @@ def make_surface(
         da = np.full(aa.size, 2.0 * math.pi * radius)
         db = np.full(aa.size, hc)
         faces = _grid_faces(n_a, n_b, False, False)
+        curvature = np.tile([1.0 / radius, 0.0], (aa.size, 1))
     else:
         hc = 2.0 * radius
         theta = math.pi * (bb - 0.5)
@@ -152,6 +156,7 @@ def make_surface(
         da = 2.0 * math.pi * radius * ct
         db = np.full(aa.size, math.pi * radius)
         faces = _grid_faces(n_a, n_b, True, True)
+        curvature = np.full((aa.size, 2), 1.0 / radius)
     # orthogonalize B against T (exact already; kept so the rule is the code's) and N = T x B
     bitangents = bitangents - np.sum(bitangents * tangents, axis=1, keepdims=True) * tangents
     bitangents /= np.linalg.norm(bitangents, axis=1, keepdims=True)
@@ -163,7 +168,7 @@ def make_surface(
         kind=kind, radius=float(radius), height=hc, tiling=(tile_u, tile_v),
         vertices=vertices, normals=normals, tangents=tangents, bitangents=bitangents,
         params=params, uv=uv, texel_scale=texel_scale, faces=faces,
-        depth_unit=float(db[0] / tile_v),
+        depth_unit=float(db[0] / tile_v), curvature=curvature,
     )
 
 

@@ -26,14 +26,15 @@ def renderer(gl_context):
 
 
 def pom_and_truth(renderer, surface, depth, method="pom"):
+    """(POM buffers, truth buffers) of CAM; ``method`` a name or a path, 64 steps."""
     near, far = CAM.near_far((0.0, 0.0, 0.0), 2.0)
     hf = renderer.heightfield(depth)
     buf, _ = renderer.render_surface(
         hf, surface.vertices, surface.faces, surface.uv, surface.normals, surface.tangents,
         surface.texel_scale, view=CAM.view_matrix(), proj=CAM.projection_matrix(near, far),
         eye=np.asarray(CAM.eye), width=CAM.width, height=CAM.height, depth_scale=DS,
-        depth_unit=surface.depth_unit, method=method,
-        params={"steps": 64} if method == "pom" else None)
+        depth_unit=surface.depth_unit, method=method, curvature=surface.curvature,
+        params=None if method == "flat" else {"steps": 64})
     truth = render_truth(depth, DS, CAM, mesh=displace_surface(surface, depth, DS),
                          radiance=False).buffers
     return buf, truth
@@ -92,3 +93,47 @@ def test_constant_map_on_a_sphere_pom_errs_by_the_flat_tangent_plane_assumption(
     errs = [r["uv_err_mean"] for r in rows]
     assert all(a < b for a, b in zip(errs[:-1], errs[1:], strict=True)), errs
     assert errs[0] < 0.01 and errs[-1] > 0.1  # texels: head-on vs near the outline
+
+
+# -- the curvature-aware variant (pom_gl/shaders/curved/pom_curved.glsl) -------------------
+
+
+def test_curved_pom_on_the_flat_patch_is_pom(renderer):
+    # surfaceCurvature() is 0 on the patch: beta = 0, the samples are POM's (s_i = i / n),
+    # the bracket and the segment intersection the same arithmetic, and the shadow march
+    # starts from the same depth. So every buffer equals POM's at the same step count.
+    from study.camera import direction_from_angles
+
+    r = renderer
+    rng = np.random.default_rng(3)
+    hf = r.heightfield(rng.random((16, 16)).astype(np.float32))
+    cam = Camera.from_orbit(35.0, 30.0, 2.0, 40.0, 64, 64)
+    near, far = cam.near_far((0.0, 0.0, -0.05), 1.0)
+    args = dict(view=cam.view_matrix(), proj=cam.projection_matrix(near, far),
+                eye=np.asarray(cam.eye), width=64, height=64, depth_scale=0.1,
+                light_dir=direction_from_angles(40, 200), irradiance=2.0, shadows="hard")
+    ref, _ = r.render(hf, **args, method="pom", params={"steps": 24})
+    got, _ = r.render(hf, **args, method=pom_gl.curved_method_path(), params={"steps": 24})
+    assert ref["coverage"].sum() > 1000
+    for name in ("coverage", "uv", "t", "normal", "visibility", "radiance"):
+        np.testing.assert_allclose(got[name], ref[name], atol=1e-5, err_msg=name)
+
+
+def test_curved_pom_bends_the_outline_and_the_grazing_error_toward_the_truth(renderer):
+    # The same constant map on the sphere as above: bending the ray with the sphere's
+    # curvature lets rays that pass the truth's smaller sphere leave the volume (discarded),
+    # so most of POM's false-surface annulus disappears, and near the outline the ray no
+    # longer runs on below a plane that the surface has left. Measured here: false pixels
+    # 108 -> 12, mean UV error at 75-90 deg 0.26 -> 0.084 texels; head-on both are equal.
+    s = make_surface("sphere", radius=1.0, segments=(128, 64))
+    depth = np.full((32, 32), 0.5, np.float32)
+    flat_tp, truth = pom_and_truth(renderer, s, depth, "pom")
+    bent, _ = pom_and_truth(renderer, s, depth, pom_gl.curved_method_path())
+    a = curved.compute(truth, flat_tp, s, CAM, (32, 32), DS)
+    b = curved.compute(truth, bent, s, CAM, (32, 32), DS)
+    assert b["sil_false_px"] < 0.25 * a["sil_false_px"]
+    assert b["sil_hole_px"] <= 2
+    rows_a = curved.by_view_angle(truth, flat_tp, s, CAM, (32, 32))
+    rows_b = curved.by_view_angle(truth, bent, s, CAM, (32, 32))
+    assert rows_b[-1]["uv_err_mean"] < 0.5 * rows_a[-1]["uv_err_mean"]
+    assert rows_b[0]["uv_err_mean"] == pytest.approx(rows_a[0]["uv_err_mean"], abs=1e-3)

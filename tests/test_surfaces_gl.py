@@ -13,7 +13,7 @@ from study.surfaces import displace_surface, make_surface
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
-ALL_METHODS = pom_gl.list_methods()
+ALL_METHODS = [*pom_gl.list_methods(), pom_gl.curved_method_path()]  # + the curved variant
 DS = 0.05
 
 
@@ -59,7 +59,7 @@ def test_cylinder_with_a_flat_map_every_method_equals_plain_texturing(renderer):
         for shadows in ("hard", "soft"):
             buf, stats = renderer.render_surface(
                 hf, *geometry(s), **args, depth_scale=DS, depth_unit=s.depth_unit, method=m,
-                **light, shadows=shadows, light_angular_radius=2.0)
+                **light, shadows=shadows, light_angular_radius=2.0, curvature=s.curvature)
             validate(buf)
             assert stats["loop_budget_px"] == 0
             for name in ("coverage", "uv", "t", "normal", "visibility", "radiance"):

@@ -139,6 +139,13 @@ vec2 fetchConeDepth(vec2 uv) {
     return textureLod(_pom_cone_map, _pom_patch_uv(uv), 0.0).rg;
 }
 
+// ---- the base surface's curvature (curved surfaces only; docs/curved.md) ----------------
+// (c_u, c_v) = (k_u Su^2, k_v Sv^2) / Sd: the normal curvatures along T and B in UV units,
+// so that the surface lies (c_u du^2 + c_v dv^2) / 2 depth units (times 1 / depthScale)
+// below the tangent plane at a UV offset (du, dv). 0 on the flat patch.
+vec2 _pom_curvature = vec2(0.0);
+vec2 surfaceCurvature() { return _pom_curvature; }
+
 // ---- the method --------------------------------------------------------------------------
 #include <method>
 

@@ -16,6 +16,7 @@ in vec3 v_normal;
 in vec3 v_tangent;
 in vec2 v_uv;
 in vec2 v_uv_scale;
+in vec2 v_curvature;
 
 uniform float _pom_depth_unit;      // Sd: world length of unit depth per depth_scale
 uniform vec2 _pom_uv_max;           // the surface's UV range is [0, _pom_uv_max]
@@ -34,6 +35,7 @@ void main() {
     mat3 tbn = mat3(T, B, N);
     vec2 uvScale = max(v_uv_scale, vec2(1e-8));  // the sphere's poles: Su -> 0
     vec3 scale = vec3(uvScale, _pom_depth_unit);
+    _pom_curvature = v_curvature * uvScale * uvScale / _pom_depth_unit;
 
     vec2 uv0 = v_uv + _pom_uv_offset;
     vec3 toEye = _pom_eye - v_world;
