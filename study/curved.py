@@ -94,4 +94,44 @@ def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surf
     return rows
 
 
-__all__ = ["ANGLE_BINS", "by_view_angle", "compute", "pixel_geometry", "uv_error_world"]
+def flat_patch_by_view_angle(
+    renderer, depth: np.ndarray, depth_scale: float, angles_deg: tuple[float, ...],
+    method="pom", params: dict | None = None, patch_size: float = 1.0, azimuth: float = 30.0,
+    size: int = 64, distance: float = 2.0, fov: float = 20.0,
+) -> list[dict[str, float | int | None]]:
+    """The flat patch's error for the same map seen at each view angle: the reference that
+    separates POM's own error from the flat-tangent-plane assumption on a curved surface.
+
+    For each angle (between the view and the normal) the patch is rendered and traced from
+    elevation ``90 - angle`` (``renderer``: a :class:`pom_gl.Renderer`; ``method`` a name or
+    a path; no light). Compare a curved surface's bin with the patch at the same angle with
+    ``patch_size`` = its depth unit and square texels, which gives both the same depth in
+    texels. Returns one row per angle: ``angle``, ``both``, ``uv_err_mean`` (texels, over
+    pixels both cover), ``sil_false_px``, ``sil_hole_px`` (the patch's own edges).
+    """
+    from study.scene import View
+    from study.truth import render_truth
+
+    hf = renderer.heightfield(depth)
+    rows = []
+    for angle in angles_deg:
+        view = View(f"angle{angle:g}", elevation=90.0 - float(angle), azimuth=azimuth,
+                    distance=distance, fov=fov, width=size, height=size)
+        cam = view.camera(patch_size)
+        near, far = cam.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), patch_size)
+        pom, _ = renderer.render(hf, cam.view_matrix(), cam.projection_matrix(near, far),
+                                 np.asarray(cam.eye), size, size, depth_scale=depth_scale,
+                                 patch_size=patch_size, method=method, params=params)
+        truth = render_truth(depth, depth_scale, cam, patch_size=patch_size,
+                             radiance=False).buffers
+        m = metrics.compute(truth, pom, depth.shape, depth_scale, patch_size,
+                            metrics.MetricOptions(shadows=False))
+        both = truth["coverage"].astype(bool) & pom["coverage"].astype(bool)
+        rows.append({"angle": float(angle), "both": int(both.sum()),
+                     "uv_err_mean": m["uv_err_mean"], "sil_false_px": m["sil_false_px"],
+                     "sil_hole_px": m["sil_hole_px"]})
+    return rows
+
+
+__all__ = ["ANGLE_BINS", "by_view_angle", "compute", "flat_patch_by_view_angle",
+           "pixel_geometry", "uv_error_world"]

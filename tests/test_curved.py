@@ -137,3 +137,22 @@ def test_curved_pom_bends_the_outline_and_the_grazing_error_toward_the_truth(ren
     rows_b = curved.by_view_angle(truth, bent, s, CAM, (32, 32))
     assert rows_b[-1]["uv_err_mean"] < 0.5 * rows_a[-1]["uv_err_mean"]
     assert rows_b[0]["uv_err_mean"] == pytest.approx(rows_a[0]["uv_err_mean"], abs=1e-3)
+
+
+def test_flat_patch_reference_is_exact_for_a_constant_map_and_grows_with_angle_on_noise(
+        renderer):
+    # The reference for "how much is the tangent plane": on the flat patch POM's hit on a
+    # constant map is exact (a linear profile), so any error a curved surface shows for
+    # that map is the curvature's; on a noise map the patch's own error grows with the
+    # view angle (longer rays between samples). Patch size 2 pi = the depth unit of the
+    # unit cylinder with square texels, so the volume is as many texels deep.
+    angles = (7.5, 37.5, 67.5, 82.5)
+    const = curved.flat_patch_by_view_angle(renderer, np.full((32, 32), 0.5, np.float32),
+                                            DS, angles, patch_size=2 * math.pi,
+                                            params={"steps": 64})
+    assert all(r["both"] > 500 and r["uv_err_mean"] < 1e-3 for r in const), const
+    noise = np.random.default_rng(1).random((32, 32)).astype(np.float32)
+    rows = curved.flat_patch_by_view_angle(renderer, noise, DS, angles,
+                                           patch_size=2 * math.pi, params={"steps": 64})
+    errs = [r["uv_err_mean"] for r in rows]
+    assert all(a < b for a, b in zip(errs[:-1], errs[1:], strict=True)), errs
