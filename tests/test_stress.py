@@ -176,7 +176,9 @@ def test_report_section_from_the_stress_table(tmp_path):
     (results / "quick").mkdir(parents=True)
     doc = Doc()
     stress_section(doc, results / "quick")
-    assert doc.blocks == []  # no table, no section
+    # no table: the section only says how to make it
+    assert "Not run" in doc.markdown() and "pom-study stress" in doc.markdown()
+    doc = Doc()
     rows = [{c: None for c in stress.COLUMNS} | {
         "family": "angles", "case": "angles/x", "map": "smooth64", "map_h": 64, "map_w": 64,
         "elevation": 0.5, "azimuth": 0.0, "depth_scale": 0.1, "uv_offset": 0.0,
