@@ -149,6 +149,35 @@ vec2 surfaceCurvature() { return _pom_curvature; }
 // ---- the method --------------------------------------------------------------------------
 #include <method>
 
+// ---- the shared end of both mains --------------------------------------------------------
+// Light visibility (no march where the surface faces away from the light or the light is
+// below the tangent plane), Lambertian shading and the four render targets. ``n`` is the
+// world normal; ``lightTS`` the light direction in the method's tangent space; ``t`` the
+// eye distance (written in patch sizes: eye distances of large worlds stay inside half-float
+// range, 65504, with RGBA16F targets; the renderer scales it back by S).
+void _pom_shade_and_write(vec2 uv, vec2 uvHit, float d, vec3 n, vec3 lightTS, float ds,
+                          float t, float fetchesView) {
+    float ndotl = dot(n, _pom_light_dir);
+    float vis = 1.0;
+    float fetchesLight = 0.0;
+    if (_pom_shadow_mode != 0) {
+        if (ndotl <= 0.0 || lightTS.z <= 0.0) {
+            vis = 0.0;  // faces away from the light: no march
+        } else {
+            _pom_fetch_count = 0.0;
+            vis = clamp(shadow(uvHit, d, lightTS, ds), 0.0, 1.0);
+            fetchesLight = _pom_fetch_count;
+            if (isnan(vis)) vis = 0.0;
+        }
+    }
+    vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
+    vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
+    out_uv_t_cov = vec4(uv, t / _pom_patch_size, 1.0);
+    out_normal_vis = vec4(n, vis);
+    out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
+    out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
+}
+
 // ---- main --------------------------------------------------------------------------------
 #if POM_SURFACE
 #include "surface_main.glsl"
@@ -185,28 +214,6 @@ void main() {
     vec4 clip = _pom_view_proj * vec4(P, 1.0);
     gl_FragDepth = clamp(0.5 * clip.z / clip.w + 0.5, 0.0, 1.0);
 
-    vec3 L = _pom_light_dir;
-    float ndotl = dot(n, L);
-    float vis = 1.0;
-    float fetchesLight = 0.0;
-    if (_pom_shadow_mode != 0) {
-        if (ndotl <= 0.0 || L.z <= 0.0) {
-            vis = 0.0;  // faces away from the light: no march
-        } else {
-            _pom_fetch_count = 0.0;
-            vis = clamp(shadow(uvHit, d, L, ds), 0.0, 1.0);
-            fetchesLight = _pom_fetch_count;
-            if (isnan(vis)) vis = 0.0;
-        }
-    }
-    vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
-    vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
-
-    // t in patch sizes: eye distances of large worlds stay inside half-float range
-    // (65504) with RGBA16F targets; the renderer scales it back by S
-    out_uv_t_cov = vec4(uv, t / S, 1.0);
-    out_normal_vis = vec4(n, vis);
-    out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
-    out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
+    _pom_shade_and_write(uv, uvHit, d, n, _pom_light_dir, ds, t, fetchesView);
 }
 #endif

@@ -67,27 +67,6 @@ void main() {
     vec4 clip = _pom_view_proj * vec4(P, 1.0);
     gl_FragDepth = clamp(0.5 * clip.z / clip.w + 0.5, 0.0, 1.0);
 
-    vec3 L = _pom_light_dir;
-    float ndotl = dot(n, L);
-    vec3 lightTS = _pom_to_method(L, tbn, scale);
-    float vis = 1.0;
-    float fetchesLight = 0.0;
-    if (_pom_shadow_mode != 0) {
-        if (ndotl <= 0.0 || lightTS.z <= 0.0) {
-            vis = 0.0;  // faces away from the light, or the light is below the tangent plane
-        } else {
-            _pom_fetch_count = 0.0;
-            vis = clamp(shadow(uvHit, d, lightTS, ds), 0.0, 1.0);
-            fetchesLight = _pom_fetch_count;
-            if (isnan(vis)) vis = 0.0;
-        }
-    }
-    vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
-    vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
-
-    // t in patch sizes as in the patch's main (the renderer scales it back by S)
-    out_uv_t_cov = vec4(uv, t / _pom_patch_size, 1.0);
-    out_normal_vis = vec4(n, vis);
-    out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
-    out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
+    _pom_shade_and_write(uv, uvHit, d, n, _pom_to_method(_pom_light_dir, tbn, scale), ds, t,
+                         fetchesView);
 }
