@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from study import drive, metrics
+from study import drive
 from study.cache import Cache, atomic_path, write_text_atomic
 
 CSV_COLUMNS = (
@@ -118,14 +118,8 @@ def bench_rows(settings: list[drive.Setting], methods: list[str], steps: tuple[i
             truths[label] = drive.truth_of(setting, cache)
         truth = truths[label]
         bufs, stats = time_render(setting, job.method, job.params_dict(), cache, repeats)
-        depth_shape = drive.depth_map(setting.scene, cache).shape
         light = setting.light
-        m = metrics.compute(
-            truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
-            setting.scene.patch_size,
-            metrics.MetricOptions(shadows=setting.shadows,
-                                  hard_light=light is not None and light.angular_radius == 0,
-                                  image=False))
+        m = drive.score(setting, truth, bufs, cache, image=False)
         cov = bufs["coverage"]
         fv = bufs["fetches_view"][cov].astype(np.float64)
         fl = bufs["fetches_light"][cov].astype(np.float64)

@@ -141,6 +141,14 @@ def srgb(linear: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
+def exposure(truth: dict[str, np.ndarray]) -> float:
+    """One exposure for pictures compared with ``truth``: its covered radiance's 99th
+    percentile maps to white (1 without radiance)."""
+    if "radiance" not in truth or not truth["coverage"].any():
+        return 1.0
+    return 1.0 / max(float(np.percentile(truth["radiance"][truth["coverage"]], 99)), 1e-3)
+
+
 def picture(buffers: dict[str, np.ndarray], kind: str = "shaded", exposure: float = 1.0
             ) -> np.ndarray:
     """A displayable (H, W, 3) float image in [0, 1] of a buffers dict, black where

@@ -139,6 +139,14 @@ class Camera:
         near = max(dist - radius * 1.05, far * 1e-4)
         return near, far
 
+    def patch_matrices(self, depth_scale: float, patch_size: float = 1.0
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(view, projection) for drawing the patch: clip planes around the bounding sphere of
+        its height volume (x, y in [-S/2, S/2], z in [-depth_scale * S, 0])."""
+        radius = patch_size * math.sqrt(0.5 + depth_scale**2)
+        near, far = self.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), radius)
+        return self.view_matrix(), self.projection_matrix(near, far)
+
     # -- rays --------------------------------------------------------------------------
 
     def primary_rays(self) -> tuple[np.ndarray, np.ndarray]:

@@ -211,14 +211,6 @@ def suite_renders(suite: Suite = SUITE, method_files: dict[str, Path] | None = N
 # -- measuring -----------------------------------------------------------------------------
 
 
-def _metric_options(setting: drive.Setting) -> metrics.MetricOptions:
-    return metrics.MetricOptions(
-        shadows=setting.shadows,
-        hard_light=setting.light is not None and setting.light.angular_radius == 0,
-        image=setting.image,
-    )
-
-
 def _stored(value: Any) -> Any:
     """A metric value as the baseline stores it: 6 significant digits, inf as a string."""
     if value is None:
@@ -253,9 +245,7 @@ def render_row(render: Render, cache: Cache, truth=None) -> dict[str, Any]:
     setting = render.setting
     truth = truth if truth is not None else drive.truth_of(setting, cache)
     bufs, stats = drive.render_pom(setting, render.method, dict(render.params), cache)
-    shape = drive.depth_map(setting.scene, cache).shape
-    m = metrics.compute(truth.buffers, bufs, shape, setting.scene.depth_scale,
-                        setting.scene.patch_size, _metric_options(setting))
+    m = drive.score(setting, truth, bufs, cache)
     m["loop_budget_px"] = stats["loop_budget_px"]
     return {k: _stored(m[k]) for k in TOLERANCES}
 

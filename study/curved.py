@@ -118,8 +118,7 @@ def flat_patch_by_view_angle(
         view = View(f"angle{angle:g}", elevation=90.0 - float(angle), azimuth=azimuth,
                     distance=distance, fov=fov, width=size, height=size)
         cam = view.camera(patch_size)
-        near, far = cam.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), patch_size)
-        pom, _ = renderer.render(hf, cam.view_matrix(), cam.projection_matrix(near, far),
+        pom, _ = renderer.render(hf, *cam.patch_matrices(depth_scale, patch_size),
                                  np.asarray(cam.eye), size, size, depth_scale=depth_scale,
                                  patch_size=patch_size, method=method, params=params)
         truth = render_truth(depth, depth_scale, cam, patch_size=patch_size,

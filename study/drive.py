@@ -8,7 +8,6 @@ cameras, light directions, matrices) and caches them. The sweep and the ``render
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,6 @@ from study.camera import Camera
 from study.scene import Light, Scene, View
 
 HEIGHTFIELD_SOURCES = ("study/heightfield.py",)
-POM_SOURCES = ("pom_gl", "study/drive.py", "study/camera.py")
 
 
 def _file_digest(path: Path | None) -> str | None:
@@ -35,11 +33,14 @@ def _file_digest(path: Path | None) -> str | None:
 _MEMO: dict[tuple[int, str, str], np.ndarray] = {}
 
 
-def _memo(cache: Cache, kind: str, inputs: Any, compute) -> np.ndarray:
-    """In-process memo over the cache: one load per product and run."""
+def _memo(cache: Cache, kind: str, inputs: Any, compute, sources=HEIGHTFIELD_SOURCES,
+          unpack=None) -> Any:
+    """In-process memo over the cache: one load per product and run. ``unpack`` turns the
+    stored arrays into the product (default: the array named ``kind``)."""
     key = (id(cache), kind, hash_inputs(inputs))
     if key not in _MEMO:
-        _MEMO[key] = cache.arrays(kind, inputs, HEIGHTFIELD_SOURCES, compute)[kind]
+        arrays = cache.arrays(kind, inputs, sources, compute)
+        _MEMO[key] = unpack(arrays) if unpack else arrays[kind]
     return _MEMO[key]
 
 
@@ -179,12 +180,11 @@ def gl_inputs(setting: Setting) -> dict[str, Any]:
     """Matrices and light of a setting, in the form pom_gl takes."""
     cam = setting.camera
     s = setting.scene.patch_size
-    radius = s * math.sqrt(0.5 + setting.scene.depth_scale**2)
-    near, far = cam.near_far((0.0, 0.0, -0.5 * setting.scene.depth_scale * s), radius)
+    view, proj = cam.patch_matrices(setting.scene.depth_scale, s)
     light = setting.light
     return {
-        "view": cam.view_matrix(),
-        "proj": cam.projection_matrix(near, far),
+        "view": view,
+        "proj": proj,
         "eye": np.asarray(cam.eye),
         "width": cam.width,
         "height": cam.height,
@@ -214,14 +214,11 @@ def aux_map(depth: np.ndarray, kind: str, cache: Cache):
             return {f"level_{k}": lv for k, lv in enumerate(value)}
         return {kind: value}
 
-    memo = (id(cache), kind, hash_inputs(inputs))
-    if memo not in _MEMO:
-        arrays = cache.arrays(kind, inputs, AUX_SOURCES, compute)
-        if kind == "min_pyramid":
-            _MEMO[memo] = [arrays[f"level_{k}"] for k in range(len(arrays))]
-        else:
-            _MEMO[memo] = arrays[kind]
-    return _MEMO[memo]
+    def levels(arrays: dict[str, np.ndarray]) -> list[np.ndarray]:
+        return [arrays[f"level_{k}"] for k in range(len(arrays))]
+
+    return _memo(cache, kind, inputs, compute, AUX_SOURCES,
+                 levels if kind == "min_pyramid" else None)
 
 
 def render_pom(
@@ -238,6 +235,32 @@ def render_pom(
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
     return r.render(hf, method=method, params=params, **gl_inputs(setting))
+
+
+def metric_options(setting: Setting, image: bool | None = None):
+    """What the metrics of a render of ``setting`` compare: shadows where the scene
+    exercises them, the hard-light disagreement for a light of radius 0, and shaded-image
+    metrics where the scene asks for them (``image`` overrides that)."""
+    from study import metrics
+
+    light = setting.light
+    return metrics.MetricOptions(
+        shadows=setting.shadows,
+        hard_light=light is not None and light.angular_radius == 0,
+        image=setting.image if image is None else image,
+    )
+
+
+def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
+          image: bool | None = None, timing: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The DESIGN metrics of one POM render of ``setting`` against its ``truth``
+    (:class:`study.truth.Truth`): the one place that turns a setting into metric inputs."""
+    from study import metrics
+
+    scene = setting.scene
+    return metrics.compute(truth.buffers, bufs, depth_map(scene, cache).shape,
+                           scene.depth_scale, scene.patch_size,
+                           metric_options(setting, image), timing=timing)
 
 
 # -- the verbs ---------------------------------------------------------------------------

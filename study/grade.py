@@ -289,8 +289,7 @@ def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np
     cov = bufs["coverage"]
     uv0, inside = _entry(setting)
     both = gt & cov
-    m = metrics.compute(truth.buffers, bufs, depth.shape, scene.depth_scale, scene.patch_size,
-                        metrics.MetricOptions(shadows=setting.shadows, hard_light=True))
+    m = drive.score(setting, truth, bufs, cache, image=False)
     vm = ViewMeasure(label=setting.label(), scene=scene.name, view=setting.view.name,
                      elevation=setting.view.elevation,
                      metrics={k: v for k, v in m.items() if k not in ("gpu_ms", "wall_ms")})

@@ -144,6 +144,10 @@ def compute(
     return out
 
 
+# RGB of error_images()["silhouette"] classes: neither, both, false surface, hole
+SILHOUETTE_COLORS = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
+
+
 def error_images(
     truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], map_shape: tuple[int, int]
 ) -> dict[str, np.ndarray]:

@@ -366,6 +366,7 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     import matplotlib.pyplot as plt
 
     from study import drive, metrics
+    from study.buffers import exposure as buffers_exposure
     from study.buffers import picture
 
     look = "visibility" if case.kind == "shadow" else "shaded"
@@ -378,10 +379,7 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     truth = drive.truth_of(setting, cache)
     depth_shape = drive.depth_map(scene, cache).shape
     fig, axes = plt.subplots(len(steps), 3, figsize=(8.4, 2.9 * len(steps)), squeeze=False)
-    # one exposure for the whole strip, from the truth: its 99th percentile maps to white
-    lit = truth.buffers["radiance"][truth.buffers["coverage"]] if "radiance" in truth.buffers \
-        else np.zeros(1)
-    exposure = 1.0 / max(float(np.percentile(lit, 99)) if lit.size else 1.0, 1e-3)
+    exposure = buffers_exposure(truth.buffers)  # one exposure for the whole strip
     for r, n in enumerate(steps):
         params = {"steps": n}
         if setting.shadows:
@@ -396,8 +394,7 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
             axes[r][c].set_title(title, fontsize=9)
         ax = axes[r][2]
         if case.kind == "silhouette":
-            colors = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
-            ax.imshow(colors[errs["silhouette"].astype(int)])
+            ax.imshow(metrics.SILHOUETTE_COLORS[errs["silhouette"].astype(int)])
             ax.set_title("red: false surface, blue: hole", fontsize=9)
         elif case.kind == "shadow" and "shadow_err" in errs:
             im = ax.imshow(errs["shadow_err"], cmap="magma", vmin=0, vmax=1)

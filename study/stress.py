@@ -297,9 +297,8 @@ def fit_view(case: Case) -> dict[str, Any]:
     width = int(min(4 * height, max(height, round(height * tan_x / tan_y))))
     camera = Camera.from_orbit(case.elevation, case.azimuth, case.distance, fov, width, height,
                                patch_size=s)
-    radius = s * math.sqrt(0.5 + case.depth_scale ** 2)
-    near, far = camera.near_far((0.0, 0.0, -0.5 * case.depth_scale * s), radius)
-    return {"view": camera.view_matrix(), "proj": camera.projection_matrix(near, far),
+    view, proj = camera.patch_matrices(case.depth_scale, s)
+    return {"view": view, "proj": proj,
             "eye": np.asarray(camera.eye), "width": width, "height": height}
 
 

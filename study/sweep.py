@@ -174,10 +174,8 @@ def error_strip(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
 
     errs = metrics.error_images(truth, pom, map_shape)
     heat = matplotlib.colormaps["magma"](np.clip(errs["uv_err"] / 4.0, 0, 1))[..., :3]
-    sil_colors = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0.1, 0.5, 1.0]])
-    sil = sil_colors[errs["silhouette"].astype(int)]
-    lit = truth["radiance"][truth["coverage"]] if "radiance" in truth else np.zeros(0)
-    exposure = 1.0 / max(float(np.percentile(lit, 99)), 1e-3) if lit.size else 1.0
+    sil = metrics.SILHOUETTE_COLORS[errs["silhouette"].astype(int)]
+    exposure = buffers_mod.exposure(truth)
     return np.concatenate([buffers_mod.picture(truth, exposure=exposure),
                            buffers_mod.picture(pom, exposure=exposure), heat, sil], axis=1)
 
@@ -247,17 +245,9 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
         bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
         stats.add("gl", time.perf_counter() - t0)
         t0 = time.perf_counter()
-        m = metrics.compute(
-            truth.buffers, bufs, depth_shape, setting.scene.depth_scale,
-            setting.scene.patch_size,
-            metrics.MetricOptions(
-                shadows=setting.shadows,
-                hard_light=setting.light is not None and setting.light.angular_radius == 0,
-                image=setting.image,
-            ),
-            timing={"wall_ms": rstats.get("wall_ms"),
-                    "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None},
-        )
+        m = drive.score(setting, truth, bufs, cache, timing={
+            "wall_ms": rstats.get("wall_ms"),
+            "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None})
         stats.add("metrics", time.perf_counter() - t0)
         row = _json_safe({
             **_identity(setting, job, rstats.get("params", job.params_dict())),

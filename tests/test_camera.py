@@ -136,3 +136,17 @@ def test_center_ray_points_at_target() -> None:
     # row 0 is the top of the image: its rays point more "up" than the bottom row's
     up = cam.basis()[1]
     assert d[0, 16] @ up > 0 > d[-1, 16] @ up
+
+
+@pytest.mark.parametrize("elevation", [90.0, 30.0, 3.0])
+def test_patch_matrices_keep_the_height_volume_inside_the_clip_planes(elevation) -> None:
+    # Every corner of the height volume (x, y = +-S/2, z = 0 or -depth_scale * S) must land
+    # strictly between the near and far planes, or GL would clip relief that the truth sees.
+    s, ds = 2.0, 0.3
+    cam = Camera.from_orbit(elevation, 40.0, 1.5, 45.0, 64, 48, patch_size=s)
+    view, proj = cam.patch_matrices(ds, s)
+    corners = np.array([[x, y, z, 1.0] for x in (-s / 2, s / 2) for y in (-s / 2, s / 2)
+                        for z in (0.0, -ds * s)])
+    clip = corners @ (proj @ view).T
+    ndc_z = clip[:, 2] / clip[:, 3]
+    assert np.all(clip[:, 3] > 0) and np.all(np.abs(ndc_z) < 1.0)
