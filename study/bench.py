@@ -44,13 +44,18 @@ from study.cache import Cache, atomic_path, write_text_atomic
 
 CSV_COLUMNS = (
     "scene", "view", "elevation", "azimuth", "light", "method", "steps", "params", "size",
-    "repeats", "fetches_view_mean", "fetches_light_mean", "fetches_mean", "fetches_p95",
+    "resolution", "mesh_refine", "repeats", "fetches_view_mean", "fetches_light_mean", "fetches_mean", "fetches_p95",
     "fetches_max", "wall_ms", "wall_ms_min", "gpu_ms", "wall_ratio_flat", "covered_px",
     "sil_1miou", "uv_err_mean", "uv_err_p95", "uv_err_p99", "uv_err_max", "uv_frac_gt1",
     "shadow_mad", "depth_err_mean", "loop_budget_px", "gl_renderer", "git_commit",
 )
 FAST_METHODS = ("quadtree", "relaxed_cone")
 BASELINE = "pom"
+GOAL_RATIO = 0.25       # issue 6: at most a quarter of POM's fetches ...
+GOAL_ELEVATION = 30.0   # ... at this elevation and below
+RATIO_ELEVATIONS = (30.0, 15.0, 5.0)
+RATIO_RESOLUTIONS = (128, 512, 1024)
+CONE_MAX_RESOLUTION = 512  # relaxed_cone_map takes minutes above this (pom_gl/accel.py)
 STAGES = ("heightfield", "mesh", "truth", "gl", "metrics", "images", "floor", "report")
 
 
@@ -74,6 +79,24 @@ def bench_settings(preset, scenes: list[str] | None, size: int,
         views = tuple(replace(v, width=size, height=size) for v in views)
         out.extend(drive.settings_of(replace(scene, views=views), preset.truth_spp,
                                      preset.shadow_rays, preset.mesh_refine))
+    return out
+
+
+def ratio_settings(preset, scenes: list[str] | None, size: int, elevations: list[float],
+                   resolution: int) -> list[drive.Setting]:
+    """The fetch-ratio sweep's settings: the preset's scenes with generated heightfields at
+    ``resolution`` texels (maps from files keep theirs), one view per elevation and azimuth
+    and one light per view (UV error and view fetches do not depend on the light). Above
+    the preset's own resolution the truth mesh has one vertex per texel center
+    (``mesh_refine`` 1: its deviation from the bilinear surface is measured as the floor)."""
+    own = preset.heightfield_resolution or resolution
+    refine = preset.mesh_refine if resolution <= own else 1
+    p = replace(preset, heightfield_resolution=resolution, mesh_refine=refine)
+    out, seen = [], set()
+    for s in bench_settings(p, scenes, size, elevations):
+        if (s.scene.name, s.view.name) not in seen:
+            seen.add((s.scene.name, s.view.name))
+            out.append(s)
     return out
 
 
@@ -129,7 +152,9 @@ def bench_rows(settings: list[drive.Setting], methods: list[str], steps: tuple[i
             "light": light.name if light else None,
             "method": job.method, "steps": job.steps,
             "params": json.dumps(stats.get("params", job.params_dict()), sort_keys=True),
-            "size": setting.view.width, "repeats": repeats,
+            "size": setting.view.width,
+            "resolution": int(drive.depth_map(setting.scene, cache).shape[1]),
+            "mesh_refine": setting.mesh_refine, "repeats": repeats,
             "fetches_view_mean": float(fv.mean()) if fv.size else None,
             "fetches_light_mean": float(fl.mean()) if fl.size else None,
             "fetches_mean": m["fetches_mean"], "fetches_p95": m["fetches_p95"],
@@ -161,11 +186,11 @@ def to_frame(rows: list[dict[str, Any]]):
     return df
 
 
-def load_table(bench_dir: Path):
-    """``bench.csv`` of a bench folder as a DataFrame, or None."""
+def load_table(bench_dir: Path, name: str = "bench.csv"):
+    """``bench.csv`` (or ``ratio.csv``) of a bench folder as a DataFrame, or None."""
     import pandas as pd
 
-    path = Path(bench_dir) / "bench.csv"
+    path = Path(bench_dir) / name
     if not path.exists():
         return None
     df = pd.read_csv(path)
@@ -210,29 +235,52 @@ def cheapest_passing(df, method: str, threshold: float) -> dict[str, Any] | None
     return best
 
 
+def _largest_config(df, method: str) -> dict[str, Any] | None:
+    """The configuration of ``method`` with the most mean view fetches in ``df``."""
+    best = None
+    for m, steps in configs(df):
+        if m == method:
+            cost = float(_rows_of(df, m, steps)["fetches_view_mean"].mean())
+            if best is None or cost > best["fetches_view_mean"]:
+                best = {"steps": steps, "fetches_view_mean": cost}
+    return best
+
+
 def fetch_ratios(df, threshold: float = 0.5, methods=FAST_METHODS,
                  baseline: str = BASELINE) -> list[dict[str, Any]]:
-    """Per elevation and method: the cheapest passing configuration of the method and of
-    the baseline (POM) and the ratio of their mean view fetches (see the module doc)."""
+    """Per heightfield resolution, elevation and method: the cheapest passing configuration
+    of the method and of the baseline (POM) and the ratio of their mean view fetches (see
+    the module doc). Where POM passes in no configuration but the method does, POM would
+    need more than its largest configuration's fetches, so ``fetch_ratio_bound`` (the
+    method's fetches over those) bounds the ratio from above; ``goal_met`` then uses it."""
     out = []
-    for el in sorted(df["elevation"].unique(), reverse=True):
-        sub = df[df["elevation"] == el]
+    res = (df["resolution"].fillna(0).astype(int) if "resolution" in df
+           else df["elevation"] * 0).rename("res")
+    for (r, el), sub in sorted(df.groupby([res, "elevation"]), key=lambda g: (g[0][0], -g[0][1])):
         base = cheapest_passing(sub, baseline, threshold)
+        largest = _largest_config(sub, baseline)
         for m in methods:
             if m not in set(sub["method"]):
                 continue
             mine = cheapest_passing(sub, m, threshold)
             ratio = (mine["fetches_view_mean"] / base["fetches_view_mean"]
                      if mine and base and base["fetches_view_mean"] > 0 else None)
+            bound = (mine["fetches_view_mean"] / largest["fetches_view_mean"]
+                     if mine and not base and largest and largest["fetches_view_mean"] > 0
+                     else None)
+            judged = ratio if ratio is not None else bound
             out.append({
-                "elevation": float(el), "method": m, "threshold": threshold,
+                "resolution": int(r) or None, "elevation": float(el), "method": m,
+                "threshold": threshold,
                 "steps": mine["steps"] if mine else None,
                 "fetches_view_mean": mine["fetches_view_mean"] if mine else None,
                 "pom_steps": base["steps"] if base else None,
                 "pom_fetches_view_mean": base["fetches_view_mean"] if base else None,
-                "fetch_ratio": ratio,
+                "pom_passes": base is not None,
+                "fetch_ratio": ratio, "fetch_ratio_bound": bound,
                 "wall_ratio": (mine["wall_ms"] / base["wall_ms"] if mine and base else None),
-                "goal_met": None if ratio is None or el > 30 else bool(ratio <= 0.25),
+                "goal_met": (None if el > GOAL_ELEVATION or mine is None or judged is None
+                             else bool(judged <= GOAL_RATIO)),
             })
     return out
 
@@ -373,6 +421,8 @@ def fig_bench_error_vs_cost(df, out: Path, cost: str = "wall_ms") -> Path:
 
 def run_bench(args) -> dict[str, Any]:
     """Everything ``pom-study bench`` does; returns the summary written to bench.json."""
+    import pandas as pd
+
     import pom_gl
     from study.scene import load_preset
     from study.sweep import resolve_methods
@@ -394,6 +444,15 @@ def run_bench(args) -> dict[str, Any]:
     figures = Path(args.figures)
     figs = [fig_bench_error_vs_cost(df, figures, "wall_ms"),
             fig_bench_error_vs_cost(df, figures, "fetches_view_mean")]
+    ratio_df = None
+    if args.ratio_resolutions:
+        ratio_df = to_frame(ratio_rows(preset, args, methods, steps, cache))
+        with atomic_path(out / "ratio.csv") as tmp:
+            ratio_df.to_csv(tmp, index=False)
+    both = df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True)
+    ratios = fetch_ratios(both, args.threshold)
+    if ratios:
+        figs.append(fig_fetch_ratio(ratios, figures))
     rates = []
     if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
         middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
@@ -406,7 +465,9 @@ def run_bench(args) -> dict[str, Any]:
         "timer_queries_meaningful": pom_gl.timer_queries_meaningful(),
         "bench_seconds": round(bench_s, 2),
         "threshold": args.threshold,
-        "fetch_ratios": fetch_ratios(df, args.threshold),
+        "ratio_resolutions": list(args.ratio_resolutions or []),
+        "ratio_elevations": list(args.ratio_elevations or []),
+        "fetch_ratios": ratios,
         "frame_time_ratios": frame_time_ratios(df),
         "render_rates": rates,
         "truth_times": truth_times(settings, cache),
@@ -416,6 +477,69 @@ def run_bench(args) -> dict[str, Any]:
     }
     write_text_atomic(out / "bench.json", json.dumps(summary, indent=1, default=_json_default))
     return summary
+
+
+def ratio_rows(preset, args, methods: list[str], steps: tuple[int, ...], cache: Cache
+               ) -> list[dict[str, Any]]:
+    """The fetch-ratio sweep: POM and the accelerated methods among ``methods`` at every
+    step count, at each of ``--ratio-resolutions`` and ``--ratio-elevations``
+    (:func:`ratio_settings`); relaxed_cone only up to ``--cone-max-resolution``."""
+    rows = []
+    for res in sorted(set(args.ratio_resolutions)):
+        chosen = [m for m in (BASELINE, *FAST_METHODS) if m in methods
+                  and not (m == "relaxed_cone" and res > args.cone_max_resolution)]
+        if len(chosen) < 2 or BASELINE not in chosen:
+            continue
+        settings = ratio_settings(preset, args.scenes, args.size, args.ratio_elevations, res)
+        rows += bench_rows(settings, chosen, steps, cache, args.repeats,
+                           progress=not getattr(args, "quiet", False))
+    return rows
+
+
+def fig_fetch_ratio(ratios: list[dict[str, Any]], out: Path) -> Path:
+    """Fetch ratio to POM against elevation, one line per (method, heightfield
+    resolution); hollow markers: an upper bound (POM passes in no step count); the goal's
+    region (ratio <= 1/4 at <= 30 deg) shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from study.report import _savefig
+
+    fig, ax = plt.subplots(figsize=(7.0, 4.5))
+    keys = sorted({(r["method"], r["resolution"] or 0) for r in ratios})
+    resolutions = sorted({k[1] for k in keys})
+    for method, res in keys:
+        pts = []  # (elevation, ratio or its bound, is a bound)
+        for r in ratios:
+            if r["method"] == method and (r["resolution"] or 0) == res:
+                y = r["fetch_ratio"] if r["fetch_ratio"] is not None else r["fetch_ratio_bound"]
+                if y is not None:
+                    pts.append((r["elevation"], y, r["fetch_ratio"] is None))
+        pts.sort()
+        if not pts:
+            continue
+        color = plt.cm.viridis(resolutions.index(res) / max(1, len(resolutions) - 1) * 0.85)
+        ls = "-" if method == "quadtree" else ":"
+        label = f"{method}, {res}^2" if res else method
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], ls, color=color, label=label)
+        for el, y, bound in pts:
+            ax.plot([el], [y], "o", ms=6, color=color, mfc="none" if bound else color)
+    ax.axhspan(1e-3, GOAL_RATIO, xmin=0, xmax=1, color="0.92", zorder=0)
+    ax.axhline(GOAL_RATIO, color="0.5", lw=0.8, ls="--")
+    ax.axvline(GOAL_ELEVATION, color="0.5", lw=0.8, ls="--")
+    ax.axhline(1.0, color="0.7", lw=0.6)
+    ax.set_yscale("log")
+    ax.set_ylim(0.05, 4.0)
+    ax.set_xlabel("view elevation, degrees (90 = straight down)")
+    ax.set_ylabel("mean view fetches / POM's, at equal accuracy")
+    ax.set_title("fetch ratio to POM at p95 UV error <= threshold (hollow: upper bound, "
+                 "POM never passes)", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    path = Path(out) / "bench_fetch_ratio.png"
+    _savefig(fig, path)
+    return path
 
 
 def _json_default(v: Any) -> Any:
@@ -445,11 +569,13 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
           f"{summary['repeats']} frames; {summary['bench_seconds']} s")
     print(f"\nfetch ratio at p95 UV error <= {summary['threshold']:g} texel "
           f"(cheapest passing config in every setting; view-ray fetches):")
-    print(f"{'elevation':>9} {'method':14} {'steps':>5} {'fetches':>8} {'pom steps':>9} "
-          f"{'pom fetches':>11} {'ratio':>6} {'time ratio':>10} goal")
+    print(f"{'map':>5} {'elevation':>9} {'method':14} {'steps':>5} {'fetches':>8} "
+          f"{'pom steps':>9} {'pom fetches':>11} {'ratio':>6} {'time ratio':>10} goal")
     for r in summary["fetch_ratios"]:
         goal = "" if r["goal_met"] is None else ("met" if r["goal_met"] else "NOT met")
-        print(f"{r['elevation']:9g} {r['method']:14} "
+        if r.get("fetch_ratio_bound") is not None:
+            goal += f" (POM never passes: ratio < {r['fetch_ratio_bound']:.3f})"
+        print(f"{r.get('resolution') or '-'!s:>5} {r['elevation']:9g} {r['method']:14} "
               f"{_steps(r['steps'], r['fetches_view_mean']):>5} "
               f"{_fmt(r['fetches_view_mean'], '.2f'):>8} "
               f"{_steps(r['pom_steps'], r['pom_fetches_view_mean']):>9} "

@@ -189,6 +189,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=5, help="timed frames per render (median)")
     p.add_argument("--threshold", type=float, default=0.5,
                    help="p95 UV error (texels) of the fetch-ratio comparison")
+    from study import bench as bench_defaults
+
+    p.add_argument("--ratio-resolutions", nargs="*", type=int,
+                   default=list(bench_defaults.RATIO_RESOLUTIONS),
+                   help="heightfield resolutions of the fetch-ratio sweep (POM against the "
+                        "accelerated methods; none: skip it)")
+    p.add_argument("--ratio-elevations", nargs="+", type=float,
+                   default=list(bench_defaults.RATIO_ELEVATIONS),
+                   help="view elevations of the fetch-ratio sweep")
+    p.add_argument("--cone-max-resolution", type=int,
+                   default=bench_defaults.CONE_MAX_RESOLUTION,
+                   help="largest map the sweep runs relaxed_cone on (its cone map takes "
+                        "minutes above)")
     p.add_argument("--rate-size", type=int, default=512,
                    help="image size of the renders-per-second measurement (0: skip)")
     p.add_argument("--no-study-timing", action="store_true",

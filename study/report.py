@@ -753,16 +753,33 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
     ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
     th = info.get("threshold", 0.5)
     if ratios:
-        doc.p(f"Fetch ratio of the accelerated methods to POM: per elevation, the cheapest "
-              f"configuration of each whose p95 UV error is at most {th:g} texel in every "
-              "setting at that elevation, its mean view-ray fetches over POM's (same rule); "
-              "the goal is at most 1/4 at 30 deg and below.")
-        doc.table(["elevation", "method", "steps", "fetches", "POM steps", "POM fetches",
-                   "fetch ratio", "frame-time ratio", "goal (<= 30 deg)"],
-                  [[r["elevation"], r["method"], _steps_cell(r["steps"], r["fetches_view_mean"]),
-                    r["fetches_view_mean"],
-                    _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"]),
-                    r["pom_fetches_view_mean"], r["fetch_ratio"], r["wall_ratio"],
+        doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
+              f"elevation, the cheapest configuration of each whose p95 UV error is at most "
+              f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
+              f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
+              f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
+              "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
+              f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
+              f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
+              f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
+              f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
+        path = bench.fig_fetch_ratio(ratios, figs)
+        doc.figure(str(path.relative_to(report_dir)),
+                   "Fetch ratio to POM against elevation, one line per method and map "
+                   "resolution; hollow markers: POM reaches the accuracy at no step count, so "
+                   "the ratio is below the point; shaded: the goal.", cmd)
+        doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
+                   "POM fetches", "fetch ratio", "frame-time ratio",
+                   f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
+                  [[r.get("resolution") or "", r["elevation"], r["method"],
+                    _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
+                    _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
+                    or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
+                    r["pom_fetches_view_mean"],
+                    r["fetch_ratio"] if r["fetch_ratio"] is not None else (
+                        f"< {fmt(r['fetch_ratio_bound'])}"
+                        if r.get("fetch_ratio_bound") is not None else None),
+                    r["wall_ratio"],
                     "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
                    for r in ratios])
     rates = info.get("render_rates") or []

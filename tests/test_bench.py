@@ -7,6 +7,7 @@ import textwrap
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from study import bench
 from study.cli import main as cli_main
@@ -45,7 +46,8 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
     out, figs = tmp_path / "results" / "bench", tmp_path / "report" / "figures"
     assert cli_main(["bench", "--preset", str(preset), "--size", "64", "--methods", "pom",
                      "quadtree", "--steps", "2", "8", "--repeats", "2", "--rate-size", "64",
-                     "--no-study-timing", "--out", str(out), "--figures", str(figs),
+                     "--no-study-timing", "--ratio-resolutions", "32", "48",
+                     "--ratio-elevations", "20", "--out", str(out), "--figures", str(figs),
                      "--cache-dir", str(tmp_path / "cache"), "--quiet"]) == 0
     printed = capsys.readouterr().out
     assert "fetch ratio at p95 UV error <= 0.5" in printed and "renders per second" in printed
@@ -69,8 +71,18 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
     assert all(r["renders_per_s"] > 0 for r in summary["render_rates"])
     assert summary["truth_times"][0]["truth_s_per_view"] > 0
     assert summary["study_timing"] == []
-    assert [r["method"] for r in summary["fetch_ratios"]] == ["quadtree"]
-    for name in ("bench_error_vs_time.png", "bench_error_vs_fetches.png"):
+    # the fetch ratio per (map resolution, elevation): the bench's own view at 32^2 (25
+    # deg) and the ratio sweep at 32^2 and 48^2 (20 deg; pom and quadtree only)
+    assert [(r["resolution"], r["elevation"], r["method"]) for r in summary["fetch_ratios"]] \
+        == [(32, 25.0, "quadtree"), (32, 20.0, "quadtree"), (48, 20.0, "quadtree")]
+    ratio = pd.read_csv(out / "ratio.csv")
+    assert set(ratio["resolution"]) == {32, 48} and set(ratio["method"]) == {"pom", "quadtree"}
+    assert set(ratio["light"]) == {"sun"} and set(ratio["elevation"]) == {20.0}
+    r48 = next(r for r in summary["fetch_ratios"] if r["resolution"] == 48)
+    assert r48["pom_passes"] and r48["fetch_ratio"] == pytest.approx(
+        r48["fetches_view_mean"] / r48["pom_fetches_view_mean"])
+    for name in ("bench_error_vs_time.png", "bench_error_vs_fetches.png",
+                 "bench_fetch_ratio.png"):
         assert (figs / name).stat().st_size > 1000
 
     # the report's performance section reads the same folder (results root / bench)
