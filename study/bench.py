@@ -526,7 +526,7 @@ def fig_fetch_ratio(ratios: list[dict[str, Any]], out: Path) -> Path:
         ax.plot([p[0] for p in pts], [p[1] for p in pts], ls, color=color, label=label)
         for el, y, bound in pts:
             ax.plot([el], [y], "o", ms=6, color=color, mfc="none" if bound else color)
-    ax.axhspan(1e-3, GOAL_RATIO, xmin=0, xmax=1, color="0.92", zorder=0)
+    ax.fill_between([0.0, GOAL_ELEVATION], 1e-3, GOAL_RATIO, color="0.9", zorder=0)
     ax.axhline(GOAL_RATIO, color="0.5", lw=0.8, ls="--")
     ax.axvline(GOAL_ELEVATION, color="0.5", lw=0.8, ls="--")
     ax.axhline(1.0, color="0.7", lw=0.6)
