@@ -763,6 +763,7 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
               f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
               f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
               f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
+        doc.p(_fetch_ratio_finding(ratios))
         path = bench.fig_fetch_ratio(ratios, figs)
         doc.figure(str(path.relative_to(report_dir)),
                    "Fetch ratio to POM against elevation, one line per method and map "
@@ -802,6 +803,33 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
                      f"cache; by stage (s): {stages}")
     if lines:
         doc.bullets(lines)
+
+
+def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
+    """One generated sentence per accelerated method: where it meets the fetch-ratio goal
+    (map resolution x elevation) and its best ratio at the goal's highest elevation."""
+    from study import bench
+
+    parts = []
+    for m in sorted({r["method"] for r in ratios}):
+        mine = [r for r in ratios if r["method"] == m and r["goal_met"] is not None]
+        if not mine:
+            continue
+        met = [f"{r['resolution'] or '?'}^2 at {r['elevation']:g} deg" for r in mine
+               if r["goal_met"]]
+        top = max(r["elevation"] for r in mine)
+        at_top = [r["fetch_ratio"] for r in mine
+                  if r["elevation"] == top and r["fetch_ratio"] is not None]
+        parts.append(f"**{m}** meets it " + (f"on {', '.join(met)}" if met else "nowhere")
+                     + (f"; at {top:g} deg its ratio is {fmt(min(at_top))} at best"
+                        if at_top else "") + ".")
+    return (f"Where the goal (at most {bench.GOAL_RATIO:g} of POM's fetches at "
+            f"{bench.GOAL_ELEVATION:g} deg and below) holds: " + " ".join(parts)
+            + " A linear search needs steps in proportion to the texels the ray crosses, "
+            "a hierarchy about one more level per doubling, so the ratio falls with the map's "
+            "resolution and the view's obliquity; at moderate angles POM, which starts at "
+            "the map's minimum depth and stops at the first sample below it, is already "
+            "cheap.")
 
 
 def _steps_cell(steps: Any, cost: Any) -> str:
