@@ -154,6 +154,23 @@ def _uv_offset(uv_offset: tuple[float, float] | None) -> tuple[float, float]:
     return (float(off[0]), float(off[1]))
 
 
+SURFACE_AUX_KINDS = ("cone_map_periodic",)
+
+
+def periodic_cone_map(depth: np.ndarray) -> np.ndarray:
+    """Relaxed cone ratios of a map repeated periodically (curved surfaces: u wraps around
+    the seam and tiles meet tiles), (H, W) float32 in UV units of one tile per unit depth,
+    capped at 1 like :func:`pom_gl.accel.relaxed_cone_map`'s default.
+
+    The cones of the middle tile of a 3 x 3 tiling: they see a full tile of the
+    neighbouring relief on every side, where the single-tile map assumes clamp-to-edge.
+    The tiled map's UV unit is 3 tiles, hence the cap of 1/3 and the factor 3."""
+    d = np.asarray(depth, dtype=np.float32)
+    h, w = d.shape
+    ratio = accel.relaxed_cone_map(np.tile(d, (3, 3)), max_ratio=1.0 / 3.0)
+    return np.ascontiguousarray(3.0 * ratio[h:2 * h, w:2 * w], dtype=np.float32)
+
+
 def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     """Unit normals at texel centers by central differences with clamped neighbours.
 
@@ -250,16 +267,36 @@ class Renderer:
 
     AUX_UNIFORMS = {"min_pyramid": "_pom_min_pyramid", "cone_map": "_pom_cone_map"}
 
-    def aux_kinds(self, method: str | Path) -> list[str]:
-        """The auxiliary maps (:data:`pom_gl.accel.AUX_KINDS`) a method's program reads."""
+    def aux_kinds(self, method: str | Path, surface: bool = False) -> list[str]:
+        """The auxiliary maps (:data:`pom_gl.accel.AUX_KINDS`) a method's program reads;
+        with ``surface``, as the curved-surface pass reads them (the cone map built for
+        the periodic tiling, ``cone_map_periodic``)."""
         prog = self._method_program(method)
-        return [k for k, u in self.AUX_UNIFORMS.items() if prog.get(u, None) is not None]
+        kinds = [k for k, u in self.AUX_UNIFORMS.items() if prog.get(u, None) is not None]
+        if surface:
+            kinds = ["cone_map_periodic" if k == "cone_map" else k for k in kinds]
+        return kinds
+
+    def surface_refusal(self, method: str | Path, tiling: tuple[float, float]) -> str | None:
+        """Why ``method`` cannot run on a curved surface of ``tiling``, or None.
+
+        A method that walks the min-depth pyramid (``quadtree``) marches in the cell space
+        of one tile and stops at its edge, so on a tiled surface it would miss every hit
+        past a tile boundary; it runs at tiling (1, 1) only (where a ray that crosses the
+        seam is discarded, as on the patch's edge)."""
+        if "min_pyramid" in self.aux_kinds(method) and tuple(map(float, tiling)) != (1.0, 1.0):
+            name = method_info(method).name
+            return (f"method {name!r} walks the min-depth pyramid of one tile and cannot run "
+                    f"on a curved surface with tiling {tuple(map(float, tiling))}; "
+                    "use tiling (1, 1) or another method")
+        return None
 
     def set_aux(self, hf: Heightfield, kind: str, value: Any) -> None:
         """Give ``hf`` a precomputed auxiliary map (what :func:`pom_gl.accel.build` makes
         of ``hf.depth``), so the renderer does not build it."""
-        if kind not in accel.AUX_KINDS:
-            raise ValueError(f"unknown auxiliary map {kind!r}; kinds: {accel.AUX_KINDS}")
+        if kind not in (*accel.AUX_KINDS, *SURFACE_AUX_KINDS):
+            raise ValueError(f"unknown auxiliary map {kind!r}; kinds: "
+                             f"{(*accel.AUX_KINDS, *SURFACE_AUX_KINDS)}")
         hf.aux[kind] = value
 
     def _sampled_depth(self, hf: Heightfield, precision: str) -> np.ndarray:
@@ -274,7 +311,9 @@ class Renderer:
     def _aux(self, hf: Heightfield, kind: str, precision: str) -> Any:
         name = kind if precision == "f32" else f"{kind}_{precision}"
         if name not in hf.aux:
-            hf.aux[name] = accel.build(kind, self._sampled_depth(hf, precision))
+            depth = self._sampled_depth(hf, precision)
+            hf.aux[name] = (periodic_cone_map(depth) if kind == "cone_map_periodic"
+                            else accel.build(kind, depth))
         return hf.aux[name]
 
     def _aux_texture(self, hf: Heightfield, kind: str, precision: str) -> moderngl.Texture:
@@ -425,6 +464,13 @@ class Renderer:
             light = light / norm
 
         prog = self._method_program(method, surface=_surface is not None)
+        wrap_u = 0
+        if _surface is not None:
+            reason = self.surface_refusal(method, _surface.uv_max)
+            if reason is not None:
+                raise ShaderError(reason)
+            wrap_u = int(float(_surface.uv_max[0]).is_integer()
+                         and "min_pyramid" not in self.aux_kinds(method))
         uniforms: dict[str, Any] = {
             "_pom_view_proj": _gl_mat(proj @ view),
             "_pom_eye": tuple(eye),
@@ -445,6 +491,7 @@ class Renderer:
         if _surface is not None:
             uniforms["_pom_depth_unit"] = float(_surface.depth_unit)
             uniforms["_pom_uv_max"] = _surface.uv_max
+            uniforms["_pom_wrap_u"] = wrap_u
         for name, value in uniforms.items():
             u = prog.get(name, None)
             if u is None:
@@ -458,7 +505,8 @@ class Renderer:
             "_pom_albedo": lambda: hf.textures["albedo"],
             "_pom_normal_map": lambda: self._normal_texture(hf, depth_scale),
             "_pom_min_pyramid": lambda: self._aux_texture(hf, "min_pyramid", precision),
-            "_pom_cone_map": lambda: self._aux_texture(hf, "cone_map", precision),
+            "_pom_cone_map": lambda: self._aux_texture(
+                hf, "cone_map" if _surface is None else "cone_map_periodic", precision),
         }
         for unit, (name, texture) in enumerate(textures.items()):
             u = prog.get(name, None)

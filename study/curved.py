@@ -48,16 +48,31 @@ def uv_error_world(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
     return np.hypot(d[..., 0] * uv_scale[..., 0], d[..., 1] * uv_scale[..., 1])
 
 
+def align_u(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface
+            ) -> dict[str, np.ndarray]:
+    """``pom`` with its u moved by whole turns (``tile_u``) to the copy nearest the
+    truth's u: u is periodic, and at the seam the truth reports u = 0 or tile_u (the two
+    copies of the seam's vertices) where the GL frame wraps its hit into [0, tile_u)."""
+    period = float(surface.tiling[0])
+    uv = pom["uv"].astype(np.float64)
+    du = uv[..., 0] - truth["uv"][..., 0].astype(np.float64)
+    uv[..., 0] -= period * np.round(du / period)
+    return {**pom, "uv": uv.astype(np.float32)}
+
+
 def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface,
             camera: Camera, map_shape: tuple[int, int], depth_scale: float,
             options: metrics.MetricOptions | None = None,
+            timing: dict[str, float] | None = None,
             ) -> dict[str, float | int | None]:
     """The DESIGN metric columns (depth in units of ``depth_scale * depth_unit``; default
-    options: no shadows, no image metrics) plus ``uv_err_world_mean`` and
-    ``uv_err_world_p95`` (world units, local texel size)."""
+    options: no shadows, no image metrics; UV errors across the seam by :func:`align_u`)
+    plus ``uv_err_world_mean`` and ``uv_err_world_p95`` (world units, local texel size)."""
     if options is None:
         options = metrics.MetricOptions(shadows=False)
-    out = metrics.compute(truth, pom, map_shape, depth_scale, surface.depth_unit, options)
+    pom = align_u(truth, pom, surface)
+    out = metrics.compute(truth, pom, map_shape, depth_scale, surface.depth_unit, options,
+                          timing=timing)
     geo = pixel_geometry(truth, surface, camera)
     both = truth["coverage"].astype(bool) & pom["coverage"].astype(bool)
     world = uv_error_world(truth, pom, geo["uv_scale"])[both]
@@ -72,9 +87,16 @@ def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surf
     """One row per view-angle bin ``[lo, hi)`` (the last one closed) of the pixels the
     truth covers: ``pixels``, ``both`` (POM covers too), ``hole_px`` (POM does not), and
     over ``both`` the mean UV error in texels and in world units (local texel size).
-    POM's false-surface pixels have no truth point, hence no angle: see ``sil_false_px``."""
+    ``false_px``: POM's false-surface pixels (the truth does not cover them, so they have
+    no truth point), binned by the view angle at POM's own point (its UV on the base
+    surface)."""
     geo = pixel_geometry(truth, surface, camera)
-    angle = geo["view_angle_deg"]
+    false = pom["coverage"].astype(bool) & ~truth["coverage"].astype(bool)
+    own = pixel_geometry({"coverage": false, "uv": pom["uv"]}, surface, camera)
+    # a march past the base surface's outline ends where its normal faces away (> 90 deg)
+    false_angle = np.minimum(own["view_angle_deg"], bins[-1])
+    angle = np.minimum(geo["view_angle_deg"], bins[-1])  # relief shows past the outline
+    pom = align_u(truth, pom, surface)
     gt = truth["coverage"].astype(bool)
     both = gt & pom["coverage"].astype(bool)
     texels = metrics.uv_error_texels(pom["uv"], truth["uv"], map_shape)
@@ -84,10 +106,12 @@ def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surf
         last = k == len(bins) - 2
         inside = gt & (angle >= lo) & ((angle <= hi) if last else (angle < hi))
         sel = inside & both
+        f_in = false & (false_angle >= lo) & ((false_angle <= hi) if last else (false_angle < hi))
         rows.append({
             "angle_lo": float(lo), "angle_hi": float(hi),
             "pixels": int(inside.sum()), "both": int(sel.sum()),
             "hole_px": int((inside & ~both).sum()),
+            "false_px": int(f_in.sum()),
             "uv_err_mean": float(texels[sel].mean()) if sel.any() else None,
             "uv_err_world_mean": float(world[sel].mean()) if sel.any() else None,
         })
@@ -97,7 +121,7 @@ def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surf
 def flat_patch_by_view_angle(
     renderer, depth: np.ndarray, depth_scale: float, angles_deg: tuple[float, ...],
     method="pom", params: dict | None = None, patch_size: float = 1.0, azimuth: float = 30.0,
-    size: int = 64, distance: float = 2.0, fov: float = 20.0,
+    size: int = 64, distance: float = 2.0, fov: float = 20.0, cache=None,
 ) -> list[dict[str, float | int | None]]:
     """The flat patch's error for the same map seen at each view angle: the reference that
     separates POM's own error from the flat-tangent-plane assumption on a curved surface.
@@ -108,6 +132,7 @@ def flat_patch_by_view_angle(
     ``patch_size`` = its depth unit and square texels, which gives both the same depth in
     texels. Returns one row per angle: ``angle``, ``both``, ``uv_err_mean`` (texels, over
     pixels both cover), ``sil_false_px``, ``sil_hole_px`` (the patch's own edges).
+    ``cache`` (a :class:`study.cache.Cache`) stores the patch's truths.
     """
     from study.scene import View
     from study.truth import render_truth
@@ -122,7 +147,7 @@ def flat_patch_by_view_angle(
                                  np.asarray(cam.eye), size, size, depth_scale=depth_scale,
                                  patch_size=patch_size, method=method, params=params)
         truth = render_truth(depth, depth_scale, cam, patch_size=patch_size,
-                             radiance=False).buffers
+                             radiance=False, cache=cache).buffers
         m = metrics.compute(truth, pom, depth.shape, depth_scale, patch_size,
                             metrics.MetricOptions(shadows=False))
         both = truth["coverage"].astype(bool) & pom["coverage"].astype(bool)
@@ -132,5 +157,5 @@ def flat_patch_by_view_angle(
     return rows
 
 
-__all__ = ["ANGLE_BINS", "by_view_angle", "compute", "flat_patch_by_view_angle",
+__all__ = ["ANGLE_BINS", "align_u", "by_view_angle", "compute", "flat_patch_by_view_angle",
            "pixel_geometry", "uv_error_world"]

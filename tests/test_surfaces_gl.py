@@ -125,3 +125,74 @@ def test_render_surface_refuses_bad_geometry(renderer):
                                 s.texel_scale, **args, depth_scale=DS, depth_unit=1.0)
     with pytest.raises(ValueError):
         renderer.render_surface(hf, *geometry(s), **args, depth_scale=DS, depth_unit=0.0)
+
+
+# the seam (phi = 0) 45 deg off the view, so rays near it run across it
+SEAM_VIEW = Camera(eye=(4.0 * np.cos(np.pi / 4), 4.0 * np.sin(np.pi / 4), 0.6),
+                   target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0), fov_y_deg=40.0, width=96,
+                   height=96)
+
+
+def seam_case(renderer, method: str):
+    """A cylinder tiled (3, 2) with a periodic map (crossed sines, 2 cycles a tile), POM
+    and truth seen from SEAM_VIEW; returns (surface, pom, truth, map shape)."""
+    from study.heightfield import make_heightfield
+    from study.truth import render_truth
+
+    depth = make_heightfield(generator="sine", resolution=32,
+                             params={"frequency": 2.0, "crossed": True})
+    s = make_surface("cylinder", radius=1.0, segments=(192, 128), tiling=(3.0, 2.0))
+    hf = renderer.heightfield(depth)
+    near, far = SEAM_VIEW.near_far((0.0, 0.0, 0.0), 3.0)
+    pom, _ = renderer.render_surface(
+        hf, *geometry(s), view=SEAM_VIEW.view_matrix(), proj=SEAM_VIEW.projection_matrix(
+            near, far), eye=np.asarray(SEAM_VIEW.eye), width=96, height=96, depth_scale=DS,
+        depth_unit=s.depth_unit, uv_max=s.tiling, curvature=s.curvature, method=method,
+        params={"steps": 64})
+    truth = render_truth(depth, DS, SEAM_VIEW, mesh=displace_surface(s, depth, DS),
+                         radiance=False).buffers
+    return s, pom, truth, depth.shape
+
+
+@pytest.mark.parametrize("method", ["pom", "relief", "relaxed_cone"])
+def test_a_tiled_cylinder_has_no_band_of_wrong_pixels_along_the_seam_or_tile_edges(
+        renderer, method):
+    # The seam (u = 0 = 3) and the tile edges (u = 1, 2; v = 1) of a periodic map: the
+    # surface function is continuous across all of them up to one texel's step, so POM's
+    # error must not jump there. Before the frame wrapped u and sampled the tile-local UV,
+    # a ray crossing the seam was discarded (a band of holes as wide as the ray's run,
+    # about 1.5 texels here: depth_scale * Sd = 0.1 world at 45 deg) and a ray crossing a
+    # tile edge sampled the clamped border (errors of several texels). The band: the
+    # truth's pixels within 2 texels of a tile edge, seen within 60 deg of the normal (the
+    # outline's own silhouette error stays out). Tolerances: no hole at all in the band, and
+    # its mean UV error within 0.05 texel of the mean elsewhere plus half of it (the one
+    # texel step of the tile-local clamp, D[:, -1] to D[:, 0], is a real crease the march
+    # must cross, and 64 steps resolve it to a fraction of a texel).
+    from study import curved
+
+    s, pom, truth, shape = seam_case(renderer, method)
+    geo = curved.pixel_geometry(truth, s, SEAM_VIEW)
+    uv = truth["uv"].astype(np.float64)
+    near_edge = (np.abs(uv - np.round(uv)) * np.array(shape[::-1]) < 2.0).any(axis=-1)
+    cov = truth["coverage"]
+    band = cov & near_edge & (geo["view_angle_deg"] < 60.0)
+    rest = cov & ~near_edge & (geo["view_angle_deg"] < 60.0)
+    seam = band & ((uv[..., 0] < 0.1) | (uv[..., 0] > 2.9))
+    assert seam.sum() > 100 and band.sum() > 500  # the seam and the edges are in view
+    assert not (band & ~pom["coverage"]).any(), f"{(band & ~pom['coverage']).sum()} holes"
+    aligned = curved.align_u(truth, pom, s)
+    err = np.hypot(*((aligned["uv"] - truth["uv"]) * np.array(shape[::-1])).transpose(2, 0, 1))
+    both = pom["coverage"]
+    e_band, e_seam, e_rest = err[band & both].mean(), err[seam & both].mean(), err[rest & both].mean()
+    assert e_band < 1.5 * e_rest + 0.05, (e_band, e_rest)
+    assert e_seam < 1.5 * e_rest + 0.05, (e_seam, e_rest)
+
+
+def test_quadtree_refuses_a_tiled_surface_by_name(renderer):
+    # quadtree walks the min-depth pyramid of one tile (its cell space stops at the tile's
+    # edge), so it cannot see past a tile boundary: refused, naming the method and tiling
+    s = make_surface("cylinder", segments=(24, 8), tiling=(3.0, 2.0))
+    hf = renderer.heightfield(np.random.default_rng(0).random((8, 8)).astype(np.float32))
+    with pytest.raises(pom_gl.ShaderError, match=r"'quadtree'.*tiling \(3\.0, 2\.0\)"):
+        renderer.render_surface(hf, *geometry(s), **camera_args(SIDE), depth_scale=DS,
+                                depth_unit=s.depth_unit, uv_max=s.tiling, method="quadtree")

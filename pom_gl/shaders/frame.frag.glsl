@@ -57,6 +57,19 @@ float _pom_entry_distance = 1.0;
 // tiled UVs are stressed); every frame function that samples a texture maps back here.
 vec2 _pom_patch_uv(vec2 uv) { return uv - _pom_uv_offset; }
 
+// Where the map is sampled for a (patch) UV. The patch: the UV itself (clamp to edge). A
+// curved surface: the tile-local UV, uv mod 1 with a positive whole number mapped to 1
+// (study.surfaces.tile_local, what the truth mesh samples), so each tile clamps to its own
+// edges, and a ray that crosses the seam (u < 0 or u > tile_u, a whole number) samples
+// the map where the surface continues; the auxiliary maps are read the same way.
+vec2 _pom_tile_local(vec2 uv) {
+#if POM_SURFACE
+    return mix(uv - floor(uv), uv - ceil(uv) + 1.0, greaterThan(uv, vec2(0.0)));
+#else
+    return uv;
+#endif
+}
+
 // Loop guard: the preprocessor appends `&& _pom_tick()` to every loop condition of a
 // method file, so all loops of a fragment together run at most POM_LOOP_BUDGET times.
 bool _pom_tick() {
@@ -67,7 +80,7 @@ bool _pom_tick() {
 // The surface function D(uv): bilinear on texel centers, clamp to edge. Counts one fetch.
 float fetchDepth(vec2 uv) {
     _pom_fetch_count += 1.0;
-    return textureLod(_pom_height, _pom_patch_uv(uv), 0.0).r;
+    return textureLod(_pom_height, _pom_tile_local(_pom_patch_uv(uv)), 0.0).r;
 }
 
 vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
@@ -78,17 +91,17 @@ vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
 vec3 heightNormal(vec2 uv, float depthScale) {
     vec2 h = heightTexelSize();
     uv = _pom_patch_uv(uv);
-    float du = textureLod(_pom_height, uv + vec2(h.x, 0.0), 0.0).r
-             - textureLod(_pom_height, uv - vec2(h.x, 0.0), 0.0).r;
-    float dv = textureLod(_pom_height, uv + vec2(0.0, h.y), 0.0).r
-             - textureLod(_pom_height, uv - vec2(0.0, h.y), 0.0).r;
+    float du = textureLod(_pom_height, _pom_tile_local(uv + vec2(h.x, 0.0)), 0.0).r
+             - textureLod(_pom_height, _pom_tile_local(uv - vec2(h.x, 0.0)), 0.0).r;
+    float dv = textureLod(_pom_height, _pom_tile_local(uv + vec2(0.0, h.y)), 0.0).r
+             - textureLod(_pom_height, _pom_tile_local(uv - vec2(0.0, h.y)), 0.0).r;
     vec2 grad = vec2(du / (2.0 * h.x), dv / (2.0 * h.y));
     return normalize(vec3(depthScale * grad, 1.0));
 }
 
 // The baked normal map (per texel center, same central differences), bilinear, renormalized.
 vec3 normalMapNormal(vec2 uv) {
-    vec3 n = textureLod(_pom_normal_map, _pom_patch_uv(uv), 0.0).xyz;
+    vec3 n = textureLod(_pom_normal_map, _pom_tile_local(_pom_patch_uv(uv)), 0.0).xyz;
     return normalize(n);
 }
 
@@ -136,7 +149,7 @@ vec4 fetchCellCorners(ivec2 cell) {
 // (D(uv), relaxed cone ratio at uv): one bilinear fetch of the cone map. Counts one fetch.
 vec2 fetchConeDepth(vec2 uv) {
     _pom_fetch_count += 1.0;
-    return textureLod(_pom_cone_map, _pom_patch_uv(uv), 0.0).rg;
+    return textureLod(_pom_cone_map, _pom_tile_local(_pom_patch_uv(uv)), 0.0).rg;
 }
 
 // ---- the base surface's curvature (curved surfaces only; docs/curved.md) ----------------
@@ -170,7 +183,7 @@ void _pom_shade_and_write(vec2 uv, vec2 uvHit, float d, vec3 n, vec3 lightTS, fl
             if (isnan(vis)) vis = 0.0;
         }
     }
-    vec3 albedo = textureLod(_pom_albedo, uv, 0.0).rgb;
+    vec3 albedo = textureLod(_pom_albedo, _pom_tile_local(uv), 0.0).rgb;
     vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
     out_uv_t_cov = vec4(uv, t / _pom_patch_size, 1.0);
     out_normal_vis = vec4(n, vis);

@@ -20,6 +20,7 @@ in vec2 v_curvature;
 
 uniform float _pom_depth_unit;      // Sd: world length of unit depth per depth_scale
 uniform vec2 _pom_uv_max;           // the surface's UV range is [0, _pom_uv_max]
+uniform int _pom_wrap_u;            // 1: u is periodic (period _pom_uv_max.x); 0: discard
 
 vec3 _pom_to_method(vec3 w, mat3 tbn, vec3 scale) {
     return normalize((transpose(tbn) * w) / scale);
@@ -48,6 +49,10 @@ void main() {
     if (any(isnan(hit)) || any(isinf(hit))) discard;
     vec2 uvHit = hit.xy;             // method UV space
     vec2 uv = _pom_patch_uv(uvHit);  // surface UV
+    // a ray that crossed the seam (u < 0 or u > tile_u) goes on around it: the reported u
+    // is wrapped into [0, tile_u); one that left in v (the cylinder's rims, the sphere's
+    // poles) is discarded
+    if (_pom_wrap_u != 0) uv.x -= _pom_uv_max.x * floor(uv.x / _pom_uv_max.x);
     if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, _pom_uv_max))) discard;
     float d = clamp(hit.z, 0.0, 1.0);
 
