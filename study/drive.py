@@ -113,7 +113,13 @@ class Setting:
 
     @property
     def camera(self) -> Camera:
-        return self.view.camera(self.scene.patch_size)
+        """The view's camera: an orbit about the patch's or the curved surface's center,
+        ``distance`` in units of :attr:`study.scene.Scene.view_size`."""
+        return self.view.camera(self.scene.view_size)
+
+    @property
+    def curved(self) -> bool:
+        return self.scene.surface.curved
 
     @property
     def shadows(self) -> bool:
@@ -152,13 +158,54 @@ def truth_of(setting: Setting, cache: Cache):
     depth = depth_map(scene, cache)
     light = setting.light
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else (0.8, 0.8, 0.8)
+    curved = setting.curved
     return truth.render_truth(
         depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
         else None,
-        albedo, patch_size=scene.patch_size, refine=setting.mesh_refine,
+        albedo, patch_size=surface_of(scene, cache).depth_unit if curved else scene.patch_size,
+        refine=setting.mesh_refine, mesh=surface_mesh(scene, cache) if curved else None,
         shadow_rays=setting.shadow_rays, spp=setting.truth_spp, radiance=setting.image,
         cache=cache, scene_hash=hash_inputs(scene)[:16],
     )
+
+
+# -- curved surfaces (docs/curved.md) ----------------------------------------------------
+
+SURFACE_SOURCES = ("study/surfaces.py", "study/mesh.py", "study/scene.py")
+_SURFACES: dict[str, Any] = {}
+
+
+def surface_of(scene: Scene, cache: Cache):
+    """The scene's tessellated base surface (:class:`study.surfaces.Surface`) for its
+    depth map; made once per process (milliseconds)."""
+    shape = depth_map(scene, cache).shape
+    key = hash_inputs([scene.surface, list(shape)])
+    if key not in _SURFACES:
+        _SURFACES[key] = scene.surface.make(shape)
+    return _SURFACES[key]
+
+
+def surface_mesh(scene: Scene, cache: Cache):
+    """The truth mesh of a curved scene: its surface displaced inward by pymeshlab
+    (:func:`study.surfaces.displace_surface`), cached by content key."""
+    from study.mesh import DisplacedMesh
+    from study.surfaces import displace_surface
+
+    depth = depth_map(scene, cache)
+    inputs = {"surface": scene.surface, "segments": scene.surface.segments_for(depth.shape),
+              "depth": depth, "depth_scale": scene.depth_scale}
+
+    def compute() -> dict[str, np.ndarray]:
+        m = displace_surface(surface_of(scene, cache), depth, scene.depth_scale)
+        return {"vertices": m.vertices, "faces": m.faces, "uv": m.uv, "normals": m.normals,
+                "stats": np.array(json.dumps(m.stats))}
+
+    def unpack(arrays: dict[str, np.ndarray]):
+        return DisplacedMesh(vertices=arrays["vertices"], faces=arrays["faces"],
+                             uv=arrays["uv"], normals=arrays["normals"],
+                             stats=json.loads(str(arrays["stats"])))
+
+    return _memo(cache, "surface_mesh", inputs, compute, SURFACE_SOURCES, unpack)
 
 
 # -- POM ---------------------------------------------------------------------------------
@@ -180,7 +227,12 @@ def gl_inputs(setting: Setting) -> dict[str, Any]:
     """Matrices and light of a setting, in the form pom_gl takes."""
     cam = setting.camera
     s = setting.scene.patch_size
-    view, proj = cam.patch_matrices(setting.scene.depth_scale, s)
+    if setting.curved:  # clip planes about the surface's bounding sphere
+        near, far = cam.near_far((0.0, 0.0, 0.0), 0.5 * setting.scene.view_size)
+        view, proj = cam.view_matrix(), cam.projection_matrix(near, far)
+        s = 1.0  # render_surface: t in world units
+    else:
+        view, proj = cam.patch_matrices(setting.scene.depth_scale, s)
     light = setting.light
     return {
         "view": view,
@@ -202,14 +254,17 @@ AUX_SOURCES = ("pom_gl/accel.py",)
 
 def aux_map(depth: np.ndarray, kind: str, cache: Cache):
     """An auxiliary map of the accelerated methods (``pom_gl.accel``: ``min_pyramid``, a
-    list of (P/2^k, P/2^k) float32 levels, or ``cone_map``, (H, W) float32), cached under
-    the depth map's content."""
+    list of (P/2^k, P/2^k) float32 levels, or ``cone_map``, (H, W) float32; or the curved
+    surfaces' ``cone_map_periodic``, :func:`pom_gl.renderer.periodic_cone_map`), cached
+    under the depth map's content."""
     from pom_gl import accel
+    from pom_gl.renderer import periodic_cone_map
 
     inputs = {"depth": depth}
 
     def compute() -> dict[str, np.ndarray]:
-        value = accel.build(kind, depth)
+        value = periodic_cone_map(depth) if kind == "cone_map_periodic" else accel.build(
+            kind, depth)
         if kind == "min_pyramid":
             return {f"level_{k}": lv for k, lv in enumerate(value)}
         return {kind: value}
@@ -217,7 +272,8 @@ def aux_map(depth: np.ndarray, kind: str, cache: Cache):
     def levels(arrays: dict[str, np.ndarray]) -> list[np.ndarray]:
         return [arrays[f"level_{k}"] for k in range(len(arrays))]
 
-    return _memo(cache, kind, inputs, compute, AUX_SOURCES,
+    sources = AUX_SOURCES + (("pom_gl/renderer.py",) if kind == "cone_map_periodic" else ())
+    return _memo(cache, kind, inputs, compute, sources,
                  levels if kind == "min_pyramid" else None)
 
 
@@ -231,9 +287,16 @@ def render_pom(
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
     r = renderer()
     hf = r.heightfield(depth, albedo)
-    for kind in r.aux_kinds(method):
+    for kind in r.aux_kinds(method, surface=setting.curved):
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
+    if setting.curved:
+        srf = surface_of(scene, cache)
+        g = gl_inputs(setting)
+        return r.render_surface(
+            hf, srf.vertices, srf.faces, srf.uv, srf.normals, srf.tangents, srf.texel_scale,
+            depth_unit=srf.depth_unit, uv_max=srf.tiling, curvature=srf.curvature,
+            method=method, params=params, **g)
     return r.render(hf, method=method, params=params, **gl_inputs(setting))
 
 
@@ -258,6 +321,12 @@ def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
     from study import metrics
 
     scene = setting.scene
+    if setting.curved:  # + uv_err_world_mean/_p95 with the local texel size
+        from study import curved
+
+        return curved.compute(truth.buffers, bufs, surface_of(scene, cache), setting.camera,
+                              depth_map(scene, cache).shape, scene.depth_scale,
+                              metric_options(setting, image), timing=timing)
     return metrics.compute(truth.buffers, bufs, depth_map(scene, cache).shape,
                            scene.depth_scale, scene.patch_size,
                            metric_options(setting, image), timing=timing)
@@ -363,8 +432,9 @@ FLOOR_SOURCES = ("study/drive.py", "study/mesh.py", "study/truth.py", "study/met
                  "pom_gl/renderer.py", "pom_gl/shaders")
 
 
-def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any]:
-    """How far the references agree with each other, for one setting (cached):
+def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any] | None:
+    """How far the references agree with each other, for one patch setting (cached; None
+    for a curved surface, whose truth mesh samples the map only at its vertices):
 
     ``mesh_floor_max`` / ``mesh_floor_mean``: the truth mesh's deviation from the bilinear
     surface (depth units); ``gl_mesh_coverage_mismatch``: pixels where the same mesh drawn
@@ -374,6 +444,8 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     from study import mesh as mesh_mod
     from study import metrics
 
+    if setting.curved:
+        return None  # the GL mesh pass covers by +z facing: a patch-only check
     inputs = {"setting": setting}
 
     def compute() -> dict[str, Any]:

@@ -28,13 +28,23 @@ from study import buffers as buffers_mod
 from study.cache import Cache, atomic_path, hash_inputs, write_text_atomic
 from study.scene import Preset, load_preset
 
-IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params")
+IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
+                    "surface")
+# curved surfaces only (docs/curved.md): the UV error in world units, local texel size
+CURVED_COLUMNS = ("uv_err_world_mean", "uv_err_world_p95")
 PROVENANCE_COLUMNS = ("git_commit", "package_version", "gl_renderer", "mitsuba_variant")
-COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + PROVENANCE_COLUMNS
+COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + CURVED_COLUMNS + PROVENANCE_COLUMNS
 ROW_SOURCES = (
     "pom_gl", "study/drive.py", "study/metrics.py", "study/sweep.py", "study/truth.py", "study/mesh.py",
-    "study/heightfield.py", "study/camera.py", "study/scene.py",
+    "study/heightfield.py", "study/camera.py", "study/scene.py", "study/curved.py",
+    "study/surfaces.py",
 )
+# the per-angle table of curved renders (angles.parquet / angles.csv)
+ANGLE_COLUMNS = ("scene", "surface", "view", "elevation", "azimuth", "method", "steps",
+                 "angle_lo", "angle_hi", "pixels", "hole_px", "false_px", "uv_err_mean",
+                 "uv_err_world_mean", "flat_angle", "flat_uv_err_mean", "flat_sil_false_px",
+                 "flat_sil_hole_px", "uv_err_excess")
+CURVED_METHOD = "pom_curved"  # the curvature-aware POM variant, swept on curved scenes only
 
 
 @dataclass(frozen=True)
@@ -55,6 +65,7 @@ class Job:
 class Plan:
     preset: Preset
     groups: list[tuple[drive.Setting, list[Job]]] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)  # methods a curved scene refuses, why
 
     @property
     def total(self) -> int:
@@ -69,6 +80,10 @@ def resolve_methods(requested: tuple[str, ...] | list[str]) -> list[str]:
     for m in requested:
         if m == "all":
             out.extend(k for k in known if k not in out)
+        elif m == CURVED_METHOD:
+            path = str(pom_gl.curved_method_path())
+            if path not in out:
+                out.append(path)
         elif m in known or m.endswith(".glsl"):
             if m not in out:
                 out.append(m)
@@ -77,7 +92,8 @@ def resolve_methods(requested: tuple[str, ...] | list[str]) -> list[str]:
 
             near = difflib.get_close_matches(m, known, n=1)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
-            raise ValueError(f"unknown method '{m}'{hint}; methods: {', '.join(known)}")
+            raise ValueError(f"unknown method '{m}'{hint}; methods: "
+                             f"{', '.join([*known, CURVED_METHOD])}")
     return out
 
 
@@ -122,14 +138,40 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
     step_list = tuple(sorted(set(steps))) if steps else preset.steps
     if any(n < 1 for n in step_list):
         raise ValueError(f"--steps {list(step_list)}: step counts must be >= 1")
+    curved_names, curved_steps = _curved_methods(preset, methods, steps, method_names, step_list)
+    patch_names = [m for m in method_names if Path(m).stem != CURVED_METHOD]
     plan = Plan(preset)
     for scene in chosen:
+        names, n_steps = (curved_names, curved_steps) if scene.surface.curved else (
+            patch_names, step_list)
+        for m in [m for m in names if scene.surface.curved]:
+            reason = drive.renderer().surface_refusal(m, scene.surface.tiling)
+            if reason is not None:
+                plan.skipped.append(f"{scene.name}: {reason}")
+        names = [m for m in names if not (scene.surface.curved and drive.renderer()
+                                           .surface_refusal(m, scene.surface.tiling))]
         for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
                                          preset.mesh_refine):
-            jobs = [j for m in method_names
-                    for j in jobs_for(m, step_list, preset.adaptive, setting.shadows)]
+            jobs = [j for m in names
+                    for j in jobs_for(m, n_steps, preset.adaptive, setting.shadows)]
             plan.groups.append((setting, jobs))
     return plan
+
+
+def _curved_methods(preset: Preset, methods, steps, method_names: list[str],
+                    step_list: tuple[int, ...]) -> tuple[list[str], tuple[int, ...]]:
+    """Methods and step counts of the curved scenes: the preset's ``curved_methods`` /
+    ``curved_steps`` (``--methods`` / ``--steps`` override both), else the patch's; the
+    curvature-aware variant :data:`CURVED_METHOD` is always among them."""
+    if methods:
+        names = list(method_names)
+    elif preset.curved_methods:
+        names = resolve_methods(list(preset.curved_methods))
+    else:
+        names = list(method_names)
+    names += [m for m in resolve_methods([CURVED_METHOD]) if m not in names]
+    n_steps = step_list if steps or not preset.curved_steps else preset.curved_steps
+    return names, n_steps
 
 
 def row_key(cache: Cache, setting: drive.Setting, job: Job) -> str:
@@ -164,6 +206,7 @@ def _identity(setting: drive.Setting, job: Job, resolved: dict[str, Any]) -> dic
         "method": Path(job.method).stem if job.method.endswith(".glsl") else job.method,
         "steps": job.steps,
         "params": json.dumps(resolved, sort_keys=True),
+        "surface": setting.scene.surface.kind,
     }
 
 
@@ -257,6 +300,10 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             "gl_renderer": rstats.get("gl_renderer"),
             "mitsuba_variant": truth.meta.get("mitsuba_variant", active_variant().name),
         })
+        if setting.curved:
+            t0 = time.perf_counter()
+            row["angle_bins"] = angle_rows(setting, job, truth, bufs, cache)
+            stats.add("angles", time.perf_counter() - t0)
         if write_images:
             t0 = time.perf_counter()
             img = out_dir / "images" / setting.scene.name / \
@@ -275,6 +322,71 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     hits = {k: v - hits0.get(k, 0) for k, v in cache.hits.items()}
     misses = {k: v - misses0.get(k, 0) for k, v in cache.misses.items()}
     return GroupResult(rows, stats, floor, hits, misses)
+
+
+FLAT_REF_SOURCES = ("pom_gl", "study/curved.py", "study/truth.py", "study/mesh.py",
+                    "study/metrics.py", "study/camera.py", "study/scene.py")
+
+
+def flat_reference(setting: drive.Setting, job: Job, cache: Cache) -> list[dict[str, Any]]:
+    """The flat patch's error for the curved scene's map, method and parameters at the
+    center angle of every view-angle bin (:func:`study.curved.flat_patch_by_view_angle`,
+    patch size = the surface's depth unit, so the volume is as many texels deep), cached:
+    it depends on the map, the method and its parameters, not on the view."""
+    from study import curved
+
+    scene = setting.scene
+    depth = drive.depth_map(scene, cache)
+    patch_size = drive.surface_of(scene, cache).depth_unit
+    bins = curved.ANGLE_BINS
+    angles = tuple(0.5 * (lo + hi) for lo, hi in zip(bins[:-1], bins[1:], strict=True))
+    import pom_gl
+
+    inputs = {"depth": depth, "depth_scale": scene.depth_scale, "patch_size": patch_size,
+              "method": job.method, "params": job.params, "angles": angles}
+    sources = [*FLAT_REF_SOURCES, *pom_gl.method_info(job.method).sources]
+    return cache.json("flat_ref", inputs, sources, lambda: curved.flat_patch_by_view_angle(
+        drive.renderer(), depth, scene.depth_scale, angles, method=job.method,
+        params=job.params_dict() or None, patch_size=patch_size, cache=cache))
+
+
+def angle_rows(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarray],
+               cache: Cache) -> list[dict[str, Any]]:
+    """The per-angle rows of one curved render (:data:`ANGLE_COLUMNS`): its errors per
+    view-angle bin (:func:`study.curved.by_view_angle`) beside the flat patch's at the bin's
+    center angle; ``uv_err_excess`` = curved - flat mean UV error (texels), the part of the
+    error the flat patch does not have: the flat-tangent-plane assumption's."""
+    from study import curved
+
+    scene = setting.scene
+    rows = curved.by_view_angle(truth.buffers, bufs, drive.surface_of(scene, cache),
+                                setting.camera, drive.depth_map(scene, cache).shape)
+    flat = flat_reference(setting, job, cache)
+    out = []
+    for r, f in zip(rows, flat, strict=True):
+        excess = (None if r["uv_err_mean"] is None or f["uv_err_mean"] is None
+                  else r["uv_err_mean"] - f["uv_err_mean"])
+        out.append({**{k: r[k] for k in ("angle_lo", "angle_hi", "pixels", "hole_px",
+                                         "false_px", "uv_err_mean", "uv_err_world_mean")},
+                    "flat_angle": f["angle"], "flat_uv_err_mean": f["uv_err_mean"],
+                    "flat_sil_false_px": f["sil_false_px"],
+                    "flat_sil_hole_px": f["sil_hole_px"], "uv_err_excess": excess})
+    return out
+
+
+def to_angle_frame(rows: list[dict[str, Any]]):
+    """The per-angle table of the curved rows (:data:`ANGLE_COLUMNS`), or None if none."""
+    import pandas as pd
+
+    out = [{**{k: row[k] for k in ("scene", "surface", "view", "elevation", "azimuth",
+                                     "method", "steps")}, **b}
+           for row in rows for b in row.get("angle_bins") or []]
+    if not out:
+        return None
+    df = pd.DataFrame(out, columns=list(ANGLE_COLUMNS))
+    df["steps"] = df["steps"].astype("Int64")
+    return df.sort_values(["scene", "view", "method", "steps", "angle_lo"],
+                          na_position="last", kind="stable").reset_index(drop=True)
 
 
 def _remote_group(setting: drive.Setting, jobs: list[Job], cache_root: str, enabled: bool,
@@ -386,7 +498,8 @@ def to_frame(rows: list[dict[str, Any]]):
     import pandas as pd
 
     df = pd.DataFrame(rows, columns=list(COLUMNS))
-    for c in metrics.METRIC_COLUMNS + ("elevation", "azimuth"):
+    df["surface"] = df["surface"].fillna("patch")
+    for c in metrics.METRIC_COLUMNS + CURVED_COLUMNS + ("elevation", "azimuth"):
         df[c] = pd.to_numeric(df[c].replace({"inf": np.inf, "-inf": -np.inf}), errors="coerce")
     df["steps"] = df["steps"].astype("Int64")
     for c in ("sil_false_px", "sil_hole_px"):
@@ -395,9 +508,10 @@ def to_frame(rows: list[dict[str, Any]]):
                           na_position="last", kind="stable").reset_index(drop=True)
 
 
-def write_table(df, out_dir: Path) -> tuple[Path, Path]:
+def write_table(df, out_dir: Path, name: str = "results") -> tuple[Path, Path]:
+    """``<out_dir>/<name>.parquet`` and ``.csv``, each written atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    pq, csv = out_dir / "results.parquet", out_dir / "results.csv"
+    pq, csv = out_dir / f"{name}.parquet", out_dir / f"{name}.csv"
     with atomic_path(pq) as tmp:
         df.to_parquet(tmp, index=False)
     with atomic_path(csv) as tmp:
@@ -418,6 +532,7 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
             f"az {cam.azimuth:g}: {len(jobs)} renders, {n_cached} cached"
             f"{'' if n_cached == len(jobs) else ', truth needed'}"
         )
+    lines.extend(f"  skipped: {why}" for why in plan.skipped)
     lines.append(f"total: {total_cached} of {plan.total} rows cached, "
                  f"{plan.total - total_cached} to render")
     return "\n".join(lines)
@@ -442,10 +557,20 @@ def main(args) -> int:
     rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)
+    angles = to_angle_frame(rows)
+    if angles is not None:
+        apq, _ = write_table(angles, out_dir, "angles")
+        print(f"wrote {apq} and {apq.with_suffix('.csv')} ({len(angles)} rows: curved renders "
+              "by view angle, beside the flat patch)")
+    else:
+        for stale in (out_dir / "angles.parquet", out_dir / "angles.csv"):
+            stale.unlink(missing_ok=True)
+    for why in plan.skipped:
+        print(f"skipped: {why}")
     import pandas as pd
 
     with atomic_path(out_dir / "floor.csv") as tmp:
-        pd.DataFrame(stats.floors).to_csv(tmp, index=False)
+        pd.DataFrame([f for f in stats.floors if f is not None]).to_csv(tmp, index=False)
     summary = (f"renders done: {stats.renders}, rows from cache: {stats.rows_cached}, "
                f"truths computed: {stats.truths}; {cache.summary()}")
     print(summary)

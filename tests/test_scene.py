@@ -5,6 +5,7 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from study.scene import (
@@ -134,6 +135,32 @@ BAD_SCENES = [
      ['exercises.shadows = "yes"', "true or false"]),
     ("fov_too_wide", GOOD.replace("elevation = 45", "elevation = 45\nfov = 180"),
      ["views[0].fov = 180", "(0, 179]"]),
+    # the [surface] table (docs/curved.md)
+    ("surface_unknown_kind", GOOD + '[surface]\nkind = "torus"\n',
+     ['surface.kind = "torus"', "'patch', 'cylinder', 'sphere'"]),
+    ("surface_misspelled_key", GOOD + '[surface]\nkind = "sphere"\nraduis = 2\n',
+     ["surface", "unknown key 'raduis'", "did you mean 'radius'"]),
+    ("surface_radius_negative", GOOD + '[surface]\nkind = "sphere"\nradius = -1\n',
+     ["surface.radius = -1", "a number in (0, 10000]"]),
+    ("surface_radius_string", GOOD + '[surface]\nkind = "cylinder"\nradius = "big"\n',
+     ['surface.radius = "big"', "a number"]),
+    ("surface_tiling_fraction", GOOD + '[surface]\nkind = "cylinder"\ntiling = [1.5, 1]\n',
+     ["surface.tiling = [1.5, 1]", "whole number of tiles around u"]),
+    ("surface_tiling_length", GOOD + '[surface]\nkind = "cylinder"\ntiling = [2]\n',
+     ["surface.tiling = [2]", "a list of 2"]),
+    ("surface_tiling_zero", GOOD + '[surface]\nkind = "sphere"\ntiling = [1, 0]\n',
+     ["surface.tiling[1] = 0", "(0, 1024]"]),
+    ("surface_segments_too_few", GOOD + '[surface]\nkind = "sphere"\nsegments = [2, 8]\n',
+     ["surface.segments = [2, 8]", "at least [3, 2] for a sphere"]),
+    ("surface_segments_float", GOOD + '[surface]\nkind = "sphere"\nsegments = [8.5, 8]\n',
+     ["surface.segments[0] = 8.5", "an integer"]),
+    ("surface_sphere_height", GOOD + '[surface]\nkind = "sphere"\nheight = 2\n',
+     ["surface.height = 2", "only a cylinder has a height"]),
+    ("surface_patch_radius", GOOD + '[surface]\nradius = 2\n',
+     ["surface.radius = 2", "a patch takes no surface parameters"]),
+    ("surface_tiled_image", GOOD + '[exercises]\nimage_metrics = true\n[surface]\n'
+     'kind = "cylinder"\ntiling = [2, 1]\n',
+     ["exercises.image_metrics = true", "expected false on a tiled surface"]),
 ]
 
 
@@ -161,6 +188,22 @@ def test_bad_generator_param_names_key(tmp_path: Path) -> None:
 def test_unknown_scene_name_suggests() -> None:
     with pytest.raises(SceneError, match="did you mean 'bricks'"):
         load_scene("brickz")
+
+
+def test_curved_scene_orbits_its_center_in_units_of_its_size(tmp_path: Path) -> None:
+    # distance counts bounding-sphere diameters: a sphere of radius 1.5 is 3 across, so
+    # distance 2 puts the eye 6 from its center, at elevation 30 over the equator (z = 0)
+    import math
+
+    scene = load_scene(write(tmp_path, GOOD.replace("elevation = 45", "elevation = 30\n"
+                                                    "distance = 2") +
+                             '[surface]\nkind = "sphere"\nradius = 1.5\ntiling = [2, 1]\n'))
+    assert scene.surface.kind == "sphere" and scene.surface.tiling == (2.0, 1.0)
+    assert scene.surface.segments_for((32, 16)) == (64, 64)  # 2 quads per texel
+    eye = np.asarray(scene.views[0].camera(scene.view_size).eye)
+    assert np.linalg.norm(eye) == pytest.approx(6.0)
+    assert math.degrees(math.asin(eye[2] / 6.0)) == pytest.approx(30.0)
+    assert load_scene(write(tmp_path, GOOD, "p.toml")).surface.kind == "patch"
 
 
 def test_preset_is_not_a_scene() -> None:

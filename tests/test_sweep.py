@@ -175,3 +175,94 @@ def test_dask_local_cluster_gives_the_same_table(tmp_path):
     assert stats.renders == len(local) and cache.misses["row"] == len(local)
     pd.testing.assert_frame_equal(sweep.to_frame(local).drop(columns=TIMING),
                                   sweep.to_frame(distributed).drop(columns=TIMING))
+
+
+@pytest.fixture()
+def tiny_curved(tmp_path: Path) -> Path:
+    """A patch scene and a tiled cylinder with a periodic map in one preset."""
+    (tmp_path / "tiny_patch.toml").write_text(textwrap.dedent("""\
+        depth_scale = 0.08
+        [heightfield]
+        generator = "sine"
+        resolution = 16
+        [exercises]
+        shadows = false
+        [[views]]
+        name = "oblique"
+        elevation = 40
+        width = 48
+        height = 48
+        """))
+    (tmp_path / "tiny_cylinder.toml").write_text(textwrap.dedent("""\
+        depth_scale = 0.04
+        [surface]
+        kind = "cylinder"
+        tiling = [2, 1]
+        [heightfield]
+        generator = "sine"
+        resolution = 16
+        [heightfield.params]
+        frequency = 2
+        crossed = true
+        [exercises]
+        shadows = false
+        [[views]]
+        name = "seam"
+        elevation = 15
+        azimuth = 0
+        width = 64
+        height = 64
+        """))
+    preset = tmp_path / "tinyc.toml"
+    preset.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{tmp_path / 'tiny_patch.toml'}", "{tmp_path / 'tiny_cylinder.toml'}"]
+        methods = ["pom"]
+        steps = [8]
+        adaptive = false
+        curved_methods = ["pom", "quadtree"]
+        curved_steps = [4, 16]
+        """))
+    return preset
+
+
+@pytest.mark.slow
+def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
+        tiny_curved, tmp_path, capsys):
+    # The patch scene runs pom 8 only; the cylinder runs the curved list at its steps, plus
+    # pom_curved (always on curved scenes, never on the patch), minus quadtree, which
+    # refuses a tiled surface (said in the log).
+    assert run_cli(tiny_curved, tmp_path) == 0
+    out = capsys.readouterr().out
+    assert "skipped: tiny_cylinder: method 'quadtree'" in out
+    out_dir = tmp_path / "results" / "tinyc"
+    df = pd.read_parquet(out_dir / "results.parquet")
+    assert list(df.columns) == list(sweep.COLUMNS)
+    got = set(zip(df["scene"], df["surface"], df["method"], df["steps"], strict=True))
+    assert got == {("tiny_patch", "patch", "pom", 8), ("tiny_cylinder", "cylinder", "pom", 4),
+                   ("tiny_cylinder", "cylinder", "pom", 16),
+                   ("tiny_cylinder", "cylinder", "pom_curved", 4),
+                   ("tiny_cylinder", "cylinder", "pom_curved", 16)}
+    curved = df[df["surface"] == "cylinder"]
+    assert curved["uv_err_world_mean"].notna().all() and curved["uv_err_world_p95"].notna().all()
+    assert df.loc[df["surface"] == "patch", "uv_err_world_mean"].isna().all()
+    # the seam faces the eye: no band of holes along it (a few at the rims at most)
+    assert (curved["sil_hole_px"] <= 8).all(), curved["sil_hole_px"].tolist()
+    angles = pd.read_parquet(out_dir / "angles.parquet")
+    assert list(angles.columns) == list(sweep.ANGLE_COLUMNS)
+    assert len(angles) == 4 * 6 and (out_dir / "angles.csv").exists()  # 4 renders x 6 bins
+    # every truth pixel in one bin, every hole too; the flat patch beside each bin
+    for _, g in angles.groupby(["method", "steps"]):
+        row = curved[(curved["method"] == g["method"].iloc[0])
+                     & (curved["steps"] == g["steps"].iloc[0])].iloc[0]
+        assert g["hole_px"].sum() == row["sil_hole_px"]
+        assert g["flat_uv_err_mean"].notna().all()
+    md = (tmp_path / "report" / "index.md").read_text()
+    assert "## Curved surfaces" in md and "flat-tangent-plane assumption" in md
+    for fig in ("curved_silhouette_vs_angle", "curved_parallax_vs_angle"):
+        assert f"figures/{fig}.png" in md
+        assert (tmp_path / "report" / "figures" / f"{fig}.png").stat().st_size > 1000
+    # a warm rerun renders nothing, and writes the same tables
+    assert run_cli(tiny_curved, tmp_path, "--no-report") == 0
+    assert "renders done: 0, rows from cache: 5, truths computed: 0" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(angles, pd.read_parquet(out_dir / "angles.parquet"))
