@@ -819,6 +819,7 @@ def curved_findings(angles) -> list[str]:
     have at the same angles, i.e. comes from the flat-tangent-plane assumption."""
     best = curved_best(angles)
     out = []
+    pom_err = None
     for m in _curved_order(best["method"].unique()):
         g = best[(best["method"] == m) & best["uv_err_mean"].notna()
                  & best["flat_uv_err_mean"].notna()]
@@ -830,16 +831,23 @@ def curved_findings(angles) -> list[str]:
         steps = g["steps"].dropna()
         label = f"{m} {int(steps.max())}" if len(steps) else m
         share = max(0.0, 1.0 - flat_err / curved_err) if curved_err > 0 else 0.0
+        outline = (f"; along the outlines {int(best.loc[best['method'] == m, 'false_px'].sum())}"
+                   f" false-surface and {int(best.loc[best['method'] == m, 'hole_px'].sum())} "
+                   "hole pixels")
+        if m == "pom":
+            pom_err = curved_err
         if m == "pom_curved":
+            vs_pom = ("" if not pom_err else f", {100 * (1 - curved_err / pom_err):.0f}% "
+                      "less than `pom`'s")
             out.append(f"`{label}` (bends the ray with the curvature): mean UV error "
-                       f"{fmt(curved_err)} texels on the curved surfaces against "
-                       f"{fmt(flat_err)} for plain POM's march on the flat patch at the same "
-                       "angles.")
+                       f"{fmt(curved_err)} texels on the curved surfaces{vs_pom}; the flat "
+                       f"patch's {fmt(flat_err)} at the same angles is what is left to gain"
+                       f"{outline}.")
         else:
             out.append(f"`{label}`: mean UV error {fmt(curved_err)} texels on the curved "
                        f"surfaces, {fmt(flat_err)} on the flat patch at the same angles: "
                        f"**{100 * share:.0f}%** of its error comes from the flat-tangent-plane "
-                       "assumption.")
+                       f"assumption{outline}.")
     return out
 
 
@@ -880,8 +888,14 @@ def section_curved(doc: Doc, df_curved, results_dir: Path, report_dir: Path,
     best = curved_best(df_curved)
     doc.p("Per view, each method at its largest step count (UV error in texels and in world "
           "units with the local texel size):")
-    doc.table(cols, [[r[c] for c in cols] for _, r in best.sort_values(
-        ["scene", "view", "method"]).iterrows()])
+    doc.table(cols, [[None if _is_na(r[c]) else r[c] for c in cols]
+                     for _, r in best.sort_values(["scene", "view", "method"]).iterrows()])
+
+
+def _is_na(v: Any) -> bool:
+    import pandas as pd
+
+    return not isinstance(v, str) and bool(pd.isna(v))
 
 
 def stress_section(doc: Doc, results_dir: Path) -> None:
