@@ -384,6 +384,7 @@ def render_main(args) -> int:
         "light": None if setting.light is None else setting.light.to_json(),
         "depth_scale": setting.scene.depth_scale,
         "patch_size": setting.scene.patch_size,
+        "surface": setting.scene.surface.kind,
         "scene": str(setting.scene.path),
         "scene_hash": hash_inputs(setting.scene)[:16],
         **{k: v for k, v in stats.items() if _jsonable(v)},
@@ -416,9 +417,11 @@ def truth_main(args) -> int:
     depth = depth_map(scene, cache)
     albedo = albedo_map(scene, depth.shape[0], cache) if scene.exercises.image_metrics else (
         0.8, 0.8, 0.8)
+    curved = setting.curved  # a curved scene: its displaced surface mesh
     paths = truth.write_truth(
         args.out, depth, scene.depth_scale, setting.camera, setting.light, albedo,
-        patch_size=scene.patch_size, spp=args.spp, cache=cache,
+        patch_size=surface_of(scene, cache).depth_unit if curved else scene.patch_size,
+        mesh=surface_mesh(scene, cache) if curved else None, spp=args.spp, cache=cache,
         scene_hash=hash_inputs(scene)[:16],
     )
     for p in paths.values():

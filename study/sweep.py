@@ -119,8 +119,13 @@ def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_s
     return jobs
 
 
-def select_scenes(preset: Preset, scenes: list[str] | None = None) -> list:
-    """The preset's scenes (overrides applied), restricted to ``scenes`` when given."""
+def select_scenes(preset: Preset, scenes: list[str] | None = None,
+                  curved: bool = False) -> list:
+    """The preset's scenes (overrides applied), restricted to ``scenes`` when given.
+
+    ``curved``: also the curved-surface scenes (the sweep's, :func:`build_plan`); without
+    it they are left out (the bench and the other verbs measure the patch), and naming one
+    in ``scenes`` is an error."""
     chosen = preset.load_scenes()
     if scenes:
         unknown = sorted(set(scenes) - {s.name for s in chosen})
@@ -128,12 +133,18 @@ def select_scenes(preset: Preset, scenes: list[str] | None = None) -> list:
             raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
                              f"({', '.join(s.name for s in chosen)})")
         chosen = [s for s in chosen if s.name in scenes]
+    if not curved:
+        named = [s.name for s in chosen if s.surface.curved and scenes]
+        if named:
+            raise ValueError(f"--scenes {' '.join(named)}: a curved surface; only "
+                             "`pom-study run` sweeps curved scenes (docs/curved.md)")
+        chosen = [s for s in chosen if not s.surface.curved]
     return chosen
 
 
 def build_plan(preset: Preset, scenes: list[str] | None = None,
                methods: list[str] | None = None, steps: list[int] | None = None) -> Plan:
-    chosen = select_scenes(preset, scenes)
+    chosen = select_scenes(preset, scenes, curved=True)
     method_names = resolve_methods(methods or list(preset.methods))
     step_list = tuple(sorted(set(steps))) if steps else preset.steps
     if any(n < 1 for n in step_list):

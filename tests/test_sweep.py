@@ -266,3 +266,35 @@ def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
     assert run_cli(tiny_curved, tmp_path, "--no-report") == 0
     assert "renders done: 0, rows from cache: 5, truths computed: 0" in capsys.readouterr().out
     pd.testing.assert_frame_equal(angles, pd.read_parquet(out_dir / "angles.parquet"))
+
+
+def test_render_and_truth_verbs_draw_a_curved_scene_as_its_surface(tmp_path, monkeypatch):
+    # `pom-study render` and `truth` on the shipped sphere: both draw the sphere (the truth
+    # traces its displaced mesh, not the patch), so their coverage masks agree up to the
+    # outline's relief (a ring one or two pixels wide: well under 10% of the disc)
+    from study.buffers import load
+
+    monkeypatch.setenv("POM_STUDY_CACHE", str(tmp_path / "cache"))
+    for verb, extra in (("render", ["--method", "pom", "--param", "steps=16"]),
+                        ("truth", ["--spp", "1"])):
+        assert cli_main([verb, "sphere", "--view", "seam", "--out", str(tmp_path / verb),
+                         "--cache-dir", str(tmp_path / "cache"), *extra]) == 0
+    pom, meta = load(tmp_path / "render" / "pom.exr")
+    truth, tmeta = load(tmp_path / "truth" / "truth.exr")
+    assert meta["surface"] == "sphere" and tmeta["mesh"]["surface"] == "sphere"
+    covered = int(truth["coverage"].sum())
+    assert covered > 2000  # 96 px, a sphere of radius about 34 px
+    assert int((pom["coverage"] != truth["coverage"]).sum()) < 0.1 * covered
+
+
+def test_the_bench_and_other_verbs_take_patch_scenes_only():
+    # the quick preset holds curved scenes; select_scenes leaves them to the sweep (the
+    # bench's fetch ratios are the patch's, and quadtree refuses a tiled surface)
+    from study.bench import bench_settings
+
+    preset = load_preset("quick")
+    assert any(s.surface.curved for s in sweep.select_scenes(preset, curved=True))
+    settings = bench_settings(preset, None, 32)
+    assert settings and not any(s.curved for s in settings)
+    with pytest.raises(ValueError, match="cylinder: a curved surface"):
+        sweep.select_scenes(preset, ["cylinder"])
