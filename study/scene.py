@@ -605,12 +605,16 @@ class Preset:
     def load_scenes(self) -> list[Scene]:
         """The preset's scenes with its overrides (view grid, image and map size) applied.
         The view grid (elevations above the patch plane) replaces the views of patch
-        scenes; a curved scene keeps its own views (docs/curved.md)."""
+        scenes; a curved scene keeps its own views, at the grid's image size
+        (docs/curved.md)."""
         out = []
         for name in self.scenes:
             scene = load_scene(name)
             grid = self.view_grid and not scene.surface.curved
             views = self.view_grid.views() if grid else scene.views
+            if self.view_grid and scene.surface.curved:
+                views = tuple(replace(v, width=self.view_grid.width,
+                                      height=self.view_grid.height) for v in views)
             if self.resolution:
                 views = tuple(_resize_view(v, self.resolution) for v in views)
             hf = scene.heightfield

@@ -206,6 +206,17 @@ def test_curved_scene_orbits_its_center_in_units_of_its_size(tmp_path: Path) -> 
     assert load_scene(write(tmp_path, GOOD, "p.toml")).surface.kind == "patch"
 
 
+def test_a_preset_view_grid_keeps_a_curved_scenes_views_at_its_image_size() -> None:
+    # the grid's elevations are above the patch plane; a curved scene keeps its own views
+    # (their angles to the surface span 0 to 90 deg anyway), rendered at the grid's size
+    for name, size in (("quick", 96), ("full", 256)):
+        for scene in load_preset(name).load_scenes():
+            if scene.surface.curved:
+                own = load_scene(scene.name).views
+                assert [v.name for v in scene.views] == [v.name for v in own]
+                assert all((v.width, v.height) == (size, size) for v in scene.views)
+
+
 def test_preset_is_not_a_scene() -> None:
     with pytest.raises(SceneError, match="is a preset"):
         load_scene(SCENES_DIR / "quick.toml")
