@@ -15,7 +15,9 @@ the depth convention (0 = top, 1 = deepest):
   Every level's entry is a conservative bound: no point of the surface over a node is
   shallower than it.
 * :func:`relaxed_cone_map`: the **relaxed cone ratio** per texel of the ``relaxed_cone``
-  method (Policarpo & Oliveira, GPU Gems 3 ch. 18, 2007), in UV units per unit of depth.
+  method (Policarpo & Oliveira, GPU Gems 3 ch. 18, 2007), in UV units per unit of depth;
+  :func:`periodic_cone_map`, the same for a map that repeats (curved surfaces' tiles and
+  seam).
 
 The renderer builds them on first use (``Renderer.aux_map``); ``study`` passes cached copies
 (``Renderer.set_aux``) so each is computed once per heightfield.
@@ -27,7 +29,7 @@ import math
 
 import numpy as np
 
-AUX_KINDS = ("min_pyramid", "cone_map")
+AUX_KINDS = ("min_pyramid", "cone_map", "cone_map_periodic")
 
 
 def min_pyramid(depth: np.ndarray) -> list[np.ndarray]:
@@ -136,6 +138,20 @@ def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
     return ratio
 
 
+def periodic_cone_map(depth: np.ndarray) -> np.ndarray:
+    """Relaxed cone ratios of a map repeated periodically (curved surfaces: u wraps around
+    the seam and tiles meet tiles), (H, W) float32 in UV units of one tile per unit depth,
+    capped at 1 like :func:`relaxed_cone_map`'s default.
+
+    The cones of the middle tile of a 3 x 3 tiling: they see a full tile of the
+    neighbouring relief on every side, where the single-tile map assumes clamp-to-edge.
+    The tiled map's UV unit is 3 tiles, hence the cap of 1/3 and the factor 3."""
+    d = np.asarray(depth, dtype=np.float32)
+    h, w = d.shape
+    ratio = relaxed_cone_map(np.tile(d, (3, 3)), max_ratio=1.0 / 3.0)
+    return np.ascontiguousarray(3.0 * ratio[h:2 * h, w:2 * w], dtype=np.float32)
+
+
 def cone_texture(depth: np.ndarray, cone: np.ndarray) -> np.ndarray:
     """(H, W, 2) float32: depth and cone ratio, the RG texture ``fetchConeDepth`` reads."""
     return np.ascontiguousarray(np.stack([np.asarray(depth, np.float32),
@@ -148,4 +164,6 @@ def build(kind: str, depth: np.ndarray):
         return min_pyramid(depth)
     if kind == "cone_map":
         return relaxed_cone_map(depth)
+    if kind == "cone_map_periodic":
+        return periodic_cone_map(depth)
     raise ValueError(f"unknown auxiliary map {kind!r}; kinds: {AUX_KINDS}")

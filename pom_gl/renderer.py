@@ -154,23 +154,6 @@ def _uv_offset(uv_offset: tuple[float, float] | None) -> tuple[float, float]:
     return (float(off[0]), float(off[1]))
 
 
-SURFACE_AUX_KINDS = ("cone_map_periodic",)
-
-
-def periodic_cone_map(depth: np.ndarray) -> np.ndarray:
-    """Relaxed cone ratios of a map repeated periodically (curved surfaces: u wraps around
-    the seam and tiles meet tiles), (H, W) float32 in UV units of one tile per unit depth,
-    capped at 1 like :func:`pom_gl.accel.relaxed_cone_map`'s default.
-
-    The cones of the middle tile of a 3 x 3 tiling: they see a full tile of the
-    neighbouring relief on every side, where the single-tile map assumes clamp-to-edge.
-    The tiled map's UV unit is 3 tiles, hence the cap of 1/3 and the factor 3."""
-    d = np.asarray(depth, dtype=np.float32)
-    h, w = d.shape
-    ratio = accel.relaxed_cone_map(np.tile(d, (3, 3)), max_ratio=1.0 / 3.0)
-    return np.ascontiguousarray(3.0 * ratio[h:2 * h, w:2 * w], dtype=np.float32)
-
-
 def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     """Unit normals at texel centers by central differences with clamped neighbours.
 
@@ -294,9 +277,8 @@ class Renderer:
     def set_aux(self, hf: Heightfield, kind: str, value: Any) -> None:
         """Give ``hf`` a precomputed auxiliary map (what :func:`pom_gl.accel.build` makes
         of ``hf.depth``), so the renderer does not build it."""
-        if kind not in (*accel.AUX_KINDS, *SURFACE_AUX_KINDS):
-            raise ValueError(f"unknown auxiliary map {kind!r}; kinds: "
-                             f"{(*accel.AUX_KINDS, *SURFACE_AUX_KINDS)}")
+        if kind not in accel.AUX_KINDS:
+            raise ValueError(f"unknown auxiliary map {kind!r}; kinds: {accel.AUX_KINDS}")
         hf.aux[kind] = value
 
     def _sampled_depth(self, hf: Heightfield, precision: str) -> np.ndarray:
@@ -311,9 +293,7 @@ class Renderer:
     def _aux(self, hf: Heightfield, kind: str, precision: str) -> Any:
         name = kind if precision == "f32" else f"{kind}_{precision}"
         if name not in hf.aux:
-            depth = self._sampled_depth(hf, precision)
-            hf.aux[name] = (periodic_cone_map(depth) if kind == "cone_map_periodic"
-                            else accel.build(kind, depth))
+            hf.aux[name] = accel.build(kind, self._sampled_depth(hf, precision))
         return hf.aux[name]
 
     def _aux_texture(self, hf: Heightfield, kind: str, precision: str) -> moderngl.Texture:

@@ -255,16 +255,14 @@ AUX_SOURCES = ("pom_gl/accel.py",)
 def aux_map(depth: np.ndarray, kind: str, cache: Cache):
     """An auxiliary map of the accelerated methods (``pom_gl.accel``: ``min_pyramid``, a
     list of (P/2^k, P/2^k) float32 levels, or ``cone_map``, (H, W) float32; or the curved
-    surfaces' ``cone_map_periodic``, :func:`pom_gl.renderer.periodic_cone_map`), cached
+    surfaces' ``cone_map_periodic``, :func:`pom_gl.accel.periodic_cone_map`), cached
     under the depth map's content."""
     from pom_gl import accel
-    from pom_gl.renderer import periodic_cone_map
 
     inputs = {"depth": depth}
 
     def compute() -> dict[str, np.ndarray]:
-        value = periodic_cone_map(depth) if kind == "cone_map_periodic" else accel.build(
-            kind, depth)
+        value = accel.build(kind, depth)
         if kind == "min_pyramid":
             return {f"level_{k}": lv for k, lv in enumerate(value)}
         return {kind: value}
@@ -272,8 +270,7 @@ def aux_map(depth: np.ndarray, kind: str, cache: Cache):
     def levels(arrays: dict[str, np.ndarray]) -> list[np.ndarray]:
         return [arrays[f"level_{k}"] for k in range(len(arrays))]
 
-    sources = AUX_SOURCES + (("pom_gl/renderer.py",) if kind == "cone_map_periodic" else ())
-    return _memo(cache, kind, inputs, compute, sources,
+    return _memo(cache, kind, inputs, compute, AUX_SOURCES,
                  levels if kind == "min_pyramid" else None)
 
 
