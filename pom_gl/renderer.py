@@ -260,20 +260,6 @@ class Renderer:
             kinds = ["cone_map_periodic" if k == "cone_map" else k for k in kinds]
         return kinds
 
-    def surface_refusal(self, method: str | Path, tiling: tuple[float, float]) -> str | None:
-        """Why ``method`` cannot run on a curved surface of ``tiling``, or None.
-
-        A method that walks the min-depth pyramid (``quadtree``) marches in the cell space
-        of one tile and stops at its edge, so on a tiled surface it would miss every hit
-        past a tile boundary; it runs at tiling (1, 1) only (where a ray that crosses the
-        seam is discarded, as on the patch's edge)."""
-        if "min_pyramid" in self.aux_kinds(method) and tuple(map(float, tiling)) != (1.0, 1.0):
-            name = method_info(method).name
-            return (f"method {name!r} walks the min-depth pyramid of one tile and cannot run "
-                    f"on a curved surface with tiling {tuple(map(float, tiling))}; "
-                    "use tiling (1, 1) or another method")
-        return None
-
     def set_aux(self, hf: Heightfield, kind: str, value: Any) -> None:
         """Give ``hf`` a precomputed auxiliary map (what :func:`pom_gl.accel.build` makes
         of ``hf.depth``), so the renderer does not build it."""
@@ -444,13 +430,8 @@ class Renderer:
             light = light / norm
 
         prog = self._method_program(method, surface=_surface is not None)
-        wrap_u = 0
-        if _surface is not None:
-            reason = self.surface_refusal(method, _surface.uv_max)
-            if reason is not None:
-                raise ShaderError(reason)
-            wrap_u = int(float(_surface.uv_max[0]).is_integer()
-                         and "min_pyramid" not in self.aux_kinds(method))
+        # u is periodic where the surface closes on a whole number of tiles
+        wrap_u = int(_surface is not None and float(_surface.uv_max[0]).is_integer())
         uniforms: dict[str, Any] = {
             "_pom_view_proj": _gl_mat(proj @ view),
             "_pom_eye": tuple(eye),

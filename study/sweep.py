@@ -65,7 +65,6 @@ class Job:
 class Plan:
     preset: Preset
     groups: list[tuple[drive.Setting, list[Job]]] = field(default_factory=list)
-    skipped: list[str] = field(default_factory=list)  # methods a curved scene refuses, why
 
     @property
     def total(self) -> int:
@@ -155,12 +154,6 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
     for scene in chosen:
         names, n_steps = (curved_names, curved_steps) if scene.surface.curved else (
             patch_names, step_list)
-        for m in [m for m in names if scene.surface.curved]:
-            reason = drive.renderer().surface_refusal(m, scene.surface.tiling)
-            if reason is not None:
-                plan.skipped.append(f"{scene.name}: {reason}")
-        names = [m for m in names if not (scene.surface.curved and drive.renderer()
-                                           .surface_refusal(m, scene.surface.tiling))]
         for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
                                          preset.mesh_refine):
             jobs = [j for m in names
@@ -543,7 +536,6 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
             f"az {cam.azimuth:g}: {len(jobs)} renders, {n_cached} cached"
             f"{'' if n_cached == len(jobs) else ', truth needed'}"
         )
-    lines.extend(f"  skipped: {why}" for why in plan.skipped)
     lines.append(f"total: {total_cached} of {plan.total} rows cached, "
                  f"{plan.total - total_cached} to render")
     return "\n".join(lines)
@@ -576,8 +568,6 @@ def main(args) -> int:
     else:
         for stale in (out_dir / "angles.parquet", out_dir / "angles.csv"):
             stale.unlink(missing_ok=True)
-    for why in plan.skipped:
-        print(f"skipped: {why}")
     import pandas as pd
 
     with atomic_path(out_dir / "floor.csv") as tmp:

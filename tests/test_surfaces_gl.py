@@ -154,7 +154,7 @@ def seam_case(renderer, method: str):
     return s, pom, truth, depth.shape
 
 
-@pytest.mark.parametrize("method", ["pom", "relief", "relaxed_cone"])
+@pytest.mark.parametrize("method", ["pom", "relief", "relaxed_cone", "quadtree"])
 def test_a_tiled_cylinder_has_no_band_of_wrong_pixels_along_the_seam_or_tile_edges(
         renderer, method):
     # The seam (u = 0 = 3) and the tile edges (u = 1, 2; v = 1) of a periodic map: the
@@ -170,7 +170,8 @@ def test_a_tiled_cylinder_has_no_band_of_wrong_pixels_along_the_seam_or_tile_edg
     # must cross, and 64 steps resolve it to a fraction of a texel). Measured (pom, relief,
     # relaxed_cone alike): 982 band pixels, 0 holes; mean error 0.034 texels in the band,
     # 0.051 at the seam (which lies where the view is 30-60 deg off the normal), 0.025
-    # elsewhere.
+    # elsewhere. quadtree walks one tile's cells at a time: at a tile edge it stops, moves
+    # into the next tile and walks on (tileOf, surfaceContinues).
     from study import curved
 
     s, pom, truth, shape = seam_case(renderer, method)
@@ -189,13 +190,3 @@ def test_a_tiled_cylinder_has_no_band_of_wrong_pixels_along_the_seam_or_tile_edg
     e_band, e_seam, e_rest = err[band & both].mean(), err[seam & both].mean(), err[rest & both].mean()
     assert e_band < 1.5 * e_rest + 0.05, (e_band, e_rest)
     assert e_seam < 1.5 * e_rest + 0.05, (e_seam, e_rest)
-
-
-def test_quadtree_refuses_a_tiled_surface_by_name(renderer):
-    # quadtree walks the min-depth pyramid of one tile (its cell space stops at the tile's
-    # edge), so it cannot see past a tile boundary: refused, naming the method and tiling
-    s = make_surface("cylinder", segments=(24, 8), tiling=(3.0, 2.0))
-    hf = renderer.heightfield(np.random.default_rng(0).random((8, 8)).astype(np.float32))
-    with pytest.raises(pom_gl.ShaderError, match=r"'quadtree'.*tiling \(3\.0, 2\.0\)"):
-        renderer.render_surface(hf, *geometry(s), **camera_args(SIDE), depth_scale=DS,
-                                depth_unit=s.depth_unit, uv_max=s.tiling, method="quadtree")

@@ -229,12 +229,10 @@ def tiny_curved(tmp_path: Path) -> Path:
 @pytest.mark.slow
 def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
         tiny_curved, tmp_path, capsys):
-    # The patch scene runs pom 8 only; the cylinder runs the curved list at its steps, plus
-    # pom_curved (always on curved scenes, never on the patch), minus quadtree, which
-    # refuses a tiled surface (said in the log).
+    # The patch scene runs pom 8 only; the cylinder runs the curved list at its steps (pom,
+    # quadtree, which walks from tile to tile), plus pom_curved (always on curved scenes,
+    # never on the patch).
     assert run_cli(tiny_curved, tmp_path) == 0
-    out = capsys.readouterr().out
-    assert "skipped: tiny_cylinder: method 'quadtree'" in out
     out_dir = tmp_path / "results" / "tinyc"
     df = pd.read_parquet(out_dir / "results.parquet")
     assert list(df.columns) == list(sweep.COLUMNS)
@@ -242,7 +240,9 @@ def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
     assert got == {("tiny_patch", "patch", "pom", 8), ("tiny_cylinder", "cylinder", "pom", 4),
                    ("tiny_cylinder", "cylinder", "pom", 16),
                    ("tiny_cylinder", "cylinder", "pom_curved", 4),
-                   ("tiny_cylinder", "cylinder", "pom_curved", 16)}
+                   ("tiny_cylinder", "cylinder", "pom_curved", 16),
+                   ("tiny_cylinder", "cylinder", "quadtree", 4),
+                   ("tiny_cylinder", "cylinder", "quadtree", 16)}
     curved = df[df["surface"] == "cylinder"]
     assert curved["uv_err_world_mean"].notna().all() and curved["uv_err_world_p95"].notna().all()
     assert df.loc[df["surface"] == "patch", "uv_err_world_mean"].isna().all()
@@ -250,7 +250,7 @@ def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
     assert (curved["sil_hole_px"] <= 8).all(), curved["sil_hole_px"].tolist()
     angles = pd.read_parquet(out_dir / "angles.parquet")
     assert list(angles.columns) == list(sweep.ANGLE_COLUMNS)
-    assert len(angles) == 4 * 6 and (out_dir / "angles.csv").exists()  # 4 renders x 6 bins
+    assert len(angles) == 6 * 6 and (out_dir / "angles.csv").exists()  # 6 renders x 6 bins
     # every truth pixel in one bin, every hole too; the flat patch beside each bin
     for _, g in angles.groupby(["method", "steps"]):
         row = curved[(curved["method"] == g["method"].iloc[0])
@@ -264,7 +264,7 @@ def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
         assert (tmp_path / "report" / "figures" / f"{fig}.png").stat().st_size > 1000
     # a warm rerun renders nothing, and writes the same tables
     assert run_cli(tiny_curved, tmp_path, "--no-report") == 0
-    assert "renders done: 0, rows from cache: 5, truths computed: 0" in capsys.readouterr().out
+    assert "renders done: 0, rows from cache: 7, truths computed: 0" in capsys.readouterr().out
     pd.testing.assert_frame_equal(angles, pd.read_parquet(out_dir / "angles.parquet"))
 
 
@@ -289,7 +289,7 @@ def test_render_and_truth_verbs_draw_a_curved_scene_as_its_surface(tmp_path, mon
 
 def test_the_bench_and_other_verbs_take_patch_scenes_only():
     # the quick preset holds curved scenes; select_scenes leaves them to the sweep (the
-    # bench's fetch ratios are the patch's, and quadtree refuses a tiled surface)
+    # bench's fetch ratios are the patch's)
     from study.bench import bench_settings
 
     preset = load_preset("quick")

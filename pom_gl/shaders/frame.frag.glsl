@@ -13,7 +13,8 @@
 // The public API a method may use: fetchDepth, heightTexelSize, heightNormal,
 // normalMapNormal, lodSteps, clampSteps, shadowMode, lightAngularRadius, POM_MAX_STEPS;
 // for early exits and the accelerated methods mapMinDepth, mapMaxDepth, cellCoord,
-// minPyramidTop, fetchMinDepth, fetchCellCorners, fetchConeDepth.
+// minPyramidTop, fetchMinDepth, fetchCellCorners, fetchConeDepth, tileOf,
+// surfaceContinues.
 // Everything named _pom* is private to the frame.
 
 #define POM_MAX_STEPS 1024      // every step count is clamped to [1, POM_MAX_STEPS]
@@ -47,6 +48,10 @@ uniform float _pom_depth_max;
 uniform sampler2D _pom_min_pyramid; // R32F min-depth pyramid, one mip level per level (quadtree)
 uniform int _pom_pyramid_top;       // its last level (1 x 1)
 uniform sampler2D _pom_cone_map;    // RG32F (depth D, relaxed cone ratio), LINEAR, CLAMP_TO_EDGE
+#if POM_SURFACE
+uniform vec2 _pom_uv_max;           // the surface's UV range is [0, _pom_uv_max]
+uniform int _pom_wrap_u;            // 1: u is periodic (period _pom_uv_max.x); 0: discard
+#endif
 
 // ---- the one fetch counter ---------------------------------------------------------------
 float _pom_fetch_count = 0.0;   // reset by main() before parallax() and before shadow()
@@ -67,6 +72,24 @@ vec2 _pom_tile_local(vec2 uv) {
     return mix(uv - floor(uv), uv - ceil(uv) + 1.0, greaterThan(uv, vec2(0.0)));
 #else
     return uv;
+#endif
+}
+
+// The tiles of a curved surface, for methods that walk one tile's cells (quadtree): the
+// whole-number offset of the tile a UV lies in, so that uv - tileOf(uv) is its tile-local
+// UV (always 0 on the patch), and whether the surface goes on at a UV: the patch ends at its
+// edges; a curved surface covers [0, uv_max] and, where u wraps, goes on around its seam.
+vec2 tileOf(vec2 uv) {
+    vec2 p = _pom_patch_uv(uv);
+    return p - _pom_tile_local(p);
+}
+bool surfaceContinues(vec2 uv) {
+#if POM_SURFACE
+    vec2 p = _pom_patch_uv(uv);
+    bool inU = _pom_wrap_u != 0 || (p.x >= 0.0 && p.x <= _pom_uv_max.x);
+    return inU && p.y >= 0.0 && p.y <= _pom_uv_max.y;
+#else
+    return false;
 #endif
 }
 

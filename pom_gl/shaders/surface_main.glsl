@@ -19,8 +19,7 @@ in vec2 v_uv_scale;
 in vec2 v_curvature;
 
 uniform float _pom_depth_unit;      // Sd: world length of unit depth per depth_scale
-uniform vec2 _pom_uv_max;           // the surface's UV range is [0, _pom_uv_max]
-uniform int _pom_wrap_u;            // 1: u is periodic (period _pom_uv_max.x); 0: discard
+// _pom_uv_max, _pom_wrap_u: declared by the frame (its tile functions read them)
 
 vec3 _pom_to_method(vec3 w, mat3 tbn, vec3 scale) {
     return normalize((transpose(tbn) * w) / scale);

@@ -15,7 +15,9 @@
 // about (levels + cells crossed near the surface) fetches instead of a fixed step count. The
 // ray starts at the map's minimum depth, at a level set by the length of its way down
 // (straight down: level 0, one fetch); a constant map is answered without a fetch. A ray
-// that leaves the patch first is discarded (its returned UV is outside [0, 1]^2).
+// that leaves the patch first is discarded (its returned UV is outside [0, 1]^2). On a
+// tiled curved surface the walk goes from tile to tile (tileOf, surfaceContinues; see
+// tileExit below).
 // Fetches: one per node visited (fetchMinDepth, or fetchCellCorners in a cell); at most
 // `steps` when steps > 0. Shadows: shadow.glsl.
 //
@@ -69,12 +71,25 @@ int climb(vec2 p0, vec2 dir, vec2 nudge, vec2 node, float d, float cellSize) {
     return any(notEqual(floor(next * 0.5), floor(node * 0.5))) ? 1 : 0;
 }
 
+// The ray depth at which the ray (cells p0 + dir d) leaves its tile's cells [lo, hi] where
+// the surface goes on beyond (surfaceContinues, just past that point); 1e30 where it does
+// not (the patch's edges, a cylinder's rim): there the walk ends as the ray leaves.
+float tileExit(vec2 p0, vec2 dir, vec2 lo, vec2 hi, vec2 uv, vec2 delta) {
+    vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
+    vec2 t = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
+                  dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+    float dOut = min(t.x, t.y);
+    if (dOut > 1.0) return 1e30;                  // it reaches the bottom inside the tile
+    vec2 past = uv - delta * dOut - sign(delta) * 1e-4 * heightTexelSize();
+    return surfaceContinues(past) ? dOut : 1e30;
+}
+
 vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
     vec2 delta = rayDelta(viewTS, depthScale);
     float d = mapMinDepth();                      // nothing is shallower: start there
     if (mapMaxDepth() <= d) return rayPoint(uv, delta, d);  // a plane: the hit is analytic
     vec2 size = 1.0 / heightTexelSize();
-    vec2 p0 = cellCoord(uv);                      // the entry point in cell coordinates
+    vec2 p0 = cellCoord(uv - tileOf(uv));         // the entry point in its tile's cells
     vec2 dir = -delta * size;                     // cells per unit of depth
     vec2 nudge = sign(dir) * 1e-3;                // on a boundary, pick the cell ahead
     vec2 lo = vec2(0.5);                          // the patch [0, 1]^2 in cell coordinates
@@ -85,18 +100,36 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
     // ones find a hit near the entry in fewer fetches (measured by pom-study bench: fewer
     // mean fetches than starting at the full level or at level 0 on the quick scenes).
     float travel = length(dir) * (1.0 - d);
-    int level = clamp(int(ceil(0.5 * log2(max(travel, 1.0)))), 0, top);
+    int startLevel = clamp(int(ceil(0.5 * log2(max(travel, 1.0)))), 0, top);
+    int level = startLevel;
     int n = steps > 0 ? clampSteps(lodSteps(steps)) : 2 * POM_MAX_STEPS;
+    // Where the ray leaves this tile. On a curved surface that goes on there (its tiles, its
+    // seam), the walk stops at that depth, moves into the neighbouring tile (the same cells,
+    // shifted by a tile) and starts again: the pyramid and the cells beyond the tile's edge
+    // describe this tile's clamped border, not the next tile. On the patch (nothing beyond)
+    // dTile is never reached and a ray that leaves is discarded, as before.
+    vec2 slack = vec2(0.0);                       // rounding allowance once a tile was crossed
+    float dTile = tileExit(p0, dir, lo, hi, uv, delta);
     for (int it = 0; it < n; ++it) {
+        if (d >= dTile) {                         // into the next tile
+            vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
+            vec2 tEdge = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
+                              dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+            p0 -= vec2(lessThanEqual(tEdge, vec2(dTile * (1.0 + 1e-6) + 1e-7)))
+                  * sign(dir) * size;
+            slack = vec2(1e-3);
+            dTile = tileExit(p0, dir, lo, hi, uv, delta);
+            level = startLevel;
+        }
         vec2 p = p0 + dir * d;
-        if (any(lessThan(p, lo)) || any(greaterThan(p, hi))) break;  // left the patch
+        if (any(lessThan(p, lo - slack)) || any(greaterThan(p, hi + slack))) break;  // left
         float cellSize = float(1 << level);
         vec2 node = floor((p + nudge) / cellSize);
         // depth at which the ray leaves the node (its far sides in the direction of travel)
         vec2 far = (node + step(0.0, dir)) * cellSize;
         vec2 tExit = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
                           dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
-        float dExit = max(min(tExit.x, tExit.y), d);
+        float dExit = max(min(min(tExit.x, tExit.y), dTile), d);
         if (level == 0) {
             vec4 c = fetchCellCorners(ivec2(node));
             float cmin = min(min(c.x, c.y), min(c.z, c.w));
