@@ -327,7 +327,8 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
         ax.set_ylabel(ERROR_METRICS[metric])
         ax.invert_xaxis()
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=7)
+    if axes[0][0].get_legend_handles_labels()[0]:  # a table with no curve: no legend
+        axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     path = out / "error_vs_elevation.png"
     _savefig(fig, path)
@@ -806,7 +807,8 @@ def fig_curved_parallax_vs_angle(angles, out: Path) -> Path:
         ax.set_xlabel("angle between view and surface normal (deg)")
         ax.set_ylabel("mean UV error (texels)")
         ax.grid(alpha=0.3, which="both")
-    axes[0][0].legend(fontsize=7)
+    if axes[0][0].get_legend_handles_labels()[0]:  # a table with no curve: no legend
+        axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     path = out / "curved_parallax_vs_angle.png"
     _savefig(fig, path)
