@@ -285,6 +285,27 @@ def fetch_ratios(df, threshold: float = 0.5, methods=FAST_METHODS,
     return out
 
 
+def scene_costs(df, threshold: float = 0.5, methods=(BASELINE, *FAST_METHODS)
+                ) -> list[dict[str, Any]]:
+    """Per heightfield resolution, elevation, method and scene: the cheapest configuration
+    passing ``threshold`` on that scene alone and its mean view fetches (None where none
+    passes): which scene sets a method's cost in :func:`fetch_ratios`."""
+    out = []
+    res = (df["resolution"].fillna(0).astype(int) if "resolution" in df
+           else df["elevation"] * 0).rename("res")
+    for (r, el, scene), sub in sorted(df.groupby([res, "elevation", "scene"]),
+                                      key=lambda g: (g[0][0], -g[0][1], g[0][2])):
+        for m in methods:
+            if m not in set(sub["method"]):
+                continue
+            best = cheapest_passing(sub, m, threshold)
+            out.append({"resolution": int(r) or None, "elevation": float(el), "scene": scene,
+                        "method": m, "steps": best["steps"] if best else None,
+                        "fetches_view_mean": best["fetches_view_mean"] if best else None,
+                        "passes": best is not None})
+    return out
+
+
 def frame_time_ratios(df) -> list[dict[str, Any]]:
     """Per (method, steps): the median over settings of frame time / flat texturing's."""
     out = []
@@ -468,6 +489,7 @@ def run_bench(args) -> dict[str, Any]:
         "ratio_resolutions": list(args.ratio_resolutions or []),
         "ratio_elevations": list(args.ratio_elevations or []),
         "fetch_ratios": ratios,
+        "scene_costs": scene_costs(both, args.threshold),
         "frame_time_ratios": frame_time_ratios(df),
         "render_rates": rates,
         "truth_times": truth_times(settings, cache),

@@ -936,6 +936,8 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
     """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
     (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
     drawn here from bench.csv (``study.bench.fig_bench_error_vs_cost``)."""
+    import pandas as pd
+
     from study import bench
 
     bench_dir = Path(results_dir).parent / "bench"
@@ -997,6 +999,34 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
                     r["wall_ratio"],
                     "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
                    for r in ratios])
+    ratio_df = bench.load_table(bench_dir, "ratio.csv")
+    costs = info.get("scene_costs") or bench.scene_costs(
+        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
+    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
+    if costs:
+        doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
+              "and below), the cheapest configuration passing on each scene alone, as steps / "
+              "mean view fetches ('-': none of the step counts passes). On spikes a linear "
+              "search passes with one step in most of these settings: its p95 error is set "
+              "by the floor between the "
+              "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
+              "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
+              "geometrically toward the floor next to the tall spikes.")
+        scenes = sorted({c["scene"] for c in costs})
+        keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
+                      key=lambda k: (k[0], -k[1], k[2]))
+        cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
+                for c in costs}
+
+        def show(c: dict[str, Any] | None) -> str:
+            if c is None or not c["passes"]:
+                return "-"
+            steps = "default" if c["steps"] is None else str(c["steps"])
+            return f"{steps} / {fmt(c['fetches_view_mean'])}"
+
+        doc.table(["map", "elevation", "method", *scenes],
+                  [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
+                   for r, el, m in keys])
     rates = info.get("render_rates") or []
     if rates:
         doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "

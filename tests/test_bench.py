@@ -78,6 +78,12 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
     ratio = pd.read_csv(out / "ratio.csv")
     assert set(ratio["resolution"]) == {32, 48} and set(ratio["method"]) == {"pom", "quadtree"}
     assert set(ratio["light"]) == {"sun"} and set(ratio["elevation"]) == {20.0}
+    # one scene: its own cheapest passing configuration is the fetch ratio's
+    for r in summary["fetch_ratios"]:
+        c = next(c for c in summary["scene_costs"] if (c["resolution"], c["elevation"],
+                                                       c["method"]) == (r["resolution"], r["elevation"], r["method"]))
+        assert c["scene"] == "tiny_bricks" and c["steps"] == r["steps"]
+        assert c["fetches_view_mean"] == pytest.approx(r["fetches_view_mean"])
     r48 = next(r for r in summary["fetch_ratios"] if r["resolution"] == 48)
     assert r48["pom_passes"] and r48["fetch_ratio"] == pytest.approx(
         r48["fetches_view_mean"] / r48["pom_fetches_view_mean"])
