@@ -74,10 +74,15 @@ int climb(vec2 p0, vec2 dir, vec2 nudge, vec2 node, float d, float cellSize) {
 // The ray depth at which the ray (cells p0 + dir d) leaves its tile's cells [lo, hi] where
 // the surface goes on beyond (surfaceContinues, just past that point); 1e30 where it does
 // not (the patch's edges, a cylinder's rim): there the walk ends as the ray leaves.
-float tileExit(vec2 p0, vec2 dir, vec2 lo, vec2 hi, vec2 uv, vec2 delta) {
+// Per axis, the ray depth at which the ray reaches the tile's far side (1e30: never).
+vec2 tileSides(vec2 p0, vec2 dir, vec2 lo, vec2 hi) {
     vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
-    vec2 t = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
-                  dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+    return vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
+                dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+}
+
+float tileExit(vec2 p0, vec2 dir, vec2 lo, vec2 hi, vec2 uv, vec2 delta) {
+    vec2 t = tileSides(p0, dir, lo, hi);
     float dOut = min(t.x, t.y);
     if (dOut > 1.0) return 1e30;                  // it reaches the bottom inside the tile
     vec2 past = uv - delta * dOut - sign(delta) * 1e-4 * heightTexelSize();
@@ -111,12 +116,10 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
     vec2 slack = vec2(0.0);                       // rounding allowance once a tile was crossed
     float dTile = tileExit(p0, dir, lo, hi, uv, delta);
     for (int it = 0; it < n; ++it) {
-        if (d >= dTile) {                         // into the next tile
-            vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
-            vec2 tEdge = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
-                              dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
-            p0 -= vec2(lessThanEqual(tEdge, vec2(dTile * (1.0 + 1e-6) + 1e-7)))
-                  * sign(dir) * size;
+        if (d >= dTile) {                         // into the next tile (both at a corner)
+            vec2 crossed = vec2(lessThanEqual(tileSides(p0, dir, lo, hi),
+                                              vec2(dTile * (1.0 + 1e-6) + 1e-7)));
+            p0 -= crossed * sign(dir) * size;
             slack = vec2(1e-3);
             dTile = tileExit(p0, dir, lo, hi, uv, delta);
             level = startLevel;
