@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from patch_views import entry, patch_view
 
 import pom_gl
 from pom_gl import accel
 from pom_gl import reference as ref
 from study.buffers import validate
-from study.camera import Camera, direction_from_angles
+from study.camera import direction_from_angles
 from study.heightfield import make_heightfield
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
@@ -29,15 +30,7 @@ def renderer(gl_context):
 
 def view_args(elevation: float, azimuth: float = 30.0, size: int = 64, distance: float = 2.0,
               fov: float = 40.0) -> dict:
-    cam = Camera.from_orbit(elevation, azimuth, distance, fov, size, size)
-    near, far = cam.near_far((0.0, 0.0, -0.5 * DS), 1.0)
-    return {"view": cam.view_matrix(), "proj": cam.projection_matrix(near, far),
-            "eye": np.asarray(cam.eye), "width": size, "height": size}
-
-
-def entry(args: dict):
-    return ref.entry_points(args["view"], args["proj"], args["eye"], args["width"],
-                            args["height"])
+    return patch_view(elevation, azimuth, size, distance, fov, depth_scale=DS)
 
 
 def uv_err_texels(uv_a, uv_b, shape) -> np.ndarray:

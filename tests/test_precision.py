@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from patch_views import patch_view
 
 import pom_gl
-from study.camera import Camera
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 DS = 0.1
@@ -30,10 +30,7 @@ def smooth_map(n: int = 64, seed: int = 3) -> np.ndarray:
 
 def view_args(size: int = 48, patch_size: float = 1.0, distance: float = 2.0,
               fov: float = 40.0) -> dict:
-    cam = Camera.from_orbit(40.0, 25.0, distance, fov, size, size, patch_size=patch_size)
-    near, far = cam.near_far((0.0, 0.0, -0.5 * DS * patch_size), patch_size)
-    return {"view": cam.view_matrix(), "proj": cam.projection_matrix(near, far),
-            "eye": np.asarray(cam.eye), "width": size, "height": size}
+    return patch_view(40.0, 25.0, size, distance, fov, depth_scale=DS, patch_size=patch_size)
 
 
 @pytest.mark.parametrize("offset", [1e3 + 0.37, 1e5 + 0.37, -1e5 - 0.37])

@@ -1,0 +1,25 @@
+"""The patch seen from an orbit, in the form ``pom_gl.Renderer.render`` takes (shared by the
+GL tests; the matrices are ``study.camera.Camera.patch_matrices``, as the study draws)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pom_gl import reference as ref
+from study.camera import Camera
+
+
+def patch_view(elevation: float, azimuth: float = 30.0, size: int = 64, distance: float = 2.0,
+               fov: float = 40.0, *, depth_scale: float, patch_size: float = 1.0) -> dict:
+    """view, proj, eye, width, height of a square ``size`` px view of the patch."""
+    cam = Camera.from_orbit(elevation, azimuth, distance, fov, size, size,
+                            patch_size=patch_size)
+    view, proj = cam.patch_matrices(depth_scale, patch_size)
+    return {"view": view, "proj": proj, "eye": np.asarray(cam.eye), "width": size,
+            "height": size}
+
+
+def entry(args: dict):
+    """The numpy twin's entry points of the patch's pixels (``ref.entry_points``)."""
+    return ref.entry_points(args["view"], args["proj"], args["eye"], args["width"],
+                            args["height"])
