@@ -246,6 +246,15 @@ def _largest_config(df, method: str) -> dict[str, Any] | None:
     return best
 
 
+def _by_map_and_elevation(df, *more: str):
+    """``df`` grouped by (map resolution, elevation, *more): coarsest map first and, within it,
+    from straight down to grazing; resolution 0 where the table has none."""
+    res = (df["resolution"].fillna(0).astype(int) if "resolution" in df
+           else df["elevation"] * 0).rename("res")
+    groups = df.groupby([res, "elevation", *more])
+    return sorted(groups, key=lambda g: (g[0][0], -g[0][1], *g[0][2:]))
+
+
 def fetch_ratios(df, threshold: float = 0.5, methods=FAST_METHODS,
                  baseline: str = BASELINE) -> list[dict[str, Any]]:
     """Per heightfield resolution, elevation and method: the cheapest passing configuration
@@ -254,9 +263,7 @@ def fetch_ratios(df, threshold: float = 0.5, methods=FAST_METHODS,
     need more than its largest configuration's fetches, so ``fetch_ratio_bound`` (the
     method's fetches over those) bounds the ratio from above; ``goal_met`` then uses it."""
     out = []
-    res = (df["resolution"].fillna(0).astype(int) if "resolution" in df
-           else df["elevation"] * 0).rename("res")
-    for (r, el), sub in sorted(df.groupby([res, "elevation"]), key=lambda g: (g[0][0], -g[0][1])):
+    for (r, el), sub in _by_map_and_elevation(df):
         base = cheapest_passing(sub, baseline, threshold)
         largest = _largest_config(sub, baseline)
         for m in methods:
@@ -291,10 +298,7 @@ def scene_costs(df, threshold: float = 0.5, methods=(BASELINE, *FAST_METHODS)
     passing ``threshold`` on that scene alone and its mean view fetches (None where none
     passes): which scene sets a method's cost in :func:`fetch_ratios`."""
     out = []
-    res = (df["resolution"].fillna(0).astype(int) if "resolution" in df
-           else df["elevation"] * 0).rename("res")
-    for (r, el, scene), sub in sorted(df.groupby([res, "elevation", "scene"]),
-                                      key=lambda g: (g[0][0], -g[0][1], g[0][2])):
+    for (r, el, scene), sub in _by_map_and_elevation(df, "scene"):
         for m in methods:
             if m not in set(sub["method"]):
                 continue

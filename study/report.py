@@ -193,6 +193,12 @@ def _savefig(fig, path: Path) -> None:
 # -- figures -----------------------------------------------------------------------------
 
 
+def _legend_if_any(ax) -> None:
+    """A small legend on ``ax``, if it has labelled curves (a table with none: no legend)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+
+
 def fig_error_vs_steps(df, out: Path) -> Path:
     """Error against step count, one curve per method; rows: silhouette, occlusion,
     shadow; columns: view elevation. Mean over scenes, azimuths and lights."""
@@ -327,8 +333,7 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
         ax.set_ylabel(ERROR_METRICS[metric])
         ax.invert_xaxis()
         ax.grid(alpha=0.3, which="both")
-    if axes[0][0].get_legend_handles_labels()[0]:  # a table with no curve: no legend
-        axes[0][0].legend(fontsize=7)
+    _legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "error_vs_elevation.png"
     _savefig(fig, path)
@@ -807,8 +812,7 @@ def fig_curved_parallax_vs_angle(angles, out: Path) -> Path:
         ax.set_xlabel("angle between view and surface normal (deg)")
         ax.set_ylabel("mean UV error (texels)")
         ax.grid(alpha=0.3, which="both")
-    if axes[0][0].get_legend_handles_labels()[0]:  # a table with no curve: no legend
-        axes[0][0].legend(fontsize=7)
+    _legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "curved_parallax_vs_angle.png"
     _savefig(fig, path)
