@@ -43,10 +43,13 @@ from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import MethodRefused, ShaderCompileError, ShaderError
 from pom_gl.methods import (
     MethodInfo,
+    ParamError,
+    check_params,
     curved_method_path,
     list_methods,
     method_info,
     method_params,
+    pom_max_steps,
 )
 from pom_gl.renderer import Heightfield, Renderer, bake_normal_map
 
@@ -54,15 +57,18 @@ __all__ = [
     "Heightfield",
     "MethodInfo",
     "MethodRefused",
+    "ParamError",
     "Renderer",
     "ShaderCompileError",
     "ShaderError",
     "bake_normal_map",
+    "check_params",
     "curved_method_path",
     "get_context",
     "gl_renderer",
     "list_methods",
     "method_info",
     "method_params",
+    "pom_max_steps",
     "timer_queries_meaningful",
 ]

@@ -7,9 +7,12 @@ includes (``shadow.glsl`` adds ``shadow_steps`` and ``shadow_bias``).
 
 from __future__ import annotations
 
+import functools
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pom_gl.glsl import (
     ShaderError,
@@ -41,6 +44,11 @@ class MethodInfo:
     own_params: tuple[str, ...]
     main_param: str | None
     sources: tuple[Path, ...]
+    ranges: dict[str, tuple[float, float]] | None = None
+
+    def range_of(self, name: str) -> tuple[float, float] | None:
+        """The inclusive range a parameter takes (:func:`param_ranges`), or None."""
+        return (self.ranges or {}).get(name)
 
 
 def curved_method_path(name: str = "pom_curved") -> Path:
@@ -113,6 +121,7 @@ def method_info(name_or_path: str | Path) -> MethodInfo:
     # accel.py makes the auxiliary maps (min-depth pyramid, cone map) the frame can bind
     frame += (Path(__file__).with_name("accel.py"),)
     sources = tuple(f.path for f, _ in tree if f.path is not None) + frame
+    ranges = param_ranges(params, [_header(f.text) for f, _ in tree])
     return MethodInfo(
         name=src.path.stem if is_method_path(name_or_path) else str(name_or_path),
         path=src.path,
@@ -122,9 +131,117 @@ def method_info(name_or_path: str | Path) -> MethodInfo:
         own_params=own,
         main_param=main,
         sources=sources,
+        ranges=ranges,
     )
 
 
 def method_params(name_or_path: str | Path) -> dict[str, int | float | bool]:
     """A method's parameters and their defaults (name -> default)."""
     return dict(method_info(name_or_path).params)
+
+
+# -- parameter values --------------------------------------------------------------------
+
+@functools.cache
+def pom_max_steps() -> int:
+    """``POM_MAX_STEPS`` of the frame (``frame.frag.glsl``): every step count is clamped to
+    [1, POM_MAX_STEPS] there, so a larger one would run as this many."""
+    text = load_builtin("frame.frag.glsl").text
+    m = re.search(r"^\s*#\s*define\s+POM_MAX_STEPS\s+(\d+)", text, re.M)
+    if m is None:
+        raise ShaderError("frame.frag.glsl does not #define POM_MAX_STEPS")
+    return int(m.group(1))
+
+
+_RANGE = re.compile(r"\[\s*([-+\w.]+)\s*,\s*([-+\w.]+)\s*\]")
+
+
+def _bound(text: str) -> float:
+    return float(pom_max_steps()) if text == "POM_MAX_STEPS" else float(text)
+
+
+def param_ranges(params: dict[str, int | float | bool], headers: list[str]
+                 ) -> dict[str, tuple[float, float]]:
+    """The inclusive range of each parameter.
+
+    Declared in a file's header, on the parameter's line of its ``Parameters:`` block, as
+    ``[lo, hi]`` (numbers or ``POM_MAX_STEPS``), e.g. ``binary_steps  6  halvings (clamped to
+    [0, 32])``. An undeclared integer named ``steps`` or ``*_steps`` is a step count: [1,
+    POM_MAX_STEPS], or [0, POM_MAX_STEPS] where its default is 0 (0 = adaptive)."""
+    ranges: dict[str, tuple[float, float]] = {}
+    for doc in headers:
+        for line in doc.splitlines():
+            words = line.split()
+            if len(words) >= 2 and words[0] in params and words[0] not in ranges:
+                m = _RANGE.search(line)
+                if m:
+                    try:
+                        ranges[words[0]] = (_bound(m.group(1)), _bound(m.group(2)))
+                    except ValueError:
+                        pass
+    for name, default in params.items():
+        if name in ranges or isinstance(default, bool) or not isinstance(default, int):
+            continue
+        if name == "steps" or name.endswith("_steps"):
+            ranges[name] = (0.0 if default == 0 else 1.0, float(pom_max_steps()))
+    return ranges
+
+
+class ParamError(ShaderError):
+    """A method parameter value is not one the method takes (name, type or range)."""
+
+
+def coerce_param(method: str, name: str, default: Any, value: Any) -> int | float | bool:
+    """``value`` as the type of the parameter's default; refuse a lossy conversion and an
+    integer that a GL ``int`` cannot hold."""
+    what = {bool: "true or false", int: "an integer"}.get(type(default), "a finite number")
+    bad = ParamError(f"method {method!r}: parameter {name!r} = {value!r}: expected {what}")
+    if isinstance(default, bool):
+        if isinstance(value, bool) or (not isinstance(value, float) and value in (0, 1)):
+            return bool(value)
+        raise bad
+    if isinstance(value, bool):
+        raise bad
+    try:
+        f = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise bad from None
+    if not math.isfinite(f):
+        raise bad
+    if isinstance(default, int):
+        if not f.is_integer():
+            raise bad
+        if not -2**31 <= f < 2**31:
+            raise ParamError(f"method {method!r}: parameter {name!r} = {value!r}: expected an "
+                             "integer a GL int holds, in [-2147483648, 2147483647]")
+        return int(f)
+    return f
+
+
+def check_params(info: MethodInfo, params: dict[str, Any], where: str = "") -> dict[str, Any]:
+    """Every parameter of ``info`` (defaults overridden by ``params``), each checked: a known
+    name, the right type, inside its range (:func:`param_ranges`), and ``min_steps <=
+    max_steps`` where both exist. So what a row or sidecar records is what the shader runs.
+    ``where`` prefixes the message (``"--param"``, a preset file)."""
+    prefix = f"{where}: " if where else ""
+    resolved = dict(info.params)
+    for name, value in params.items():
+        if name not in resolved:
+            raise ParamError(f"{prefix}method {info.name!r} has no parameter {name!r}; its "
+                             f"parameters: {', '.join(resolved) or 'none'}")
+        try:
+            resolved[name] = coerce_param(info.name, name, resolved[name], value)
+        except ParamError as exc:
+            raise ParamError(prefix + str(exc)) from None
+        bounds = info.range_of(name)
+        v = resolved[name]
+        if bounds is not None and not bounds[0] <= v <= bounds[1]:
+            lo, hi = (int(b) if float(b).is_integer() else b for b in bounds)
+            raise ParamError(f"{prefix}method {info.name!r}: parameter {name!r} = {value!r}: "
+                             f"expected a value in [{lo}, {hi}] (the shader clamps it there, "
+                             "so another value would run as a different one than recorded)")
+    if "min_steps" in resolved and "max_steps" in resolved and \
+            resolved["min_steps"] > resolved["max_steps"]:
+        raise ParamError(f"{prefix}method {info.name!r}: min_steps = {resolved['min_steps']} > "
+                         f"max_steps = {resolved['max_steps']}: expected min_steps <= max_steps")
+    return resolved

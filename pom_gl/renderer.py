@@ -33,12 +33,17 @@ from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import (
     Composed,
     ShaderCompileError,
-    ShaderError,
     compose,
     load_builtin,
     map_log,
 )
-from pom_gl.methods import is_method_path, load_method, method_info
+from pom_gl.methods import (
+    ParamError,
+    coerce_param,
+    is_method_path,
+    load_method,
+    method_info,
+)
 
 SHADOW_MODES = {None: 0, "none": 0, "hard": 1, "soft": 2}
 PRECISIONS = {"f32": "f4", "f16": "f2"}
@@ -114,27 +119,6 @@ def _check_matrix(m: np.ndarray, name: str) -> np.ndarray:
 def _gl_mat(m: np.ndarray) -> bytes:
     """A column-vector numpy matrix as the column-major float32 bytes GL expects."""
     return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
-
-
-def _param_value(method: str, name: str, default: Any, value: Any) -> int | float | bool:
-    """``value`` as the type of the parameter's default; refuse a lossy conversion."""
-    bad = ShaderError(f"method {method!r}: parameter {name!r} must be "
-                      f"{type(default).__name__}, got {value!r}")
-    if isinstance(default, bool):
-        if isinstance(value, (bool, np.bool_)) or value in (0, 1):
-            return bool(value)
-        raise bad
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        raise bad from None
-    if not math.isfinite(f):
-        raise bad
-    if isinstance(default, int):
-        if not f.is_integer():
-            raise bad
-        return int(f)
-    return f
 
 
 def _uv_offset(uv_offset: tuple[float, float] | None) -> tuple[float, float]:
@@ -415,9 +399,9 @@ class Renderer:
         resolved = dict(info.params)
         for name, value in (params or {}).items():
             if name not in resolved:
-                raise ShaderError(f"method {info.name!r} has no parameter {name!r}; "
-                                  f"its parameters: {resolved}")
-            resolved[name] = _param_value(info.name, name, resolved[name], value)
+                raise ParamError(f"method {info.name!r} has no parameter {name!r}; "
+                                 f"its parameters: {', '.join(resolved) or 'none'}")
+            resolved[name] = coerce_param(info.name, name, resolved[name], value)
 
         if light_dir is None:
             light = np.array([0.0, 0.0, 1.0])

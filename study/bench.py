@@ -457,7 +457,10 @@ def run_bench(args) -> dict[str, Any]:
     methods = resolve_methods(args.methods or ["all"])
     steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
     settings = bench_settings(preset, args.scenes, args.size, args.elevations)
-    out = Path(args.out)
+    from study.paths import output_dir
+
+    out = output_dir(args.out, "--out")
+    output_dir(args.figures, "--figures")
     t0 = time.perf_counter()
     rows = bench_rows(settings, methods, steps, cache, args.repeats,
                       progress=not getattr(args, "quiet", False))

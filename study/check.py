@@ -525,6 +525,9 @@ def main(args) -> int:
     if args.dry_run:
         print(describe(cache, method_files))
         return 0
+    from study.paths import output_dir
+
+    output_dir(args.out, "--out")
     t0 = time.perf_counter()
     measured = measure(cache, SUITE, method_files, progress=sys.stderr.isatty())
     for note in measured.notes:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import textwrap
 from collections.abc import Callable
@@ -38,6 +39,42 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         if "(default" in text:
             return text
         return super()._get_help_string(action)
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument error is one ``pom-study: error:`` line (exit 2, as for any usage
+    error), not argparse's usage block."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"pom-study: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def int_in(lo: int, hi: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in [lo, hi] (hi None: no upper bound)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected an integer") from None
+        if value < lo or (hi is not None and value > hi):
+            rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"{text}: expected an integer {rng}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text}: expected a finite number > 0")
+    return value
 
 
 def _not_yet(verb: str) -> Callable[[argparse.Namespace], int]:
@@ -117,13 +154,14 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="pom-study",
         description="Parallax occlusion mapping measured against a ray-traced ground truth.",
         epilog=EXAMPLES,
         formatter_class=HelpFormatter,
     )
-    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", required=True,
+                                parser_class=Parser)
 
     def verb(name: str, help_: str, handler: Callable[[argparse.Namespace], int]):
         p = sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES,
@@ -139,12 +177,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="quick", help="preset name in scenes/ or a path")
     p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
     p.add_argument("--methods", nargs="+", default=None, help="restrict to these methods")
-    p.add_argument("--steps", nargs="+", type=int, default=None, help="override the step counts")
+    p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
+                   help="override the step counts")
     p.add_argument("--results", default="results", help="results root; writes <root>/<preset>/")
     p.add_argument("--report-dir", default="report", help="where the report is written")
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.add_argument("--dry-run", action="store_true", help="print the plan and what is cached")
-    p.add_argument("--workers", type=int, default=0,
+    p.add_argument("--workers", type=int_in(0), default=0,
                    help="run settings on a Dask LocalCluster of this many worker processes "
                         "(0: in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -168,7 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", help="scene name in scenes/ or a path")
     p.add_argument("--view", default=None, help="view name (default: the scene's first)")
     p.add_argument("--light", default=None, help="light name (default: the scene's first)")
-    p.add_argument("--spp", type=int, default=16, help="samples per pixel of the shaded image")
+    p.add_argument("--spp", type=int_in(1, 4096), default=16, help="samples per pixel of the shaded image")
     p.add_argument("--out", required=True, help="output folder")
 
     p = verb("bench", "run time against error: fetches, frame time and error per method and "
@@ -181,28 +220,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
     p.add_argument("--methods", nargs="+", default=None,
                    help="methods (names or .glsl paths; default: every built-in method)")
-    p.add_argument("--steps", nargs="+", type=int, default=None,
+    p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
                    help="step counts (default: the preset's)")
-    p.add_argument("--elevations", nargs="+", type=float, default=None,
+    p.add_argument("--elevations", nargs="+", type=positive_float, default=None,
                    help="replace the views' elevations (default: the preset's views)")
-    p.add_argument("--size", type=int, default=256, help="image width = height, pixels")
-    p.add_argument("--repeats", type=int, default=5, help="timed frames per render (median)")
-    p.add_argument("--threshold", type=float, default=0.5,
+    p.add_argument("--size", type=int_in(1, 8192), default=256, help="image width = height, pixels")
+    p.add_argument("--repeats", type=int_in(1), default=5, help="timed frames per render (median)")
+    p.add_argument("--threshold", type=positive_float, default=0.5,
                    help="p95 UV error (texels) of the fetch-ratio comparison")
     from study import bench as bench_defaults
 
-    p.add_argument("--ratio-resolutions", nargs="*", type=int,
+    p.add_argument("--ratio-resolutions", nargs="*", type=int_in(1, 8192),
                    default=list(bench_defaults.RATIO_RESOLUTIONS),
                    help="heightfield resolutions of the fetch-ratio sweep (POM against the "
                         "accelerated methods; none: skip it)")
-    p.add_argument("--ratio-elevations", nargs="+", type=float,
+    p.add_argument("--ratio-elevations", nargs="+", type=positive_float,
                    default=list(bench_defaults.RATIO_ELEVATIONS),
                    help="view elevations of the fetch-ratio sweep")
-    p.add_argument("--cone-max-resolution", type=int,
+    p.add_argument("--cone-max-resolution", type=int_in(1, 8192),
                    default=bench_defaults.CONE_MAX_RESOLUTION,
                    help="largest map the sweep runs relaxed_cone on (its cone map takes "
                         "minutes above)")
-    p.add_argument("--rate-size", type=int, default=512,
+    p.add_argument("--rate-size", type=int_in(0, 8192), default=512,
                    help="image size of the renders-per-second measurement (0: skip)")
     p.add_argument("--no-study-timing", action="store_true",
                    help="skip timing `pom-study run` cold and warm")
@@ -225,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--families", nargs="+", default=None,
                    help="only these case families: angles depth steps maps uv_offset precision")
-    p.add_argument("--aux-budget", type=float, default=30.0,
+    p.add_argument("--aux-budget", type=positive_float, default=30.0,
                    help="seconds an accelerated method's auxiliary map may take to build; "
                         "past it the method is skipped on that map (a row says so)")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
@@ -256,6 +295,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def error_line(exc: BaseException) -> str | None:
+    """The one line a user gets for ``exc``, or None where it is not a user-facing error
+    (a bug: its traceback is kept). Bad input anywhere raises a ValueError (SceneError,
+    HeightfieldError, OutputError, ...), a shader error (refused, not compiling, a bad
+    parameter), a CacheError, an OSError (a file, a full disk) or a MemoryError."""
+    from study.cache import CacheError
+
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    elif isinstance(exc, MemoryError):
+        text = f"out of memory: {exc}" if str(exc) else "out of memory"
+    elif isinstance(exc, (ValueError, CacheError, OSError)) or _is_shader_error(exc):
+        text = str(exc)
+    else:
+        return None
+    return "pom-study: error: " + textwrap.shorten(" ".join(text.split()), 2000)
+
+
+def _is_shader_error(exc: BaseException) -> bool:
+    pom_gl = sys.modules.get("pom_gl")  # only loaded when something used it
+    return pom_gl is not None and isinstance(exc, pom_gl.ShaderError)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -264,14 +326,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pom-study: interrupted; cached work is kept, rerun to resume", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, RuntimeError) as exc:
-        from study.cache import CacheError
-        from study.scene import SceneError
-
-        if isinstance(exc, (SceneError, CacheError, FileNotFoundError)) or type(exc) is ValueError:
-            print("pom-study: error: " + textwrap.shorten(str(exc), 2000), file=sys.stderr)
-            return 1
-        raise
+    except Exception as exc:  # noqa: BLE001 - user errors become one line, bugs re-raise
+        line = error_line(exc)
+        if line is None or os.environ.get("POM_STUDY_DEBUG"):
+            raise
+        print(line, file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

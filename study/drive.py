@@ -150,12 +150,39 @@ def settings_of(scene: Scene, truth_spp: int = 16, shadow_rays: int = 64,
 # -- truth -------------------------------------------------------------------------------
 
 
+def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) -> None:
+    """Refuse a render of ``setting`` that would not fit in memory (:mod:`study.budget`),
+    before anything is allocated: the truth's (``truth``) or pom_gl's."""
+    from study import budget
+
+    view, surface = setting.view, setting.scene.surface
+    size = f"a {view.width} x {view.height} view"
+    if surface.curved:
+        n_a, n_b = surface.segments_for(depth_shape)
+        triangles = 2 * n_a * n_b
+        mesh = f"{surface.kind} segments [{n_a}, {n_b}]"
+    else:
+        triangles = budget.patch_triangles(depth_shape, setting.mesh_refine)
+        mesh = (f"a {depth_shape[1]} x {depth_shape[0]} map at mesh refine "
+                f"{setting.mesh_refine}")
+    where = f"{setting.scene.path}: {setting.label()}"
+    if truth:
+        budget.require(budget.truth_bytes(view.width, view.height, triangles),
+                       f"{where}: the truth of {size} and {mesh} ({triangles:,} triangles)")
+    else:
+        base = budget.TRUTH_BYTES_PER_TRIANGLE * triangles if surface.curved else 0
+        budget.require(budget.gl_render_bytes(view.width, view.height) + base,
+                       f"{where}: a pom_gl render of {size}"
+                       + (f" on {mesh} ({triangles:,} triangles)" if surface.curved else ""))
+
+
 def truth_of(setting: Setting, cache: Cache):
     """The truth of a setting (:class:`study.truth.Truth`), cached by content key."""
     from study import truth
 
     scene = setting.scene
     depth = depth_map(scene, cache)
+    check_memory(setting, depth.shape, truth=True)
     light = setting.light
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else (0.8, 0.8, 0.8)
     curved = setting.curved
@@ -281,6 +308,7 @@ def render_pom(
     a method reads (min-depth pyramid, cone map) come from the cache."""
     scene = setting.scene
     depth = depth_map(scene, cache)
+    check_memory(setting, depth.shape, truth=False)
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
     r = renderer()
     hf = r.heightfield(depth, albedo)
@@ -365,16 +393,22 @@ def parse_params(pairs: list[str]) -> dict[str, Any]:
 
 
 def render_main(args) -> int:
+    import pom_gl
     from study.cache import Cache
+    from study.paths import output_dir
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
-    out = Path(args.out)
-    from pom_gl import ShaderError
-
+    params = parse_params(args.param)
     try:
-        bufs, stats = render_pom(setting, args.method, parse_params(args.param), cache)
-    except ShaderError as exc:  # unknown method or parameter, a refused or broken file
+        info = pom_gl.method_info(args.method)
+    except pom_gl.ShaderError as exc:  # unknown method, a refused or unreadable file
+        raise ValueError(f"--method {args.method}: {exc}") from None
+    pom_gl.check_params(info, params, "--param")
+    out = output_dir(args.out, "--out")
+    try:
+        bufs, stats = render_pom(setting, args.method, params, cache)
+    except pom_gl.ShaderError as exc:  # a file that does not compile
         raise ValueError(f"--method {args.method}: {exc}") from None
     meta = {
         "camera": setting.camera.to_json(),
@@ -405,13 +439,16 @@ def _jsonable(v: Any) -> bool:
 def truth_main(args) -> int:
     from study import truth
     from study.cache import Cache
+    from study.paths import output_dir
     from study.variant import active_variant
 
-    print(active_variant().line())
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
+    output_dir(args.out, "--out")
+    print(active_variant().line())
     scene = setting.scene
     depth = depth_map(scene, cache)
+    check_memory(setting, depth.shape, truth=True)
     albedo = albedo_map(scene, depth.shape[0], cache) if scene.exercises.image_metrics else (
         0.8, 0.8, 0.8)
     curved = setting.curved  # a curved scene: its displaced surface mesh

@@ -1007,13 +1007,27 @@ def _headline(c: CriterionResult) -> str:
 
 
 def main(args) -> int:
+    from study.paths import output_dir
+
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    stem = Path(str(args.file)).stem
-    out_dir = Path(args.out) if args.out else Path("results") / "grade" / stem
+    out_dir = output_dir(args.out if args.out is not None else default_out(args.file), "--out")
     g = grade(args.file, cache, out_dir)
     if args.json:
         print(json.dumps(g.to_json(), indent=1))
     else:
         print(format_text(g))
         print(f"feedback page: {g.page} ({g.seconds:.1f} s)")
-    return 0
+    return 0 if g.status == "graded" else 1
+
+
+def default_out(file: str) -> Path:
+    """``results/grade/<name>`` for a built-in, ``results/grade/<stem>-<hash>`` for a file
+    (the hash of its absolute path, so two ``method.glsl`` in different folders do not
+    share a page)."""
+    import hashlib
+
+    path = Path(str(file))
+    if path.suffix != ".glsl" and "/" not in str(file):
+        return Path("results") / "grade" / str(file)
+    digest = hashlib.sha256(str(path.expanduser().resolve()).encode()).hexdigest()[:8]
+    return Path("results") / "grade" / f"{path.stem}-{digest}"

@@ -147,11 +147,28 @@ def load_results(results_dir: Path):
     pq = results_dir / "results.parquet"
     if not pq.exists():
         raise FileNotFoundError(f"{pq}: no results table; run `pom-study run` first")
-    df = pd.read_parquet(pq)
-    floor = pd.read_csv(results_dir / "floor.csv") if (results_dir / "floor.csv").exists() else None
-    run = json.loads((results_dir / "run.json").read_text()) if (
-        results_dir / "run.json").exists() else {}
+    df = _read_table(pq, pd.read_parquet)
+    floor_csv, run_json = results_dir / "floor.csv", results_dir / "run.json"
+    floor = _read_table(floor_csv, pd.read_csv) if floor_csv.exists() else None
+    run = _read_table(run_json, lambda p: json.loads(p.read_text())) if run_json.exists() else {}
+    if not isinstance(run, dict):
+        raise ValueError(f"{run_json}: expected a JSON object (the run's record); rerun "
+                         "`pom-study run`")
+    missing = [c for c in ("scene", "view", "method", "steps") if c not in df.columns]
+    if missing:
+        raise ValueError(f"{pq}: not a pom-study results table (no column {missing[0]!r}); "
+                         "rerun `pom-study run`")
     return df, floor, run
+
+
+def _read_table(path: Path, read):
+    """``read(path)``, or one clear error naming the file (a corrupt or foreign file)."""
+    try:
+        return read(path)
+    except Exception as exc:  # noqa: BLE001 - pyarrow, pandas and json raise many kinds
+        raise ValueError(f"{path}: cannot read it ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}); "
+                         "rerun `pom-study run` to rewrite it") from None
 
 
 def step_methods(df) -> list[str]:
@@ -712,7 +729,7 @@ def load_angles(results_dir: Path):
     import pandas as pd
 
     pq = Path(results_dir) / "angles.parquet"
-    return pd.read_parquet(pq) if pq.exists() else None
+    return _read_table(pq, pd.read_parquet) if pq.exists() else None
 
 
 def curved_best(angles):
@@ -1085,7 +1102,16 @@ def _steps_cell(steps: Any, cost: Any) -> str:
 
 
 def main(args) -> int:
+    from study.paths import check_name, output_dir
+    from study.scene import load_preset
+
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    write_report(Path(args.results) / args.preset, Path(args.report_dir), cache=cache,
+    results = Path(args.results) / (args.preset if Path(args.preset).suffix != ".toml"
+                                    else load_preset(args.preset).name)
+    check_name(results.name, "--preset")
+    if not (results / "results.parquet").is_file():
+        raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
+                                f"{args.preset}` first)", str(results / "results.parquet"))
+    write_report(results, output_dir(args.report_dir, "--report-dir"), cache=cache,
                  preset_name=args.preset)
     return 0

@@ -422,6 +422,16 @@ def _resolve_file(path: Path, value: str, where: str) -> Path:
     return p
 
 
+def _safe_name(value: str, where: str) -> str:
+    """A name that becomes a path component of the outputs (study.paths.check_name)."""
+    from study.paths import OutputError, check_name
+
+    try:
+        return check_name(value, where)
+    except OutputError as exc:
+        raise SceneError(str(exc)) from None
+
+
 def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> tuple:
     if not isinstance(items, list):
         raise SceneError(f"{where}: expected an array of tables ([[{where.split('.')[-1]}]])")
@@ -429,6 +439,7 @@ def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> 
     names: set[str] = set()
     for i, item in enumerate(items):
         fields = _check_table(item, schema, f"{where}[{i}]")
+        _safe_name(fields["name"], f"{where}[{i}].name")
         if fields["name"] in names:
             raise SceneError(f"{where}[{i}].name = {_fmt(fields['name'])}: duplicate name")
         names.add(fields["name"])
@@ -442,7 +453,8 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     top = _check_table(
         {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
     )
-    name = top["name"] or path.stem
+    name = _safe_name(top["name"], f"{where}: name") if top["name"] else _safe_name(
+        path.stem, f"{where}: name (from the file name; set `name = ...`)")
 
     if "heightfield" not in data:
         raise SceneError(f"{where}: missing required table [heightfield]")
@@ -656,6 +668,16 @@ VIEW_GRID_KEYS = {
 }
 
 
+def _no_duplicates(values: tuple, where: str) -> None:
+    """Refuse a list that repeats a value (it would repeat every row it makes)."""
+    seen: set = set()
+    for i, v in enumerate(values):
+        if v in seen:
+            raise SceneError(f"{where}[{i}] = {_fmt(v)}: duplicate (already at index "
+                             f"{values.index(v)}); each value makes its own rows")
+        seen.add(v)
+
+
 def load_preset(name_or_path: str | Path) -> Preset:
     """Load a preset (``quick``, ``full`` or a path) and check that its scenes load."""
     path = scene_path(name_or_path)
@@ -669,14 +691,20 @@ def load_preset(name_or_path: str | Path) -> Preset:
     grid = None
     if "view_grid" in data:
         g = _check_table(data["view_grid"], VIEW_GRID_KEYS, f"{where}: view_grid")
+        for key in ("elevations", "azimuths"):
+            _no_duplicates(g[key], f"{where}: view_grid.{key}")
         grid = ViewGrid(**g)
+    for key in ("scenes", "methods", "curved_methods"):
+        if top[key]:
+            _no_duplicates(top[key], f"{where}: {key}")
     for s in top["scenes"]:
         try:
             scene_path(s)
         except SceneError as exc:
             raise SceneError(f"{where}: scenes: {exc}") from None
     return Preset(
-        name=top["name"] or path.stem,
+        name=_safe_name(top["name"], f"{where}: name") if top["name"] else _safe_name(
+            path.stem, f"{where}: name (from the file name; set `name = ...`)"),
         path=path,
         scenes=top["scenes"],
         methods=top["methods"],

@@ -793,7 +793,9 @@ def main(args) -> int:
     for f in families or ():
         if f not in known:
             raise ValueError(f"--families {f}: unknown family; families: {', '.join(known)}")
-    out_dir = Path(args.out)
+    from study.paths import output_dir
+
+    out_dir = output_dir(args.out, "--out")
     t0 = time.perf_counter()
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, seconds = run(quick=args.quick, methods=methods, families=families,

@@ -151,6 +151,7 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
     curved_names, curved_steps = _curved_methods(preset, methods, steps, method_names, step_list)
     patch_names = [m for m in method_names if Path(m).stem != CURVED_METHOD]
     plan = Plan(preset)
+    checked: set[tuple] = set()
     for scene in chosen:
         names, n_steps = (curved_names, curved_steps) if scene.surface.curved else (
             patch_names, step_list)
@@ -158,8 +159,20 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
                                          preset.mesh_refine):
             jobs = [j for m in names
                     for j in jobs_for(m, n_steps, preset.adaptive, setting.shadows)]
+            for job in jobs:
+                if (job.method, job.params) not in checked:
+                    checked.add((job.method, job.params))
+                    _check_job(job, "--steps" if steps else f"{preset.path}: steps")
             plan.groups.append((setting, jobs))
     return plan
+
+
+def _check_job(job: Job, where: str) -> None:
+    """Refuse a step count the method does not take (past POM_MAX_STEPS it would run
+    clamped while its row says otherwise)."""
+    import pom_gl
+
+    pom_gl.check_params(pom_gl.method_info(job.method), job.params_dict(), where)
 
 
 def _curved_methods(preset: Preset, methods, steps, method_names: list[str],
@@ -426,28 +439,46 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
         for k, v in res.stats.seconds.items():
             total.add(k, v)
 
-    if workers <= 0 and scheduler is None:
-        rendered = 0
+    try:  # the bar ends its line before any error is printed
+        if workers <= 0 and scheduler is None:
+            rendered = 0
 
-        for i, (setting, jobs) in enumerate(plan.groups):
-            def tick(job: Job, computed: bool, label: str = setting.label()) -> None:
-                nonlocal rendered
-                bar.set_description(f"{label} {job.label}")
-                bar.update()
-                if computed:
-                    rendered += 1
-                    if on_row is not None:
-                        on_row(rendered)
+            for i, (setting, jobs) in enumerate(plan.groups):
+                def tick(job: Job, computed: bool, label: str = setting.label()) -> None:
+                    nonlocal rendered
+                    bar.set_description(f"{label} {job.label}")
+                    bar.update()
+                    if computed:
+                        rendered += 1
+                        if on_row is not None:
+                            on_row(rendered)
 
-            results[i] = run_group(setting, jobs, cache, out_dir, write_images, commit, tick)
-            merge(results[i])
-    else:
-        results = _run_dask(plan, cache, out_dir, write_images, commit, workers, scheduler,
-                            bar, merge)
-    bar.close()
+                results[i] = run_group(setting, jobs, cache, out_dir, write_images, commit, tick)
+                merge(results[i])
+        else:
+            results = _run_dask(plan, cache, out_dir, write_images, commit, workers, scheduler,
+                                bar, merge)
+    finally:
+        bar.close()
     rows = [row for res in results for row in res.rows]
     total.floors = [res.floor for res in results]
     return rows, total
+
+
+SCHEDULER_TIMEOUT_S = 10  # seconds `--scheduler ADDRESS` waits for the scheduler to answer
+
+
+def _reachable(address: str) -> None:
+    """Fail at once where nothing listens at a ``tcp://host:port`` address (Dask itself
+    retries until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme != "tcp" or not parts.hostname or parts.port is None:
+        raise ValueError(f"expected tcp://host:port, got {address!r}")
+    with socket.create_connection((parts.hostname, parts.port), timeout=SCHEDULER_TIMEOUT_S):
+        pass
 
 
 def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commit: str | None,
@@ -461,7 +492,14 @@ def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commi
                                dashboard_address=None, silence_logs=40)
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        try:
+            _reachable(scheduler)
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(f"--scheduler {scheduler}: cannot connect within "
+                             f"{SCHEDULER_TIMEOUT_S} s ({why}); expected the address of a "
+                             "running Dask scheduler, like tcp://host:8786") from None
     try:
         futures = {
             client.submit(_remote_group, setting, jobs, str(cache.root), cache.enabled,
@@ -554,9 +592,12 @@ def main(args) -> int:
         print(describe_plan(plan, cache))
         return 0
     import pom_gl
+    from study.paths import output_dir
 
+    out_dir = output_dir(Path(args.results) / preset.name, "--results")
+    if not args.no_report:
+        output_dir(args.report_dir, "--report-dir")
     print(f"GL renderer: {pom_gl.gl_renderer()}")
-    out_dir = Path(args.results) / preset.name
     rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)

@@ -216,5 +216,11 @@ def mitsuba():
     import mitsuba as mi  # noqa: PLC0415 - must follow DRJIT_LIBLLVM_PATH
 
     if mi.variant() != choice.name:
-        mi.set_variant(choice.name)
+        try:
+            mi.set_variant(choice.name)
+        except (ImportError, RuntimeError) as exc:  # a variant this machine cannot run
+            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ValueError(f"Mitsuba variant {choice.name} ({choice.reason}) does not work "
+                             f"here: {why}; unset POM_STUDY_VARIANT to let pom-study choose"
+                             ) from None
     return mi

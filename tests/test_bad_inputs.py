@@ -273,7 +273,7 @@ BAD: list[Bad] = [
         RENDER + ["--param", "steps=many"]),
     Bad("run_zero_steps_option", {"s.toml": GOOD_SCENE, "p.toml": lambda p: p.write_text(
         preset_text(p.parent, ""))}, lambda tmp: None, type(None),
-        ["--steps [0]", "must be >= 1"], RUN + ["--steps", "0"]),
+        ["argument --steps: 0", "expected an integer >= 1"], RUN + ["--steps", "0"]),
     Bad("unknown_view", {"s.toml": GOOD_SCENE}, lambda tmp: None, type(None),
         [S, "no view named 'top'", "views: v"], RENDER + ["--view", "top"]),
     # -- the cache: a folder that cannot be written ----------------------------------------
@@ -331,6 +331,14 @@ def assert_nothing_half_written(tmp: Path) -> None:
                 json.loads(f.read_text())
 
 
+def run_cli(argv: list[str]) -> int:
+    """``pom-study argv`` in this process: its exit status (argument errors exit 2)."""
+    try:
+        return cli_main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
 def test_the_table_is_big_enough():
     assert len(BAD) >= 25
     assert len({c.id for c in BAD}) == len(BAD)
@@ -359,9 +367,9 @@ def test_bad_input_through_the_cli(case: Bad, tmp_path: Path, monkeypatch, capsy
     build(case, tmp_path)
     if case.patch:
         case.patch(monkeypatch)
-    code = cli_main(fill(case.cli, tmp_path))
+    code = run_cli(fill(case.cli, tmp_path))
     captured = capsys.readouterr()
-    assert code == 1, captured.err
+    assert code in (1, 2), captured.err
     assert captured.err.startswith("pom-study: error: "), captured.err
     assert "Traceback" not in captured.err
     for frag in fill(case.fragments, tmp_path):

@@ -21,8 +21,8 @@
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
 //
 // Parameters:
-//   shadow_steps  16    samples along the light ray (hard and soft)
-//   shadow_bias   0.01  depth units a blocker must rise above the ray to count
+//   shadow_steps  16    samples along the light ray (hard and soft), in [1, POM_MAX_STEPS]
+//   shadow_bias   0.01  depth units a blocker must rise above the ray to count, in [0, 1]
 
 #ifndef POM_SHADOW_GLSL
 #define POM_SHADOW_GLSL

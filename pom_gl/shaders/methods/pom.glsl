@@ -17,8 +17,9 @@
 //
 // Parameters:
 //   steps      0   fixed step count; 0 = adaptive between min_steps and max_steps
-//   min_steps  8   adaptive step count looking straight down
-//   max_steps  50  adaptive step count at grazing view
+//                  ([0, POM_MAX_STEPS])
+//   min_steps  8   adaptive step count looking straight down ([1, POM_MAX_STEPS])
+//   max_steps  50  adaptive step count at grazing view ([1, POM_MAX_STEPS]; >= min_steps)
 // Main parameter: steps
 
 #include "march.glsl"

@@ -23,7 +23,7 @@
 //
 // Parameters:
 //   steps  0  node visits before giving up (the deepest point known above the surface is
-//             returned); 0 = until the hit (at most 2048)
+//             returned); 0 = until the hit (at most 2048); in [0, POM_MAX_STEPS]
 // Main parameter: steps
 
 #include "march.glsl"
