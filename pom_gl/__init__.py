@@ -32,7 +32,8 @@ meaningless on llvmpipe: ``gpu_ms_meaningful``), ``gl_renderer``, ``params`` (re
 ``ray_depth`` ((H, W) float32, the depth in [0, 1] the method returned).
 
 Errors: :class:`ShaderCompileError` (names the file and line), :class:`MethodRefused`
-(a method file that reads a sampler, or a parameter without default),
+(a method file that reads a sampler, a parameter without default, an include outside the
+method's folder, a loop hidden from the loop budget, a binary, non-UTF-8 or oversized file),
 :class:`ShaderError` (includes, unknown method or parameter).
 
 How a method file plugs in: ``docs/methods.md``. The numpy twin of the linear-search

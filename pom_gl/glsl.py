@@ -1,13 +1,18 @@
 """Shader files: loading, a tiny strict preprocessor, and the method-file checks.
 
 Every GLSL program of pom_gl is made of files under ``pom_gl/shaders/`` (read through
-:mod:`importlib.resources`, cached) plus, for a user's method, the user's own file. The
+:mod:`importlib.resources`, cached) plus, for a user's method, the user's own files. The
 preprocessor here is all there is between the files and the GL compiler:
 
-* ``#include "name.glsl"`` is resolved relative to the including file, then relative to
-  ``pom_gl/shaders/``; includes nest at most :data:`MAX_INCLUDE_DEPTH` deep and a cycle is
-  an error naming the chain. ``#include <method>`` in the frame marks where the method file
-  goes.
+* ``#include "name.glsl"`` in a built-in file is resolved relative to that file, then
+  relative to ``pom_gl/shaders/``. In a user's file it resolves only to a file inside the
+  method file's own folder (after symlinks and ``..``) or to a built-in file; an absolute
+  path, or one that leads out of the folder, is refused before anything is read
+  (:class:`MethodRefused`). Includes nest at most :data:`MAX_INCLUDE_DEPTH` deep and a
+  cycle is an error naming the chain. ``#include <method>`` in the frame marks where the
+  method file goes.
+* A user's file is read only if it is UTF-8 text without NUL bytes and at most
+  :data:`MAX_SOURCE_BYTES` long.
 * ``#line`` is injected around every included file, so a compile error names the right
   file and line: file number ``S`` line ``L`` is compiled as line ``S * LINE_BASE + L``
   (source string ``S``), and :func:`map_log` turns the GL log's locations back into
@@ -15,17 +20,25 @@ preprocessor here is all there is between the files and the GL compiler:
 * A ``#define`` override (``defines={"NAME": value}``) replaces the value of an existing
   ``#define NAME``; an override for a name no file defines is an error.
 
-Method files (and the files they include) are also checked and guarded:
+Every file is first turned into what the GLSL preprocessor itself would see
+(:func:`logical_text`: line endings made ``\\n``, backslash-newline continuations joined,
+comments blanked; newlines kept, so line numbers never move), and that text is what the GL
+compiler gets. Method files (and the files they include) are then checked and guarded:
 
 * they may not touch a sampler: no ``texture*``/``texelFetch*``/``image*`` built-in, no
   ``sampler*`` type, no identifier starting with ``_pom`` (the frame's private names),
   no ``#version``; heights are read only through the frame's counting ``fetchDepth(uv)``;
 * every ``uniform`` they declare is a scalar parameter with a default
   (``uniform int steps = 32;``), which :func:`parse_params` lists;
-* every ``for``/``while``/``do`` loop condition is rewritten to ``(cond) && _pom_tick()``,
-  a per-fragment iteration budget in the frame, so no method file can hang the GPU.
-
-Comments are blanked (newlines kept) before anything else, so line numbers never move.
+* every ``for``/``while`` loop condition (the ``while`` of a ``do``-loop too) is rewritten
+  to ``(cond) && _pom_tick()``, a per-fragment iteration budget in the frame, so no method
+  file can hang the GPU. The rewrite is made on the text, so the checks make the text and
+  the preprocessed program agree on every loop: no preprocessor directive may contain a
+  loop keyword (no macro names or expands to ``for``/``while``/``do``), a macro body's
+  parentheses balance (it cannot break a condition's grouping), the frame's macros
+  (``POM_LOOP_BUDGET``, ...) may not be redefined, ``##`` is refused, and every
+  ``for``/``while`` is followed by its parenthesized header written out in the file, a
+  ``for`` header with its two ``;``.
 """
 
 from __future__ import annotations
@@ -39,6 +52,8 @@ from pathlib import Path
 
 MAX_INCLUDE_DEPTH = 8
 METHOD_MARKER = "<method>"
+MAX_SOURCE_BYTES = 256 * 1024  # a user's shader file (method or include) may be this long
+LOOP_KEYWORDS = ("for", "while", "do")
 
 # Identifiers a method file may not use: every sampling built-in, every sampler or image
 # type, and the frame's private names.
@@ -49,10 +64,33 @@ _FORBIDDEN = re.compile(
     r"|_pom\w*"
     r")\b"
 )
+# The sampling built-ins and the sampler and image types of GLSL 4.5 (and the old
+# texture2D family): an identifier of _FORBIDDEN that is none of these merely uses a
+# reserved prefix (`textureScale`).
+_SAMPLING_BUILTINS = frozenset(
+    "texture textureProj textureLod textureOffset textureProjOffset textureLodOffset "
+    "textureProjLod textureProjLodOffset textureGrad textureGradOffset textureProjGrad "
+    "textureProjGradOffset textureGather textureGatherOffset textureGatherOffsets "
+    "textureSize textureQueryLod textureQueryLevels textureSamples texelFetch "
+    "texelFetchOffset texture1D texture1DProj texture1DLod texture1DProjLod texture2D "
+    "texture2DProj texture2DLod texture2DProjLod texture3D texture3DProj texture3DLod "
+    "texture3DProjLod textureCube textureCubeLod imageLoad imageStore imageSize "
+    "imageSamples imageAtomicAdd imageAtomicMin imageAtomicMax imageAtomicAnd imageAtomicOr "
+    "imageAtomicXor imageAtomicExchange imageAtomicCompSwap".split()
+)
+_SAMPLER_TYPE = re.compile(
+    r"[iu]?(sampler|image)(1D|2D|3D|Cube|2DRect|Buffer|1DArray|2DArray|CubeArray|2DMS"
+    r"|2DMSArray)?(Shadow)?"
+)
 _UNIFORM = re.compile(r"\buniform\b([^;]*);", re.S)
 _PARAM = re.compile(r"^\s*(int|uint|float|bool)\s+([A-Za-z_]\w*)\s*=\s*([^;]+?)\s*$", re.S)
 _INCLUDE = re.compile(r'^\s*#\s*include\s+(?:"([^"]+)"|(<method>))\s*$')
 _DEFINE = re.compile(r"^(\s*#\s*define\s+)([A-Za-z_]\w*)(\s+.*)?$")
+_ANY_INCLUDE = re.compile(r"^\s*#\s*include\b")
+_DIRECTIVE = re.compile(r"^\s*#")
+_MACRO = re.compile(r"^\s*#\s*(define|undef)\s+([A-Za-z_]\w*)(.*)$")
+_LOOP_TOKEN = re.compile(r"\b(for|while|do)\b")
+_OPEN_PAREN = re.compile(r"\s*\(")
 _LOG_LOC = re.compile(r"\b(\d+):(\d+)\((\d+)\)")
 
 
@@ -64,18 +102,27 @@ class MethodRefused(ShaderError):
     """A method file breaks the plug-in rules (reads a sampler, uniform without default)."""
 
 
+def refused(where: str | Path, why: str) -> MethodRefused:
+    """The one form of a refusal: ``FILE[:LINE]: method file refused: WHY``."""
+    return MethodRefused(f"{where}: method file refused: {why}")
+
+
 class ShaderCompileError(ShaderError):
     """The GL compiler rejected a program; the message names file and line."""
 
 
 @dataclass(frozen=True)
 class SourceFile:
-    """One shader file: a display name (path), its text and whether it is built in."""
+    """One shader file: a display name (path), its text and whether it is built in.
+
+    ``root``: for a user's file, the folder its quoted includes must stay inside (the
+    method file's own folder, inherited by the files it includes)."""
 
     name: str
     text: str
     builtin: bool
     path: Path | None = None
+    root: Path | None = None
 
 
 @dataclass
@@ -95,10 +142,22 @@ def shader_root():
     return importlib.resources.files("pom_gl") / "shaders"
 
 
+def _builtin_parts(rel: str) -> tuple[str, ...] | None:
+    """The parts of a built-in name, or None where it is not a plain relative path under
+    ``pom_gl/shaders/`` (absolute, ``..``, a backslash)."""
+    if not rel or rel.startswith("/") or "\\" in rel:
+        return None
+    parts = tuple(p for p in rel.split("/") if p not in ("", "."))
+    return None if not parts or ".." in parts else parts
+
+
 @functools.cache
 def _read_builtin(rel: str) -> str:
+    parts = _builtin_parts(rel)
+    if parts is None:
+        raise FileNotFoundError(rel)
     node = shader_root()
-    for part in rel.split("/"):
+    for part in parts:
         node = node / part
     if not node.is_file():
         raise FileNotFoundError(rel)
@@ -111,7 +170,8 @@ def builtin_path(rel: str) -> Path:
 
 
 def load_builtin(rel: str) -> SourceFile:
-    """A file under ``pom_gl/shaders/`` by its relative name (``"methods/pom.glsl"``)."""
+    """A file under ``pom_gl/shaders/`` by its relative name (``"methods/pom.glsl"``); a
+    name with ``..`` or an absolute one is no built-in."""
     try:
         text = _read_builtin(rel)
     except FileNotFoundError:
@@ -119,12 +179,77 @@ def load_builtin(rel: str) -> SourceFile:
     return SourceFile(name=str(builtin_path(rel)), text=text, builtin=True, path=builtin_path(rel))
 
 
-def load_user(path: str | Path) -> SourceFile:
-    """A user's shader file from disk."""
+def _line_of_bytes(data: bytes, pos: int) -> int:
+    return data.count(b"\n", 0, pos) + 1
+
+
+def read_user_text(path: Path) -> str:
+    """The text of a user's shader file. Refused (one line naming the file and the limit)
+    when it is over :data:`MAX_SOURCE_BYTES`, binary (a NUL byte) or not UTF-8; at most
+    ``MAX_SOURCE_BYTES + 1`` bytes are read. A UTF-8 byte-order mark is dropped."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SOURCE_BYTES + 1)
+    except OSError as exc:
+        raise ShaderError(f"{path}: cannot read the file ({exc.strerror})") from None
+    if len(data) > MAX_SOURCE_BYTES:
+        raise refused(path, f"the file is {path.stat().st_size} bytes, over the "
+                            f"{MAX_SOURCE_BYTES} byte ({MAX_SOURCE_BYTES // 1024} KiB) limit of "
+                            "a shader file (MAX_SOURCE_BYTES)")
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise refused(f"{path}:{_line_of_bytes(data, nul)}",
+                      f"a binary file (a NUL byte at byte offset {nul}); a shader file must "
+                      "be UTF-8 text")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise refused(f"{path}:{_line_of_bytes(data, exc.start)}",
+                      f"not UTF-8 text (an invalid byte at byte offset {exc.start}); a "
+                      "shader file must be UTF-8 text") from None
+    return text.removeprefix("\ufeff")
+
+
+def load_user(path: str | Path, root: Path | None = None) -> SourceFile:
+    """A user's shader file from disk (symlinks resolved); ``root``: the folder its quoted
+    includes must stay inside (default: its own folder)."""
     p = Path(path).expanduser().resolve()
-    if not p.is_file():
+    if not p.exists():
         raise ShaderError(f"method file {p} does not exist")
-    return SourceFile(name=str(p), text=p.read_text(encoding="utf-8"), builtin=False, path=p)
+    if not p.is_file():
+        raise ShaderError(f"method file {p} is not a regular file")
+    return SourceFile(name=str(p), text=read_user_text(p), builtin=False, path=p,
+                      root=root if root is not None else p.parent)
+
+
+def join_continuations(text: str) -> str:
+    """Join backslash-newline continuations, as the GLSL preprocessor does before anything
+    else; the removed newlines follow the joined line, so later lines keep their numbers."""
+    if "\\\n" not in text:
+        return text
+    out: list[str] = []
+    joined: list[str] = []
+    for line in text.split("\n"):
+        if line.endswith("\\"):
+            joined.append(line[:-1])
+            continue
+        out.append("".join(joined) + line)
+        out.extend([""] * len(joined))
+        joined = []
+    if joined:  # a continuation at the very end of the file
+        out.append("".join(joined))
+        out.extend([""] * (len(joined) - 1))
+    return "\n".join(out)
+
+
+@functools.lru_cache(maxsize=256)
+def logical_text(text: str) -> str:
+    """What the GLSL preprocessor sees of a file, line for line: ``\\r\\n`` and ``\\r``
+    made ``\\n``, continuations joined (:func:`join_continuations`), comments blanked
+    (:func:`strip_comments`). This text, not the file, is what the GL compiler gets."""
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    return strip_comments(join_continuations(text))
 
 
 @functools.lru_cache(maxsize=256)
@@ -153,36 +278,83 @@ def _line_of(text: str, pos: int) -> int:
     return text.count("\n", 0, pos) + 1
 
 
+@functools.cache
+def frame_macros() -> frozenset[str]:
+    """The macros the frame defines (``POM_LOOP_BUDGET``, ...): no method file may redefine
+    or undefine them."""
+    text = logical_text(_read_builtin("frame.frag.glsl"))
+    return frozenset(m.group(2) for m in map(_MACRO.match, text.split("\n")) if m)
+
+
+def _forbidden_why(word: str) -> str:
+    if word.startswith("_pom"):
+        return (f"uses `{word}`, a private name of the frame (names starting with _pom are "
+                "reserved)")
+    if word in _SAMPLING_BUILTINS or _SAMPLER_TYPE.fullmatch(word):
+        return (f"uses `{word}`: method files may not read the height texture or any sampler "
+                "directly. Read heights only through the frame's fetchDepth(uv), which counts "
+                "every fetch (docs/methods.md)")
+    prefix = next(p for p in ("texture", "texelFetch", "isampler", "usampler", "sampler",
+                              "iimage", "uimage", "image") if word.startswith(p))
+    return (f"the name `{word}` starts with `{prefix}`, a prefix reserved in method files for "
+            "GLSL's sampling built-ins and sampler types; rename it (docs/methods.md)")
+
+
+def _balanced(text: str) -> bool:
+    depth = 0
+    for c in text:
+        depth += (c == "(") - (c == ")")
+        if depth < 0:
+            return False
+    return depth == 0
+
+
+def _check_directive(src: SourceFile, lineno: int, line: str) -> None:
+    """The rules for one preprocessor line of a method-side file."""
+    where = f"{src.name}:{lineno}"
+    if re.match(r"^\s*#\s*version\b", line):
+        raise refused(where, "a method file must not contain #version (the frame sets it)")
+    if _ANY_INCLUDE.match(line) and not _INCLUDE.match(line):
+        raise refused(where, 'the only include a method file may write is #include "name.glsl"')
+    if _INCLUDE.match(line):
+        return
+    kw = _LOOP_TOKEN.search(line)
+    if kw:
+        raise refused(where, f"a preprocessor line may not contain the loop keyword "
+                             f"`{kw.group(1)}`: no macro may name or hide a loop, which the "
+                             "loop budget must see written out (docs/methods.md)")
+    m = _MACRO.match(line)
+    if m and m.group(2) in frame_macros():
+        raise refused(where, f"#{m.group(1)} {m.group(2)}: the frame's macros "
+                             f"({', '.join(sorted(frame_macros()))}) may not be redefined")
+    if m and m.group(1) == "define" and not _balanced(m.group(3)):
+        raise refused(where, f"the parentheses of macro {m.group(2)} do not balance: a macro "
+                             "may not break the grouping of a loop condition")
+
+
 def check_method_text(src: SourceFile, stripped: str) -> None:
-    """Refuse a method-side file that reads a sampler or breaks the parameter rule."""
+    """Refuse a method-side file (its :func:`logical_text`) that reads a sampler, breaks the
+    parameter rule, or could hide a loop from the loop budget (:func:`guard_loops`)."""
     for lineno, line in enumerate(stripped.split("\n"), start=1):
-        if _INCLUDE.match(line):
-            continue
-        if re.match(r"^\s*#\s*version\b", line):
-            raise MethodRefused(f"{src.name}:{lineno}: a method file must not contain #version "
-                                "(the frame sets it)")
+        if _DIRECTIVE.match(line):
+            _check_directive(src, lineno, line)
+            if _INCLUDE.match(line):
+                continue
         m = _FORBIDDEN.search(line)
         if m:
-            word = m.group(1)
-            if word.startswith("_pom"):
-                why = f"uses `{word}`, a private name of the frame (names starting with _pom are reserved)"
-            else:
-                why = (f"uses `{word}`: method files may not read the height texture or any "
-                       "sampler directly")
-            raise MethodRefused(
-                f"{src.name}:{lineno}: method file refused: {why}. Read heights only through "
-                "the frame's fetchDepth(uv), which counts every fetch (docs/methods.md)."
-            )
+            raise refused(f"{src.name}:{lineno}", _forbidden_why(m.group(1)))
         if "##" in line:
-            raise MethodRefused(f"{src.name}:{lineno}: token pasting (##) is not allowed in "
-                                "method files")
+            raise refused(f"{src.name}:{lineno}", "token pasting (##) is not allowed in "
+                                                 "method files")
     for m in _UNIFORM.finditer(stripped):
         decl = m.group(1)
         if not _PARAM.match(decl):
-            raise MethodRefused(
-                f"{src.name}:{_line_of(stripped, m.start())}: method parameters must be scalar "
-                f"uniforms with a default, like `uniform int steps = 32;` (got `uniform{decl};`)"
+            raise refused(
+                f"{src.name}:{_line_of(stripped, m.start())}", "method parameters must be "
+                f"scalar uniforms with a default, like `uniform int steps = 32;` (got "
+                f"`uniform{decl};`)"
             )
+    guard_loops(stripped, src.name)  # refuses a loop it cannot guard
 
 
 _REQUIRED = {
@@ -197,12 +369,13 @@ def check_interface(method: SourceFile, texts: list[str]) -> None:
     """Refuse a method whose files do not define both interface functions."""
     for name, (pattern, signature) in _REQUIRED.items():
         if not any(pattern.search(t) for t in texts):
-            raise MethodRefused(f"{method.name}: a method file must define `{signature}` "
-                                f"(itself or in a file it includes); no `{name}` found")
+            raise refused(method.name, f"a method file must define `{signature}` (itself "
+                                       f"or in a file it includes); no `{name}` found")
 
 
-def parse_params(stripped: str) -> dict[str, int | float | bool]:
-    """Scalar uniforms with defaults in a (comment-stripped) method-side file, in order."""
+def parse_params(stripped: str, where: str = "method file") -> dict[str, int | float | bool]:
+    """Scalar uniforms with defaults in a method-side file's :func:`logical_text`, in order;
+    ``where`` (the file's name) is for messages."""
     params: dict[str, int | float | bool] = {}
     for m in _UNIFORM.finditer(stripped):
         pm = _PARAM.match(m.group(1))
@@ -220,12 +393,14 @@ def parse_params(stripped: str) -> dict[str, int | float | bool]:
             else:
                 params[name] = float(value.rstrip("fF"))
         except ValueError:
-            raise MethodRefused(f"default of uniform {name!r} must be a literal, got {value!r}") from None
+            raise refused(f"{where}:{_line_of(stripped, m.start())}",
+                          f"the default of uniform {name!r} must be a literal, got "
+                          f"{value!r}") from None
     return params
 
 
-def _match_paren(text: str, open_pos: int) -> int:
-    """Index of the ``)`` matching the ``(`` at ``open_pos``."""
+def _match_paren(text: str, open_pos: int) -> int | None:
+    """Index of the ``)`` matching the ``(`` at ``open_pos`` (None: unbalanced)."""
     depth = 0
     for k in range(open_pos, len(text)):
         c = text[k]
@@ -235,7 +410,7 @@ def _match_paren(text: str, open_pos: int) -> int:
             depth -= 1
             if depth == 0:
                 return k
-    raise ShaderError("unbalanced parentheses in a loop header")
+    return None
 
 
 def _split_top(text: str, sep: str) -> list[str]:
@@ -253,20 +428,36 @@ def _split_top(text: str, sep: str) -> list[str]:
 
 
 @functools.lru_cache(maxsize=256)
-def guard_loops(stripped: str) -> str:
-    """Rewrite every loop condition to ``(cond) && _pom_tick()`` (newlines untouched)."""
+def guard_loops(stripped: str, name: str = "method file") -> str:
+    """Rewrite every loop condition of a method-side :func:`logical_text` to
+    ``(cond) && _pom_tick()`` (newlines untouched): ``for (a; c; b)`` to
+    ``for (a; (c) && _pom_tick(); b)`` (an empty ``c`` is ``true``), ``while (c)``, also
+    the one closing ``do { } while (c);``, to ``while ((c) && _pom_tick())``.
+
+    A loop whose header is not written out in the file (``for`` or ``while`` not followed
+    by ``(``, unbalanced parentheses, a ``for`` header without its two ``;``) is refused:
+    ``name`` names the file in the message."""
     out, pos = [], 0
-    for m in re.finditer(r"\b(for|while)\s*\(", stripped):
-        if m.start() < pos:
+    for m in _LOOP_TOKEN.finditer(stripped):
+        keyword = m.group(1)
+        if m.start() < pos or keyword == "do":  # `do`: its `while` carries the condition
             continue
-        open_pos = m.end() - 1
+        where = f"{name}:{_line_of(stripped, m.start())}"
+        header = _OPEN_PAREN.match(stripped, m.end())
+        if header is None:
+            raise refused(where, f"`{keyword}` must be followed by its `(...)` written out in "
+                                 "the file, so that the loop budget can guard it (a macro "
+                                 "may not stand for a loop's header)")
+        open_pos = header.end() - 1
         close = _match_paren(stripped, open_pos)
+        if close is None:
+            raise refused(where, f"unbalanced parentheses in the `{keyword}` header")
         inner = stripped[open_pos + 1 : close]
-        if m.group(1) == "for":
+        if keyword == "for":
             parts = _split_top(inner, ";")
             if len(parts) != 3:
-                # not a loop header we understand; leave it to the compiler
-                continue
+                raise refused(where, "a `for` header must have its two `;` written out in "
+                                     "the file: `for (init; condition; step)`")
             cond = parts[1] if parts[1].strip() else " true"
             new_inner = f"{parts[0]}; ({cond}) && _pom_tick();{parts[2]}"
         else:
@@ -287,6 +478,34 @@ def _line_directive(line: int, sid: int) -> str:
     return f"#line {sid * LINE_BASE + line} {sid}"
 
 
+def resolve_user_include(name: str, including: SourceFile, where: str) -> SourceFile:
+    """The file of ``#include "name"`` in a user's file (``where``: its ``file:line``): a
+    file inside the method's folder (``including.root``, after resolving symlinks and
+    ``..``) or a built-in file. An absolute path, or one that leads outside the folder,
+    is refused before anything is read, whether or not such a file exists: nothing of an
+    outside file can reach a message, a compile log or a page."""
+    root = including.root if including.root is not None else including.path.parent
+    allowed = (f"a method file may include only files inside its own folder {root} or "
+               "built-in files of pom_gl/shaders/ (march.glsl, shadow.glsl, ...)")
+    if Path(name).is_absolute():
+        raise refused(where, f'#include "{name}" is an absolute path; {allowed}')
+    try:
+        cand = (including.path.parent / name).resolve()
+    except (OSError, RuntimeError):  # a symlink loop
+        raise refused(where, f'#include "{name}" cannot be resolved (a symlink loop); '
+                             f"{allowed}") from None
+    if not cand.is_relative_to(root):
+        raise refused(where, f'#include "{name}" leads outside the method\'s folder '
+                             f"(through .. or a symlink); {allowed}")
+    if cand.is_file():
+        return load_user(cand, root=root)
+    try:
+        return load_builtin(name)
+    except ShaderError:
+        raise ShaderError(f'{where}: cannot #include "{name}": no file {cand} and no '
+                          f"built-in shader file {name!r} under {builtin_path('')}") from None
+
+
 class _Composer:
     def __init__(self, method: SourceFile | None, defines: dict[str, object] | None):
         self.method = method
@@ -301,20 +520,24 @@ class _Composer:
             self.files.append(src)
         return self.index[src.name]
 
-    def _resolve(self, name: str, including: SourceFile) -> SourceFile:
-        if including.path is not None and not including.builtin:
-            cand = (including.path.parent / name).resolve()
-            if cand.is_file():
-                return load_user(cand)
-        if including.builtin and including.path is not None:
-            rel_dir = including.path.parent.relative_to(builtin_path(""))
-            rel = (rel_dir / name).as_posix()
-            rel = rel[2:] if rel.startswith("./") else rel
+    def _resolve(self, name: str, including: SourceFile, lineno: int) -> SourceFile:
+        """The file of ``#include "name"`` on line ``lineno`` of ``including``."""
+        where = f"{including.name}:{lineno}"
+        if including.builtin or including.path is None:
+            # a built-in includes built-ins: next to itself, then from pom_gl/shaders/
+            if including.path is not None:
+                rel_dir = including.path.parent.relative_to(builtin_path(""))
+                rel = (rel_dir / name).as_posix()
+                rel = rel[2:] if rel.startswith("./") else rel
+                try:
+                    return load_builtin(rel)
+                except ShaderError:
+                    pass
             try:
-                return load_builtin(rel)
-            except ShaderError:
-                pass
-        return load_builtin(name)
+                return load_builtin(name)
+            except ShaderError as exc:
+                raise ShaderError(f"{where}: cannot #include {name!r}: {exc}") from None
+        return resolve_user_include(name, including, where)
 
     def expand(self, src: SourceFile, chain: tuple[str, ...], method_side: bool) -> list[str]:
         if src.name in chain:
@@ -324,10 +547,10 @@ class _Composer:
             raise ShaderError(f"#include nested deeper than {MAX_INCLUDE_DEPTH}: "
                               + " -> ".join([*chain, src.name]))
         sid = self._id(src)
-        text = strip_comments(src.text)
+        text = logical_text(src.text)
         if method_side:
             check_method_text(src, text)
-            text = guard_loops(text)
+            text = guard_loops(text, src.name)
         lines = text.split("\n")
         out: list[str] = []
         start = 0
@@ -347,11 +570,7 @@ class _Composer:
                         raise ShaderError(f"{src.name}:{k + 1}: #include <method> without a method")
                     child, child_method_side = self.method, True
                 else:
-                    try:
-                        child = self._resolve(m.group(1), src)
-                    except ShaderError as exc:
-                        raise ShaderError(f"{src.name}:{k + 1}: cannot #include "
-                                          f"{m.group(1)!r}: {exc}") from None
+                    child = self._resolve(m.group(1), src, k + 1)
                     child_method_side = method_side
                 out.extend(self.expand(child, (*chain, src.name), child_method_side))
                 out.append(_line_directive(k + 2, sid))
@@ -390,19 +609,14 @@ def method_tree(method: SourceFile) -> list[tuple[SourceFile, str]]:
         if len(chain) > MAX_INCLUDE_DEPTH:
             raise ShaderError(f"#include nested deeper than {MAX_INCLUDE_DEPTH}: "
                               + " -> ".join([*chain, src.name]))
-        text = strip_comments(src.text)
+        text = logical_text(src.text)
         check_method_text(src, text)
         if all(s.name != src.name for s, _ in seen):
             seen.append((src, text))
         for k, line in enumerate(text.split("\n")):
             m = _INCLUDE.match(line)
             if m and m.group(1):
-                try:
-                    child = c._resolve(m.group(1), src)
-                except ShaderError as exc:
-                    raise ShaderError(f"{src.name}:{k + 1}: cannot #include {m.group(1)!r}: "
-                                      f"{exc}") from None
-                walk(child, (*chain, src.name))
+                walk(c._resolve(m.group(1), src, k + 1), (*chain, src.name))
 
     walk(method, ())
     check_interface(method, [t for _, t in seen])

@@ -96,7 +96,7 @@ def method_info(name_or_path: str | Path) -> MethodInfo:
     params: dict[str, int | float | bool] = {}
     own: tuple[str, ...] = ()
     for k, (f, stripped) in enumerate(tree):
-        p = parse_params(stripped)
+        p = parse_params(stripped, f.name)
         if k == 0:
             own = tuple(p)
         for name, value in p.items():

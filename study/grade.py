@@ -182,7 +182,7 @@ PROBE_TEMPLATE = """\
 // results turned into something visible, so that a second render shows where they were.
 #define parallax gradeUserParallax
 #define shadow gradeUserShadow
-#include "{path}"
+#include "{name}"
 #undef parallax
 #undef shadow
 
@@ -201,12 +201,30 @@ float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {{
 
 
 def write_probe(method_path: Path, folder: Path) -> Path | None:
-    """The probe wrapper of a method file, or None where its path cannot be included."""
-    s = str(Path(method_path).resolve())
-    if '"' in s or "\n" in s:
+    """The probe wrapper of a method file, or None where its name cannot be included.
+
+    A method file may include only files of its own folder (or built-ins), so the probe is
+    written beside a copy of the method's files in ``folder``: the method file and every
+    file it includes from its folder, at the same paths relative to that folder."""
+    from pom_gl.glsl import load_user, method_tree
+
+    src = load_user(method_path)
+    if '"' in src.path.name:
         return None
-    path = folder / "nan_probe.glsl"
-    path.write_text(PROBE_TEMPLATE.format(path=s))
+    copy = folder / "method"
+    copied = set()
+    for f, _ in method_tree(src):
+        if f.builtin or f.path is None:
+            continue
+        rel = f.path.relative_to(src.root)
+        (copy / rel).parent.mkdir(parents=True, exist_ok=True)
+        (copy / rel).write_text(f.text, encoding="utf-8", newline="")
+        copied.add(rel.as_posix())
+    probe = "nan_probe.glsl"
+    while probe in copied:
+        probe = "_" + probe
+    path = copy / probe
+    path.write_text(PROBE_TEMPLATE.format(name=src.path.name), encoding="utf-8")
     return path
 
 
@@ -756,8 +774,8 @@ def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -
         else method
     try:
         pom_gl.method_info(method)
-    except pom_gl.MethodRefused as exc:
-        g = _zero_grade(shown, name, "refused", f"Method file refused: {exc}")
+    except pom_gl.MethodRefused as exc:  # its message says "method file refused" once
+        g = _zero_grade(shown, name, "refused", str(exc))
         return _finish(g, out_dir, t0)
     except pom_gl.ShaderError as exc:
         g = _zero_grade(shown, name, "refused", f"Method file cannot be composed: {exc}")
@@ -769,13 +787,16 @@ def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -
     with tempfile.TemporaryDirectory(prefix="pom-grade-") as tmp:
         probe_file = write_probe(path, Path(tmp)) if path is not None else None
         if probe_file is None:
-            messages.append("NaN probe skipped: the file's path cannot be #included.")
+            messages.append("NaN probe skipped: the file's name cannot be #included.")
         for setting in suite_settings():
             truth = drive.truth_of(setting, cache)
             try:
                 bufs, stats = drive.render_pom(setting, method, {}, cache)
             except pom_gl.ShaderCompileError as exc:
                 g = _zero_grade(shown, name, "does not compile", f"Does not compile:\n{exc}")
+                return _finish(g, out_dir, t0)
+            except pom_gl.MethodRefused as exc:
+                g = _zero_grade(shown, name, "refused", str(exc))
                 return _finish(g, out_dir, t0)
             except pom_gl.ShaderError as exc:
                 g = _zero_grade(shown, name, "refused", f"Cannot be rendered: {exc}")
