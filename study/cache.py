@@ -1,4 +1,4 @@
-"""The one cache of pom-study: content-keyed products, atomic writes.
+"""The one cache of pom-study: content-keyed products, atomic writes, checked reads.
 
 Every expensive product (heightfield, mesh, truth buffers, POM buffers, metrics row) is
 stored under ``<root>/<kind>/<key[:2]>/<key>.<ext>``, where ``key`` hashes the product's
@@ -6,24 +6,36 @@ canonical inputs together with the code that makes it: the package version and t
 of the source files involved (shaders included). Change an input or a source file and the
 key changes; change nothing and a rerun recomputes nothing.
 
-Writes go to a temporary file in the same folder and are renamed into place, so a killed
-run never leaves a half-written entry. A file that fails to load is treated as a miss,
-deleted and rebuilt.
+Writes go to a temporary file ``.<name>.<random>.tmp`` in the same folder and are renamed
+into place, so a killed run never leaves a half-written entry. Each entry carries the
+sha256 of its payload (an ``__sha256__`` array inside the npz; a small JSON envelope around
+a JSON value), and the caller may pass a schema check (``required`` array names, a
+``validate`` callable). An entry that does not load, fails its checksum or its schema is a
+miss: it is deleted, recomputed and rewritten.
+
+The cache marks its root with a ``.pom-study-cache`` file when it creates it, and a
+process that uses the cache holds a shared ``flock`` on that marker. :meth:`Cache.clear`
+takes the lock exclusively (refusing while a run holds it), refuses a folder without the
+marker, and deletes only files that match its own naming scheme; anything else is kept
+and reported. Stray temporaries of killed runs are removed by ``clear`` and when a process
+opens the cache while no other holds it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import datetime
+import fcntl
 import hashlib
 import io
 import json
 import math
 import os
-import shutil
+import re
 import tempfile
 from collections import Counter
-from collections.abc import Callable, Iterable
-from dataclasses import asdict, is_dataclass
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import asdict, dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,11 +44,34 @@ import numpy as np
 from study import __version__
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_ROOT = Path(os.environ.get("POM_STUDY_CACHE", REPO_ROOT / ".cache"))
+
+
+def default_root() -> Path:
+    """``$POM_STUDY_CACHE`` if set and not blank, else ``.cache/`` in the repo root."""
+    env = os.environ.get("POM_STUDY_CACHE", "").strip()
+    return Path(env) if env else REPO_ROOT / ".cache"
+
+
+# read when a Cache is made without a root (tests may set it)
+DEFAULT_ROOT = default_root()
+
+# the entry format: part of every content key, so entries of another format never collide
+FORMAT = 2
+MARKER = ".pom-study-cache"
+MARKER_WHAT = "pom-study cache"
+CHECKSUM = "__sha256__"
+EXTENSIONS = ("npz", "json")
+_KIND = re.compile(r"[a-z][a-z0-9_]*")
+_KEY = re.compile(r"[0-9a-f]{32}")
+_ENTRY = re.compile(r"(?P<key>[0-9a-f]{32})\.(npz|json)")
+_TEMP = re.compile(r"\.(?P<key>[0-9a-f]{32})\.(npz|json)\.[a-z0-9_]+\.tmp")
+# the cache's own files at its root: the marker's temporary, and the old variant probe's
+# result (caches of this project from before the marker)
+_ROOT_FILES = re.compile(r"\.\.pom-study-cache\.[a-z0-9_]+\.tmp|variant_probe(\.json|\.tmp\d+)")
 
 
 class CacheError(RuntimeError):
-    """The cache folder cannot be written (permissions, disk full, ...)."""
+    """The cache folder cannot be used: not writable, not a folder, not pom-study's, in use."""
 
 
 def _canonical(value: Any) -> Any:
@@ -110,7 +145,7 @@ def code_hash(paths: Iterable[str | Path]) -> str:
 def content_key(kind: str, inputs: Any, sources: Iterable[str | Path]) -> str:
     """The content key of a product: its kind, canonical inputs and code."""
     return hashlib.sha256(
-        f"{kind}\n{hash_inputs(inputs)}\n{code_hash(sources)}".encode()
+        f"{kind}\nformat {FORMAT}\n{hash_inputs(inputs)}\n{code_hash(sources)}".encode()
     ).hexdigest()[:32]
 
 
@@ -154,48 +189,279 @@ def write_text_atomic(path: Path, text: str) -> None:
     write_bytes_atomic(path, text.encode())
 
 
+# -- checksums and schema checks ---------------------------------------------------------
+
+
+class BadEntry(ValueError):
+    """A cache entry that loads but is not what its kind stores (raised by schema checks)."""
+
+
+def arrays_digest(arrays: dict[str, np.ndarray]) -> str:
+    """sha256 of named arrays: names, dtypes, shapes and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.reshape(-1).view(np.uint8))
+    return h.hexdigest()
+
+
+def json_digest(value: Any) -> str:
+    """sha256 of the canonical JSON text of ``value`` (sorted keys, no spaces)."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def require_keys(value: Any, keys: Iterable[str], what: str) -> dict[str, Any]:
+    """``value`` as a dict holding every key of ``keys``, else :class:`BadEntry`."""
+    if not isinstance(value, dict):
+        raise BadEntry(f"{what}: expected an object, got {type(value).__name__}")
+    missing = [k for k in keys if k not in value]
+    if missing:
+        raise BadEntry(f"{what}: missing {', '.join(missing)}")
+    return value
+
+
+def require_numbers(value: dict[str, Any], keys: Iterable[str], what: str) -> None:
+    """Each of ``keys`` in ``value`` is a number, None, or the strings inf/-inf/nan
+    (how rows store non-finite values), else :class:`BadEntry`."""
+    for k in keys:
+        v = value.get(k)
+        if v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)):
+            continue
+        if v in ("inf", "-inf", "nan", "NaN"):
+            continue
+        raise BadEntry(f"{what}: {k} = {v!r} is not a number")
+
+
+def require_array(arrays: dict[str, np.ndarray], name: str, ndim: int, what: str,
+                  dtype: Any = None) -> np.ndarray:
+    """``arrays[name]`` with ``ndim`` dimensions (and ``dtype``) and finite, else BadEntry."""
+    a = arrays.get(name)
+    if a is None or a.ndim != ndim or (dtype is not None and a.dtype != dtype):
+        got = "nothing" if a is None else f"{a.dtype} of shape {a.shape}"
+        raise BadEntry(f"{what}: {name} must be a {ndim}-D {dtype or ''} array, got {got}")
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise BadEntry(f"{what}: {name} holds NaN or inf")
+    return a
+
+
+# -- the folder: marker, naming scheme, lock ---------------------------------------------
+
+
+def is_entry(rel: Path) -> bool:
+    """Does ``rel`` (relative to a cache root) match the cache's own naming scheme: an entry
+    ``<kind>/<key[:2]>/<key>.<ext>``, one of its temporaries ``.<key>.<ext>.<random>.tmp``
+    beside it, or a file of this project's caches from before the marker?"""
+    parts = rel.parts
+    if len(parts) == 1:
+        return _ROOT_FILES.fullmatch(parts[0]) is not None
+    if len(parts) != 3 or not _KIND.fullmatch(parts[0]):
+        return False
+    m = _ENTRY.fullmatch(parts[2]) or _TEMP.fullmatch(parts[2])
+    return m is not None and m.group("key")[:2] == parts[1]
+
+
+def _is_temp(rel: Path) -> bool:
+    return rel.name.endswith(".tmp") and is_entry(rel)
+
+
+@dataclass
+class Cleared:
+    """What :meth:`Cache.clear` did: files removed, and files kept (not cache entries)."""
+
+    removed: int = 0
+    kept: list[Path] = field(default_factory=list)
+
+
 class Cache:
     """Content-keyed store. ``enabled=False`` (``--no-cache``) computes everything afresh
-    and stores nothing. ``hits`` and ``misses`` count lookups per kind for the run log."""
+    and stores nothing. ``hits`` and ``misses`` count lookups per kind for the run log.
+
+    The folder is opened on the first lookup or write (not when the object is made): a
+    missing folder is created with its marker on the first write; an existing one must
+    carry the marker or hold nothing but cache entries (then it is adopted: the marker is
+    written). While open, this object holds a shared lock on the marker; :meth:`close`
+    (or the end of the process) lets it go.
+    """
 
     def __init__(self, root: str | Path | None = None, enabled: bool = True) -> None:
-        self.root = Path(root) if root is not None else DEFAULT_ROOT
+        self.root = Path(root) if root not in (None, "") else DEFAULT_ROOT
         self.enabled = enabled
         self.hits: Counter[str] = Counter()
         self.misses: Counter[str] = Counter()
+        self._lock_fd: int | None = None
 
     def key(self, kind: str, inputs: Any, sources: Iterable[str | Path]) -> str:
         return content_key(kind, inputs, sources)
 
     def path(self, kind: str, key: str, ext: str) -> Path:
+        if not _KIND.fullmatch(kind) or not _KEY.fullmatch(key) or ext not in EXTENSIONS:
+            raise ValueError(f"not a cache entry name: kind {kind!r}, key {key!r}, ext {ext!r} "
+                             f"(expected [a-z][a-z0-9_]*, 32 hex digits, one of {EXTENSIONS})")
         return self.root / kind / key[:2] / f"{key}.{ext}"
 
     def has(self, kind: str, key: str, ext: str = "npz") -> bool:
-        return self.enabled and self.path(kind, key, ext).exists()
+        return self.enabled and self._open(create=False) and self.path(kind, key, ext).exists()
+
+    # -- the folder --------------------------------------------------------------------
+
+    @property
+    def marker(self) -> Path:
+        return self.root / MARKER
+
+    def _not_a_folder(self) -> CacheError:
+        return CacheError(f"cannot write to the cache folder {self.root}: it is a file, "
+                          "not a folder")
+
+    def _marked(self) -> bool:
+        try:
+            return json.loads(self.marker.read_text()).get("what") == MARKER_WHAT
+        except (OSError, ValueError, AttributeError):
+            return False
+
+    def _write_marker(self) -> None:
+        text = json.dumps({"what": MARKER_WHAT, "format": FORMAT, "version": __version__,
+                           "created": datetime.datetime.now(datetime.UTC).isoformat(
+                               timespec="seconds")}, indent=1)
+        write_text_atomic(self.marker, text + "\n")
+
+    def _files(self) -> Iterator[Path]:
+        """Every file under the root except the marker, as paths relative to the root."""
+        for dirpath, dirnames, filenames in os.walk(self.root):
+            dirnames.sort()
+            base = Path(dirpath).relative_to(self.root)
+            for name in sorted(filenames):
+                rel = base / name
+                if rel != Path(MARKER):
+                    yield rel
+
+    def foreign_files(self) -> list[Path]:
+        """Files under the root that are not cache entries (relative to the root)."""
+        if not self.root.is_dir():
+            return []
+        return [rel for rel in self._files() if not is_entry(rel)]
+
+    def _refuse_if_foreign(self, doing: str) -> None:
+        """A folder without the marker may be adopted only if it holds nothing but cache
+        entries; else one line naming the folder and a file that is not ours."""
+        for rel in self._files():
+            if not is_entry(rel):
+                raise CacheError(
+                    f"{doing} {self.root}: it is not a pom-study cache (no {MARKER} marker, "
+                    f"and it holds files that are not cache entries, e.g. {rel}); choose a "
+                    "new or empty folder, or one pom-study made")
+
+    def _open(self, create: bool) -> bool:
+        """Open the folder for lookups (``create``: and writes). False when there is no
+        folder yet and ``create`` is not asked. Holds a shared lock until :meth:`close`."""
+        if self._lock_fd is not None:
+            return True
+        if self.root.exists() and not self.root.is_dir():
+            raise self._not_a_folder()
+        if not self.root.exists():
+            if not create:
+                return False
+            try:
+                self.root.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise CacheError(f"cannot write to {self.root}: {exc.strerror or exc}") from exc
+            self._write_marker()
+        elif not self._marked():
+            self._refuse_if_foreign("cannot use")
+            try:
+                self._write_marker()  # adopt a folder of cache entries (or an empty one)
+            except CacheError:
+                if create:
+                    raise
+                return True  # a read-only, unmarked cache of ours: read it, unlocked
+        try:
+            fd = os.open(self.marker, os.O_RDONLY)
+        except OSError as exc:
+            raise CacheError(f"cannot open {self.marker}: {exc.strerror or exc}") from exc
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fcntl.flock(fd, fcntl.LOCK_SH)  # others use it (or a clear runs: wait for it)
+        else:  # no other process uses this cache: its temporaries are strays of a kill
+            self._remove_temporaries()
+            fcntl.flock(fd, fcntl.LOCK_SH)
+        self._lock_fd = fd
+        return True
+
+    def _remove_temporaries(self) -> int:
+        n = 0
+        for rel in self._files():
+            if _is_temp(rel):
+                with contextlib.suppress(OSError):
+                    (self.root / rel).unlink()
+                    n += 1
+        return n
+
+    def close(self) -> None:
+        """Let go of the folder's lock (reopened on the next lookup)."""
+        if self._lock_fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def __enter__(self) -> Cache:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # at interpreter exit, os may be gone
+            self.close()
+
+    def _discard(self, path: Path) -> None:
+        with contextlib.suppress(OSError):
+            path.unlink()
 
     # -- arrays ------------------------------------------------------------------------
 
-    def load_arrays(self, kind: str, key: str) -> dict[str, np.ndarray] | None:
-        """The arrays stored under ``key``, or None (a corrupt entry is deleted)."""
-        if not self.enabled:
+    def load_arrays(self, kind: str, key: str, required: Iterable[str] = (),
+                    validate: Callable[[dict[str, np.ndarray]], Any] | None = None
+                    ) -> dict[str, np.ndarray] | None:
+        """The arrays stored under ``key``, or None. An entry that does not load, fails
+        its checksum, lacks one of ``required`` or fails ``validate`` (which raises
+        ValueError, TypeError or KeyError) is deleted and None returned."""
+        if not self.enabled or not self._open(create=False):
             return None
         path = self.path(kind, key, "npz")
         if not path.exists():
             return None
         try:
             with np.load(path, allow_pickle=False) as data:
-                return {name: data[name] for name in data.files}
+                found = {name: data[name] for name in data.files}
         except Exception:  # noqa: BLE001 - any failure to read means: rebuild
-            with contextlib.suppress(OSError):
-                path.unlink()
+            self._discard(path)
             return None
+        stored = found.pop(CHECKSUM, None)
+        try:
+            if stored is None or str(stored) != arrays_digest(found):
+                raise BadEntry("checksum")
+            missing = [n for n in required if n not in found]
+            if missing:
+                raise BadEntry(f"missing {missing}")
+            if validate is not None:
+                validate(found)
+        except (ValueError, TypeError, KeyError, IndexError):
+            self._discard(path)
+            return None
+        return found
 
     def save_arrays(self, kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
         if not self.enabled:
             return
+        if CHECKSUM in arrays:
+            raise ValueError(f"{CHECKSUM} is the cache's own array name")
+        path = self.path(kind, key, "npz")
+        self._open(create=True)
         buf = io.BytesIO()
-        np.savez(buf, **arrays)
-        write_bytes_atomic(self.path(kind, key, "npz"), buf.getvalue())
+        np.savez(buf, **arrays, **{CHECKSUM: np.array(arrays_digest(arrays))})
+        write_bytes_atomic(path, buf.getvalue())
 
     def arrays(
         self,
@@ -203,10 +469,12 @@ class Cache:
         inputs: Any,
         sources: Iterable[str | Path],
         compute: Callable[[], dict[str, np.ndarray]],
+        required: Iterable[str] = (),
+        validate: Callable[[dict[str, np.ndarray]], Any] | None = None,
     ) -> dict[str, np.ndarray]:
         """Load the arrays for (kind, inputs, sources) or compute and store them."""
         key = self.key(kind, inputs, sources)
-        found = self.load_arrays(kind, key)
+        found = self.load_arrays(kind, key, required, validate)
         if found is not None:
             self.hits[kind] += 1
             return found
@@ -217,29 +485,44 @@ class Cache:
 
     # -- JSON --------------------------------------------------------------------------
 
-    def load_json(self, kind: str, key: str) -> Any | None:
-        if not self.enabled:
+    def load_json(self, kind: str, key: str, validate: Callable[[Any], Any] | None = None
+                  ) -> Any | None:
+        """The value stored under ``key``, or None. An entry that does not parse, is not
+        this cache's envelope, fails its checksum or ``validate`` is deleted (None)."""
+        if not self.enabled or not self._open(create=False):
             return None
         path = self.path(kind, key, "json")
         if not path.exists():
             return None
         try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError):
-            with contextlib.suppress(OSError):
-                path.unlink()
+            envelope = json.loads(path.read_text())
+            require_keys(envelope, ("format", "kind", "sha256", "value"), str(path))
+            if envelope["format"] != FORMAT or envelope["kind"] != kind:
+                raise BadEntry("another format or kind")
+            value = envelope["value"]
+            if envelope["sha256"] != json_digest(value):
+                raise BadEntry("checksum")
+            if validate is not None:
+                validate(value)
+        except (OSError, ValueError, TypeError, KeyError, IndexError):
+            self._discard(path)
             return None
+        return value
 
     def save_json(self, kind: str, key: str, value: Any) -> None:
         if not self.enabled:
             return
-        write_text_atomic(self.path(kind, key, "json"), json.dumps(value, indent=1, sort_keys=True))
+        path = self.path(kind, key, "json")
+        self._open(create=True)
+        envelope = {"format": FORMAT, "kind": kind, "sha256": json_digest(value), "value": value}
+        write_text_atomic(path, json.dumps(envelope, indent=1, sort_keys=True))
 
     def json(
-        self, kind: str, inputs: Any, sources: Iterable[str | Path], compute: Callable[[], Any]
+        self, kind: str, inputs: Any, sources: Iterable[str | Path], compute: Callable[[], Any],
+        validate: Callable[[Any], Any] | None = None,
     ) -> Any:
         key = self.key(kind, inputs, sources)
-        found = self.load_json(kind, key)
+        found = self.load_json(kind, key, validate)
         if found is not None:
             self.hits[kind] += 1
             return found
@@ -251,25 +534,76 @@ class Cache:
     # -- housekeeping ------------------------------------------------------------------
 
     def info(self) -> dict[str, dict[str, int]]:
-        """Entry count and bytes per kind."""
+        """Entry count and bytes per kind (files that match the naming scheme only)."""
+        if self.root.exists() and not self.root.is_dir():
+            raise CacheError(f"cache folder {self.root} is a file, not a folder")
         out: dict[str, dict[str, int]] = {}
         if not self.root.exists():
             return out
-        for kind_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
-            files = [f for f in kind_dir.rglob("*") if f.is_file() and not f.name.startswith(".")]
-            out[kind_dir.name] = {
-                "entries": len(files),
-                "bytes": sum(f.stat().st_size for f in files),
-            }
-        return out
+        for rel in self._files():
+            if len(rel.parts) == 3 and is_entry(rel) and not _is_temp(rel):
+                v = out.setdefault(rel.parts[0], {"entries": 0, "bytes": 0})
+                v["entries"] += 1
+                v["bytes"] += (self.root / rel).stat().st_size
+        return dict(sorted(out.items()))
 
-    def clear(self) -> int:
-        """Delete every entry; returns the number of files removed."""
+    def clear(self) -> Cleared:
+        """Delete every entry, temporaries included, and the kind folders left empty; keep
+        the marker and any file that is not a cache entry (listed in the result).
+
+        Refuses (CacheError) a file, a folder without the marker that holds other files, a
+        cache a running process holds, and a folder whose entries cannot be deleted.
+        """
+        done = Cleared()
         if not self.root.exists():
-            return 0
-        count = sum(1 for f in self.root.rglob("*") if f.is_file())
-        shutil.rmtree(self.root)
-        return count
+            return done
+        if not self.root.is_dir():
+            raise CacheError(f"cannot clear {self.root}: it is a file, not a cache folder")
+        if not self._marked():
+            self._refuse_if_foreign("refusing to clear")
+            try:
+                self._write_marker()  # adopt a folder of cache entries
+            except CacheError as exc:
+                raise CacheError(f"cannot clear {self.root}: {exc}") from None
+        fd = self._lock_fd if self._lock_fd is not None else os.open(self.marker, os.O_RDONLY)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise CacheError(
+                    f"cannot clear {self.root}: a pom-study process is using it (it holds "
+                    f"the lock on {self.marker}); wait for it to finish, then clear") from None
+            self._delete_entries(done)
+        finally:
+            if fd == self._lock_fd:
+                fcntl.flock(fd, fcntl.LOCK_SH)
+            else:
+                os.close(fd)
+        return done
+
+    def _delete_entries(self, done: Cleared) -> None:
+        entries = []
+        for rel in self._files():
+            (entries if is_entry(rel) else done.kept).append(rel)
+        for rel in entries:
+            try:
+                (self.root / rel).unlink()
+            except FileNotFoundError:
+                continue
+            except OSError as exc:
+                raise CacheError(
+                    f"cannot clear {self.root}: cannot delete {rel}: {exc.strerror or exc} "
+                    f"({done.removed} of {len(entries)} entries removed)") from exc
+            done.removed += 1
+        for kind_dir in sorted(p for p in self.root.iterdir() if p.is_dir()):
+            if not _KIND.fullmatch(kind_dir.name):
+                continue
+            for sub in sorted(p for p in kind_dir.iterdir() if p.is_dir()):
+                if re.fullmatch(r"[0-9a-f]{2}", sub.name):
+                    with contextlib.suppress(OSError):
+                        sub.rmdir()  # only if empty
+            with contextlib.suppress(OSError):
+                kind_dir.rmdir()
 
     def summary(self) -> str:
         kinds = sorted(set(self.hits) | set(self.misses))

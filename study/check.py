@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from study import __version__, drive, metrics
-from study.cache import REPO_ROOT, Cache, write_text_atomic
+from study.cache import REPO_ROOT, Cache, require_keys, require_numbers, write_text_atomic
 from study.scene import SCENES_DIR, load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
@@ -240,6 +240,12 @@ def row_key(cache: Cache, render: Render) -> str:
                                            *pom_gl.method_info(render.method).sources])
 
 
+def check_row(row: Any) -> None:
+    """Schema of a cached gate row (raises BadEntry: the render is done again)."""
+    require_keys(row, TOLERANCES, "check_row")
+    require_numbers(row, TOLERANCES, "check_row")
+
+
 def render_row(render: Render, cache: Cache, truth=None) -> dict[str, Any]:
     """The gated metrics of one render (not cached here): {metric: stored value}."""
     setting = render.setting
@@ -272,7 +278,7 @@ def measure(cache: Cache, suite: Suite = SUITE, method_files: dict[str, Path] | 
             print(f"\r  [{k + 1}/{len(renders)}] {r.key:<50}", end="", file=sys.stderr,
                   flush=True)
         key = row_key(cache, r)
-        row = cache.load_json("check_row", key)
+        row = cache.load_json("check_row", key, validate=check_row)
         if row is None:
             label = r.setting.label()
             if label not in truths:
@@ -525,6 +531,9 @@ def main(args) -> int:
     if args.dry_run:
         print(describe(cache, method_files))
         return 0
+    from study.variant import active_variant
+
+    active_variant(cache)  # the first call decides; its probe is kept in this cache
     t0 = time.perf_counter()
     measured = measure(cache, SUITE, method_files, progress=sys.stderr.isatty())
     for note in measured.notes:

@@ -98,21 +98,31 @@ def _cmd_stress(args: argparse.Namespace) -> int:
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
-    from study.cache import Cache
+    from study.cache import MARKER, Cache
 
     cache = Cache(args.cache_dir)
     if args.action == "info":
         info = cache.info()
+        other = cache.foreign_files()
+        note = (f"; {len(other)} files that are not cache entries (e.g. {other[0]})"
+                if other else "")
+        if cache.root.is_dir() and not cache.marker.exists():
+            note += f"; no {MARKER} marker: not made by pom-study, or from before the marker"
         if not info:
-            print(f"cache {cache.root}: empty")
+            print(f"cache {cache.root}: empty{note}")
             return 0
         total = sum(v["bytes"] for v in info.values())
-        print(f"cache {cache.root}: {total / 1e6:.1f} MB")
+        print(f"cache {cache.root}: {total / 1e6:.1f} MB{note}")
         for kind, v in info.items():
             print(f"  {kind:<14} {v['entries']:>6} entries {v['bytes'] / 1e6:>9.1f} MB")
         return 0
-    removed = cache.clear()
-    print(f"cache {cache.root}: removed {removed} files")
+    if not cache.root.exists():
+        print(f"cache {cache.root}: does not exist, nothing to clear")
+        return 0
+    done = cache.clear()
+    kept = (f"; kept {len(done.kept)} files that are not cache entries (e.g. {done.kept[0]})"
+            if done.kept else "")
+    print(f"cache {cache.root}: removed {done.removed} files{kept}")
     return 0
 
 
@@ -130,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=HelpFormatter)
         p.set_defaults(handler=handler)
         p.add_argument("--cache-dir", default=None,
-                       help="cache folder (default: $POM_STUDY_CACHE or .cache/ in the repo)")
+                       help="cache folder, marked by a .pom-study-cache file; `cache clear` "
+                            "deletes only its entries (default: $POM_STUDY_CACHE if set and "
+                            "not empty, else .cache/ in the repo)")
         p.add_argument("--no-cache", action="store_true", help="recompute everything, store nothing")
         return p
 
@@ -251,7 +263,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true",
                    help="print the grade as JSON on stdout instead of the table")
 
-    p = verb("cache", "inspect or clear the content-keyed cache", _cmd_cache)
+    p = verb("cache", "inspect or clear the content-keyed cache: `clear` deletes the cache's "
+             "own entries only, in a folder carrying its marker, while no run uses it",
+             _cmd_cache)
     p.add_argument("action", choices=("info", "clear"), help="what to do")
     return parser
 

@@ -15,7 +15,15 @@ from typing import Any
 import numpy as np
 
 from study import buffers as buffers_mod
-from study.cache import Cache, hash_inputs, write_bytes_atomic
+from study.cache import (
+    BadEntry,
+    Cache,
+    hash_inputs,
+    require_array,
+    require_keys,
+    require_numbers,
+    write_bytes_atomic,
+)
 from study.camera import Camera
 from study.scene import Light, Scene, View
 
@@ -34,14 +42,31 @@ _MEMO: dict[tuple[int, str, str], np.ndarray] = {}
 
 
 def _memo(cache: Cache, kind: str, inputs: Any, compute, sources=HEIGHTFIELD_SOURCES,
-          unpack=None) -> Any:
+          unpack=None, validate=None) -> Any:
     """In-process memo over the cache: one load per product and run. ``unpack`` turns the
-    stored arrays into the product (default: the array named ``kind``)."""
+    stored arrays into the product (default: the array named ``kind``); ``validate`` is
+    the cached entry's schema check (default: it holds a finite array named ``kind``)."""
     key = (id(cache), kind, hash_inputs(inputs))
     if key not in _MEMO:
-        arrays = cache.arrays(kind, inputs, sources, compute)
+        if validate is None and unpack is None:
+            def validate(arrays: dict[str, np.ndarray]) -> None:
+                a = arrays[kind]
+                if not a.size or not np.isfinite(a).all():
+                    raise BadEntry(f"{kind}: empty or not finite")
+        arrays = cache.arrays(kind, inputs, sources, compute, validate=validate)
         _MEMO[key] = unpack(arrays) if unpack else arrays[kind]
     return _MEMO[key]
+
+
+def _check_heightfield(arrays: dict[str, np.ndarray]) -> None:
+    """Schema of a cached depth map: (R, R') float32, finite."""
+    require_array(arrays, "heightfield", 2, "heightfield", np.float32)
+
+
+def _check_albedo(arrays: dict[str, np.ndarray]) -> None:
+    """Schema of a cached albedo: (R, R', 3) float32, finite."""
+    if require_array(arrays, "albedo", 3, "albedo", np.float32).shape[2] != 3:
+        raise BadEntry("albedo: expected 3 channels")
 
 
 def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
@@ -62,7 +87,7 @@ def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
             raise ValueError(f"{scene.path}: {exc}") from None
         return {"heightfield": depth}
 
-    return _memo(cache, "heightfield", inputs, compute)
+    return _memo(cache, "heightfield", inputs, compute, validate=_check_heightfield)
 
 
 def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
@@ -81,7 +106,7 @@ def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
         except ValueError as exc:  # a missing or corrupt albedo file: name the scene too
             raise ValueError(f"{scene.path}: {exc}") from None
 
-    return _memo(cache, "albedo", inputs, compute)
+    return _memo(cache, "albedo", inputs, compute, validate=_check_albedo)
 
 
 def pick(items: tuple, name: str | None, what: str, scene: Scene):
@@ -153,6 +178,9 @@ def settings_of(scene: Scene, truth_spp: int = 16, shadow_rays: int = 64,
 def truth_of(setting: Setting, cache: Cache):
     """The truth of a setting (:class:`study.truth.Truth`), cached by content key."""
     from study import truth
+    from study.variant import active_variant
+
+    active_variant(cache)  # the first call decides; its probe is kept in this cache
 
     scene = setting.scene
     depth = depth_map(scene, cache)
@@ -205,7 +233,12 @@ def surface_mesh(scene: Scene, cache: Cache):
                              uv=arrays["uv"], normals=arrays["normals"],
                              stats=json.loads(str(arrays["stats"])))
 
-    return _memo(cache, "surface_mesh", inputs, compute, SURFACE_SOURCES, unpack)
+    def check(arrays: dict[str, np.ndarray]) -> None:
+        for name, ndim in (("vertices", 2), ("faces", 2), ("uv", 2), ("normals", 2)):
+            require_array(arrays, name, ndim, "surface_mesh")
+        json.loads(str(arrays["stats"]))
+
+    return _memo(cache, "surface_mesh", inputs, compute, SURFACE_SOURCES, unpack, check)
 
 
 # -- POM ---------------------------------------------------------------------------------
@@ -270,8 +303,15 @@ def aux_map(depth: np.ndarray, kind: str, cache: Cache):
     def levels(arrays: dict[str, np.ndarray]) -> list[np.ndarray]:
         return [arrays[f"level_{k}"] for k in range(len(arrays))]
 
-    return _memo(cache, kind, inputs, compute, AUX_SOURCES,
-                 levels if kind == "min_pyramid" else None)
+    def check_levels(arrays: dict[str, np.ndarray]) -> None:
+        if not arrays:
+            raise BadEntry("min_pyramid: no levels")
+        for k in range(len(arrays)):
+            require_array(arrays, f"level_{k}", 2, "min_pyramid")
+
+    if kind == "min_pyramid":
+        return _memo(cache, kind, inputs, compute, AUX_SOURCES, levels, check_levels)
+    return _memo(cache, kind, inputs, compute, AUX_SOURCES)
 
 
 def render_pom(
@@ -407,8 +447,8 @@ def truth_main(args) -> int:
     from study.cache import Cache
     from study.variant import active_variant
 
-    print(active_variant().line())
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    print(active_variant(cache).line())
     setting = _setting_from_args(args)
     scene = setting.scene
     depth = depth_map(scene, cache)
@@ -474,4 +514,15 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
             "gl_mesh_uv_max": float(err.max()) if err.size else None,
         }
 
-    return cache.json("floor", inputs, FLOOR_SOURCES, compute)
+    return cache.json("floor", inputs, FLOOR_SOURCES, compute, validate=_check_floor)
+
+
+FLOOR_KEYS = ("scene", "view", "mesh_faces", "mesh_floor_max", "mesh_floor_mean",
+              "truth_covered_px", "gl_mesh_coverage_mismatch", "gl_mesh_uv_p95",
+              "gl_mesh_uv_max")
+
+
+def _check_floor(value: Any) -> None:
+    """Schema of a cached reference floor (raises BadEntry: it is measured again)."""
+    require_keys(value, FLOOR_KEYS, "floor")
+    require_numbers(value, FLOOR_KEYS[2:], "floor")

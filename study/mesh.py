@@ -439,7 +439,7 @@ def build_mesh(
 
     inputs = mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
     key = cache.key("mesh", inputs, MESH_SOURCES)
-    found = cache.load_arrays("mesh", key)
+    found = cache.load_arrays("mesh", key, required=(*_ARRAY_NAMES, "stats_json"))
     if found is not None:
         try:
             stats = json.loads(str(found.pop("stats_json")))

@@ -25,7 +25,15 @@ import numpy as np
 
 from study import __version__, drive, metrics
 from study import buffers as buffers_mod
-from study.cache import Cache, atomic_path, hash_inputs, write_text_atomic
+from study.cache import (
+    BadEntry,
+    Cache,
+    atomic_path,
+    hash_inputs,
+    require_keys,
+    require_numbers,
+    write_text_atomic,
+)
 from study.scene import Preset, load_preset
 
 IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
@@ -178,6 +186,29 @@ def _curved_methods(preset: Preset, methods, steps, method_names: list[str],
     return names, n_steps
 
 
+def check_row(row: Any) -> None:
+    """Schema of a cached results row (raises BadEntry: the render is done again): every
+    identity, metric and provenance column, metrics numbers or empty."""
+    require_keys(row, IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + PROVENANCE_COLUMNS, "row")
+    require_numbers(row, metrics.METRIC_COLUMNS + CURVED_COLUMNS + ("elevation", "azimuth"),
+                    "row")
+    for k in ("scene", "view", "method", "params"):
+        if not isinstance(row[k], str):
+            raise BadEntry(f"row: {k} = {row[k]!r} is not a string")
+    if not isinstance(row.get("angle_bins", []), list):
+        raise BadEntry("row: angle_bins is not a list")
+
+
+def check_flat_reference(value: Any) -> None:
+    """Schema of a cached flat-patch reference: a list of per-angle dicts."""
+    if not isinstance(value, list) or not value:
+        raise BadEntry("flat_ref: expected a non-empty list")
+    keys = ("angle", "uv_err_mean", "sil_false_px", "sil_hole_px")
+    for item in value:
+        require_keys(item, keys, "flat_ref")
+        require_numbers(item, keys, "flat_ref")
+
+
 def row_key(cache: Cache, setting: drive.Setting, job: Job) -> str:
     import pom_gl
 
@@ -268,7 +299,7 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     truth = None
     for job in jobs:
         key = row_key(cache, setting, job)
-        row = cache.load_json("row", key)
+        row = cache.load_json("row", key, validate=check_row)
         if row is not None:
             cache.hits["row"] += 1
             stats.rows_cached += 1
@@ -351,7 +382,8 @@ def flat_reference(setting: drive.Setting, job: Job, cache: Cache) -> list[dict[
     sources = [*FLAT_REF_SOURCES, *pom_gl.method_info(job.method).sources]
     return cache.json("flat_ref", inputs, sources, lambda: curved.flat_patch_by_view_angle(
         drive.renderer(), depth, scene.depth_scale, angles, method=job.method,
-        params=job.params_dict() or None, patch_size=patch_size, cache=cache))
+        params=job.params_dict() or None, patch_size=patch_size, cache=cache),
+        validate=check_flat_reference)
 
 
 def angle_rows(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarray],
@@ -548,7 +580,7 @@ def main(args) -> int:
     preset = load_preset(args.preset)
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     plan = build_plan(preset, args.scenes, args.methods, args.steps)
-    choice = active_variant()
+    choice = active_variant(cache)
     print(choice.line())
     if args.dry_run:
         print(describe_plan(plan, cache))

@@ -409,7 +409,7 @@ def render_truth(
     }
     if cache is not None:
         key = cache.key("truth", inputs, TRUTH_SOURCES)
-        found = cache.load_arrays("truth", key)
+        found = cache.load_arrays("truth", key, required=("meta_json", "coverage"))
         if found is not None:
             try:
                 meta = json.loads(str(found.pop("meta_json")))

@@ -5,8 +5,10 @@ Order: ``$POM_STUDY_VARIANT`` if set; ``cuda_ad_rgb`` where a CUDA device answer
 that drjit supports; else ``scalar_rgb`` with a one-line notice saying why.
 
 Every probe runs in a **subprocess**: drjit with an unsupported libLLVM (Debian 12's LLVM 15)
-aborts the whole process with SIGABRT, which cannot be caught. The probe result is kept in a
-small file keyed by the library files and package versions, so later runs do not pay for it.
+aborts the whole process with SIGABRT, which cannot be caught. The probe result is a cache
+entry (kind ``variant``) keyed by the library files and package versions, kept in the cache
+the command uses (``--cache-dir``; nowhere with ``--no-cache``), so later runs do not pay
+for it.
 
 Call :func:`mitsuba` to get the module with the variant set; never ``import mitsuba``
 elsewhere before it, because ``DRJIT_LIBLLVM_PATH`` must be set before the import.
@@ -17,13 +19,15 @@ from __future__ import annotations
 import glob
 import hashlib
 import importlib.metadata
-import json
 import os
 import re
 import subprocess
 import sys
 from dataclasses import dataclass
-from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from study.cache import Cache
 
 SUPPORTED_LLVM_MIN = 16  # drjit 1.5 refuses < 15 and aborts on 15
 LLVM_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib")
@@ -115,9 +119,17 @@ def probe(variant: str, llvm_path: str | None = None, timeout_s: float = 120.0) 
     return False, f"probe of {variant} failed ({how}): {last[:160]}"
 
 
-def _probe_cache_file() -> Path:
-    root = os.environ.get("POM_STUDY_CACHE") or os.path.join(os.getcwd(), ".cache")
-    return Path(root) / "variant_probe.json"
+VARIANT_SOURCES = ("study/variant.py",)
+
+
+def _check_choice(value: Any) -> None:
+    """Schema of a cached probe result (raises on a bad one: it is probed again)."""
+    from study.cache import BadEntry, require_keys
+
+    require_keys(value, ("name", "llvm_path", "reason"), "variant probe")
+    if value["name"] not in KNOWN_VARIANTS or not isinstance(value["reason"], str) or not \
+            isinstance(value["llvm_path"], (str, type(None))):
+        raise BadEntry(f"variant probe: not a choice: {value!r}")
 
 
 def _fingerprint(paths: list[str]) -> str:
@@ -141,8 +153,9 @@ def _cuda_present() -> bool:
     return os.path.exists("/dev/nvidia0") or os.path.exists("/dev/nvidiactl")
 
 
-def select_variant(use_cache: bool = True) -> VariantChoice:
-    """Decide the variant without importing mitsuba in this process."""
+def select_variant(use_cache: bool = True, cache: Cache | None = None) -> VariantChoice:
+    """Decide the variant without importing mitsuba in this process. The probe's result is
+    kept in ``cache`` (default: the default cache; a disabled one keeps nothing)."""
     override = os.environ.get("POM_STUDY_VARIANT", "").strip()
     candidates = llvm_candidates()
     if override:
@@ -154,25 +167,20 @@ def select_variant(use_cache: bool = True) -> VariantChoice:
         llvm = candidates[0] if override == "llvm_ad_rgb" and candidates else None
         return VariantChoice(override, llvm, "set by POM_STUDY_VARIANT")
 
-    key = _fingerprint(candidates)
-    cache_file = _probe_cache_file()
-    if use_cache:
-        try:
-            cached = json.loads(cache_file.read_text())
-            if cached.get("key") == key:
-                return VariantChoice(cached["name"], cached["llvm_path"], cached["reason"])
-        except (OSError, ValueError, KeyError):
-            pass
+    if not use_cache:
+        return _probe_all(candidates)
+    from study.cache import Cache, CacheError
 
+    store = cache if cache is not None else Cache()
+    key = store.key("variant", {"fingerprint": _fingerprint(candidates)}, VARIANT_SOURCES)
+    cached = store.load_json("variant", key, validate=_check_choice)
+    if cached is not None:
+        return VariantChoice(cached["name"], cached["llvm_path"], cached["reason"])
     choice = _probe_all(candidates)
-    if use_cache:
-        try:
-            cache_file.parent.mkdir(parents=True, exist_ok=True)
-            tmp = cache_file.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_text(json.dumps({"key": key, **choice.__dict__}))
-            os.replace(tmp, cache_file)
-        except OSError:
-            pass
+    try:
+        store.save_json("variant", key, dict(choice.__dict__))
+    except CacheError:
+        pass  # a read-only cache: probe again next time (the products' writes will say so)
     return choice
 
 
@@ -198,11 +206,12 @@ def _probe_all(candidates: list[str]) -> VariantChoice:
 _ACTIVE: VariantChoice | None = None
 
 
-def active_variant() -> VariantChoice:
-    """The variant of this process, chosen once (and printed once to stderr)."""
+def active_variant(cache: Cache | None = None) -> VariantChoice:
+    """The variant of this process, chosen once (and printed once to stderr). The first
+    call decides; commands pass their cache so the probe's result is kept there."""
     global _ACTIVE
     if _ACTIVE is None:
-        _ACTIVE = select_variant()
+        _ACTIVE = select_variant(cache=cache)
         if _ACTIVE.llvm_path:
             os.environ["DRJIT_LIBLLVM_PATH"] = _ACTIVE.llvm_path
         if _ACTIVE.name == "scalar_rgb" and "POM_STUDY_VARIANT" not in os.environ:
