@@ -353,7 +353,8 @@ def _run(preset: Path, cache: Path, results: Path) -> str:
     proc = subprocess.run(
         [sys.executable, "-m", "study.cli", "run", "--preset", str(preset), "--results",
          str(results), "--cache-dir", str(cache), "--no-report"],
-        capture_output=True, text=True, timeout=600, cwd=preset.parent)
+        capture_output=True, text=True, timeout=600, cwd=preset.parent,
+        env=dict(os.environ, PYTHONPATH=str(REPO)))  # this tree's code, from another folder
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
     return proc.stdout
