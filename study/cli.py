@@ -77,6 +77,14 @@ def positive_float(text: str) -> float:
     return value
 
 
+def elevation(text: str) -> float:
+    """An argparse type: a view elevation in degrees, in (0, 90]."""
+    value = positive_float(text)
+    if value > 90:
+        raise argparse.ArgumentTypeError(f"{text}: expected an elevation in (0, 90] degrees")
+    return value
+
+
 def _not_yet(verb: str) -> Callable[[argparse.Namespace], int]:
     def handler(_args: argparse.Namespace) -> int:
         print(f"pom-study {verb}: not implemented yet; it arrives with {NOT_YET[verb]}.",
@@ -234,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
                    help="step counts (default: the preset's)")
-    p.add_argument("--elevations", nargs="+", type=positive_float, default=None,
+    p.add_argument("--elevations", nargs="+", type=elevation, default=None,
                    help="replace the views' elevations (default: the preset's views)")
     p.add_argument("--size", type=int_in(1, 8192), default=256, help="image width = height, pixels")
     p.add_argument("--repeats", type=int_in(1), default=5, help="timed frames per render (median)")
@@ -246,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
                    default=list(bench_defaults.RATIO_RESOLUTIONS),
                    help="heightfield resolutions of the fetch-ratio sweep (POM against the "
                         "accelerated methods; none: skip it)")
-    p.add_argument("--ratio-elevations", nargs="+", type=positive_float,
+    p.add_argument("--ratio-elevations", nargs="+", type=elevation,
                    default=list(bench_defaults.RATIO_ELEVATIONS),
                    help="view elevations of the fetch-ratio sweep")
     p.add_argument("--cone-max-resolution", type=int_in(1, 8192),

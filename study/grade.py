@@ -30,7 +30,9 @@ from __future__ import annotations
 import html
 import json
 import math
+import sys
 import tempfile
+import textwrap
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -1038,7 +1040,12 @@ def main(args) -> int:
     else:
         print(format_text(g))
         print(f"feedback page: {g.page} ({g.seconds:.1f} s)")
-    return 0 if g.status == "graded" else 1
+    if g.status != "graded":  # the grade (0 points, the page) is written; the exit says why
+        why = " ".join(" ".join(g.messages).split()) or g.status
+        print(f"pom-study: error: {g.file}: {g.status}: {textwrap.shorten(why, 600)}",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def default_out(file: str) -> Path:

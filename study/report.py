@@ -202,9 +202,34 @@ def _savefig(fig, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     path.parent.mkdir(parents=True, exist_ok=True)
+    for ax in fig.axes:
+        _no_empty_log_axis(ax)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     plt.close(fig)
+
+
+def _no_empty_log_axis(ax) -> None:
+    """A log axis without one positive value (a view that sees nothing: every error is
+    empty) cannot be drawn; make it linear and say so on the plot."""
+    xs, ys = [], []
+    for line in ax.get_lines():
+        xs.append(np.asarray(line.get_xdata(), dtype=float).ravel())
+        ys.append(np.asarray(line.get_ydata(), dtype=float).ravel())
+    for coll in ax.collections:
+        offsets = np.asarray(coll.get_offsets(), dtype=float).reshape(-1, 2)
+        xs.append(offsets[:, 0])
+        ys.append(offsets[:, 1])
+    empty = False
+    for scale, values, setter in ((ax.get_xscale(), xs, ax.set_xscale),
+                                  (ax.get_yscale(), ys, ax.set_yscale)):
+        data = np.concatenate(values) if values else np.zeros(0)
+        if scale == "log" and not np.any(np.isfinite(data) & (data > 0)):
+            setter("linear")
+            empty = True
+    if empty:
+        ax.text(0.5, 0.5, "no data to draw", transform=ax.transAxes, ha="center",
+                va="center", fontsize=8, color="0.4")
 
 
 # -- figures -----------------------------------------------------------------------------
@@ -1113,5 +1138,5 @@ def main(args) -> int:
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
                                 f"{args.preset}` first)", str(results / "results.parquet"))
     write_report(results, output_dir(args.report_dir, "--report-dir"), cache=cache,
-                 preset_name=args.preset)
+                 preset_name=args.preset if Path(args.preset).suffix == ".toml" else None)
     return 0

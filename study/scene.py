@@ -453,7 +453,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     top = _check_table(
         {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
     )
-    name = _safe_name(top["name"], f"{where}: name") if top["name"] else _safe_name(
+    name = _safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
         path.stem, f"{where}: name (from the file name; set `name = ...`)")
 
     if "heightfield" not in data:
@@ -648,7 +648,8 @@ PRESET_KEYS = {
     "description": Field("str", ""),
     "scenes": Field("list[str]", required=True),
     "methods": Field("list[str]", required=True),
-    "steps": Field("list[int]", (1, 2, 4, 8, 16, 32, 64, 128, 256), lo=1, hi=4096),
+    # the upper bound is each method's own (POM_MAX_STEPS): checked when the plan is built
+    "steps": Field("list[int]", (1, 2, 4, 8, 16, 32, 64, 128, 256), lo=1),
     "adaptive": Field("bool", True),
     "resolution": Field("int", lo=1, hi=8192),
     "heightfield_resolution": Field("int", lo=1, hi=8192),
@@ -656,7 +657,7 @@ PRESET_KEYS = {
     "shadow_rays": Field("int", 64, lo=1, hi=4096),
     "mesh_refine": Field("int", 1, lo=1, hi=4),
     "curved_methods": Field("list[str]"),
-    "curved_steps": Field("list[int]", lo=1, hi=4096),
+    "curved_steps": Field("list[int]", lo=1),
 }
 VIEW_GRID_KEYS = {
     "elevations": Field("list[float]", lo=0.0, hi=90.0, lo_open=True, required=True),
@@ -703,7 +704,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
         except SceneError as exc:
             raise SceneError(f"{where}: scenes: {exc}") from None
     return Preset(
-        name=_safe_name(top["name"], f"{where}: name") if top["name"] else _safe_name(
+        name=_safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
             path.stem, f"{where}: name (from the file name; set `name = ...`)"),
         path=path,
         scenes=top["scenes"],

@@ -202,7 +202,7 @@ BAD: list[Bad] = [
     # -- presets -------------------------------------------------------------------------
     Bad("preset_zero_steps", {"s.toml": GOOD_SCENE, "p.toml": lambda p: p.write_text(
         preset_text(p.parent, "steps = [8, 0]\n"))}, _preset, SceneError,
-        ["{tmp}/p.toml", "steps[1] = 0", "an integer in [1, 4096]"], RUN),
+        ["{tmp}/p.toml", "steps[1] = 0", "an integer in [1, inf]"], RUN),
     Bad("preset_unknown_key", {"s.toml": GOOD_SCENE, "p.toml": lambda p: p.write_text(
         preset_text(p.parent, "stepz = [8]\n"))}, _preset, SceneError,
         ["{tmp}/p.toml", "unknown key 'stepz'", "did you mean 'steps'"], RUN),
@@ -525,3 +525,496 @@ def test_a_run_killed_mid_sweep_resumes_to_the_same_table(tmp_path: Path) -> Non
     b = pd.read_csv(tmp_path / "results_fresh" / "tiny_kill" / "results.csv").drop(columns=TIMING)
     pd.testing.assert_frame_equal(a, b)
     assert len(a) == total
+
+
+# -- the command-line table: every verb, one bad input each ------------------------------------
+#
+# Each case below is a whole `pom-study ...` command in this process (cwd: the case's own
+# folder, so an escaping write would land there and be seen). It must exit non-zero with
+# exactly one `pom-study: error:` line, the last on stderr, holding every fragment; no
+# traceback; nothing half-written; and a good render afterwards, with the same cache, works.
+
+INTERFACE = ("vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) { return vec3(uv, 0.0); }\n"
+             "float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) "
+             "{ return 1.0; }\n")
+SYNTAX_ERROR = INTERFACE.replace("return vec3(uv, 0.0);", "return vec3(uv, 0.0) + ;")
+SAMPLER = "uniform sampler2D heights;\n" + INTERFACE
+PRESET = 'kind = "preset"\nscenes = ["{tmp}/s.toml"]\nmethods = ["pom"]\nsteps = [2, 8]\n'
+
+
+@dataclass
+class Cli:
+    """One bad command line: ``files`` written into the case's folder (text with ``{tmp}``
+    filled, or a writer), ``args`` (``{tmp}`` filled), the ``fragments`` the error line must
+    hold, environment variables to set, and an optional monkeypatch."""
+
+    id: str
+    files: dict[str, str | Callable[[Path], None]]
+    args: list[str]
+    fragments: list[str]
+    env: dict[str, str] = field(default_factory=dict)
+    patch: Callable[[pytest.MonkeyPatch], None] | None = None
+
+
+def scene(old: str = "", new: str = "", extra: str = "") -> dict[str, str]:
+    """Files of a case whose scene is GOOD_SCENE with ``old`` replaced by ``new``."""
+    assert old in GOOD_SCENE
+    return {"s.toml": (GOOD_SCENE.replace(old, new, 1) if old else GOOD_SCENE) + extra}
+
+
+def preset(old: str = "", new: str = "", extra: str = "") -> dict[str, str]:
+    """Files of a case with the good scene and a preset of it, ``old`` replaced by ``new``."""
+    assert old in PRESET
+    return {"s.toml": GOOD_SCENE,
+            "p.toml": (PRESET.replace(old, new, 1) if old else PRESET) + extra}
+
+
+def _file(path: Path) -> None:
+    path.write_text("I am a file\n")
+
+
+def _low_memory(mp: pytest.MonkeyPatch) -> None:
+    from study import budget
+
+    mp.setattr(budget, "available_bytes", lambda: 4 * 2**30)  # 4 GiB, on any machine
+
+
+def _fresh_variant(mp: pytest.MonkeyPatch) -> None:
+    from study import variant
+
+    mp.setattr(variant, "_ACTIVE", None)  # choose again, under the case's environment
+
+
+def _corrupt_results(tmp: Path) -> None:
+    d = tmp / "res" / "p"
+    d.mkdir(parents=True)
+    (d / "results.parquet").write_bytes(b"PAR1 this is not parquet")
+
+
+def _foreign_results(tmp: Path) -> None:
+    d = tmp / "res" / "p"
+    d.mkdir(parents=True)
+    pd.DataFrame({"a": [1, 2]}).to_parquet(d / "results.parquet")
+
+
+def _decoy(path: Path) -> None:
+    (path / "x").mkdir(parents=True)
+    (path / "x" / "ch1.tex").write_text("thesis\n")
+
+
+R = ["render", S, "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"]
+T = ["truth", S, "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"]
+DRY = ["run", "--preset", "{tmp}/p.toml", "--dry-run", "--results", "{tmp}/out",
+       "--cache-dir", "{tmp}/cache"]
+RUN_REAL = ["run", "--preset", "{tmp}/p.toml", "--results", "{tmp}/out", "--report-dir",
+            "{tmp}/out/report", "--cache-dir", "{tmp}/cache"]
+P = "{tmp}/p.toml"
+
+
+def name_cases() -> list[Cli]:
+    """Item 2: names become path components; absolute, .., empty, separators refused."""
+    bad = {"abs": "/tmp/x/ABS", "dotdot": "../../../x", "empty": "", "sep": "a/b",
+           "dot": ".", "hidden": ".x", "newline": "a\\nb", "long": "n" * 65}
+    out = []
+    for k, v in bad.items():
+        shown = v.replace("\\n", "\\\\n") if k == "newline" else v
+        out += [
+            Cli(f"scene_name_{k}", scene(extra="") | {"s.toml": f'name = "{v}"\n' + GOOD_SCENE},
+                R, [S, f"name = {shown!r}", "a plain name"]),
+            Cli(f"view_name_{k}", scene('name = "v"', f'name = "{v}"'), R,
+                [S, f"views[0].name = {shown!r}", "a plain name"]),
+        ]
+        if k in ("abs", "dotdot", "empty", "sep"):
+            out += [
+                Cli(f"light_name_{k}", scene('name = "sun"', f'name = "{v}"'), R,
+                    [S, f"lights[0].name = {shown!r}", "a plain name"]),
+                Cli(f"preset_name_{k}", preset(extra=f'name = "{v}"\n'), DRY,
+                    [P, f"name = {shown!r}", "a plain name"]),
+            ]
+    out.append(Cli("scene_file_name_with_space", {"my scene.toml": GOOD_SCENE},
+                   ["render", "{tmp}/my scene.toml", "--out", "{tmp}/out"],
+                   ["{tmp}/my scene.toml", "from the file name", "set `name = ...`"]))
+    return out
+
+
+def param_cases() -> list[Cli]:
+    """Item 5: a parameter out of its range is refused where it is parsed."""
+    def render(*pairs: str, method: str = "pom") -> list[str]:
+        return R + ["--method", method] + [a for p in pairs for a in ("--param", p)]
+
+    return [
+        Cli("param_steps_over_cap", scene(), render("steps=4000"),
+            ["--param", "'steps' = 4000", "[0, 1024]"]),
+        Cli("param_steps_negative", scene(), render("steps=-1"),
+            ["--param", "'steps' = -1", "[0, 1024]"]),
+        Cli("param_steps_3e9", scene(), render("steps=3e9"),
+            ["--param", "'steps' = 3000000000.0", "a GL int"]),
+        Cli("param_steps_fraction", scene(), render("steps=1.5"),
+            ["--param", "'steps' = 1.5", "an integer"]),
+        Cli("param_steps_bool", scene(), render("steps=true"),
+            ["--param", "'steps' = True", "an integer"]),
+        Cli("param_steps_nan", scene(), render("steps=NaN"), ["--param", "'steps' = nan"]),
+        Cli("param_bias_negative", scene(), render("shadow_bias=-0.1"),
+            ["'shadow_bias' = -0.1", "[0, 1]"]),
+        Cli("param_bias_infinite", scene(), render("shadow_bias=Infinity"),
+            ["'shadow_bias' = inf", "a finite number"]),
+        Cli("param_min_over_max", scene(), render("min_steps=40", "max_steps=10"),
+            ["min_steps = 40 > max_steps = 10"]),
+        Cli("param_shadow_steps_zero", scene(), render("shadow_steps=0"),
+            ["'shadow_steps' = 0", "[1, 1024]"]),
+        Cli("param_binary_steps_over", scene(), render("binary_steps=33", method="relief"),
+            ["'relief'", "'binary_steps' = 33", "[0, 32]"]),
+        Cli("param_refine_steps_negative", scene(),
+            render("refine_steps=-1", method="relaxed_cone"),
+            ["'relaxed_cone'", "'refine_steps' = -1", "[0, 32]"]),
+        Cli("param_unknown_for_method", scene(), render("binary_steps=3", method="steep"),
+            ["'steep' has no parameter 'binary_steps'"]),
+        Cli("param_empty_value", scene(), render("steps="), ["--param 'steps='", "not a number"]),
+        Cli("param_no_equals", scene(), render("steps"), ["--param 'steps'", "NAME=VALUE"]),
+        Cli("param_empty_name", scene(), render("=3"), ["has no parameter ''"]),
+        Cli("run_steps_over_cap", preset(), DRY + ["--steps", "1024", "5000"],
+            ["--steps", "'steps' = 5000", "[0, 1024]"]),
+        Cli("run_steps_not_integer", preset(), DRY + ["--steps", "8.5"],
+            ["argument --steps", "'8.5'", "an integer"]),
+        Cli("preset_steps_over_cap", preset("[2, 8]", "[8, 2000]"), DRY,
+            [P, "steps", "'steps' = 2000", "[0, 1024]"]),
+        Cli("preset_steps_huge", preset("[2, 8]", "[8, 3000000000]"), DRY,
+            [P, "'steps' = 3000000000", "a GL int"]),
+        Cli("run_workers_negative", preset(), DRY + ["--workers", "-1"],
+            ["argument --workers", "-1", "an integer >= 0"]),
+        Cli("bench_repeats_zero", preset(), ["bench", "--preset", P, "--repeats", "0"],
+            ["argument --repeats", "0", "an integer >= 1"]),
+        Cli("bench_size_zero", preset(), ["bench", "--preset", P, "--size", "0"],
+            ["argument --size", "0", "[1, 8192]"]),
+        Cli("bench_threshold_negative", preset(), ["bench", "--preset", P, "--threshold", "-1"],
+            ["argument --threshold", "a finite number > 0"]),
+        Cli("bench_elevation_over_90", preset(), ["bench", "--preset", P, "--elevations", "95"],
+            ["argument --elevations", "95", "(0, 90]"]),
+        Cli("truth_spp_zero", scene(), T + ["--spp", "0"], ["argument --spp", "[1, 4096]"]),
+        Cli("stress_aux_budget_zero", {}, ["stress", "--aux-budget", "0"],
+            ["argument --aux-budget", "a finite number > 0"]),
+    ]
+
+
+def output_cases() -> list[Cli]:
+    """Item 7 (folders): an output path that is a file, under a file, or empty."""
+    f = {"afile": _file}
+    return [
+        Cli("render_out_is_file", scene() | f, R[:2] + ["--out", "{tmp}/afile"],
+            ["--out {tmp}/afile", "is a file, not a folder"]),
+        Cli("render_out_under_file", scene() | f, R[:2] + ["--out", "{tmp}/afile/sub"],
+            ["--out {tmp}/afile/sub", "{tmp}/afile is a file"]),
+        Cli("render_out_empty", scene(), R[:2] + ["--out", ""],
+            ["--out ''", "expected a folder name"]),
+        Cli("truth_out_is_file", scene() | f, T[:2] + ["--out", "{tmp}/afile"],
+            ["--out {tmp}/afile", "is a file, not a folder"]),
+        Cli("truth_out_empty", scene(), T[:2] + ["--out", ""], ["--out ''"]),
+        Cli("run_results_is_file", preset() | f,
+            ["run", "--preset", P, "--results", "{tmp}/afile", "--cache-dir", "{tmp}/cache"],
+            ["--results {tmp}/afile/p", "{tmp}/afile is a file"]),
+        Cli("run_report_dir_is_file", preset() | f,
+            ["run", "--preset", P, "--results", "{tmp}/out", "--report-dir", "{tmp}/afile",
+             "--cache-dir", "{tmp}/cache"], ["--report-dir {tmp}/afile", "is a file"]),
+        Cli("run_results_empty", preset(), ["run", "--preset", P, "--results", ""],
+            ["--results", "p"]),
+        Cli("report_dir_is_file", f | {"res/p/x": "x"},
+            ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/afile"],
+            ["{tmp}/res/p/results.parquet", "no results table"]),
+        Cli("check_out_is_file", f, ["check", "--out", "{tmp}/afile",
+                                     "--cache-dir", "{tmp}/cache"],
+            ["--out {tmp}/afile", "is a file"]),
+        Cli("grade_out_is_file", f, ["grade", "relief", "--out", "{tmp}/afile",
+                                     "--cache-dir", "{tmp}/cache"],
+            ["--out {tmp}/afile", "is a file"]),
+        Cli("bench_out_is_file", preset() | f, ["bench", "--preset", P, "--out", "{tmp}/afile"],
+            ["--out {tmp}/afile", "is a file"]),
+        Cli("bench_figures_is_file", preset() | f,
+            ["bench", "--preset", P, "--out", "{tmp}/out", "--figures", "{tmp}/afile"],
+            ["--figures {tmp}/afile", "is a file"]),
+        Cli("stress_out_is_file", f, ["stress", "--quick", "--out", "{tmp}/afile"],
+            ["--out {tmp}/afile", "is a file"]),
+    ]
+
+
+def shader_cases() -> list[Cli]:
+    """Item 7 (shaders) and item 3 (the sandbox), through every verb that takes a file."""
+    bad = {"bad.glsl": SYNTAX_ERROR, "samp.glsl": SAMPLER}
+    return [
+        Cli("render_syntax_error", scene() | bad, R + ["--method", "{tmp}/bad.glsl"],
+            ["{tmp}/bad.glsl:1:", "syntax error"]),
+        Cli("render_sampler", scene() | bad, R + ["--method", "{tmp}/samp.glsl"],
+            ["{tmp}/samp.glsl:1", "sampler2D"]),
+        Cli("render_missing_method_file", scene(), R + ["--method", "{tmp}/none.glsl"],
+            ["{tmp}/none.glsl", "does not exist"]),
+        Cli("run_syntax_error", preset() | bad, RUN_REAL + ["--methods", "{tmp}/bad.glsl"],
+            ["{tmp}/bad.glsl:1:", "syntax error"]),
+        Cli("run_sampler", preset() | bad, DRY + ["--methods", "{tmp}/samp.glsl"],
+            ["{tmp}/samp.glsl:1", "sampler2D"]),
+        Cli("run_unknown_method", preset(), DRY + ["--methods", "pomm"],
+            ["unknown method 'pomm'", "did you mean 'pom'"]),
+        Cli("stress_syntax_error", bad, ["stress", "--quick", "--families", "steps", "--methods",
+                                         "{tmp}/bad.glsl", "--out", "{tmp}/out"],
+            ["{tmp}/bad.glsl:1:", "syntax error"]),
+        Cli("stress_sampler", bad, ["stress", "--quick", "--methods", "{tmp}/samp.glsl",
+                                    "--out", "{tmp}/out"], ["{tmp}/samp.glsl:1", "sampler2D"]),
+        Cli("stress_unknown_family", {}, ["stress", "--families", "nope", "--out", "{tmp}/out"],
+            ["--families nope", "unknown family"]),
+        Cli("check_syntax_error", bad, ["check", "--method-file", "pom={tmp}/bad.glsl",
+                                        "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/bad.glsl:1:", "syntax error"]),
+        Cli("check_sampler", bad, ["check", "--method-file", "pom={tmp}/samp.glsl",
+                                   "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/samp.glsl:1", "sampler2D"]),
+        Cli("check_method_file_no_name", bad, ["check", "--method-file", "{tmp}/bad.glsl"],
+            ["--method-file", "NAME=PATH"]),
+        Cli("check_method_file_not_in_suite", bad,
+            ["check", "--method-file", "bump={tmp}/samp.glsl"], ["--method-file", "bump"]),
+        Cli("grade_syntax_error", bad, ["grade", "{tmp}/bad.glsl", "--out", "{tmp}/g",
+                                        "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/bad.glsl", "does not compile", "syntax error"]),
+        Cli("grade_sampler", bad, ["grade", "{tmp}/samp.glsl", "--out", "{tmp}/g",
+                                   "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/samp.glsl", "refused", "sampler2D"]),
+        Cli("grade_include_absolute", {"m.glsl": '#include "/etc/hostname"\n' + INTERFACE},
+            ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/m.glsl:1", "refused", "/etc/hostname"]),
+        Cli("grade_include_dotdot", {"m.glsl": '#include "../../../etc/hostname"\n' + INTERFACE},
+            ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"],
+            ["{tmp}/m.glsl:1", "refused", "../../../etc/hostname"]),
+        Cli("render_include_absolute", scene() | {"m.glsl": '#include "/etc/passwd"\n' + INTERFACE},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl:1", "/etc/passwd"]),
+        Cli("render_macro_loop", scene() | {"m.glsl": "#define LOOP for\n" + INTERFACE},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl:1", "for"]),
+        Cli("render_binary_method", scene() | {"m.glsl": lambda p: p.write_bytes(b"\x7fELF\x00")},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl", "binary"]),
+        Cli("render_not_utf8_method",
+            scene() | {"m.glsl": lambda p: p.write_bytes(INTERFACE.encode() + b"\xff\xfe\n")},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl", "UTF-8"]),
+        Cli("render_oversized_method",
+            scene() | {"m.glsl": lambda p: p.write_text(INTERFACE + "// x\n" * 60000)},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl", "262144"]),
+        Cli("render_no_interface", scene() | {"m.glsl": "float f() { return 1.0; }\n"},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl", "must define", "parallax"]),
+        Cli("render_uniform_without_default",
+            scene() | {"m.glsl": "uniform int steps;\n" + INTERFACE},
+            R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl:1", "with a default"]),
+    ]
+
+
+def cache_and_env_cases() -> list[Cli]:
+    """Items 1, 7 and 8: the cache, the variant, the scheduler, results files, memory."""
+    big_view = scene("width = 16\nheight = 16", "width = 8192\nheight = 8192")
+    return [
+        Cli("cache_clear_decoy", {"decoy": _decoy}, ["cache", "clear", "--cache-dir", "{tmp}/decoy"],
+            ["{tmp}/decoy", "not a pom-study cache"]),
+        Cli("cache_clear_on_file", {"afile": _file}, ["cache", "clear", "--cache-dir", "{tmp}/afile"],
+            ["{tmp}/afile", "is a file"]),
+        Cli("cache_info_on_file", {"afile": _file}, ["cache", "info", "--cache-dir", "{tmp}/afile"],
+            ["{tmp}/afile", "is a file"]),
+        Cli("render_into_foreign_folder", scene() | {"mine/notes.txt": "mine\n"},
+            R[:4] + ["--cache-dir", "{tmp}/mine"], ["{tmp}/mine", "not a pom-study cache"]),
+        Cli("cache_unknown_action", {}, ["cache", "frob"], ["argument action", "'frob'"]),
+        Cli("variant_cuda_without_cuda", scene(), T, ["cuda_ad_rgb", "does not work here",
+                                                      "POM_STUDY_VARIANT"],
+            env={"POM_STUDY_VARIANT": "cuda_ad_rgb"}, patch=_fresh_variant),
+        Cli("variant_unknown", scene(), T, ["POM_STUDY_VARIANT='optix'", "expected one of"],
+            env={"POM_STUDY_VARIANT": "optix"}, patch=_fresh_variant),
+        Cli("scheduler_refused", preset(), RUN_REAL + ["--scheduler", "tcp://127.0.0.1:1"],
+            ["--scheduler tcp://127.0.0.1:1", "cannot connect", "refused"]),
+        Cli("scheduler_not_an_address", preset(), RUN_REAL + ["--scheduler", "nowhere"],
+            ["--scheduler nowhere", "tcp://host:port"]),
+        Cli("report_corrupt_parquet", {"res": lambda p: _corrupt_results(p.parent)},
+            ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/out"],
+            ["{tmp}/res/p/results.parquet", "cannot read it"]),
+        Cli("report_foreign_parquet", {"res": lambda p: _foreign_results(p.parent)},
+            ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/out"],
+            ["{tmp}/res/p/results.parquet", "not a pom-study results table"]),
+        Cli("report_no_results", {}, ["report", "--preset", "p", "--results", "{tmp}/res",
+                                      "--report-dir", "{tmp}/out"],
+            ["{tmp}/res/p/results.parquet", "no results table"]),
+        Cli("report_preset_escapes", {}, ["report", "--preset", "../../x", "--results",
+                                          "{tmp}/res", "--report-dir", "{tmp}/out"],
+            ["--preset", "'x'"]),
+        Cli("render_view_too_big_for_memory", big_view, R,
+            [S, "a 8192 x 8192 view", "needs about", "GiB available"], patch=_low_memory),
+        Cli("truth_view_too_big_for_memory", big_view, T,
+            [S, "the truth of a 8192 x 8192 view", "needs about"], patch=_low_memory),
+        Cli("truth_map_too_big_for_memory", scene("resolution = 16", "resolution = 8192"), T,
+            [S, "8192 x 8192 map", "triangles", "needs about"], patch=_low_memory),
+        Cli("cylinder_segments_too_big_for_memory",
+            scene(extra='[surface]\nkind = "cylinder"\nsegments = [8192, 8192]\n'), T,
+            [S, "cylinder segments [8192, 8192]", "needs about"], patch=_low_memory),
+        Cli("run_view_too_big_for_memory", preset() | big_view, RUN_REAL,
+            ["a 8192 x 8192 view", "needs about"], patch=_low_memory),
+        Cli("unknown_verb", {}, ["frobnicate"], ["invalid choice: 'frobnicate'"]),
+        Cli("render_without_out", scene(), ["render", S], ["--out", "required"]),
+        Cli("render_unknown_scene", {}, ["render", "no_such_scene", "--out", "{tmp}/out"],
+            ["no scene named 'no_such_scene'"]),
+        Cli("run_unknown_preset", {}, ["run", "--preset", "no_such_preset", "--dry-run"],
+            ["no scene named 'no_such_preset'"]),
+        Cli("run_scene_file_as_preset", {"s.toml": GOOD_SCENE},
+            ["run", "--preset", S, "--dry-run"], [S, "not a preset"]),
+        Cli("render_preset_as_scene", preset(), ["render", P, "--out", "{tmp}/out"],
+            [P, "is a preset, not a scene"]),
+        Cli("render_unknown_light", scene(), R + ["--light", "moon"],
+            [S, "no light named 'moon'"]),
+    ]
+
+
+def scene_cases() -> list[Cli]:
+    """More scene and preset keys: type, range and rule errors name file, key and value."""
+    rep = [
+        ("azimuth_over_360", "elevation = 45", "elevation = 45\nazimuth = 400",
+         ["views[0].azimuth = 400", "[-360, 360]"]),
+        ("view_height_negative", "height = 16", "height = -1", ["views[0].height = -1"]),
+        ("view_width_float", "width = 16", "width = 16.5", ["views[0].width = 16.5", "an integer"]),
+        ("view_fov_zero", "elevation = 45", "elevation = 45\nfov = 0", ["views[0].fov = 0"]),
+        ("view_fov_180", "elevation = 45", "elevation = 45\nfov = 180", ["views[0].fov = 180"]),
+        ("view_distance_negative", "elevation = 45", "elevation = 45\ndistance = -1",
+         ["views[0].distance = -1"]),
+        ("view_elevation_missing", "elevation = 45\n", "", ["views[0]", "'elevation'"]),
+        ("view_name_missing", 'name = "v"\n', "", ["views[0]", "'name'"]),
+        ("view_duplicate_name", "height = 16\n", 'height = 16\n[[views]]\nname = "v"\n'
+         "elevation = 30\n", ['views[1].name = "v"', "duplicate"]),
+        ("irradiance_zero", "elevation = 30", "elevation = 30\nirradiance = 0",
+         ["lights[0].irradiance = 0"]),
+        ("angular_radius_over", "elevation = 30", "elevation = 30\nangular_radius = 50",
+         ["lights[0].angular_radius = 50", "[0, 45]"]),
+        ("light_name_missing", 'name = "sun"\n', "", ["lights[0]", "'name'"]),
+        ("depth_scale_over_one", "0.08", "1.5", ["depth_scale = 1.5", "(0, 1]"]),
+        ("generator_unknown", 'generator = "sine"', 'generator = "sin"',
+         ['heightfield.generator = "sin"', "did you mean 'sine'"]),
+        ("two_map_sources", 'generator = "sine"', 'generator = "sine"\ntexture = "gravel"',
+         ["heightfield", "exactly one of"]),
+        ("texture_unknown", 'generator = "sine"', 'texture = "marble"',
+         ['heightfield.texture = "marble"', "brick"]),
+        ("seed_negative", "resolution = 16", "resolution = 16\nseed = -1",
+         ["heightfield.seed = -1"]),
+        ("generator_param_unknown", "resolution = 16",
+         "resolution = 16\n[heightfield.params]\nfrequenzy = 2", ["frequenzy"]),
+    ]
+    out = [Cli(f"scene_{k}", scene(old, new), R, [S, *frags]) for k, old, new, frags in rep]
+    extra = [
+        ("albedo_two_sources", '[albedo]\nconstant = [1, 1, 1]\nchecker = 4\n',
+         ["albedo", "exactly one of"]),
+        ("albedo_checker_zero", "[albedo]\nchecker = 0\n", ["albedo.checker = 0"]),
+        ("albedo_constant_out_of_range", "[albedo]\nconstant = [1, 2, 3]\n",
+         ["albedo.constant", "[0, 1]"]),
+        ("albedo_texture_unknown", '[albedo]\ntexture = "marble"\n', ['albedo.texture = "marble"']),
+        ("albedo_file_missing", '[albedo]\nfile = "nope.png"\n', ["albedo.file", "nope.png"]),
+        ("exercises_unknown_key", "[exercises]\nshadowz = true\n",
+         ["unknown key 'shadowz'", "did you mean 'shadows'"]),
+        ("exercises_not_bool", '[exercises]\nshadows = "yes"\n', ['exercises.shadows = "yes"']),
+        ("soft_shadows_hard_light", "[exercises]\nsoft_shadows = true\n",
+         ["soft_shadows", "angular_radius > 0"]),
+        ("surface_unknown_kind", '[surface]\nkind = "torus"\n', ['surface.kind = "torus"']),
+        ("surface_radius_zero", '[surface]\nkind = "cylinder"\nradius = 0\n',
+         ["surface.radius = 0"]),
+        ("surface_tiling_fraction", '[surface]\nkind = "cylinder"\ntiling = [1.5, 1]\n',
+         ["surface.tiling", "whole number"]),
+        ("surface_segments_few", '[surface]\nkind = "cylinder"\nsegments = [2, 1]\n',
+         ["surface.segments", "at least [3, 1]"]),
+        ("surface_patch_radius", '[surface]\nkind = "patch"\nradius = 2\n',
+         ["surface.radius = 2", "a patch takes no surface parameters"]),
+        ("surface_sphere_height", '[surface]\nkind = "sphere"\nheight = 2\n',
+         ["surface.height = 2", "only a cylinder"]),
+    ]
+    out += [Cli(f"scene_{k}", scene(extra=text), R, [S, *frags]) for k, text, frags in extra]
+    out += [
+        Cli("scene_no_lights_with_shadows", {"s.toml": GOOD_SCENE.split("[[lights]]")[0]
+                                             + "[exercises]\nshadows = true\n"},
+            R, [S, "exercises.shadows needs at least one [[lights]]"]),
+        Cli("scene_views_empty", {"s.toml": GOOD_SCENE.split("[[views]]")[0] + "views = []\n"},
+            R, [S, "[[views]] is empty"]),
+        Cli("scene_no_heightfield", {"s.toml": "depth_scale = 0.08\n[[views]]\nname = 'v'\n"
+                                     "elevation = 45\n"}, R, [S, "[heightfield]"]),
+        Cli("scene_invert_not_bool", {"s.toml": 'invert = "no"\n' + GOOD_SCENE}, R,
+            [S, 'invert = "no"', "true or false"]),
+        Cli("scene_patch_size_zero", {"s.toml": "patch_size = 0\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 0"]),
+        Cli("scene_patch_size_huge", {"s.toml": "patch_size = 1e5\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 100000.0"]),
+    ]
+    prep = [
+        ("scenes_empty", '["{tmp}/s.toml"]', "[]", ["scenes"]),
+        ("scenes_duplicate", '["{tmp}/s.toml"]', '["{tmp}/s.toml", "{tmp}/s.toml"]',
+         ["scenes[1]", "duplicate"]),
+        ("methods_duplicate", '["pom"]', '["pom", "pom"]', ["methods[1]", "duplicate"]),
+        ("methods_empty", '["pom"]', "[]", ["methods"]),
+        ("steps_float", "[2, 8]", "[2, 8.5]", ["steps[1] = 8.5", "an integer"]),
+        ("kind_missing", 'kind = "preset"\n', "", ["not a preset"]),
+    ]
+    out += [Cli(f"preset_{k}", preset(old, new), DRY, [P, *frags]) for k, old, new, frags in prep]
+    pextra = [
+        ("elevations_duplicate", "[view_grid]\nelevations = [45, 30, 45]\n",
+         ["view_grid.elevations[2] = 45.0", "duplicate"]),
+        ("azimuths_duplicate", "[view_grid]\nelevations = [45]\nazimuths = [0, 0]\n",
+         ["view_grid.azimuths[1] = 0.0", "duplicate"]),
+        ("mesh_refine_three", "mesh_refine = 3\n", ["mesh_refine = 3", "1, 2 or 4"]),
+        ("truth_spp_zero", "truth_spp = 0\n", ["truth_spp = 0"]),
+        ("shadow_rays_zero", "shadow_rays = 0\n", ["shadow_rays = 0"]),
+        ("resolution_zero", "resolution = 0\n", ["resolution = 0"]),
+        ("view_grid_unknown_key", "[view_grid]\nelevations = [45]\nfovv = 3\n",
+         ["unknown key 'fovv'", "did you mean 'fov'"]),
+        ("view_grid_width_zero", "[view_grid]\nelevations = [45]\nwidth = 0\n",
+         ["view_grid.width = 0"]),
+        ("curved_steps_over_cap", "curved_steps = [5000]\n", ["curved_steps"]),
+    ]
+    out += [Cli(f"preset_{k}", preset(extra=text), DRY, [P, *frags]) for k, text, frags in pextra]
+    return out
+
+
+CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
+                      *cache_and_env_cases(), *scene_cases()]
+
+
+def test_the_whole_table_has_150_cases():
+    ids = [c.id for c in BAD] + [c.id for c in CLI_BAD]
+    assert len(ids) >= 150, len(ids)
+    assert len(set(ids)) == len(ids), sorted({i for i in ids if ids.count(i) > 1})
+    verbs = {c.args[0] for c in CLI_BAD} | {c.cli[0] for c in BAD if c.cli}
+    assert verbs >= {"run", "render", "truth", "report", "check", "grade", "bench", "stress",
+                     "cache"}, verbs
+
+
+def build_cli_case(case: Cli, tmp: Path) -> None:
+    for name, what in case.files.items():
+        path = tmp / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if callable(what):
+            what(path)
+        else:
+            path.write_text(what.replace("{tmp}", str(tmp)))
+
+
+@pytest.mark.parametrize("case", CLI_BAD, ids=[c.id for c in CLI_BAD])
+def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> None:
+    build_cli_case(case, tmp_path)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    monkeypatch.chdir(tmp_path)
+    for k, v in case.env.items():
+        monkeypatch.setenv(k, v)
+    if case.patch:
+        case.patch(monkeypatch)
+    code = run_cli(fill(case.args, tmp_path))
+    err = capsys.readouterr().err
+    assert code != 0, err
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if "pom-study: error:" in ln]
+    assert len(lines) == 1 and err.rstrip("\n").splitlines()[-1].startswith(
+        "pom-study: error: "), err
+    for frag in fill(case.fragments, tmp_path):
+        assert frag in lines[0], f"{frag!r} not in {lines[0]!r}"
+    for path, data in before.items():  # nothing of the user's changed or went away
+        assert path.is_file() and path.read_bytes() == data, path
+    assert_nothing_half_written(tmp_path)
+    written = {p for p in tmp_path.rglob("*") if p.is_file()} - set(before)
+    stray = [p for p in written if not p.relative_to(tmp_path).parts[0] in ("cache", "g")]
+    assert not stray, stray  # only the cache (and a grade's page) may hold new files
+
+    monkeypatch.undo()  # the same cache serves a good render afterwards
+    (tmp_path / "good.toml").write_text(GOOD_SCENE)
+    code = run_cli(["render", str(tmp_path / "good.toml"), "--out", str(tmp_path / "good"),
+                    "--cache-dir", str(tmp_path / "cache")])
+    assert code == 0, capsys.readouterr().err
+    assert (tmp_path / "good" / "pom.exr").is_file()

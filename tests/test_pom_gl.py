@@ -90,7 +90,7 @@ def test_fetch_is_the_bilinear_surface_function(renderer, tmp_path):
 
 def test_param_types_are_checked(renderer):
     hf = renderer.heightfield(np.zeros((4, 4), np.float32))
-    with pytest.raises(pom_gl.ShaderError, match="must be int"):
+    with pytest.raises(pom_gl.ShaderError, match="8.5: expected an integer"):
         renderer.render(hf, **view_args(60, size=16), depth_scale=DS, method="steep",
                         params={"steps": 8.5})
     _, stats = renderer.render(hf, **view_args(60, size=16), depth_scale=DS, method="steep",
