@@ -132,12 +132,37 @@ class Camera:
         m[3, 2] = -1.0
         return m
 
-    def near_far(self, center: tuple[float, float, float], radius: float) -> tuple[float, float]:
-        """Clip planes that enclose a bounding sphere, with a floor on ``near``."""
+    def near_far(
+        self,
+        center: tuple[float, float, float],
+        radius: float,
+        box: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
+    ) -> tuple[float, float]:
+        """Clip planes that enclose a bounding sphere (``center``, ``radius``, world units).
+
+        ``near`` is the sphere's near side. Where the eye is near or inside the sphere, it
+        is :meth:`depth_floor` of ``box`` (the (lo, hi) corners of a box that holds all the
+        geometry), so a camera close to the surface keeps everything it sees in front of
+        the near plane at any world scale; without a box (or with the eye inside it) it is
+        ``far * 1e-4``. Both are relative to the scene, never an absolute length.
+        """
         dist = float(np.linalg.norm(np.subtract(center, self.eye)))
         far = dist + radius * 1.05
-        near = max(dist - radius * 1.05, far * 1e-4)
+        floor = 0.0 if box is None else self.depth_floor(*box)
+        near = max(dist - radius * 1.05, floor if floor > 0.0 else far * 1e-4)
         return near, far
+
+    def depth_floor(self, lo: tuple[float, float, float], hi: tuple[float, float, float]
+                    ) -> float:
+        """A lower bound on the eye-space depth (distance along the view axis) of every
+        point of the box [lo, hi] inside the view frustum, world units: the eye's distance
+        to the box times the cosine of the frustum's half-diagonal angle, halved for margin.
+        0 when the eye is inside the box."""
+        eye = np.asarray(self.eye, dtype=np.float64)
+        gap = np.maximum(np.maximum(np.subtract(lo, eye), np.subtract(eye, hi)), 0.0)
+        tan_half = math.tan(math.radians(self.fov_y_deg) / 2.0)
+        cos_diag = 1.0 / math.sqrt(1.0 + tan_half**2 * (1.0 + self.aspect**2))
+        return 0.5 * float(np.linalg.norm(gap)) * cos_diag
 
     def patch_matrices(self, depth_scale: float, patch_size: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -146,6 +171,14 @@ class Camera:
         radius = patch_size * math.sqrt(0.5 + depth_scale**2)
         near, far = self.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), radius)
         return self.view_matrix(), self.projection_matrix(near, far)
+
+    def scaled(self, factor: float) -> Camera:
+        """The same view of a world scaled by ``factor`` (eye and target times it)."""
+        return Camera(
+            eye=tuple(float(c) * factor for c in self.eye),
+            target=tuple(float(c) * factor for c in self.target),
+            up=self.up, fov_y_deg=self.fov_y_deg, width=self.width, height=self.height,
+        )
 
     # -- rays --------------------------------------------------------------------------
 
@@ -167,17 +200,22 @@ class Camera:
 
     # -- Mitsuba -----------------------------------------------------------------------
 
-    def mitsuba_sensor(self, mi, spp: int = 1, seed: int = 0) -> dict:
+    def mitsuba_sensor(self, mi, spp: int = 1, seed: int = 0,
+                       clip: tuple[float, float] | None = None) -> dict:
         """Mitsuba ``perspective`` sensor dict (``fov_axis = "y"``, box filter).
 
         ``mi`` is the mitsuba module with a variant set (see :mod:`study.variant`).
+        ``clip``: (near, far) clip distances in world units (:meth:`near_far`); by default
+        1e-4 and 1e4 times the eye's distance to the target (relative, as everything here).
         """
+        dist = float(np.linalg.norm(np.subtract(self.target, self.eye)))
+        near, far = clip if clip is not None else (1e-4 * dist, 1e4 * dist)
         return {
             "type": "perspective",
             "fov_axis": "y",
             "fov": float(self.fov_y_deg),
-            "near_clip": 1e-4,
-            "far_clip": 1e4,
+            "near_clip": float(near),
+            "far_clip": float(far),
             "to_world": mi.ScalarTransform4f().look_at(
                 origin=list(self.eye), target=list(self.target), up=list(self.up)
             ),

@@ -236,18 +236,43 @@ def clear_scene_memo() -> None:
 # -- geometry buffers ----------------------------------------------------------------------
 
 
+def normalized_frame(
+    mesh: DisplacedMesh, camera: Camera, scale: float
+) -> tuple[DisplacedMesh, Camera]:
+    """The mesh and the camera in units of ``scale`` (the patch size; a curved surface's
+    depth unit), where Mitsuba traces: its ray offsets (``spawn_ray`` starts a shadow ray
+    ``(1 + max|p|) * 8.9e-5`` off the surface, an absolute length) then stand in the same
+    ratio to the volume at every world scale. Only ``t`` has a unit; the caller multiplies
+    it back by ``scale``. At scale 1 both come back unchanged."""
+    if scale == 1.0:
+        return mesh, camera
+    vertices = (np.asarray(mesh.vertices, np.float64) / scale).astype(np.float32)
+    scaled = DisplacedMesh(vertices=vertices, faces=mesh.faces, uv=mesh.uv,
+                           normals=mesh.normals, stats=mesh.stats)
+    return scaled, camera.scaled(1.0 / scale)
+
+
+
 def trace_geometry(
-    mi, scene, camera: Camera, light_dirs: np.ndarray | None
+    mi, scene, camera: Camera, light_dirs: np.ndarray | None, start: float = 0.0
 ) -> dict[str, np.ndarray]:
     """coverage, uv, t, normal (and visibility when ``light_dirs`` (N, 3) is given) from
-    hand-built pixel-center rays; arrays (H, W[, C]) row 0 at the top, not yet cleaned."""
+    hand-built pixel-center rays; arrays (H, W[, C]) row 0 at the top, not yet cleaned.
+
+    ``start``: a distance along every ray that holds no geometry (the near side of the
+    mesh's bounding sphere). The rays are traced from there (float32 intersection error
+    grows with the origin's distance from the mesh: from 1e3 patch sizes away some rays
+    slipped between triangles) and ``t`` is still counted from the eye."""
     origins, dirs = camera.primary_rays()
+    origins = origins + dirs * start
     if mi.variant().startswith("scalar"):
         out = _trace_scalar(mi, scene, origins.reshape(-1, 3), dirs.reshape(-1, 3), light_dirs)
     else:
         out = _trace_vectorized(
             mi, scene, origins.reshape(-1, 3), dirs.reshape(-1, 3), light_dirs
         )
+    covered = out["coverage"]
+    out["t"] = np.where(covered, out["t"].astype(np.float64) + start, 0.0).astype(np.float32)
     h, w = camera.height, camera.width
     return {k: v.reshape((h, w) + v.shape[1:]) for k, v in out.items()}
 
@@ -434,6 +459,8 @@ def render_truth(
 
     mi = mitsuba()
     t1 = time.perf_counter()
+    world_mesh = mesh
+    mesh, camera_n = normalized_frame(mesh, camera, float(patch_size))
     emitters = int(shadow_rays) if light is not None else 0
     scene = scene_for(mi, mesh, albedo, emitters, reuse=reuse_scene)
     light_dirs = None
@@ -443,12 +470,18 @@ def render_truth(
     timing["scene"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    raw = trace_geometry(mi, scene, camera, light_dirs)
+    lo, hi = mesh.vertices.min(axis=0).astype(np.float64), mesh.vertices.max(axis=0)
+    center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    start = max(0.0, float(np.linalg.norm(center - camera_n.eye)) - 1.05 * radius)
+    raw = trace_geometry(mi, scene, camera_n, light_dirs, start)
+    raw["t"] = (raw["t"].astype(np.float64) * float(patch_size)).astype(np.float32)  # world
     timing["geometry"] = time.perf_counter() - t1
 
     sensor = None
     if do_radiance or do_gi:
-        sensor = mi.load_dict(camera.mitsuba_sensor(mi, spp=int(spp), seed=int(seed)))
+        clip = camera_n.near_far(center, radius, (tuple(lo), tuple(hi)))
+        sensor = mi.load_dict(camera_n.mitsuba_sensor(mi, spp=int(spp), seed=int(seed),
+                                                      clip=clip))
     if do_radiance:
         t1 = time.perf_counter()
         img = mi.render(scene, sensor=sensor, spp=int(spp), seed=int(seed))
@@ -472,7 +505,7 @@ def render_truth(
     buffers_mod.validate(bufs, "truth")
     timing["total"] = time.perf_counter() - t0
 
-    mesh_stats = dict(mesh.stats)
+    mesh_stats = dict(world_mesh.stats)
     meta = {
         "renderer": "truth",
         "integrator": "direct" if do_radiance else None,

@@ -380,6 +380,34 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     assert worst[4] < worst[1] / 8
 
 
+# -- scale invariance ----------------------------------------------------------------------
+
+
+def test_truth_does_not_depend_on_the_world_scale():
+    # Every length of the scene (patch, volume depth, eye distance) is S times the S = 1
+    # scene, and no quantity the truth returns has a unit except t: coverage, uv,
+    # visibility, normal and radiance must be the same at every S, and t = S * t(S = 1).
+    # The step edge at S = 1e-3 is a volume 1e-4 deep: an absolute ray offset or clip
+    # plane of that order shows as lost shadows or an empty image.
+    light = Light("sun", elevation=30.0, azimuth=180.0, irradiance=3.0)
+    out = {}
+    for s in (1e-3, 1.0, 1e4):
+        cam = Camera.from_orbit(60.0, 20.0, 2.0, 40.0, 40, 40, patch_size=s)
+        out[s] = render_truth(step_map(), STEP_SCALE, cam, light, patch_size=s, spp=4,
+                              shadow_rays=1).buffers
+    ref = out[1.0]
+    cov = ref["coverage"]
+    assert 400 < cov.sum() < cov.size and 0 < ref["visibility"][cov].mean() < 0.95
+    for s, b in out.items():
+        # the inputs differ only by the rounding of S * x in float64: the same float32 scene
+        assert np.array_equal(b["coverage"], cov), s
+        assert np.abs(b["uv"] - ref["uv"]).max() * STEP_W < 1e-4, s  # texels
+        assert np.array_equal(b["visibility"], ref["visibility"]), s
+        np.testing.assert_allclose(b["normal"], ref["normal"], atol=1e-5, err_msg=str(s))
+        np.testing.assert_allclose(b["radiance"], ref["radiance"], atol=1e-5, err_msg=str(s))
+        np.testing.assert_allclose(b["t"][cov] / s, ref["t"][cov], rtol=1e-6, err_msg=str(s))
+
+
 # -- determinism, cache, files ---------------------------------------------------------------
 
 
