@@ -116,6 +116,50 @@ def _gl_mat(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
 
 
+# Where a corner of the patch quad projects beyond this many viewport half-widths (a narrow
+# field of view, or an eye very close to the patch), the quad is clipped on the CPU to the
+# frustum enlarged by QUAD_GUARD before it is drawn. Measured on llvmpipe: with corners near
+# 1e7 half-widths off screen one of the quad's two triangles was lost (fov 1e-6 deg at
+# distance 2; an eye 1e-5 patch sizes above the patch), and the varyings interpolated across
+# such a triangle lose float32 precision long before that. Ordinary views never reach it.
+QUAD_CLIP_LIMIT = 1e3
+QUAD_GUARD = 2.0
+
+
+def patch_polygon(view_proj: np.ndarray, patch_size: float) -> np.ndarray | None:
+    """The part of the patch quad near the view, as a convex polygon (K, 2) float32 of
+    ``in_corner`` coordinates (world xy / (S/2)), or None where the whole quad projects
+    within :data:`QUAD_CLIP_LIMIT` half-widths (drawn as is). Clipped in float64 clip space
+    (Sutherland-Hodgman) against ``|x|, |y| <= QUAD_GUARD * w`` and the near plane; world
+    positions are linear in clip coordinates, so the clipped vertices lie on the quad's
+    edges exactly. An empty polygon (K = 0): nothing of the patch is in view."""
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+    half = 0.5 * patch_size
+    world = np.column_stack([corners * half, np.zeros(4), np.ones(4)])
+    clip = world @ view_proj.T  # (4, 4): x, y, z, w per corner
+    w = clip[:, 3]
+    if (w > 0).all() and (np.abs(clip[:, :2]) <= QUAD_CLIP_LIMIT * w[:, None]).all():
+        return None
+    poly = [np.concatenate([c, p]) for c, p in zip(clip, corners, strict=True)]
+    g = QUAD_GUARD
+    planes = [lambda v: g * v[3] - v[0], lambda v: g * v[3] + v[0],
+              lambda v: g * v[3] - v[1], lambda v: g * v[3] + v[1],
+              lambda v: v[3] + v[2]]
+    for inside in planes:
+        out = []
+        for i, a in enumerate(poly):
+            b = poly[(i + 1) % len(poly)]
+            fa, fb = inside(a), inside(b)
+            if fa >= 0:
+                out.append(a)
+            if (fa >= 0) != (fb >= 0):
+                out.append(a + (b - a) * (fa / (fa - fb)))
+        poly = out
+        if not poly:
+            break
+    return np.array([v[4:6] for v in poly], dtype=np.float32).reshape(-1, 2)
+
+
 def _param_value(method: str, name: str, default: Any, value: Any) -> int | float | bool:
     """``value`` as the type of the parameter's default; refuse a lossy conversion."""
     bad = ShaderError(f"method {method!r}: parameter {name!r} must be "
@@ -476,7 +520,17 @@ class Renderer:
             u.value = unit
             texture().use(location=unit)
 
-        if _surface is None:
+        polygon = None if _surface is not None else patch_polygon(proj @ view, patch_size)
+        temporary: list[Any] = []
+        if polygon is not None:  # the quad clipped to the view (patch_polygon)
+            if len(polygon) >= 3:
+                vbo = self.ctx.buffer(np.ascontiguousarray(polygon).tobytes())
+                vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner")])
+                temporary = [vao, vbo]
+                draw = lambda: vao.render(moderngl.TRIANGLE_FAN)  # noqa: E731
+            else:
+                draw = lambda: None  # noqa: E731
+        elif _surface is None:
             vao = self._patch_vaos.get(prog.glo)
             if vao is None:
                 vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
@@ -495,6 +549,8 @@ class Renderer:
             raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
         target_precision = targets
         targets, timing = self._draw(width, height, draw, PRECISIONS[target_precision])
+        for obj in temporary:
+            obj.release()
         rt0, rt1, rt2, rt3 = targets
         coverage = rt0[..., 3] > 0.5
         buffers = {

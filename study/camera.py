@@ -167,9 +167,12 @@ class Camera:
     def patch_matrices(self, depth_scale: float, patch_size: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray]:
         """(view, projection) for drawing the patch: clip planes around the bounding sphere of
-        its height volume (x, y in [-S/2, S/2], z in [-depth_scale * S, 0])."""
+        its height volume (x, y in [-S/2, S/2], z in [-depth_scale * S, 0]); a camera close
+        to the patch gets its near plane from the volume's box (:meth:`near_far`)."""
+        half = 0.5 * patch_size
         radius = patch_size * math.sqrt(0.5 + depth_scale**2)
-        near, far = self.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), radius)
+        box = ((-half, -half, -depth_scale * patch_size), (half, half, 0.0))
+        near, far = self.near_far((0.0, 0.0, -0.5 * depth_scale * patch_size), radius, box)
         return self.view_matrix(), self.projection_matrix(near, far)
 
     def scaled(self, factor: float) -> Camera:

@@ -328,8 +328,10 @@ VIEW_KEYS = {
     "name": Field("str", required=True),
     "elevation": Field("float", lo=0.0, hi=90.0, lo_open=True, required=True),
     "azimuth": Field("float", 0.0, lo=-360.0, hi=360.0),
-    "distance": Field("float", 2.0, lo=0.0, lo_open=True, hi=1e4),
-    "fov": Field("float", 40.0, lo=0.0, hi=179.0, lo_open=True),
+    # measured (docs/truth.md): GL and the truth cover the same pixels down to a distance
+    # of 1e-6 patch sizes and a fov of 1e-7 deg; the floors keep a margin of 10 and 100
+    "distance": Field("float", 2.0, lo=1e-5, hi=1e4),
+    "fov": Field("float", 40.0, lo=1e-5, hi=179.0),
     "width": Field("int", 128, lo=1, hi=8192),
     "height": Field("int", 128, lo=1, hi=8192),
 }
@@ -649,8 +651,8 @@ PRESET_KEYS = {
 VIEW_GRID_KEYS = {
     "elevations": Field("list[float]", lo=0.0, hi=90.0, lo_open=True, required=True),
     "azimuths": Field("list[float]", (30.0,), lo=-360.0, hi=360.0),
-    "distance": Field("float", 2.0, lo=0.0, lo_open=True),
-    "fov": Field("float", 40.0, lo=0.0, hi=179.0, lo_open=True),
+    "distance": Field("float", 2.0, lo=1e-5, hi=1e4),  # as a view's (VIEW_KEYS)
+    "fov": Field("float", 40.0, lo=1e-5, hi=179.0),
     "width": Field("int", 128, lo=1, hi=8192),
     "height": Field("int", 128, lo=1, hi=8192),
 }

@@ -150,3 +150,24 @@ def test_patch_matrices_keep_the_height_volume_inside_the_clip_planes(elevation)
     clip = corners @ (proj @ view).T
     ndc_z = clip[:, 2] / clip[:, 3]
     assert np.all(clip[:, 3] > 0) and np.all(np.abs(ndc_z) < 1.0)
+
+
+@pytest.mark.parametrize("elevation", [90.0, 30.0, 3.0])
+@pytest.mark.parametrize("patch_size", [1e-3, 1e4])
+def test_a_camera_close_to_the_patch_keeps_all_it_sees_beyond_the_near_plane(
+        elevation, patch_size) -> None:
+    # An eye 1e-5 patch sizes above the patch center (inside the volume's bounding sphere):
+    # every point of the volume that a pixel-center ray can reach lies at z <= 0, so at
+    # least the eye's height from it, and its eye-space depth is at least that times the
+    # cosine of the ray's angle to the view axis. The near plane must lie in front of all of
+    # them (the old floor, far * 1e-4, cut all of such a view), at any world scale.
+    ds = 0.1
+    cam = Camera.from_orbit(elevation, 40.0, 1e-5, 40.0, 48, 32, patch_size=patch_size)
+    _, proj = cam.patch_matrices(ds, patch_size)
+    near = proj[2, 3] / (proj[2, 2] - 1.0)  # from m22 = (f + n) / (n - f), m23 = 2 f n / (n - f)
+    o, d = cam.primary_rays()
+    down = d[..., 2] < 0
+    t_plane = -o[..., 2][down] / d[..., 2][down]  # the nearest any volume point can be
+    depth = t_plane * (d[down] @ cam.basis()[2])
+    assert down.any() and 0 < near < depth.min()
+    assert near > 0.1 * depth.min()  # and not needlessly small (depth-buffer precision)

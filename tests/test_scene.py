@@ -87,6 +87,30 @@ def test_preset_view_grid_replaces_views_and_resizes(tmp_path: Path) -> None:
     assert scene.heightfield.resolution == 16
 
 
+@pytest.mark.parametrize("line,fragments", [
+    ("distance = 1e300", ["view_grid.distance = 1e+300", "[1e-05, 10000]"]),
+    ("distance = 1e-6", ["view_grid.distance = 1e-06", "[1e-05, 10000]"]),
+    ("fov = 1e-6", ["view_grid.fov = 1e-06", "[1e-05, 179]"]),
+])
+def test_preset_view_grid_distance_and_fov_have_the_views_ranges(
+        tmp_path: Path, line: str, fragments: list[str]) -> None:
+    write(tmp_path, GOOD, "one.toml")
+    preset = write(tmp_path, f"""\
+        kind = "preset"
+        scenes = ["{tmp_path / 'one.toml'}"]
+        methods = ["pom"]
+        [view_grid]
+        elevations = [30]
+        {line}
+        """, "p.toml")
+    with pytest.raises(SceneError) as err:
+        load_preset(preset)
+    msg = str(err.value)
+    assert str(preset) in msg and "\n" not in msg, msg
+    for frag in fragments:
+        assert frag in msg, msg
+
+
 # Each bad scene: (id, text replacing or extending GOOD, fragments the message must hold).
 BAD_SCENES = [
     ("malformed_toml", "depth_scale = = 1\n", ["malformed TOML"]),
@@ -134,7 +158,13 @@ BAD_SCENES = [
     ("bool_as_string", GOOD + '[exercises]\nshadows = "yes"\n',
      ['exercises.shadows = "yes"', "true or false"]),
     ("fov_too_wide", GOOD.replace("elevation = 45", "elevation = 45\nfov = 180"),
-     ["views[0].fov = 180", "(0, 179]"]),
+     ["views[0].fov = 180", "[1e-05, 179]"]),
+    ("fov_too_narrow", GOOD.replace("elevation = 45", "elevation = 45\nfov = 1e-6"),
+     ["views[0].fov = 1e-06", "[1e-05, 179]"]),
+    ("distance_too_close", GOOD.replace("elevation = 45", "elevation = 45\ndistance = 1e-6"),
+     ["views[0].distance = 1e-06", "[1e-05, 10000]"]),
+    ("distance_too_far", GOOD.replace("elevation = 45", "elevation = 45\ndistance = 2e4"),
+     ["views[0].distance = 20000", "[1e-05, 10000]"]),
     # the [surface] table (docs/curved.md)
     ("surface_unknown_kind", GOOD + '[surface]\nkind = "torus"\n',
      ['surface.kind = "torus"', "'patch', 'cylinder', 'sphere'"]),
