@@ -470,7 +470,7 @@ def render_truth(
     timing["scene"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    lo, hi = mesh.vertices.min(axis=0).astype(np.float64), mesh.vertices.max(axis=0)
+    lo, hi = (np.asarray(f(mesh.vertices, axis=0), np.float64) for f in (np.min, np.max))
     center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
     start = max(0.0, float(np.linalg.norm(center - camera_n.eye)) - 1.05 * radius)
     raw = trace_geometry(mi, scene, camera_n, light_dirs, start)
