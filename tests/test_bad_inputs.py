@@ -1009,7 +1009,7 @@ def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> Non
         assert path.is_file() and path.read_bytes() == data, path
     assert_nothing_half_written(tmp_path)
     written = {p for p in tmp_path.rglob("*") if p.is_file()} - set(before)
-    stray = [p for p in written if not p.relative_to(tmp_path).parts[0] in ("cache", "g")]
+    stray = [p for p in written if p.relative_to(tmp_path).parts[0] not in ("cache", "g")]
     assert not stray, stray  # only the cache (and a grade's page) may hold new files
 
     monkeypatch.undo()  # the same cache serves a good render afterwards
