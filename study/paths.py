@@ -43,21 +43,18 @@ def check_name(value: str, where: str) -> str:
 
 
 def output_dir(path: str | Path, option: str) -> Path:
-    """The folder ``path`` (given as ``option``) made ready for writing, or one clear
-    :class:`OutputError`: empty, a file (or under one), not creatable, not writable."""
+    """``path`` (given as ``option``) if pom-study can write a folder there, else one clear
+    :class:`OutputError`: empty, a file (or under one), a folder that cannot be written.
+    Nothing is created: the writers make the folder when they write into it, so a run
+    refused later leaves no empty folders behind."""
     if str(path).strip() == "":
         raise OutputError(f"{option} '': expected a folder name (an empty path would write "
                           "into the current folder)")
     p = Path(path)
-    for parent in (p, *p.parents):
-        if parent.exists() and not parent.is_dir():
-            raise OutputError(f"{option} {p}: {parent} is a file, not a folder")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{option} {p}: cannot create the folder "
-                          f"({exc.strerror or exc})") from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise OutputError(f"{option} {p}: the folder is not writable "
-                          f"({os.strerror(errno.EACCES)})")
+    existing = next(q for q in (p, *p.parents, Path(".")) if q.exists() or q == Path("."))
+    if not existing.is_dir():
+        raise OutputError(f"{option} {p}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {p}: cannot create or write it: {existing} is not "
+                          f"writable ({os.strerror(errno.EACCES)})")
     return p

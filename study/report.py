@@ -1131,9 +1131,9 @@ def main(args) -> int:
     from study.scene import load_preset
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    results = Path(args.results) / (args.preset if Path(args.preset).suffix != ".toml"
-                                    else load_preset(args.preset).name)
-    check_name(results.name, "--preset")
+    name = (load_preset(args.preset).name if Path(args.preset).suffix == ".toml"
+            else check_name(args.preset, "--preset"))
+    results = Path(output_dir(args.results, "--results")) / name
     if not (results / "results.parquet").is_file():
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
                                 f"{args.preset}` first)", str(results / "results.parquet"))

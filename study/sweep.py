@@ -180,7 +180,10 @@ def _check_job(job: Job, where: str) -> None:
     clamped while its row says otherwise)."""
     import pom_gl
 
-    pom_gl.check_params(pom_gl.method_info(job.method), job.params_dict(), where)
+    info = pom_gl.method_info(job.method)
+    params = job.params_dict()
+    main = {info.main_param: params.pop(info.main_param)} if info.main_param in params else {}
+    pom_gl.check_params(info, main | params, where)  # the swept step count is named first
 
 
 def _curved_methods(preset: Preset, methods, steps, method_names: list[str],
@@ -626,7 +629,8 @@ def main(args) -> int:
     import pom_gl
     from study.paths import output_dir
 
-    out_dir = output_dir(Path(args.results) / preset.name, "--results")
+    out_dir = output_dir(Path(output_dir(args.results, "--results")) / preset.name,
+                         "--results")
     if not args.no_report:
         output_dir(args.report_dir, "--report-dir")
     print(f"GL renderer: {pom_gl.gl_renderer()}")

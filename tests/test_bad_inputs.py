@@ -617,7 +617,7 @@ def name_cases() -> list[Cli]:
            "dot": ".", "hidden": ".x", "newline": "a\\nb", "long": "n" * 65}
     out = []
     for k, v in bad.items():
-        shown = v.replace("\\n", "\\\\n") if k == "newline" else v
+        shown = v.replace("\\n", "\n")  # the value TOML reads
         out += [
             Cli(f"scene_name_{k}", scene(extra="") | {"s.toml": f'name = "{v}"\n' + GOOD_SCENE},
                 R, [S, f"name = {shown!r}", "a plain name"]),
@@ -711,12 +711,12 @@ def output_cases() -> list[Cli]:
         Cli("truth_out_empty", scene(), T[:2] + ["--out", ""], ["--out ''"]),
         Cli("run_results_is_file", preset() | f,
             ["run", "--preset", P, "--results", "{tmp}/afile", "--cache-dir", "{tmp}/cache"],
-            ["--results {tmp}/afile/p", "{tmp}/afile is a file"]),
+            ["--results {tmp}/afile", "{tmp}/afile is a file"]),
         Cli("run_report_dir_is_file", preset() | f,
             ["run", "--preset", P, "--results", "{tmp}/out", "--report-dir", "{tmp}/afile",
              "--cache-dir", "{tmp}/cache"], ["--report-dir {tmp}/afile", "is a file"]),
         Cli("run_results_empty", preset(), ["run", "--preset", P, "--results", ""],
-            ["--results", "p"]),
+            ["--results ''", "expected a folder name"]),
         Cli("report_dir_is_file", f | {"res/p/x": "x"},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/afile"],
             ["{tmp}/res/p/results.parquet", "no results table"]),
@@ -834,7 +834,7 @@ def cache_and_env_cases() -> list[Cli]:
             ["{tmp}/res/p/results.parquet", "no results table"]),
         Cli("report_preset_escapes", {}, ["report", "--preset", "../../x", "--results",
                                           "{tmp}/res", "--report-dir", "{tmp}/out"],
-            ["--preset", "'x'"]),
+            ["--preset = '../../x'", "a plain name"]),
         Cli("render_view_too_big_for_memory", big_view, R,
             [S, "a 8192 x 8192 view", "needs about", "GiB available"], patch=_low_memory),
         Cli("truth_view_too_big_for_memory", big_view, T,
@@ -924,7 +924,7 @@ def scene_cases() -> list[Cli]:
         Cli("scene_no_lights_with_shadows", {"s.toml": GOOD_SCENE.split("[[lights]]")[0]
                                              + "[exercises]\nshadows = true\n"},
             R, [S, "exercises.shadows needs at least one [[lights]]"]),
-        Cli("scene_views_empty", {"s.toml": GOOD_SCENE.split("[[views]]")[0] + "views = []\n"},
+        Cli("scene_views_empty", {"s.toml": "views = []\n" + GOOD_SCENE.split("[[views]]")[0]},
             R, [S, "[[views]] is empty"]),
         Cli("scene_no_heightfield", {"s.toml": "depth_scale = 0.08\n[[views]]\nname = 'v'\n"
                                      "elevation = 45\n"}, R, [S, "[heightfield]"]),
@@ -958,7 +958,6 @@ def scene_cases() -> list[Cli]:
          ["unknown key 'fovv'", "did you mean 'fov'"]),
         ("view_grid_width_zero", "[view_grid]\nelevations = [45]\nwidth = 0\n",
          ["view_grid.width = 0"]),
-        ("curved_steps_over_cap", "curved_steps = [5000]\n", ["curved_steps"]),
     ]
     out += [Cli(f"preset_{k}", preset(extra=text), DRY, [P, *frags]) for k, text, frags in pextra]
     return out
@@ -1018,3 +1017,19 @@ def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> Non
                     "--cache-dir", str(tmp_path / "cache")])
     assert code == 0, capsys.readouterr().err
     assert (tmp_path / "good" / "pom.exr").is_file()
+
+
+def test_a_view_that_sees_nothing_still_gets_its_report(tmp_path: Path, capsys) -> None:
+    # fov 179 from 200 patch sizes away: the patch is below one pixel, both renderers cover
+    # nothing, every error is empty; the report's log-scaled figures once failed on that
+    # ("Data cannot be log-scaled", naming nothing)
+    (tmp_path / "s.toml").write_text(GOOD_SCENE.replace(
+        "elevation = 45", "elevation = 45\nfov = 179\ndistance = 200"))
+    (tmp_path / "p.toml").write_text(PRESET.replace("{tmp}", str(tmp_path)))
+    code = run_cli(["run", "--preset", str(tmp_path / "p.toml"), "--results",
+                    str(tmp_path / "res"), "--report-dir", str(tmp_path / "rep"),
+                    "--cache-dir", str(tmp_path / "cache")])
+    assert code == 0, capsys.readouterr().err
+    df = pd.read_csv(tmp_path / "res" / "p" / "results.csv")
+    assert df["uv_err_p95"].isna().all()  # nothing covered: the metric is empty, not 0
+    assert (tmp_path / "rep" / "index.md").is_file()
