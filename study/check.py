@@ -532,10 +532,9 @@ def main(args) -> int:
         print(describe(cache, method_files))
         return 0
     from study.paths import output_dir
-
-    output_dir(args.out, "--out")
     from study.variant import active_variant
 
+    output_dir(args.out, "--out")
     active_variant(cache)  # the first call decides; its probe is kept in this cache
     t0 = time.perf_counter()
     measured = measure(cache, SUITE, method_files, progress=sys.stderr.isatty())
