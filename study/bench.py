@@ -460,7 +460,8 @@ def run_bench(args) -> dict[str, Any]:
     from study.paths import output_dir
 
     out = output_dir(args.out, "--out")
-    output_dir(args.figures, "--figures")
+    figures = output_dir(args.figures if args.figures is not None else out / "figures",
+                         "--figures")
     t0 = time.perf_counter()
     rows = bench_rows(settings, methods, steps, cache, args.repeats,
                       progress=not getattr(args, "quiet", False))
@@ -469,7 +470,6 @@ def run_bench(args) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "bench.csv") as tmp:
         df.to_csv(tmp, index=False)
-    figures = Path(args.figures)
     figs = [fig_bench_error_vs_cost(df, figures, "wall_ms"),
             fig_bench_error_vs_cost(df, figures, "fetches_view_mean")]
     ratio_df = None

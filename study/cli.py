@@ -195,7 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = verb("run", "sweep scenes x views x lights x methods x steps; write table and report",
              _cmd_run)
     p.add_argument("--preset", default="quick", help="preset name in scenes/ or a path")
-    p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="restrict to these scenes of the preset, or run scene files "
+                        "(FILE.toml) with the preset's settings")
     p.add_argument("--methods", nargs="+", default=None, help="restrict to these methods")
     p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
                    help="override the step counts")
@@ -227,7 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", help="scene name in scenes/ or a path")
     p.add_argument("--view", default=None, help="view name (default: the scene's first)")
     p.add_argument("--light", default=None, help="light name (default: the scene's first)")
-    p.add_argument("--spp", type=int_in(1, 4096), default=16, help="samples per pixel of the shaded image")
+    p.add_argument("--spp", type=int_in(1, 4096), default=16,
+                   help="samples per pixel of the shaded image")
+    p.add_argument("--mesh-refine", type=int, choices=(1, 2, 4), default=2,
+                   help="sub-cells per texel cell of the truth mesh (the presets use 2)")
     p.add_argument("--out", required=True, help="output folder")
 
     p = verb("bench", "run time against error: fetches, frame time and error per method and "
@@ -237,7 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
              "spikes --methods pom quadtree --elevations 30 20 10 --no-study-timing",
              _cmd_bench)
     p.add_argument("--preset", default="quick", help="preset whose scenes are benchmarked")
-    p.add_argument("--scenes", nargs="+", default=None, help="restrict to these scenes")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="restrict to these scenes of the preset, or run scene files "
+                        "(FILE.toml) with the preset's settings")
     p.add_argument("--methods", nargs="+", default=None,
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
@@ -268,7 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--study-preset", default=None,
                    help="preset timed cold and warm (default: --preset)")
     p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
-    p.add_argument("--figures", default="report/figures", help="where bench_*.png go")
+    p.add_argument("--figures", default=None,
+                   help="where bench_*.png go (default: <out>/figures; the report draws its "
+                        "own from bench.csv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = verb("stress", "numerical stress test: every method at grazing views (to 0.5 deg), "

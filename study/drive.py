@@ -407,7 +407,8 @@ def _setting_from_args(args) -> Setting:
     view = pick(scene.views, args.view, "view", scene)
     light = pick(scene.lights, args.light, "light", scene)
     spp = getattr(args, "spp", 16)
-    return Setting(scene, view, light, truth_spp=spp)
+    return Setting(scene, view, light, truth_spp=spp,
+                   mesh_refine=getattr(args, "mesh_refine", 1))
 
 
 def _write_depth(out: Path, depth: np.ndarray) -> None:
@@ -483,10 +484,9 @@ def truth_main(args) -> int:
     from study.variant import active_variant
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    print(active_variant(cache).line())
     setting = _setting_from_args(args)
     output_dir(args.out, "--out")
-    print(active_variant().line())
+    print(active_variant(cache).line())
     scene = setting.scene
     depth = depth_map(scene, cache)
     check_memory(setting, depth.shape, truth=True)
@@ -497,7 +497,7 @@ def truth_main(args) -> int:
         args.out, depth, scene.depth_scale, setting.camera, setting.light, albedo,
         patch_size=surface_of(scene, cache).depth_unit if curved else scene.patch_size,
         mesh=surface_mesh(scene, cache) if curved else None, spp=args.spp, cache=cache,
-        scene_hash=hash_inputs(scene)[:16],
+        refine=setting.mesh_refine, scene_hash=hash_inputs(scene)[:16],
     )
     for p in paths.values():
         print(f"wrote {p}")

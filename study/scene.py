@@ -621,21 +621,22 @@ class Preset:
         The view grid (elevations above the patch plane) replaces the views of patch
         scenes; a curved scene keeps its own views, at the grid's image size
         (docs/curved.md)."""
-        out = []
-        for name in self.scenes:
-            scene = load_scene(name)
-            grid = self.view_grid and not scene.surface.curved
-            views = self.view_grid.views() if grid else scene.views
-            if self.view_grid and scene.surface.curved:
-                views = tuple(replace(v, width=self.view_grid.width,
-                                      height=self.view_grid.height) for v in views)
-            if self.resolution:
-                views = tuple(_resize_view(v, self.resolution) for v in views)
-            hf = scene.heightfield
-            if self.heightfield_resolution and hf.generator is not None:
-                hf = replace(hf, resolution=self.heightfield_resolution)
-            out.append(replace(scene, views=views, heightfield=hf))
-        return out
+        return [self.apply(load_scene(name)) for name in self.scenes]
+
+    def apply(self, scene: Scene) -> Scene:
+        """``scene`` with this preset's overrides: its view grid, image and map size (so
+        any scene file can be run with a preset's settings: ``run --scenes FILE.toml``)."""
+        grid = self.view_grid and not scene.surface.curved
+        views = self.view_grid.views() if grid else scene.views
+        if self.view_grid and scene.surface.curved:
+            views = tuple(replace(v, width=self.view_grid.width,
+                                  height=self.view_grid.height) for v in views)
+        if self.resolution:
+            views = tuple(_resize_view(v, self.resolution) for v in views)
+        hf = scene.heightfield
+        if self.heightfield_resolution and hf.generator is not None:
+            hf = replace(hf, resolution=self.heightfield_resolution)
+        return replace(scene, views=views, heightfield=hf)
 
 
 def _resize_view(view: View, longest: int) -> View:
@@ -671,6 +672,20 @@ VIEW_GRID_KEYS = {
 }
 
 
+def is_scene_file(ref: str | Path) -> bool:
+    """Whether a scene reference is a file path (``x.toml``, ``maps/x``), not a name in
+    ``scenes/``."""
+    return str(ref).endswith(".toml") or "/" in str(ref)
+
+
+def _relative_to(preset_path: Path, ref: str) -> str:
+    """A preset's scene reference: a relative file path is relative to the preset's folder;
+    a name stays a name."""
+    if is_scene_file(ref) and not Path(ref).is_absolute():
+        return str(preset_path.parent / ref)
+    return ref
+
+
 def _no_duplicates(values: tuple, where: str) -> None:
     """Refuse a list that repeats a value (it would repeat every row it makes)."""
     seen: set = set()
@@ -700,7 +715,8 @@ def load_preset(name_or_path: str | Path) -> Preset:
     for key in ("scenes", "methods", "curved_methods"):
         if top[key]:
             _no_duplicates(top[key], f"{where}: {key}")
-    for s in top["scenes"]:
+    scenes = tuple(_relative_to(path, s) for s in top["scenes"])
+    for s in scenes:
         try:
             scene_path(s)
         except SceneError as exc:
@@ -709,7 +725,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
         name=_safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
             path.stem, f"{where}: name (from the file name; set `name = ...`)"),
         path=path,
-        scenes=top["scenes"],
+        scenes=scenes,
         methods=top["methods"],
         steps=tuple(sorted(set(top["steps"]))),
         adaptive=top["adaptive"],

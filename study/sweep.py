@@ -34,7 +34,7 @@ from study.cache import (
     require_numbers,
     write_text_atomic,
 )
-from study.scene import Preset, load_preset
+from study.scene import Preset, is_scene_file, load_preset, load_scene
 
 IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
                     "surface")
@@ -135,11 +135,19 @@ def select_scenes(preset: Preset, scenes: list[str] | None = None,
     in ``scenes`` is an error."""
     chosen = preset.load_scenes()
     if scenes:
-        unknown = sorted(set(scenes) - {s.name for s in chosen})
+        files = [preset.apply(load_scene(s)) for s in scenes if is_scene_file(s)]
+        names = [s for s in scenes if not is_scene_file(s)]
+        unknown = sorted(set(names) - {s.name for s in chosen})
         if unknown:
             raise ValueError(f"--scenes {' '.join(unknown)}: not in preset '{preset.name}' "
-                             f"({', '.join(s.name for s in chosen)})")
-        chosen = [s for s in chosen if s.name in scenes]
+                             f"({', '.join(s.name for s in chosen)}); give a scene file "
+                             "(FILE.toml) to run any scene with the preset's settings")
+        chosen = [s for s in chosen if s.name in names]
+        for scene in files:
+            if any(c.name == scene.name for c in chosen):
+                raise ValueError(f"--scenes {scene.path}: its name '{scene.name}' is already "
+                                 "among the chosen scenes (rows would mix): rename it")
+            chosen.append(scene)
     if not curved:
         named = [s.name for s in chosen if s.surface.curved and scenes]
         if named:

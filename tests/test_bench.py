@@ -14,7 +14,7 @@ from study.cli import main as cli_main
 from study.report import Doc, section_performance
 
 
-def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
+def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, monkeypatch):
     # One scene, one view at 64 px, two methods at 2 step counts (plus each method's own
     # default, as the sweep plans it), no cold/warm study timing; renders/s at 64 px.
     (tmp_path / "tiny_bricks.toml").write_text(textwrap.dedent("""\
@@ -43,12 +43,15 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys):
         truth_spp = 4
         shadow_rays = 4
         """))
-    out, figs = tmp_path / "results" / "bench", tmp_path / "report" / "figures"
+    out, figs = tmp_path / "results" / "bench", tmp_path / "results" / "bench" / "figures"
+    monkeypatch.chdir(tmp_path)  # a write outside --out (a report/ here) would show
+    before = set(tmp_path.iterdir())
     assert cli_main(["bench", "--preset", str(preset), "--size", "64", "--methods", "pom",
                      "quadtree", "--steps", "2", "8", "--repeats", "2", "--rate-size", "64",
                      "--no-study-timing", "--ratio-resolutions", "32", "48",
-                     "--ratio-elevations", "20", "--out", str(out), "--figures", str(figs),
+                     "--ratio-elevations", "20", "--out", str(out),
                      "--cache-dir", str(tmp_path / "cache"), "--quiet"]) == 0
+    assert set(tmp_path.iterdir()) - before == {tmp_path / "results", tmp_path / "cache"}
     printed = capsys.readouterr().out
     assert "fetch ratio at p95 UV error <= 0.5" in printed and "renders per second" in printed
 

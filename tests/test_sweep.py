@@ -298,3 +298,36 @@ def test_the_bench_and_other_verbs_take_patch_scenes_only():
     assert settings and not any(s.curved for s in settings)
     with pytest.raises(ValueError, match="cylinder: a curved surface"):
         sweep.select_scenes(preset, ["cylinder"])
+
+
+def test_any_scene_file_runs_with_a_presets_settings(tmp_path: Path, monkeypatch) -> None:
+    # `run --scenes FILE.toml`: a scene outside the preset, with the preset's view grid
+    # (quick: elevations 90, 45, 20 at 96 px) and map size (128), beside a preset scene
+    from study.scene import load_preset
+    from study.sweep import select_scenes
+
+    (tmp_path / "mine.toml").write_text(
+        'name = "mine"\ndepth_scale = 0.05\n[heightfield]\ngenerator = "sine"\n'
+        "resolution = 16\n[exercises]\nshadows = false\n[[views]]\nname = \"v\"\nelevation = 60\n")
+    monkeypatch.chdir(tmp_path)
+    chosen = select_scenes(load_preset("quick"), ["bricks", "mine.toml"])
+    assert [s.name for s in chosen] == ["bricks", "mine"]
+    mine = chosen[1]
+    assert [v.elevation for v in mine.views] == [90, 45, 20]
+    assert {(v.width, v.height) for v in mine.views} == {(96, 96)}
+    assert mine.heightfield.resolution == 128
+
+
+def test_a_presets_scene_paths_are_relative_to_the_preset(tmp_path: Path, monkeypatch) -> None:
+    from study.scene import load_preset
+
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "s.toml").write_text(
+        'depth_scale = 0.05\n[heightfield]\ngenerator = "sine"\nresolution = 16\n'
+        '[exercises]\nshadows = false\n[[views]]\nname = "v"\nelevation = 60\n')
+    (tmp_path / "presets").mkdir()
+    (tmp_path / "presets" / "p.toml").write_text(
+        'kind = "preset"\nscenes = ["../scenes/s.toml", "bricks"]\nmethods = ["pom"]\n')
+    monkeypatch.chdir(tmp_path / "scenes")  # any other folder: the paths do not move
+    preset = load_preset(tmp_path / "presets" / "p.toml")
+    assert [s.name for s in preset.load_scenes()] == ["s", "bricks"]
