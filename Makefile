@@ -18,6 +18,7 @@ bench: setup
 test: setup
 	$(BIN)/python -m pytest -q
 	$(BIN)/pom-study check
+	bash tools/wheel_smoke.sh
 
 setup: $(STAMP)
 

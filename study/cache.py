@@ -47,9 +47,16 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def default_root() -> Path:
-    """``$POM_STUDY_CACHE`` if set and not blank, else ``.cache/`` in the repo root."""
+    """``$POM_STUDY_CACHE`` if set and not blank; else ``.cache/`` in the repository when
+    running from a checkout; else (an installed wheel) ``$XDG_CACHE_HOME/pom-study``
+    (``~/.cache/pom-study``)."""
     env = os.environ.get("POM_STUDY_CACHE", "").strip()
-    return Path(env) if env else REPO_ROOT / ".cache"
+    if env:
+        return Path(env)
+    if (REPO_ROOT / "pyproject.toml").is_file():
+        return REPO_ROOT / ".cache"
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "pom-study"
 
 
 # read when a Cache is made without a root (tests may set it)

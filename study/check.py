@@ -1,9 +1,9 @@
 """The shader-quality regression gate: ``pom-study check``.
 
-A fixed small suite (the scenes ``scenes/suites/check_*.toml``, 64 px, a handful of
+A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px, a handful of
 built-in methods at a few step counts, :data:`SUITE`) is rendered, every DESIGN metric is
 computed against the truth with :func:`study.metrics.compute`, and each value is compared
-with the committed baseline ``tests/baseline/check.json`` under the per-metric tolerances
+with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
 of :data:`TOLERANCES`. A value that moved in its bad direction by more than its tolerance
 is a **regression** (exit 1); one that moved the good way is an improvement (reported,
 passes); a render or a metric that appeared or disappeared fails too, because the suite
@@ -33,10 +33,10 @@ from typing import Any
 
 from study import __version__, drive, metrics
 from study.cache import REPO_ROOT, Cache, require_keys, require_numbers, write_text_atomic
-from study.scene import SCENES_DIR, load_scene
+from study.scene import SCENES_DIR, data_dir, load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
-DEFAULT_BASELINE = REPO_ROOT / "tests" / "baseline" / "check.json"
+DEFAULT_BASELINE = data_dir() / "baseline" / "check.json"
 DEFAULT_OUT = Path("results") / "check"
 MAX_TABLE_ROWS = 50  # longer tables go to <out>/changes.txt
 
@@ -53,7 +53,7 @@ class SuiteMethod:
 
 @dataclass(frozen=True)
 class Suite:
-    """What the gate renders: scene files in ``scenes/suites/`` x methods, with the truth
+    """What the gate renders: scene files in ``study/data/scenes/suites/`` x methods, with the truth
     options of every setting."""
 
     scenes: tuple[str, ...]
@@ -524,7 +524,7 @@ def _print_table(table: str, out_dir: Path) -> bool:
 def main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     method_files = parse_method_files(args.method_file)
-    baseline_path = Path(args.baseline)
+    baseline_path = Path(args.baseline) if args.baseline else DEFAULT_BASELINE
     if args.update and method_files:
         raise ValueError("--update with --method-file would write a substitute shader's "
                          "numbers into the baseline; update from the built-in methods only")

@@ -20,7 +20,7 @@ Examples:
   pom-study render bricks --view oblique --method pom --param steps=32 --out out/pom
   pom-study truth bricks --view oblique --out out/truth
   pom-study report                       # rebuild report/ from results/quick
-  pom-study check                        # the regression gate against tests/baseline/
+  pom-study check                        # the regression gate against study/data/baseline/
   pom-study check --update               # rewrite the baseline, print the diff
   pom-study check --method-file pom=my_pom.glsl   # would this shader pass the gate?
   pom-study grade my_method.glsl         # grade a parallax method; HTML feedback page
@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = verb("run", "sweep scenes x views x lights x methods x steps; write table and report",
              _cmd_run)
-    p.add_argument("--preset", default="quick", help="preset name in scenes/ or a path")
+    p.add_argument("--preset", default="quick", help="preset name in study/data/scenes/ or a path")
     p.add_argument("--scenes", nargs="+", default=None,
                    help="restrict to these scenes of the preset, or run scene files "
                         "(FILE.toml) with the preset's settings")
@@ -217,7 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-dir", default="report", help="where the report is written")
 
     p = verb("render", "render one view of a scene with one parallax method (pom_gl)", _cmd_render)
-    p.add_argument("scene", help="scene name in scenes/ or a path")
+    p.add_argument("scene", help="scene name in study/data/scenes/ or a path")
     p.add_argument("--view", default=None, help="view name (default: the scene's first)")
     p.add_argument("--light", default=None, help="light name (default: the scene's first)")
     p.add_argument("--method", default="pom", help="method name, or a path to a .glsl file")
@@ -226,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
 
     p = verb("truth", "ray trace the ground-truth buffers of one view (Mitsuba)", _cmd_truth)
-    p.add_argument("scene", help="scene name in scenes/ or a path")
+    p.add_argument("scene", help="scene name in study/data/scenes/ or a path")
     p.add_argument("--view", default=None, help="view name (default: the scene's first)")
     p.add_argument("--light", default=None, help="light name (default: the scene's first)")
     p.add_argument("--spp", type=int_in(1, 4096), default=16,
@@ -301,8 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = verb("check", "regression gate: render the fixed check suite, compare every metric "
              "with the committed baseline under per-metric tolerances; exit 1 on a regression",
              _cmd_check)
-    p.add_argument("--baseline", default="tests/baseline/check.json",
-                   help="the baseline file (JSON)")
+    p.add_argument("--baseline", default=None,
+                   help="the baseline file (JSON; default: the package's "
+                        "study/data/baseline/check.json)")
     p.add_argument("--update", action="store_true",
                    help="rewrite the baseline from this run (atomically) and print the diff")
     p.add_argument("--method-file", action="append", default=[], metavar="NAME=PATH",

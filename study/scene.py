@@ -1,4 +1,4 @@
-"""Scenes: TOML files in ``scenes/`` loaded into frozen dataclasses with strict validation.
+"""Scenes: TOML files in ``study/data/scenes/`` loaded into frozen dataclasses with strict validation.
 
 A scene file names one heightfield (a generator with parameters and a seed, an image file,
 or a photographed texture), ``invert``, ``depth_scale``, ``patch_size``, an albedo, its
@@ -12,6 +12,7 @@ closest valid one. The full format is in ``docs/scenes.md``.
 from __future__ import annotations
 
 import difflib
+import importlib.resources
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -176,7 +177,13 @@ class Scene:
 # Loading and validation
 # ---------------------------------------------------------------------------------------
 
-SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+def data_dir() -> Path:
+    """The package's own data (``study/data``: scenes, presets, the gate's suite scenes and
+    baseline), found through importlib.resources so an installed wheel has it too."""
+    return Path(str(importlib.resources.files("study") / "data"))
+
+
+SCENES_DIR = data_dir() / "scenes"
 
 
 class SceneError(ValueError):
@@ -550,7 +557,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
 
 
 def scene_path(name_or_path: str | Path) -> Path:
-    """A scene file by path, or by name in ``scenes/``."""
+    """A scene file by path, or by name in ``study/data/scenes/``."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         return p
@@ -565,7 +572,7 @@ def scene_path(name_or_path: str | Path) -> Path:
 
 
 def load_scene(name_or_path: str | Path) -> Scene:
-    """Load and validate one scene file (a path, or a name in ``scenes/``)."""
+    """Load and validate one scene file (a path, or a name in ``study/data/scenes/``)."""
     path = scene_path(name_or_path)
     data = _read_toml(path)
     if data.get("kind") == "preset":
@@ -674,7 +681,7 @@ VIEW_GRID_KEYS = {
 
 def is_scene_file(ref: str | Path) -> bool:
     """Whether a scene reference is a file path (``x.toml``, ``maps/x``), not a name in
-    ``scenes/``."""
+    ``study/data/scenes/``."""
     return str(ref).endswith(".toml") or "/" in str(ref)
 
 
@@ -742,7 +749,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
 
 
 def all_scene_files() -> list[Path]:
-    """Every scene (not preset) file in ``scenes/``."""
+    """Every scene (not preset) file in ``study/data/scenes/``."""
     out = []
     for p in sorted(SCENES_DIR.glob("*.toml")):
         try:
