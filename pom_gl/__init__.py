@@ -2,7 +2,7 @@
 
 Headless OpenGL 4.5 core (EGL); one context per process. It draws the flat patch quad and
 runs a parallax *method* (one GLSL file in ``pom_gl/shaders/methods/``, or a user's file)
-in the fragment shader, and returns the DESIGN buffers as numpy arrays, row 0 at the top.
+in the fragment shader, and returns the buffers (docs/conventions.md) as numpy arrays, row 0 at the top.
 It does not import ``study``: it takes matrices, textures and parameters.
 
 Public API::
@@ -23,7 +23,7 @@ Public API::
                                    normals (N, 3), view, proj, eye, width, height)
 
 Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.camera.Camera``'s
-``view_matrix()`` and ``projection_matrix(near, far)``. ``buffers`` is the DESIGN dict
+``view_matrix()`` and ``projection_matrix(near, far)``. ``buffers`` is the buffers dict
 (``coverage`` bool; ``uv``, ``t``, ``normal``, ``visibility``, ``radiance``,
 ``fetches_view``, ``fetches_light`` float32; the mesh pass gives the first four);
 ``stats`` has ``wall_ms`` (render + ``ctx.finish()``), ``gpu_ms`` (GL timer query,

@@ -9,7 +9,7 @@ most of the film). Each configuration is rendered once to compile and warm up, t
 reported with the mean view/light fetches per covered pixel. A method's main parameter
 (``method_info().main_param``, for POM ``steps``, fixed) takes each step count; methods
 without one are timed once. GL timer-query times are printed too; on llvmpipe they mean
-nothing (FIELD_NOTES), which the output says.
+nothing (about 1 ms for 16 or 1024 steps, measured), which the output says.
 
 pom_gl does not import study, so the look-at and perspective matrices are built here (the
 same OpenGL conventions as study.camera).

@@ -26,6 +26,6 @@ def gl_renderer() -> str:
 
 def timer_queries_meaningful() -> bool:
     """False on software rasterizers, where GL timer queries measure nothing useful
-    (FIELD_NOTES: about 1 ms on llvmpipe for 16 or 1024 steps)."""
+    (measured: about 1 ms on llvmpipe for 16 or 1024 steps)."""
     name = gl_renderer().lower()
     return not any(s in name for s in ("llvmpipe", "softpipe", "swrast", "lavapipe"))

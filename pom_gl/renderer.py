@@ -200,7 +200,7 @@ def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
 
 
 class Renderer:
-    """Draws the patch with a parallax method, or a triangle mesh, into the DESIGN buffers.
+    """Draws the patch with a parallax method, or a triangle mesh, into the buffers of docs/conventions.md.
 
     One per process is enough; all renderers share :func:`pom_gl.get_context`.
     """
@@ -418,7 +418,7 @@ class Renderer:
         uses 1e3 and 1e5); returned UVs stay patch UVs. ``targets``: ``'f16'`` renders into
         RGBA16F targets instead of RGBA32F (the buffers come back as float32 either way).
 
-        buffers: the DESIGN dict (row 0 at the top, uncovered pixels 0). stats:
+        buffers: the buffers dict (row 0 at the top, uncovered pixels 0). stats:
         ``wall_ms`` (render + finish), ``gpu_ms`` (timer query; see
         ``gpu_ms_meaningful``), ``gl_renderer``, ``method``, ``params`` (all, resolved),
         ``loop_budget_px`` (pixels whose loops hit the iteration budget), ``ray_depth``

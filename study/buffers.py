@@ -1,6 +1,6 @@
 """The per-pixel record both renderers produce, and its file form.
 
-A *buffers* dict maps DESIGN names to numpy arrays with row 0 at the top:
+A *buffers* dict maps the buffer names of docs/conventions.md to numpy arrays with row 0 at the top:
 
 =================  ==========================  ==========================================
 name               shape, dtype                meaning
@@ -30,7 +30,7 @@ import numpy as np
 
 from study.cache import atomic_path, write_text_atomic
 
-# buffer name -> EXR channel names, in DESIGN order
+# buffer name -> EXR channel names, in the documented order
 CHANNELS: dict[str, tuple[str, ...]] = {
     "coverage": ("coverage",),
     "uv": ("u", "v"),
@@ -44,7 +44,7 @@ CHANNELS: dict[str, tuple[str, ...]] = {
 
 
 class BufferError(ValueError):
-    """A buffers dict or file does not follow the DESIGN record."""
+    """A buffers dict or file does not follow the buffers record (docs/conventions.md)."""
 
 
 def validate(buffers: dict[str, np.ndarray], where: str = "buffers") -> tuple[int, int]:
@@ -65,7 +65,7 @@ def validate(buffers: dict[str, np.ndarray], where: str = "buffers") -> tuple[in
 
 
 def clean(buffers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Cast to DESIGN dtypes and zero every uncovered pixel."""
+    """Cast to the record's dtypes and zero every uncovered pixel."""
     cov = np.asarray(buffers["coverage"]).astype(bool)
     out: dict[str, np.ndarray] = {"coverage": cov}
     for name, arr in buffers.items():

@@ -233,7 +233,7 @@ class Camera:
         }
 
     def to_json(self) -> dict:
-        """The DESIGN sidecar fields: eye, target, up, fov_y_deg, width, height."""
+        """The sidecar's camera fields (docs/conventions.md): eye, target, up, fov_y_deg, width, height."""
         return {
             "eye": list(self.eye),
             "target": list(self.target),

@@ -1,7 +1,7 @@
 """The shader-quality regression gate: ``pom-study check``.
 
 A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px, a handful of
-built-in methods at a few step counts, :data:`SUITE`) is rendered, every DESIGN metric is
+built-in methods at a few step counts, :data:`SUITE`) is rendered, every metric of docs/metrics.md is
 computed against the truth with :func:`study.metrics.compute`, and each value is compared
 with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
 of :data:`TOLERANCES`. A value that moved in its bad direction by more than its tolerance

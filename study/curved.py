@@ -1,6 +1,6 @@
 """Metrics of a render of a curved surface against its truth (issue 9, docs/curved.md).
 
-The DESIGN metrics (:func:`study.metrics.compute`) apply unchanged: silhouette
+The metrics of docs/metrics.md (:func:`study.metrics.compute`) apply unchanged: silhouette
 (``sil_false_px``: POM covers, the truth does not; ``sil_hole_px``: the reverse; on a
 sphere or a cylinder these pixels lie along the outline, where the truth's silhouette is
 bumpy and POM's is the base mesh's), UV error in texels, shadows, depth. Depth errors are in
@@ -65,7 +65,7 @@ def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: S
             options: metrics.MetricOptions | None = None,
             timing: dict[str, float] | None = None,
             ) -> dict[str, float | int | None]:
-    """The DESIGN metric columns (depth in units of ``depth_scale * depth_unit``; default
+    """The metric columns (depth in units of ``depth_scale * depth_unit``; default
     options: no shadows, no image metrics; UV errors across the seam by :func:`align_u`)
     plus ``uv_err_world_mean`` and ``uv_err_world_p95`` (world units, local texel size)."""
     if options is None:

@@ -1,6 +1,6 @@
 """Grading a parallax method against the truth: ``pom-study grade FILE.glsl``.
 
-A user's method (the DESIGN plug-in interface, ``docs/assignment.md``), or a built-in by
+A user's method (the plug-in interface of ``docs/methods.md``, ``docs/assignment.md``), or a built-in by
 name, is rendered with its default parameters on a fixed suite, the scenes
 ``study/data/scenes/suites/grade_*.toml`` (a flat map; bricks, sine waves and stairs seen from above,
 at 45 degrees and at 15 degrees, lit by a low hard light), and compared with the

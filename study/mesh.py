@@ -1,6 +1,6 @@
 """The displaced mesh: the heightfield as triangles, built by pymeshlab.
 
-The ground truth ray traces the DESIGN surface function ``D(u, v)`` (bilinear between texel
+The ground truth ray traces the surface function (docs/conventions.md) ``D(u, v)`` (bilinear between texel
 centers, clamp-to-edge) as an explicit triangle mesh:
 
 * **Grid.** Vertices sit on the texel centers plus the clamped border, so along u the
@@ -85,7 +85,7 @@ class MeshError(ValueError):
 
 
 def bilinear_depth(depth: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The DESIGN surface function D(u, v): bilinear between texel centers, clamp-to-edge.
+    """The surface function D(u, v) of docs/conventions.md: bilinear between texel centers, clamp-to-edge.
 
     ``depth`` (H, W) array, row 0 at v = 0; ``u``, ``v`` arrays of the same shape, any
     values (clamped). Returns float64 depth, shape of ``u``. What ``textureLod`` with LINEAR

@@ -20,7 +20,7 @@ input at a time to its edge:
 Every render is checked for (a row's ``problems`` names each failure):
 
 * ``nonfinite``: any NaN or Inf in any buffer or in the returned ray depth;
-* ``uncovered_nonzero``: an uncovered pixel that is not 0 in every buffer (DESIGN);
+* ``uncovered_nonzero``: an uncovered pixel that is not 0 in every buffer (docs/conventions.md);
 * ``uv_outside``: a covered pixel whose UV lies outside the patch [0, 1]^2: the method left
   the patch and the frame did not discard it;
 * ``off_ray``: a covered pixel whose UV is not on the ray's footprint, the segment from the

@@ -5,7 +5,7 @@ Each (scene, view, light) is a :class:`~study.drive.Setting`; its truth is compu
 under a content key, so an interrupted run resumes where it stopped and a warm rerun
 renders nothing (the log counts renders done and rows taken from the cache).
 
-Writes ``results/<preset>/results.parquet`` and ``results.csv`` (DESIGN columns), one error
+Writes ``results/<preset>/results.parquet`` and ``results.csv`` (the columns of docs/metrics.md), one error
 image per computed render in ``results/<preset>/images/``, and ``run.json`` / ``log.txt``
 with the options, versions and counts of the run.
 """
@@ -579,7 +579,7 @@ def _json_safe(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def to_frame(rows: list[dict[str, Any]]):
-    """Rows -> pandas DataFrame with the DESIGN columns in order (empty cells as NA)."""
+    """Rows -> pandas DataFrame with the results-table columns in order (empty cells as NA)."""
     import pandas as pd
 
     df = pd.DataFrame(rows, columns=list(COLUMNS))

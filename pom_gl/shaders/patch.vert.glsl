@@ -1,5 +1,5 @@
 #version 450 core
-// The patch quad: x, y in [-S/2, S/2] on the reference plane z = 0 (DESIGN, patch geometry).
+// The patch quad: x, y in [-S/2, S/2] on the reference plane z = 0 (docs/conventions.md, The patch).
 // Passes the world position of each fragment's entry point to frame.frag.glsl.
 
 uniform mat4 _pom_view_proj;   // projection * view, column vectors
