@@ -7,6 +7,7 @@ every test runs with the GL error state checked clean before and after (gl_ctx).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,8 +20,11 @@ from study.camera import direction_from_angles
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
-ALL_METHODS = ["bump", "contact", "flat", "normal_map", "offset_limiting", "parallax", "pom",
-               "quadtree", "relaxed_cone", "relief", "secant", "steep"]
+# the registry is the folder: a new method is one .glsl file there, nothing else to list
+METHODS_DIR = Path(pom_gl.__file__).parent / "shaders" / "methods"
+ALL_METHODS = sorted(p.stem for p in METHODS_DIR.glob("*.glsl"))
+SHIPPED = {"bump", "contact", "flat", "normal_map", "offset_limiting", "parallax", "pom",
+           "quadtree", "relaxed_cone", "relief", "secant", "steep"}  # none may go missing
 SEARCHING = ["steep", "pom", "relief", "secant", "contact"]
 DS = 0.1  # depth_scale used throughout
 
@@ -49,7 +53,7 @@ def bumpy_map(n: int = 24, seed: int = 3) -> np.ndarray:
 
 
 def test_methods_listed_with_documented_params():
-    assert pom_gl.list_methods() == ALL_METHODS
+    assert pom_gl.list_methods() == ALL_METHODS and SHIPPED <= set(ALL_METHODS)
     for name in ALL_METHODS:
         info = pom_gl.method_info(name)
         # the header names its source and every parameter the file declares
