@@ -22,7 +22,7 @@ Public API::
     buffers, stats = r.render_mesh(vertices (N, 3), faces (M, 3), uv (N, 2),
                                    normals (N, 3), view, proj, eye, width, height)
 
-Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.camera.Camera``'s
+Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.core.camera.Camera``'s
 ``view_matrix()`` and ``projection_matrix(near, far)``. ``buffers`` is the buffers dict
 (``coverage`` bool; ``uv``, ``t``, ``normal``, ``visibility``, ``radiance``,
 ``fetches_view``, ``fetches_light`` float32; the mesh pass gives the first four);

@@ -12,7 +12,7 @@ without one are timed once. GL timer-query times are printed too; on llvmpipe th
 nothing (about 1 ms for 16 or 1024 steps, measured), which the output says.
 
 pom_gl does not import study, so the look-at and perspective matrices are built here (the
-same OpenGL conventions as study.camera).
+same OpenGL conventions as study.core.camera).
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
 """The patch seen from an orbit, in the form ``pom_gl.Renderer.render`` takes (shared by the
-GL tests; the matrices are ``study.camera.Camera.patch_matrices``, as the study draws)."""
+GL tests; the matrices are ``study.core.camera.Camera.patch_matrices``, as the study draws)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from pom_gl import reference as ref
-from study.camera import Camera
+from study.core.camera import Camera
 
 
 def patch_view(elevation: float, azimuth: float = 30.0, size: int = 64, distance: float = 2.0,

@@ -28,10 +28,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from study.cache import Cache, CacheError
 from study.cli import main as cli_main
-from study.heightfield import HeightfieldError, load_image
-from study.scene import SceneError, load_preset, load_scene
+from study.core.cache import Cache, CacheError
+from study.core.heightfield import HeightfieldError, load_image
+from study.core.scene import SceneError, load_preset, load_scene
 
 GOOD_SCENE = """\
 depth_scale = 0.08
@@ -117,7 +117,7 @@ def _scene(tmp: Path):
 
 
 def _preset(tmp: Path):
-    from study import sweep
+    from study.experiments import sweep
 
     return sweep.build_plan(load_preset(tmp / "p.toml"))
 
@@ -129,7 +129,7 @@ def _map(name: str):
 
 
 def _scene_depth(tmp: Path):
-    from study import drive
+    from study.core import drive
 
     return drive.depth_map(load_scene(tmp / "s.toml"), Cache(tmp / "cache"))
 
@@ -258,7 +258,7 @@ BAD: list[Bad] = [
     Bad("albedo_corrupt", {"a.png": lambda p: p.write_bytes(b"garbage"),
                            "s.toml": GOOD_SCENE + '[albedo]\nfile = "a.png"\n'
                            "[exercises]\nimage_metrics = true\n"},
-        lambda tmp: __import__("study.heightfield", fromlist=["make_albedo"]).make_albedo(
+        lambda tmp: __import__("study.core.heightfield", fromlist=["make_albedo"]).make_albedo(
             file=tmp / "a.png"), HeightfieldError, ["{tmp}/a.png", "not a readable image"],
         RENDER),
     # -- the command line's own options ----------------------------------------------------
@@ -268,7 +268,7 @@ BAD: list[Bad] = [
     Bad("unknown_param", {"s.toml": GOOD_SCENE}, lambda tmp: None, type(None),
         ["no parameter 'stepz'"], RENDER + ["--param", "stepz=3"]),
     Bad("param_not_a_number", {"s.toml": GOOD_SCENE},
-        lambda tmp: __import__("study.drive", fromlist=["parse_params"]).parse_params(
+        lambda tmp: __import__("study.core.drive", fromlist=["parse_params"]).parse_params(
             ["steps=many"]), ValueError, ["--param 'steps=many'", "not a number"],
         RENDER + ["--param", "steps=many"]),
     Bad("run_zero_steps_option", {"s.toml": GOOD_SCENE, "p.toml": lambda p: p.write_text(
@@ -574,13 +574,13 @@ def _file(path: Path) -> None:
 
 
 def _low_memory(mp: pytest.MonkeyPatch) -> None:
-    from study import budget
+    from study.core import budget
 
     mp.setattr(budget, "available_bytes", lambda: 4 * 2**30)  # 4 GiB, on any machine
 
 
 def _fresh_variant(mp: pytest.MonkeyPatch) -> None:
-    from study import variant
+    from study.core import variant
 
     mp.setattr(variant, "_ACTIVE", None)  # choose again, under the case's environment
 

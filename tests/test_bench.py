@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from study.report.document import Doc, section_performance
 
-from study import bench
 from study.cli import main as cli_main
-from study.report import Doc, section_performance
+from study.experiments import bench
 
 
 def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, monkeypatch):

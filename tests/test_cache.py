@@ -16,11 +16,20 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from study import cache as cache_mod
-from study import drive, sweep, variant
-from study.cache import CHECKSUM, MARKER, Cache, CacheError, arrays_digest, atomic_path, content_key
 from study.cli import main as cli_main
-from study.scene import load_scene
+from study.core import cache as cache_mod
+from study.core import drive, variant
+from study.core.cache import (
+    CHECKSUM,
+    MARKER,
+    Cache,
+    CacheError,
+    arrays_digest,
+    atomic_path,
+    content_key,
+)
+from study.core.scene import load_scene
+from study.experiments import sweep
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -164,7 +173,7 @@ def test_an_unmarked_cache_of_entries_only_is_adopted(tmp_path) -> None:
 
 @pytest.mark.parametrize("value", ["", "  "])
 def test_an_empty_cache_variable_means_unset(value: str) -> None:
-    code = "from study import cache; print(cache.DEFAULT_ROOT, cache.Cache().root)"
+    code = "from study.core import cache; print(cache.DEFAULT_ROOT, cache.Cache().root)"
     env = dict(os.environ, POM_STUDY_CACHE=value)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, timeout=60, cwd=REPO).stdout.split()

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from study.camera import Camera
-from study.variant import mitsuba
+from study.core.camera import Camera
+from study.core.variant import mitsuba
 
 # A large triangle, deliberately not aligned with anything, so that no edge passes exactly
 # through a pixel center (which would make the answer depend on tie-breaking rules).

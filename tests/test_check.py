@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from study import check
-from study.cache import Cache
 from study.cli import main as cli_main
-from study.metrics import METRIC_COLUMNS
+from study.core.cache import Cache
+from study.core.metrics import METRIC_COLUMNS
+from study.gates import check
 
 FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
 

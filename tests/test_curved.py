@@ -1,4 +1,4 @@
-"""study.curved: metrics of a curved-surface render against its truth, by view angle."""
+"""study.core.curved: metrics of a curved-surface render against its truth, by view angle."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import pom_gl
-from study import curved
-from study.camera import Camera
-from study.surfaces import displace_surface, frame_at, make_surface
-from study.truth import render_truth
+from study.core import curved
+from study.core.camera import Camera
+from study.core.surfaces import displace_surface, frame_at, make_surface
+from study.core.truth import render_truth
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
@@ -102,7 +102,7 @@ def test_curved_pom_on_the_flat_patch_is_pom(renderer):
     # surfaceCurvature() is 0 on the patch: beta = 0, the samples are POM's (s_i = i / n),
     # the bracket and the segment intersection the same arithmetic, and the shadow march
     # starts from the same depth. So every buffer equals POM's at the same step count.
-    from study.camera import direction_from_angles
+    from study.core.camera import direction_from_angles
 
     r = renderer
     rng = np.random.default_rng(3)

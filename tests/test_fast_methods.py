@@ -13,9 +13,9 @@ from patch_views import entry, patch_view
 import pom_gl
 from pom_gl import accel
 from pom_gl import reference as ref
-from study.buffers import validate
-from study.camera import direction_from_angles
-from study.heightfield import make_heightfield
+from study.core.buffers import validate
+from study.core.camera import direction_from_angles
+from study.core.heightfield import make_heightfield
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 

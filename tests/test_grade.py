@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from study import grade as grade_mod
-from study.cache import Cache
 from study.cli import main as cli_main
+from study.core.cache import Cache
+from study.gates import grade as grade_mod
 
 FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
 STARTER = Path(__file__).parent.parent / "docs" / "starter_method.glsl"

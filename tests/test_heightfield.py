@@ -12,8 +12,8 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from study import heightfield as hf
-from study.heightfield import (
+from study.core import heightfield as hf
+from study.core.heightfield import (
     GENERATORS,
     MAX_SIDE,
     TEXTURES,

@@ -1,4 +1,4 @@
-"""The displaced mesh (study.mesh): grid layout, displacement, normals, floor, cache."""
+"""The displaced mesh (study.core.mesh): grid layout, displacement, normals, floor, cache."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from study.cache import Cache
-from study.mesh import (
+from study.core.cache import Cache
+from study.core.mesh import (
     DisplacedMesh,
     MeshError,
     bilinear_depth,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from study.metrics import METRIC_COLUMNS, MetricOptions, compute, error_images, psnr
+from study.core.metrics import METRIC_COLUMNS, MetricOptions, compute, error_images, psnr
 
 H, W = 8, 10
 MAP = (16, 32)  # height map rows, columns: one texel is 1/32 in u and 1/16 in v

@@ -15,8 +15,8 @@ from patch_views import entry, patch_view
 
 import pom_gl
 from pom_gl import reference as ref
-from study.buffers import validate
-from study.camera import direction_from_angles
+from study.core.buffers import validate
+from study.core.camera import direction_from_angles
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 

@@ -1,8 +1,8 @@
 """The GL displacement reference against Mitsuba's truth: the proof that cameras and
 conventions match (issue 3, item 8).
 
-The same displaced mesh (study.mesh) is drawn as GL geometry (pom_gl.Renderer.render_mesh)
-and ray traced by Mitsuba through pixel centers (study.truth). Rasterization covers a pixel
+The same displaced mesh (study.core.mesh) is drawn as GL geometry (pom_gl.Renderer.render_mesh)
+and ray traced by Mitsuba through pixel centers (study.core.truth). Rasterization covers a pixel
 when its center lies inside a triangle's projection, which is where the pixel-center ray
 hits it, so the two coverage masks may differ only where a center falls within rounding
 of a triangle edge on the silhouette: a measured handful of pixels.
@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 
 import pom_gl
-from study.camera import Camera
+from study.core.camera import Camera
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
 
 @pytest.mark.parametrize("elevation,azimuth", [(35.0, 30.0), (12.0, 200.0), (90.0, 0.0)])
 def test_gl_mesh_matches_mitsuba_truth(gl_context, elevation, azimuth):
-    from study import mesh as mesh_mod
-    from study import truth
+    from study.core import mesh as mesh_mod
+    from study.core import truth
 
     rng = np.random.default_rng(5)
     depth = rng.random((16, 16)).astype(np.float32)
@@ -59,7 +59,7 @@ def test_pom_and_truth_agree_at_the_closest_and_narrowest_allowed_views(
     # the same pixels. Before the near plane came from the volume's box, GL clipped most of
     # a close view away; before the quad was clipped to the view, a narrow one lost one of
     # its two triangles.
-    from study import truth
+    from study.core import truth
     from tests.patch_views import patch_view
 
     depth = np.zeros((32, 32), np.float32)

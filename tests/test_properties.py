@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 import pom_gl
 from pom_gl import reference as ref
-from study import stress
+from study.experiments import stress
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
@@ -108,7 +108,7 @@ def test_gl_march_matches_the_numpy_reference(renderer, depth, view, depth_scale
        light=st.tuples(st.floats(0.5, 90.0), st.floats(0.0, 360.0)),
        soft=st.booleans())
 def test_no_method_returns_nan(renderer, depth, view, depth_scale, steps, light, soft):
-    from study.camera import direction_from_angles
+    from study.core.camera import direction_from_angles
 
     case, args, geo = render_args(*view, depth_scale)
     hf = renderer.heightfield(depth)

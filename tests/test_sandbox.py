@@ -264,7 +264,7 @@ def test_the_grade_nan_probe_includes_a_copy_of_the_method_folder(tmp_path):
     # the probe wrapper is written in the grader's own temporary folder, so it includes a
     # copy of the method's files (method + its includes, same relative paths), never the
     # user's folder from outside
-    from study.grade import write_probe
+    from study.gates.grade import write_probe
 
     (tmp_path / "m" / "lib").mkdir(parents=True)
     (tmp_path / "m" / "lib" / "helper.glsl").write_text("uniform int helper_steps = 5;\n")

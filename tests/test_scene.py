@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study.scene import (
+from study.core.scene import (
     SCENES_DIR,
     SceneError,
     all_scene_files,

@@ -13,8 +13,8 @@ import pandas as pd
 import pytest
 
 import pom_gl
-from study import stress
 from study.cli import main as cli_main
+from study.experiments import stress
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
@@ -170,7 +170,7 @@ def test_stress_bad_options_are_clear(tmp_path, capsys):
 
 
 def test_report_section_from_the_stress_table(tmp_path):
-    from study.report import Doc, stress_section
+    from study.report.document import Doc, stress_section
 
     results = tmp_path / "results"
     (results / "quick").mkdir(parents=True)

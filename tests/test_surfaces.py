@@ -1,4 +1,4 @@
-"""study.surfaces: the cylinder's and the sphere's frame, UVs, seam and texel size."""
+"""study.core.surfaces: the cylinder's and the sphere's frame, UVs, seam and texel size."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from study.surfaces import displace_surface, make_surface, tile_local
+from study.core.surfaces import displace_surface, make_surface, tile_local
 
 SHAPES = [("cylinder", (24, 8)), ("sphere", (24, 12))]
 
@@ -161,8 +161,8 @@ def test_displaced_sphere_outline_shrinks_by_the_expected_number_of_pixels():
     # for the smooth sphere, 18.9 px displaced, 3.8 px inward all around. The mesh is
     # inscribed in the sphere (96 x 48 quads: 1 - cos(pi / 96) = 5e-4 of R, 0.01 px), and the
     # area estimate of a disc's radius is good to a few hundredths of a pixel at this size.
-    from study.camera import Camera
-    from study.truth import render_truth
+    from study.core.camera import Camera
+    from study.core.truth import render_truth
 
     cam = Camera(eye=(4.0, 0.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
                  fov_y_deg=40.0, width=64, height=64)

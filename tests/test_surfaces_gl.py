@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import pom_gl
-from study.buffers import validate
-from study.camera import Camera, direction_from_angles
-from study.surfaces import displace_surface, make_surface
+from study.core.buffers import validate
+from study.core.camera import Camera, direction_from_angles
+from study.core.surfaces import displace_surface, make_surface
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
@@ -73,7 +73,7 @@ def test_cylinder_plain_texturing_matches_the_truth_of_the_undisplaced_cylinder(
     # returns the base mesh), through the same pixel centers: the same pixels are covered,
     # from the outside only (the open top shows the inside, which neither covers), with the
     # same uv, t and (interpolated) normal up to float32 rounding.
-    from study.truth import render_truth
+    from study.core.truth import render_truth
 
     s = make_surface("cylinder", radius=1.0, segments=(48, 4), height=2.0)
     depth = np.zeros((16, 16), np.float32)
@@ -136,8 +136,8 @@ SEAM_VIEW = Camera(eye=(4.0 * np.cos(np.pi / 4), 4.0 * np.sin(np.pi / 4), 0.6),
 def seam_case(renderer, method: str):
     """A cylinder tiled (3, 2) with a periodic map (crossed sines, 2 cycles a tile), POM
     and truth seen from SEAM_VIEW; returns (surface, pom, truth, map shape)."""
-    from study.heightfield import make_heightfield
-    from study.truth import render_truth
+    from study.core.heightfield import make_heightfield
+    from study.core.truth import render_truth
 
     depth = make_heightfield(generator="sine", resolution=32,
                              params={"frequency": 2.0, "crossed": True})
@@ -172,7 +172,7 @@ def test_a_tiled_cylinder_has_no_band_of_wrong_pixels_along_the_seam_or_tile_edg
     # 0.051 at the seam (which lies where the view is 30-60 deg off the normal), 0.025
     # elsewhere. quadtree walks one tile's cells at a time: at a tile edge it stops, moves
     # into the next tile and walks on (tileOf, surfaceContinues).
-    from study import curved
+    from study.core import curved
 
     s, pom, truth, shape = seam_case(renderer, method)
     geo = curved.pixel_geometry(truth, s, SEAM_VIEW)

@@ -9,11 +9,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from study import sweep
-from study.cache import Cache
 from study.cli import main as cli_main
-from study.metrics import METRIC_COLUMNS
-from study.scene import load_preset
+from study.core.cache import Cache
+from study.core.metrics import METRIC_COLUMNS
+from study.core.scene import load_preset
+from study.experiments import sweep
 
 TIMING = ["wall_ms", "gpu_ms", "git_commit"]
 
@@ -272,7 +272,7 @@ def test_render_and_truth_verbs_draw_a_curved_scene_as_its_surface(tmp_path, mon
     # `pom-study render` and `truth` on the shipped sphere: both draw the sphere (the truth
     # traces its displaced mesh, not the patch), so their coverage masks agree up to the
     # outline's relief (a ring one or two pixels wide: well under 10% of the disc)
-    from study.buffers import load
+    from study.core.buffers import load
 
     monkeypatch.setenv("POM_STUDY_CACHE", str(tmp_path / "cache"))
     for verb, extra in (("render", ["--method", "pom", "--param", "steps=16"]),
@@ -290,7 +290,7 @@ def test_render_and_truth_verbs_draw_a_curved_scene_as_its_surface(tmp_path, mon
 def test_the_bench_and_other_verbs_take_patch_scenes_only():
     # the quick preset holds curved scenes; select_scenes leaves them to the sweep (the
     # bench's fetch ratios are the patch's)
-    from study.bench import bench_settings
+    from study.experiments.bench import bench_settings
 
     preset = load_preset("quick")
     assert any(s.surface.curved for s in sweep.select_scenes(preset, curved=True))
@@ -303,8 +303,8 @@ def test_the_bench_and_other_verbs_take_patch_scenes_only():
 def test_any_scene_file_runs_with_a_presets_settings(tmp_path: Path, monkeypatch) -> None:
     # `run --scenes FILE.toml`: a scene outside the preset, with the preset's view grid
     # (quick: elevations 90, 45, 20 at 96 px) and map size (128), beside a preset scene
-    from study.scene import load_preset
-    from study.sweep import select_scenes
+    from study.core.scene import load_preset
+    from study.experiments.sweep import select_scenes
 
     (tmp_path / "mine.toml").write_text(
         'name = "mine"\ndepth_scale = 0.05\n[heightfield]\ngenerator = "sine"\n'
@@ -319,7 +319,7 @@ def test_any_scene_file_runs_with_a_presets_settings(tmp_path: Path, monkeypatch
 
 
 def test_a_presets_scene_paths_are_relative_to_the_preset(tmp_path: Path, monkeypatch) -> None:
-    from study.scene import load_preset
+    from study.core.scene import load_preset
 
     (tmp_path / "scenes").mkdir()
     (tmp_path / "scenes" / "s.toml").write_text(

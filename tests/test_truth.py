@@ -1,4 +1,4 @@
-"""The ground truth (study.truth): physics with known answers, the numpy bilinear
+"""The ground truth (study.core.truth): physics with known answers, the numpy bilinear
 intersection, determinism, caching, files, and the scalar variant."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from study import buffers as buffers_mod
-from study.cache import Cache
-from study.camera import Camera
-from study.scene import Light, View
-from study.truth import cone_directions, render_truth, write_truth
+from study.core import buffers as buffers_mod
+from study.core.cache import Cache
+from study.core.camera import Camera
+from study.core.scene import Light, View
+from study.core.truth import cone_directions, render_truth, write_truth
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -284,7 +284,7 @@ def test_cone_directions_lie_in_the_cone_and_spread_evenly():
 
 def exact_bilinear_hits(depth: np.ndarray, depth_scale: float, camera: Camera):
     """Exact first hit of each pixel-center ray with the bilinear clamp-to-edge surface,
-    independently of study.mesh: per cell of the grid (texel centers plus the border) the
+    independently of study.core.mesh: per cell of the grid (texel centers plus the border) the
     surface is z = -K (A + B s + C r + E s r) with s, r linear along the ray, so
     ray z - surface z is a quadratic in t; the smallest root inside its cell wins.
     Returns coverage, uv, t (as truth buffers) and |d(gap)/dt| at the hit."""
@@ -488,7 +488,7 @@ def test_hand_built_rays_match_the_mitsuba_sensor():
     # the radiance comes from Mitsuba's sensor, the geometry buffers from Camera.primary_rays:
     # through pixel centers both must be the same rays (the sensor's origin sits on the near
     # plane, on the same line)
-    from study.variant import mitsuba
+    from study.core.variant import mitsuba
 
     mi = mitsuba()
     if mi.variant().startswith("scalar"):
@@ -512,8 +512,8 @@ def test_hand_built_rays_match_the_mitsuba_sensor():
 
 _SCALAR_SCRIPT = r"""
 import sys, numpy as np
-from study.scene import Light, View
-from study.truth import render_truth
+from study.core.scene import Light, View
+from study.core.truth import render_truth
 depth = np.random.default_rng(1).random((8, 8)).astype(np.float32)
 cam = View("v", elevation=35, azimuth=20, distance=2.0, fov=40, width=32, height=32).camera()
 tr = render_truth(depth, 0.15, cam, Light("l", 30, 100, angular_radius=4), spp=2,
@@ -528,7 +528,7 @@ def test_scalar_variant_gives_the_same_geometry_buffers(tmp_path):
     for variant in ("scalar_rgb", "llvm_ad_rgb"):
         env = dict(os.environ, POM_STUDY_VARIANT=variant, POM_STUDY_CACHE=str(tmp_path))
         if variant == "llvm_ad_rgb":
-            from study.variant import active_variant
+            from study.core.variant import active_variant
 
             if active_variant().name != "llvm_ad_rgb":
                 pytest.skip(f"llvm variant unavailable: {active_variant().reason}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from study import variant
+from study.core import variant
 
 
 def test_wrong_libllvm_falls_back_without_crashing(tmp_path, monkeypatch) -> None:
@@ -49,7 +49,7 @@ def test_override_is_respected_and_checked(monkeypatch) -> None:
 def test_chosen_variant_imports_in_a_fresh_process() -> None:
     # The whole chain in a clean interpreter: choose, set DRJIT_LIBLLVM_PATH, import.
     code = (
-        "from study.variant import mitsuba, active_variant\n"
+        "from study.core.variant import mitsuba, active_variant\n"
         "mi = mitsuba()\n"
         "print(mi.variant(), active_variant().name)\n"
     )

@@ -837,7 +837,7 @@ def save_image(path: str | Path, depth: np.ndarray, bits: int = 8, invert: bool 
     exact float32 array, not flipped. ``invert=True`` stores height (1 - depth). The write
     is atomic. Returns the path.
     """
-    from study.cache import atomic_path
+    from study.core.cache import atomic_path
 
     path = Path(path)
     values = validate_depth(depth, str(path))

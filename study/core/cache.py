@@ -43,7 +43,13 @@ import numpy as np
 
 from study import __version__
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
+REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/cache.py -> the checkout
+
+
+# The code every product of the core depends on, as whole folders: a content key hashes
+# every .py and .glsl file under them, so a moved, added or edited file can never leave a
+# stale entry (the price: an edit anywhere in the core recomputes its products).
+CODE_SOURCES = ("study/core", "pom_gl")
 
 
 def default_root() -> Path:

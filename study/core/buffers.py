@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from study.cache import atomic_path, write_text_atomic
+from study.core.cache import atomic_path, write_text_atomic
 
 # buffer name -> EXR channel names, in the documented order
 CHANNELS: dict[str, tuple[str, ...]] = {

@@ -17,7 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from study.cache import Cache, atomic_path, write_text_atomic
+from study.core.cache import Cache, write_text_atomic
+from study.report.style import EPS, legend_if_any, savefig
+from study.report.style import colors as method_colors
 
 STEP_METHOD_ORDER = ("steep", "pom", "relief", "secant", "contact")
 BASELINES = ("flat", "bump", "normal_map", "parallax", "offset_limiting")
@@ -28,9 +30,6 @@ ERROR_METRICS = {
 }
 THRESHOLDS = (1.0, 0.5)
 STRIP_STEPS = (2, 8, 32)
-# Errors below this are drawn at it and count as equal on the Pareto frontier: a thousandth
-# of a texel is below what the references resolve (see the reference floor section).
-EPS = 1e-3
 
 
 # -- the document model: blocks rendered to both Markdown and HTML ------------------------
@@ -187,58 +186,7 @@ def adaptive_rows(df):
     return df[df["steps"].isna() & df["method"].isin(step_methods(df))]
 
 
-def _colors(methods: list[str]) -> dict[str, Any]:
-    import matplotlib
-
-    if len(methods) <= 10:
-        cmap = matplotlib.colormaps["tab10"]
-        return {m: cmap(i) for i, m in enumerate(methods)}
-    cmap = matplotlib.colormaps["tab20"]  # dark shades first, then the light ones
-    order = [2 * i for i in range(10)] + [2 * i + 1 for i in range(10)]
-    return {m: cmap(order[i % 20]) for i, m in enumerate(methods)}
-
-
-def _savefig(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    for ax in fig.axes:
-        _no_empty_log_axis(ax)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-    plt.close(fig)
-
-
-def _no_empty_log_axis(ax) -> None:
-    """A log axis without one positive value (a view that sees nothing: every error is
-    empty) cannot be drawn; make it linear and say so on the plot."""
-    xs, ys = [], []
-    for line in ax.get_lines():
-        xs.append(np.asarray(line.get_xdata(), dtype=float).ravel())
-        ys.append(np.asarray(line.get_ydata(), dtype=float).ravel())
-    for coll in ax.collections:
-        offsets = np.asarray(coll.get_offsets(), dtype=float).reshape(-1, 2)
-        xs.append(offsets[:, 0])
-        ys.append(offsets[:, 1])
-    empty = False
-    for scale, values, setter in ((ax.get_xscale(), xs, ax.set_xscale),
-                                  (ax.get_yscale(), ys, ax.set_yscale)):
-        data = np.concatenate(values) if values else np.zeros(0)
-        if scale == "log" and not np.any(np.isfinite(data) & (data > 0)):
-            setter("linear")
-            empty = True
-    if empty:
-        ax.text(0.5, 0.5, "no data to draw", transform=ax.transAxes, ha="center",
-                va="center", fontsize=8, color="0.4")
-
-
 # -- figures -----------------------------------------------------------------------------
-
-
-def _legend_if_any(ax) -> None:
-    """A small legend on ``ax``, if it has labelled curves (a table with none: no legend)."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7)
 
 
 def fig_error_vs_steps(df, out: Path) -> Path:
@@ -251,7 +199,7 @@ def fig_error_vs_steps(df, out: Path) -> Path:
 
     methods = step_methods(df)
     base = baseline_methods(df)
-    colors = _colors(methods + base)
+    colors = method_colors(methods + base)
     elevations = sorted(df["elevation"].unique(), reverse=True)
     metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
     fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
@@ -282,7 +230,7 @@ def fig_error_vs_steps(df, out: Path) -> Path:
     fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 10),
                bbox_to_anchor=(0.5, 1.04))
     path = out / "error_vs_steps.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path
 
 
@@ -315,7 +263,7 @@ def fig_error_vs_cost(df, out: Path) -> tuple[Path, list[tuple[float, float, str
     import matplotlib.pyplot as plt
 
     methods = step_methods(df) + baseline_methods(df)
-    colors = _colors(methods)
+    colors = method_colors(methods)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     front_fetch: list = []
     for ax, cost, xlabel in ((axes[0], "fetches_mean", "height fetches per pixel (mean)"),
@@ -341,7 +289,7 @@ def fig_error_vs_cost(df, out: Path) -> tuple[Path, list[tuple[float, float, str
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=7, loc="lower left")
     path = out / "error_vs_cost.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path, front_fetch
 
 
@@ -352,7 +300,7 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
 
     methods = step_methods(df)
     base = baseline_methods(df)
-    colors = _colors(methods + base)
+    colors = method_colors(methods + base)
     metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
     for ax, metric in zip(axes[0], metrics, strict=True):
@@ -375,10 +323,10 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
         ax.set_ylabel(ERROR_METRICS[metric])
         ax.invert_xaxis()
         ax.grid(alpha=0.3, which="both")
-    _legend_if_any(axes[0][0])
+    legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "error_vs_elevation.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path
 
 
@@ -413,9 +361,9 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     """Truth | method | error heat map at a few step counts for one setting."""
     import matplotlib.pyplot as plt
 
-    from study import drive, metrics
-    from study.buffers import exposure as buffers_exposure
-    from study.buffers import picture
+    from study.core import drive, metrics
+    from study.core.buffers import exposure as buffers_exposure
+    from study.core.buffers import picture
 
     look = "visibility" if case.kind == "shadow" else "shaded"
 
@@ -458,7 +406,7 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     fig.suptitle(f"{case.kind}: {case.scene} / {case.view}"
                  f"{' / ' + case.light if case.light else ''}", fontsize=10)
     path = out / f"strip_{case.kind}.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path
 
 
@@ -582,7 +530,7 @@ def shadow_breakdown(df, preset, cache: Cache, method: str = "pom") -> str | Non
     shadow: the share of those pixels where the two normals (POM's central differences, the
     mesh's vertex normals) disagree on whether the surface faces the light, and the share
     that POM darkens while the truth is lit. One sentence, or None without hard shadows."""
-    from study import drive, metrics
+    from study.core import drive, metrics
 
     sub = df[(df["method"] == method) & df["shadow_disagree"].notna()]
     if sub.empty or sub["steps"].isna().all():
@@ -627,7 +575,7 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     import matplotlib
 
     matplotlib.use("Agg")
-    from study.scene import load_preset
+    from study.core.scene import load_preset
 
     df, floor, run = load_results(results_dir)
     df, df_curved = split_surfaces(df)
@@ -797,7 +745,7 @@ def fig_curved_silhouette_vs_angle(angles, out: Path) -> Path:
     best = curved_best(angles)
     kinds = sorted(best["surface"].unique())
     methods = _curved_order(best["method"].unique())
-    colors = _colors(methods)
+    colors = method_colors(methods)
     fig, axes = plt.subplots(2, len(kinds), squeeze=False, figsize=(4.6 * len(kinds), 6.0),
                              sharex=True)
     for c, kind in enumerate(kinds):
@@ -822,7 +770,7 @@ def fig_curved_silhouette_vs_angle(angles, out: Path) -> Path:
     fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 8),
                bbox_to_anchor=(0.5, 1.05))
     path = out / "curved_silhouette_vs_angle.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path
 
 
@@ -835,7 +783,7 @@ def fig_curved_parallax_vs_angle(angles, out: Path) -> Path:
     best = curved_best(angles)
     kinds = sorted(best["surface"].unique())
     methods = _curved_order(best["method"].unique())
-    colors = _colors(methods)
+    colors = method_colors(methods)
     fig, axes = plt.subplots(1, len(kinds), squeeze=False, figsize=(4.6 * len(kinds), 3.8))
     for c, kind in enumerate(kinds):
         ax = axes[0][c]
@@ -854,10 +802,10 @@ def fig_curved_parallax_vs_angle(angles, out: Path) -> Path:
         ax.set_xlabel("angle between view and surface normal (deg)")
         ax.set_ylabel("mean UV error (texels)")
         ax.grid(alpha=0.3, which="both")
-    _legend_if_any(axes[0][0])
+    legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "curved_parallax_vs_angle.png"
-    _savefig(fig, path)
+    savefig(fig, path)
     return path
 
 
@@ -949,7 +897,7 @@ def _is_na(v: Any) -> bool:
 def stress_section(doc: Doc, results_dir: Path) -> None:
     """The numerical stress test's section, from ``<results root>/stress/stress.csv`` (made by
     ``pom-study stress``) when it exists; nothing otherwise."""
-    from study import stress
+    from study.experiments import stress
 
     df = stress.load_table(Path(results_dir).parent / "stress")
     if df is None or not len(df):
@@ -958,7 +906,7 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
               "is made from.")
         return
     failing = int((~df["ok"].astype(bool)).sum())
-    skipped = int(stress._skipped(df).sum())
+    skipped = int(stress.skipped_rows(df).sum())
     doc.h(2, "Numerical stress test")
     doc.p(f"{len(df) - skipped} renders ({skipped} skipped) of {df['method'].nunique()} "
           f"methods over {df['case'].nunique()} "
@@ -981,10 +929,11 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
 def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
     """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
     (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
-    drawn here from bench.csv (``study.bench.fig_bench_error_vs_cost``)."""
+    drawn here from bench.csv (``study.report.bench_figures``)."""
     import pandas as pd
 
-    from study import bench
+    from study.experiments import bench
+    from study.report import bench_figures
 
     bench_dir = Path(results_dir).parent / "bench"
     df = bench.load_table(bench_dir)
@@ -1008,7 +957,7 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
           + f"). Made by `{cmd}`; table `{bench_dir / 'bench.csv'}`.")
     for cost, caption in (("wall_ms", "p95 UV error against frame time"),
                           ("fetches_view_mean", "p95 UV error against view-ray fetches")):
-        path = bench.fig_bench_error_vs_cost(df, figs, cost)
+        path = bench_figures.fig_bench_error_vs_cost(df, figs, cost)
         doc.figure(str(path.relative_to(report_dir)),
                    f"{caption}, one curve per method over its step counts (mean over "
                    "settings); stars: a method's own default.", cmd)
@@ -1026,7 +975,7 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
               f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
               f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
         doc.p(_fetch_ratio_finding(ratios))
-        path = bench.fig_fetch_ratio(ratios, figs)
+        path = bench_figures.fig_fetch_ratio(ratios, figs)
         doc.figure(str(path.relative_to(report_dir)),
                    "Fetch ratio to POM against elevation, one line per method and map "
                    "resolution; hollow markers: POM reaches the accuracy at no step count, so "
@@ -1098,7 +1047,7 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
 def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
     """One generated sentence per accelerated method: where it meets the fetch-ratio goal
     (map resolution x elevation) and its best ratio at the goal's highest elevation."""
-    from study import bench
+    from study.experiments import bench
 
     parts = []
     for m in sorted({r["method"] for r in ratios}):
@@ -1127,8 +1076,8 @@ def _steps_cell(steps: Any, cost: Any) -> str:
 
 
 def main(args) -> int:
-    from study.paths import check_name, output_dir
-    from study.scene import load_preset
+    from study.core.paths import check_name, output_dir
+    from study.core.scene import load_preset
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     name = (load_preset(args.preset).name if Path(args.preset).suffix == ".toml"

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from study.camera import Camera, direction_from_angles
+from study.core.camera import Camera, direction_from_angles
 
 
 @dataclass(frozen=True)
@@ -131,8 +131,8 @@ class SurfaceSpec:
 
     def make(self, map_shape: tuple[int, int]):
         """The tessellated base surface for a map of shape (H, W),
-        :class:`study.surfaces.Surface` (curved kinds only)."""
-        from study.surfaces import make_surface
+        :class:`study.core.surfaces.Surface` (curved kinds only)."""
+        from study.core.surfaces import make_surface
 
         if not self.curved:
             raise ValueError("the patch has no Surface object; it is drawn by Renderer.render")
@@ -432,8 +432,8 @@ def _resolve_file(path: Path, value: str, where: str) -> Path:
 
 
 def _safe_name(value: str, where: str) -> str:
-    """A name that becomes a path component of the outputs (study.paths.check_name)."""
-    from study.paths import OutputError, check_name
+    """A name that becomes a path component of the outputs (study.core.paths.check_name)."""
+    from study.core.paths import OutputError, check_name
 
     try:
         return check_name(value, where)
@@ -472,7 +472,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     source = _exactly_one(hf, ("generator", "file", "texture"), f"{where}: heightfield")
     params: dict[str, Any] = {}
     if source == "generator":
-        from study import heightfield as hfmod
+        from study.core import heightfield as hfmod
 
         if hf["generator"] not in hfmod.GENERATORS:
             near = difflib.get_close_matches(hf["generator"], list(hfmod.GENERATORS), n=1)

@@ -8,14 +8,16 @@ cameras, light directions, matrices) and caches them. The sweep and the ``render
 from __future__ import annotations
 
 import json
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from study import buffers as buffers_mod
-from study.cache import (
+from study.core import buffers as buffers_mod
+from study.core.cache import (
+    CODE_SOURCES,
     BadEntry,
     Cache,
     hash_inputs,
@@ -24,10 +26,10 @@ from study.cache import (
     require_numbers,
     write_bytes_atomic,
 )
-from study.camera import Camera
-from study.scene import Light, Scene, View
+from study.core.camera import Camera
+from study.core.scene import Light, Scene, View
 
-HEIGHTFIELD_SOURCES = ("study/heightfield.py",)
+HEIGHTFIELD_SOURCES = CODE_SOURCES
 
 
 def _file_digest(path: Path | None) -> str | None:
@@ -38,7 +40,9 @@ def _file_digest(path: Path | None) -> str | None:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-_MEMO: dict[tuple[int, str, str], np.ndarray] = {}
+# per Cache object (weakly: it goes with its cache; keying by id() once let a new cache
+# reuse a dead one's entries, skipping its own lookups)
+_MEMO: weakref.WeakKeyDictionary[Cache, dict[tuple[str, str], Any]] = weakref.WeakKeyDictionary()
 
 
 def _memo(cache: Cache, kind: str, inputs: Any, compute, sources=HEIGHTFIELD_SOURCES,
@@ -46,16 +50,17 @@ def _memo(cache: Cache, kind: str, inputs: Any, compute, sources=HEIGHTFIELD_SOU
     """In-process memo over the cache: one load per product and run. ``unpack`` turns the
     stored arrays into the product (default: the array named ``kind``); ``validate`` is
     the cached entry's schema check (default: it holds a finite array named ``kind``)."""
-    key = (id(cache), kind, hash_inputs(inputs))
-    if key not in _MEMO:
+    memo = _MEMO.setdefault(cache, {})
+    key = (kind, hash_inputs(inputs))
+    if key not in memo:
         if validate is None and unpack is None:
             def validate(arrays: dict[str, np.ndarray]) -> None:
                 a = arrays[kind]
                 if not a.size or not np.isfinite(a).all():
                     raise BadEntry(f"{kind}: empty or not finite")
         arrays = cache.arrays(kind, inputs, sources, compute, validate=validate)
-        _MEMO[key] = unpack(arrays) if unpack else arrays[kind]
-    return _MEMO[key]
+        memo[key] = unpack(arrays) if unpack else arrays[kind]
+    return memo[key]
 
 
 def _check_heightfield(arrays: dict[str, np.ndarray]) -> None:
@@ -71,7 +76,7 @@ def _check_albedo(arrays: dict[str, np.ndarray]) -> None:
 
 def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
     """The scene's depth map, (R, R) float32 in [0, 1], row 0 at v = 0 (cached)."""
-    from study import heightfield
+    from study.core import heightfield
 
     spec = scene.heightfield
     inputs = {"spec": spec, "file_sha": _file_digest(spec.file)}
@@ -92,7 +97,7 @@ def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
 
 def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
     """The scene's albedo, (R, R, 3) float32 linear RGB (cached)."""
-    from study import heightfield
+    from study.core import heightfield
 
     spec = scene.albedo
     inputs = {"spec": spec, "file_sha": _file_digest(spec.file), "resolution": resolution}
@@ -139,7 +144,7 @@ class Setting:
     @property
     def camera(self) -> Camera:
         """The view's camera: an orbit about the patch's or the curved surface's center,
-        ``distance`` in units of :attr:`study.scene.Scene.view_size`."""
+        ``distance`` in units of :attr:`study.core.scene.Scene.view_size`."""
         return self.view.camera(self.scene.view_size)
 
     @property
@@ -176,9 +181,9 @@ def settings_of(scene: Scene, truth_spp: int = 16, shadow_rays: int = 64,
 
 
 def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) -> None:
-    """Refuse a render of ``setting`` that would not fit in memory (:mod:`study.budget`),
+    """Refuse a render of ``setting`` that would not fit in memory (:mod:`study.core.budget`),
     before anything is allocated: the truth's (``truth``) or pom_gl's."""
-    from study import budget
+    from study.core import budget
 
     view, surface = setting.view, setting.scene.surface
     size = f"a {view.width} x {view.height} view"
@@ -202,9 +207,9 @@ def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) ->
 
 
 def truth_of(setting: Setting, cache: Cache):
-    """The truth of a setting (:class:`study.truth.Truth`), cached by content key."""
-    from study import truth
-    from study.variant import active_variant
+    """The truth of a setting (:class:`study.core.truth.Truth`), cached by content key."""
+    from study.core import truth
+    from study.core.variant import active_variant
 
     active_variant(cache)  # the first call decides; its probe is kept in this cache
 
@@ -226,12 +231,12 @@ def truth_of(setting: Setting, cache: Cache):
 
 # -- curved surfaces (docs/curved.md) ----------------------------------------------------
 
-SURFACE_SOURCES = ("study/surfaces.py", "study/mesh.py", "study/scene.py")
+SURFACE_SOURCES = CODE_SOURCES
 _SURFACES: dict[str, Any] = {}
 
 
 def surface_of(scene: Scene, cache: Cache):
-    """The scene's tessellated base surface (:class:`study.surfaces.Surface`) for its
+    """The scene's tessellated base surface (:class:`study.core.surfaces.Surface`) for its
     depth map; made once per process (milliseconds)."""
     shape = depth_map(scene, cache).shape
     key = hash_inputs([scene.surface, list(shape)])
@@ -242,9 +247,9 @@ def surface_of(scene: Scene, cache: Cache):
 
 def surface_mesh(scene: Scene, cache: Cache):
     """The truth mesh of a curved scene: its surface displaced inward by pymeshlab
-    (:func:`study.surfaces.displace_surface`), cached by content key."""
-    from study.mesh import DisplacedMesh
-    from study.surfaces import displace_surface
+    (:func:`study.core.surfaces.displace_surface`), cached by content key."""
+    from study.core.mesh import DisplacedMesh
+    from study.core.surfaces import displace_surface
 
     depth = depth_map(scene, cache)
     inputs = {"surface": scene.surface, "segments": scene.surface.segments_for(depth.shape),
@@ -309,7 +314,7 @@ def gl_inputs(setting: Setting) -> dict[str, Any]:
     }
 
 
-AUX_SOURCES = ("pom_gl/accel.py",)
+AUX_SOURCES = CODE_SOURCES
 
 
 def aux_map(depth: np.ndarray, kind: str, cache: Cache):
@@ -369,7 +374,7 @@ def metric_options(setting: Setting, image: bool | None = None):
     """What the metrics of a render of ``setting`` compare: shadows where the scene
     exercises them, the hard-light disagreement for a light of radius 0, and shaded-image
     metrics where the scene asks for them (``image`` overrides that)."""
-    from study import metrics
+    from study.core import metrics
 
     light = setting.light
     return metrics.MetricOptions(
@@ -382,12 +387,12 @@ def metric_options(setting: Setting, image: bool | None = None):
 def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
           image: bool | None = None, timing: dict[str, Any] | None = None) -> dict[str, Any]:
     """The DESIGN metrics of one POM render of ``setting`` against its ``truth``
-    (:class:`study.truth.Truth`): the one place that turns a setting into metric inputs."""
-    from study import metrics
+    (:class:`study.core.truth.Truth`): the one place that turns a setting into metric inputs."""
+    from study.core import metrics
 
     scene = setting.scene
     if setting.curved:  # + uv_err_world_mean/_p95 with the local texel size
-        from study import curved
+        from study.core import curved
 
         return curved.compute(truth.buffers, bufs, surface_of(scene, cache), setting.camera,
                               depth_map(scene, cache).shape, scene.depth_scale,
@@ -401,7 +406,7 @@ def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
 
 
 def _setting_from_args(args) -> Setting:
-    from study.scene import load_scene
+    from study.core.scene import load_scene
 
     scene = load_scene(args.scene)
     view = pick(scene.views, args.view, "view", scene)
@@ -435,8 +440,8 @@ def parse_params(pairs: list[str]) -> dict[str, Any]:
 
 def render_main(args) -> int:
     import pom_gl
-    from study.cache import Cache
-    from study.paths import output_dir
+    from study.core.cache import Cache
+    from study.core.paths import output_dir
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
@@ -478,10 +483,10 @@ def _jsonable(v: Any) -> bool:
 
 
 def truth_main(args) -> int:
-    from study import truth
-    from study.cache import Cache
-    from study.paths import output_dir
-    from study.variant import active_variant
+    from study.core import truth
+    from study.core.cache import Cache
+    from study.core.paths import output_dir
+    from study.core.variant import active_variant
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
@@ -506,8 +511,7 @@ def truth_main(args) -> int:
 
 # -- the reference floor -----------------------------------------------------------------
 
-FLOOR_SOURCES = ("study/drive.py", "study/mesh.py", "study/truth.py", "study/metrics.py",
-                 "pom_gl/renderer.py", "pom_gl/shaders")
+FLOOR_SOURCES = CODE_SOURCES
 
 
 def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any] | None:
@@ -519,8 +523,8 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     as GL geometry and Mitsuba's truth disagree on coverage; ``gl_mesh_uv_p95`` /
     ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover.
     """
-    from study import mesh as mesh_mod
-    from study import metrics
+    from study.core import mesh as mesh_mod
+    from study.core import metrics
 
     if setting.curved:
         return None  # the GL mesh pass covers by +z facing: a patch-only check

@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from study.cache import atomic_path, write_text_atomic
+from study.core.cache import atomic_path, write_text_atomic
 
 EXIT_FAILED = 3
 GROWTH_REL = 0.25        # error_grows: allowed relative rise over the best at fewer steps
@@ -117,9 +117,9 @@ def detailed_map(resolution: int, seed: int = 5) -> np.ndarray:
 
 
 def _through_file(depth: np.ndarray, suffix: str, bits: int, folder: Path) -> np.ndarray:
-    """``depth`` written with :func:`study.heightfield.save_image` and read back with
-    :func:`~study.heightfield.load_image`: what the study samples for such a file."""
-    from study.heightfield import load_image, save_image
+    """``depth`` written with :func:`study.core.heightfield.save_image` and read back with
+    :func:`~study.core.heightfield.load_image`: what the study samples for such a file."""
+    from study.core.heightfield import load_image, save_image
 
     path = folder / f"map_{bits}{suffix}"
     save_image(path, depth, bits=bits)
@@ -127,7 +127,7 @@ def _through_file(depth: np.ndarray, suffix: str, bits: int, folder: Path) -> np
 
 
 def _generator(name: str, resolution: int, **params: Any) -> np.ndarray:
-    from study.heightfield import GENERATORS
+    from study.core.heightfield import GENERATORS
 
     return GENERATORS[name](resolution, seed=1, **params)
 
@@ -278,7 +278,7 @@ def fit_view(case: Case) -> dict[str, Any]:
     """Camera of a case: on the orbit at ``case.distance`` patch sizes, with a vertical field
     of view that just holds the patch (so even at 0.5 degrees the patch fills the image) and
     a film ``size`` high and up to 4 x as wide. Returns the pom_gl view arguments."""
-    from study.camera import Camera
+    from study.core.camera import Camera
 
     s = case.patch_size
     probe = Camera.from_orbit(case.elevation, case.azimuth, case.distance, 40.0, 1, 1,
@@ -541,7 +541,7 @@ def run_case(renderer, case: Case, maps: MapStore, methods: list[str],
              aux: AuxMaps | None = None) -> list[dict[str, Any]]:
     """Every method of a case: rows with the per-render checks and the common-pixel error
     used by the growth check."""
-    from study.camera import direction_from_angles
+    from study.core.camera import direction_from_angles
 
     depth = maps(case.map)
     sampled = depth.astype(np.float16).astype(np.float32) if case.heights == "f16" else depth
@@ -661,7 +661,7 @@ def run(quick: bool = False, methods: list[str] | None = None, families: list[st
         ) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """Render and check every case; returns (rows, seconds by family)."""
     import pom_gl
-    from study.drive import renderer as shared_renderer
+    from study.core.drive import renderer as shared_renderer
 
     methods = list(methods or pom_gl.list_methods())
     cases = [c for c in plan(quick) if not families or c.family in families]
@@ -719,7 +719,7 @@ def load_table(out_dir: Path):
 # -- summaries (stdout and the report) ------------------------------------------------------
 
 
-def _skipped(df):
+def skipped_rows(df):
     """Boolean Series: the rows of renders that were skipped (their note says why)."""
     return df["note"].astype(object).fillna("").astype(str).str.startswith("skipped")
 
@@ -740,7 +740,7 @@ def summary_table(df) -> tuple[list[str], list[list[Any]]]:
               "UV err median at most steps (texels)"]
     out = []
     for fam, g in df.groupby("family", sort=False):
-        skipped = int(_skipped(g).sum())
+        skipped = int(skipped_rows(g).sum())
         growth = g["problems"].str.contains("error_grows").sum()
         most = g[g["steps"].notna()]
         at_most = None
@@ -757,7 +757,7 @@ def summary_table(df) -> tuple[list[str], list[list[Any]]]:
 
 def summary_lines(df) -> list[str]:
     failing = df[~df["ok"].astype(bool)]
-    skipped = df[_skipped(df)]
+    skipped = df[skipped_rows(df)]
     lines = [f"{len(df) - len(skipped)} renders of {df['method'].nunique()} methods in "
              f"{df['case'].nunique()} cases; {len(failing)} fail"
              + (f"; {len(skipped)} skipped" if len(skipped) else "")]
@@ -781,11 +781,11 @@ def summary_lines(df) -> list[str]:
 def main(args) -> int:
     import pom_gl
     from study import __version__
-    from study.sweep import git_commit
+    from study.experiments.sweep import git_commit
 
     methods = None
     if args.methods:
-        from study.sweep import resolve_methods
+        from study.experiments.sweep import resolve_methods
 
         methods = resolve_methods(args.methods)
     families = list(args.families) if args.families else None
@@ -793,7 +793,7 @@ def main(args) -> int:
     for f in families or ():
         if f not in known:
             raise ValueError(f"--families {f}: unknown family; families: {', '.join(known)}")
-    from study.paths import output_dir
+    from study.core.paths import output_dir
 
     out_dir = output_dir(args.out, "--out")
     t0 = time.perf_counter()
@@ -812,7 +812,7 @@ def main(args) -> int:
         "renders": len(df),
         "failing": int((~df["ok"].astype(bool)).sum()),
         "failing_checks": failure_kinds(df),
-        "skipped": int(_skipped(df).sum()),
+        "skipped": int(skipped_rows(df).sum()),
         "tolerances": {"growth_rel": GROWTH_REL, "growth_abs_texels": GROWTH_ABS,
                        "off_ray_texels": OFF_RAY_TEXELS, "drift_texels": DRIFT_TEXELS},
         "seconds_by_family": {k: round(v, 2) for k, v in seconds.items()},

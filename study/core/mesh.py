@@ -45,9 +45,9 @@ from typing import Any
 
 import numpy as np
 
-from study.cache import Cache
+from study.core.cache import CODE_SOURCES, Cache
 
-MESH_SOURCES = ("study/mesh.py",)
+MESH_SOURCES = CODE_SOURCES
 REFINE_CHOICES = (1, 2, 4)
 NORMAL_WEIGHTING = "By Angle"
 _ARRAY_NAMES = ("vertices", "faces", "uv", "normals")
@@ -299,7 +299,7 @@ def measure_floor(
 # -- integrity and cache -------------------------------------------------------------------
 
 
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
+def arrays_checksum(arrays: dict[str, np.ndarray]) -> str:
     h = hashlib.sha256()
     for name in _ARRAY_NAMES:
         a = np.ascontiguousarray(arrays[name])
@@ -310,7 +310,7 @@ def _checksum(arrays: dict[str, np.ndarray]) -> str:
 
 def mesh_checksum(mesh: DisplacedMesh) -> str:
     """sha256 of a mesh's arrays (the one in ``stats["checksum"]`` when present)."""
-    return mesh.stats.get("checksum") or _checksum(_arrays_of(mesh))
+    return mesh.stats.get("checksum") or arrays_checksum(_arrays_of(mesh))
 
 
 def check_mesh(arrays: dict[str, np.ndarray], stats: dict[str, Any] | None = None) -> None:
@@ -332,7 +332,7 @@ def check_mesh(arrays: dict[str, np.ndarray], stats: dict[str, Any] | None = Non
     for name, a in (("vertices", v), ("uv", uv), ("normals", n)):
         if not np.isfinite(a).all():
             raise MeshError(f"{name} hold NaN or Inf")
-    if stats is not None and "checksum" in stats and stats["checksum"] != _checksum(arrays):
+    if stats is not None and "checksum" in stats and stats["checksum"] != arrays_checksum(arrays):
         raise MeshError("mesh arrays do not match their checksum")
 
 
@@ -399,7 +399,7 @@ def _compute_mesh(
         **floor,
         "simplify": simplify or None,
         "build_s": {"displace": t_displace, "mesh": t_mesh, "total": t_total},
-        "checksum": _checksum(arrays),
+        "checksum": arrays_checksum(arrays),
     }
     return DisplacedMesh(stats=stats, **arrays)
 

@@ -1,6 +1,6 @@
 """Metrics of a render of a curved surface against its truth (issue 9, docs/curved.md).
 
-The metrics of docs/metrics.md (:func:`study.metrics.compute`) apply unchanged: silhouette
+The metrics of docs/metrics.md (:func:`study.core.metrics.compute`) apply unchanged: silhouette
 (``sil_false_px``: POM covers, the truth does not; ``sil_hole_px``: the reverse; on a
 sphere or a cylinder these pixels lie along the outline, where the truth's silhouette is
 bumpy and POM's is the base mesh's), UV error in texels, shadows, depth. Depth errors are in
@@ -9,7 +9,7 @@ curved study needs beside them:
 
 * ``uv_err_world``: the UV error as a world length on the surface, with the **local**
   texel size at the truth's point, ``hypot(du * Su, dv * Sv)`` (``Su``, ``Sv``: world per
-  UV unit along T and B there, :func:`study.surfaces.frame_at`); on the sphere a texel
+  UV unit along T and B there, :func:`study.core.surfaces.frame_at`); on the sphere a texel
   shrinks with cos(latitude), so texels alone overstate errors near the poles;
 * ``view_angle_deg``: per pixel, the angle between the direction toward the eye and the
   *base* surface's normal at the truth's point (0: seen head-on, 90: at the outline);
@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from study import metrics
-from study.camera import Camera
-from study.surfaces import Surface, frame_at
+from study.core import metrics
+from study.core.camera import Camera
+from study.core.surfaces import Surface, frame_at
 
 ANGLE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0)
 
@@ -132,10 +132,10 @@ def flat_patch_by_view_angle(
     ``patch_size`` = its depth unit and square texels, which gives both the same depth in
     texels. Returns one row per angle: ``angle``, ``both``, ``uv_err_mean`` (texels, over
     pixels both cover), ``sil_false_px``, ``sil_hole_px`` (the patch's own edges).
-    ``cache`` (a :class:`study.cache.Cache`) stores the patch's truths.
+    ``cache`` (a :class:`study.core.cache.Cache`) stores the patch's truths.
     """
-    from study.scene import View
-    from study.truth import render_truth
+    from study.core.scene import View
+    from study.core.truth import render_truth
 
     hf = renderer.heightfield(depth)
     rows = []

@@ -8,7 +8,7 @@ steps), the bench measures
 * frame time: the median over ``--repeats`` frames of pom_gl's ``wall_ms`` (wall clock
   around the draw and ``ctx.finish()``), after one warm-up frame; ``gpu_ms`` (GL timer
   query) only where it means something (not on llvmpipe),
-* error against the truth of the same view (``study.metrics``: silhouette, UV, shadow,
+* error against the truth of the same view (``study.core.metrics``: silhouette, UV, shadow,
   depth; no image metrics, which cost more than the render),
 
 and writes ``<out>/bench.csv`` (one row per render), ``bench.json`` (summary) and the
@@ -33,14 +33,15 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from study import drive
-from study.cache import Cache, atomic_path, write_text_atomic
+from study.core import drive
+from study.core.cache import REPO_ROOT, Cache, atomic_path, write_text_atomic
 
 CSV_COLUMNS = (
     "scene", "view", "elevation", "azimuth", "light", "method", "steps", "params", "size",
@@ -66,7 +67,7 @@ def bench_settings(preset, scenes: list[str] | None, size: int,
                    elevations: list[float] | None = None) -> list[drive.Setting]:
     """The preset's settings with every view rendered at ``size`` x ``size`` pixels;
     ``elevations`` replaces the views' elevations (one view per elevation and azimuth)."""
-    from study.sweep import select_scenes
+    from study.experiments.sweep import select_scenes
 
     chosen = select_scenes(preset, scenes)
     out = []
@@ -125,7 +126,7 @@ def bench_rows(settings: list[drive.Setting], methods: list[str], steps: tuple[i
     """One row per (setting, method, step count): cost, frame time and error."""
     from tqdm import tqdm
 
-    from study import sweep
+    from study.experiments import sweep
 
     commit = sweep.git_commit()
     plan = [(s, j) for s in settings
@@ -207,7 +208,7 @@ def configs(df) -> list[tuple[str, Any]]:
     return [(m, None if s == -1 else int(s)) for m, s in sorted(set(keys))]
 
 
-def _rows_of(df, method: str, steps):
+def rows_of(df, method: str, steps):
     sel = df["method"] == method
     sel &= df["steps"].isna() if steps is None else (df["steps"] == steps)
     return df[sel.fillna(False)]
@@ -221,7 +222,7 @@ def cheapest_passing(df, method: str, threshold: float) -> dict[str, Any] | None
     for m, steps in configs(df):
         if m != method:
             continue
-        rows = _rows_of(df, m, steps)
+        rows = rows_of(df, m, steps)
         if rows["uv_err_p95"].isna().any() or not len(rows):
             continue
         if float(rows["uv_err_p95"].max()) > threshold:
@@ -240,7 +241,7 @@ def _largest_config(df, method: str) -> dict[str, Any] | None:
     best = None
     for m, steps in configs(df):
         if m == method:
-            cost = float(_rows_of(df, m, steps)["fetches_view_mean"].mean())
+            cost = float(rows_of(df, m, steps)["fetches_view_mean"].mean())
             if best is None or cost > best["fetches_view_mean"]:
                 best = {"steps": steps, "fetches_view_mean": cost}
     return best
@@ -314,7 +315,7 @@ def frame_time_ratios(df) -> list[dict[str, Any]]:
     """Per (method, steps): the median over settings of frame time / flat texturing's."""
     out = []
     for m, steps in configs(df):
-        rows = _rows_of(df, m, steps)
+        rows = rows_of(df, m, steps)
         r = rows["wall_ratio_flat"].dropna()
         out.append({"method": m, "steps": steps,
                     "wall_ms_median": float(rows["wall_ms"].median()),
@@ -366,7 +367,7 @@ def study_timing(preset: str, keep: Path | None = None) -> list[dict[str, Any]]:
                "--report-dir", str(tmp / "report")]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True,
-                              cwd=Path(__file__).resolve().parent.parent)
+                              cwd=REPO_ROOT)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
@@ -382,82 +383,21 @@ def study_timing(preset: str, keep: Path | None = None) -> list[dict[str, Any]]:
     return out
 
 
-# -- figures ------------------------------------------------------------------------------
-
-
-def _curves(df, cost: str) -> dict[str, tuple[list[float], list[float], list[Any]]]:
-    """Per method: mean cost and mean p95 UV error over settings, by step count."""
-    out: dict[str, tuple[list[float], list[float], list[Any]]] = {}
-    for m, steps in configs(df):
-        rows = _rows_of(df, m, steps)
-        x, y = rows[cost].mean(), rows["uv_err_p95"].mean()
-        if not (np.isfinite(x) and np.isfinite(y)):
-            continue
-        xs, ys, ss = out.setdefault(m, ([], [], []))
-        xs.append(float(x))
-        ys.append(float(y))
-        ss.append(steps)
-    return out
-
-
-def fig_bench_error_vs_cost(df, out: Path, cost: str = "wall_ms") -> Path:
-    """p95 UV error (mean over settings) against ``cost`` (``wall_ms`` or
-    ``fetches_view_mean``), one curve per method over its step counts; a method's own
-    default (POM adaptive, quadtree until the hit) and methods without steps are markers."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from study.report import EPS, _colors, _savefig
-
-    curves = _curves(df, cost)
-    colors = _colors(list(curves))
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    for i, (m, (xs, ys, ss)) in enumerate(curves.items()):
-        stepped = [(x, y, s) for x, y, s in zip(xs, ys, ss, strict=True) if s is not None]
-        stepped.sort(key=lambda p: p[2])
-        if stepped:  # tab10 repeats after 10 methods: dash the second round
-            ax.plot([p[0] for p in stepped], [max(p[1], EPS) for p in stepped],
-                    "o-" if i < 10 else "o--", ms=3, color=colors[m], label=m)
-        for x, y, s in zip(xs, ys, ss, strict=True):
-            if s is None:
-                ax.plot([x], [max(y, EPS)], "*" if stepped else "s", ms=9 if stepped else 6,
-                        color=colors[m], label=None if stepped else m)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.axhline(0.5, color="0.6", lw=0.8, ls="--")
-    ax.set_xlabel({"wall_ms": "frame time, ms (median, render + finish)",
-                   "fetches_view_mean": "view-ray fetches per covered pixel"}.get(cost, cost))
-    ax.set_ylabel("p95 UV error, texels (mean over settings)")
-    size = int(df["size"].iloc[0]) if len(df) else 0
-    ax.set_title(f"error against {'frame time' if cost == 'wall_ms' else 'fetches'} "
-                 f"({df['scene'].nunique()} scenes, {len(df.groupby(['scene', 'view', 'light'], dropna=False))} "
-                 f"settings, {size} px); star: the method's default")
-    ax.legend(fontsize=7, ncol=2)
-    name = "bench_error_vs_time.png" if cost == "wall_ms" else "bench_error_vs_fetches.png"
-    path = Path(out) / name
-    _savefig(fig, path)
-    return path
-
-
-# -- the verb -----------------------------------------------------------------------------
-
-
-def run_bench(args) -> dict[str, Any]:
+def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
+              ) -> dict[str, Any]:
     """Everything ``pom-study bench`` does; returns the summary written to bench.json."""
     import pandas as pd
 
     import pom_gl
-    from study.scene import load_preset
-    from study.sweep import resolve_methods
+    from study.core.scene import load_preset
+    from study.experiments.sweep import resolve_methods
 
     preset = load_preset(args.preset)
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     methods = resolve_methods(args.methods or ["all"])
     steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
     settings = bench_settings(preset, args.scenes, args.size, args.elevations)
-    from study.paths import output_dir
+    from study.core.paths import output_dir
 
     out = output_dir(args.out, "--out")
     figures = output_dir(args.figures if args.figures is not None else out / "figures",
@@ -470,8 +410,6 @@ def run_bench(args) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "bench.csv") as tmp:
         df.to_csv(tmp, index=False)
-    figs = [fig_bench_error_vs_cost(df, figures, "wall_ms"),
-            fig_bench_error_vs_cost(df, figures, "fetches_view_mean")]
     ratio_df = None
     if args.ratio_resolutions:
         ratio_df = to_frame(ratio_rows(preset, args, methods, steps, cache))
@@ -479,8 +417,7 @@ def run_bench(args) -> dict[str, Any]:
             ratio_df.to_csv(tmp, index=False)
     both = df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True)
     ratios = fetch_ratios(both, args.threshold)
-    if ratios:
-        figs.append(fig_fetch_ratio(ratios, figures))
+    figs = draw(df, ratios, figures) if draw is not None else []
     rates = []
     if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
         middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
@@ -523,52 +460,6 @@ def ratio_rows(preset, args, methods: list[str], steps: tuple[int, ...], cache: 
         rows += bench_rows(settings, chosen, steps, cache, args.repeats,
                            progress=not getattr(args, "quiet", False))
     return rows
-
-
-def fig_fetch_ratio(ratios: list[dict[str, Any]], out: Path) -> Path:
-    """Fetch ratio to POM against elevation, one line per (method, heightfield
-    resolution); hollow markers: an upper bound (POM passes in no step count); the goal's
-    region (ratio <= 1/4 at <= 30 deg) shaded."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from study.report import _savefig
-
-    fig, ax = plt.subplots(figsize=(7.0, 4.5))
-    keys = sorted({(r["method"], r["resolution"] or 0) for r in ratios})
-    resolutions = sorted({k[1] for k in keys})
-    for method, res in keys:
-        pts = []  # (elevation, ratio or its bound, is a bound)
-        for r in ratios:
-            if r["method"] == method and (r["resolution"] or 0) == res:
-                y = r["fetch_ratio"] if r["fetch_ratio"] is not None else r["fetch_ratio_bound"]
-                if y is not None:
-                    pts.append((r["elevation"], y, r["fetch_ratio"] is None))
-        pts.sort()
-        if not pts:
-            continue
-        color = plt.cm.viridis(resolutions.index(res) / max(1, len(resolutions) - 1) * 0.85)
-        ls = "-" if method == "quadtree" else ":"
-        label = f"{method}, {res}^2" if res else method
-        ax.plot([p[0] for p in pts], [p[1] for p in pts], ls, color=color, label=label)
-        for el, y, bound in pts:
-            ax.plot([el], [y], "o", ms=6, color=color, mfc="none" if bound else color)
-    ax.fill_between([0.0, GOAL_ELEVATION], 1e-3, GOAL_RATIO, color="0.9", zorder=0)
-    ax.axhline(GOAL_RATIO, color="0.5", lw=0.8, ls="--")
-    ax.axvline(GOAL_ELEVATION, color="0.5", lw=0.8, ls="--")
-    ax.axhline(1.0, color="0.7", lw=0.6)
-    ax.set_yscale("log")
-    ax.set_ylim(0.05, 4.0)
-    ax.set_xlabel("view elevation, degrees (90 = straight down)")
-    ax.set_ylabel("mean view fetches / POM's, at equal accuracy")
-    ax.set_title("fetch ratio to POM at p95 UV error <= threshold (hollow: upper bound, "
-                 "POM never passes)", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    path = Path(out) / "bench_fetch_ratio.png"
-    _savefig(fig, path)
-    return path
 
 
 def _json_default(v: Any) -> Any:
@@ -636,7 +527,10 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
           + ", ".join(summary["figures"]))
 
 
-def main(args) -> int:
-    summary = run_bench(args)
+def main(args, draw: Callable[[Any, list, Path], list[Path]] | None = None) -> int:
+    """The bench verb. ``draw(bench_df, fetch_ratios, folder)`` draws its figures (the CLI
+    passes the report's :func:`study.report.bench_figures.draw`: an experiment writes
+    tables and never imports the report)."""
+    summary = run_bench(args, draw)
     print_summary(summary, Path(args.out))
     return 0

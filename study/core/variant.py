@@ -26,8 +26,10 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from study.core.cache import CODE_SOURCES
+
 if TYPE_CHECKING:
-    from study.cache import Cache
+    from study.core.cache import Cache
 
 SUPPORTED_LLVM_MIN = 16  # drjit 1.5 refuses < 15 and aborts on 15
 LLVM_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib")
@@ -119,12 +121,12 @@ def probe(variant: str, llvm_path: str | None = None, timeout_s: float = 120.0) 
     return False, f"probe of {variant} failed ({how}): {last[:160]}"
 
 
-VARIANT_SOURCES = ("study/variant.py",)
+VARIANT_SOURCES = CODE_SOURCES
 
 
 def _check_choice(value: Any) -> None:
     """Schema of a cached probe result (raises on a bad one: it is probed again)."""
-    from study.cache import BadEntry, require_keys
+    from study.core.cache import BadEntry, require_keys
 
     require_keys(value, ("name", "llvm_path", "reason"), "variant probe")
     if value["name"] not in KNOWN_VARIANTS or not isinstance(value["reason"], str) or not \
@@ -169,7 +171,7 @@ def select_variant(use_cache: bool = True, cache: Cache | None = None) -> Varian
 
     if not use_cache:
         return _probe_all(candidates)
-    from study.cache import Cache, CacheError
+    from study.core.cache import Cache, CacheError
 
     store = cache if cache is not None else Cache()
     key = store.key("variant", {"fingerprint": _fingerprint(candidates)}, VARIANT_SOURCES)

@@ -207,7 +207,7 @@ class Camera:
                        clip: tuple[float, float] | None = None) -> dict:
         """Mitsuba ``perspective`` sensor dict (``fov_axis = "y"``, box filter).
 
-        ``mi`` is the mitsuba module with a variant set (see :mod:`study.variant`).
+        ``mi`` is the mitsuba module with a variant set (see :mod:`study.core.variant`).
         ``clip``: (near, far) clip distances in world units (:meth:`near_far`); by default
         1e-4 and 1e4 times the eye's distance to the target (relative, as everything here).
         """

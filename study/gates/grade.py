@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from study import drive, metrics
-from study.cache import Cache, write_text_atomic
-from study.scene import SCENES_DIR, load_scene
+from study.core import drive, metrics
+from study.core.cache import Cache, write_text_atomic
+from study.core.scene import SCENES_DIR, load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
 FLAT_SCENE = "grade_flat"
@@ -759,7 +759,7 @@ def resolve_method(name_or_path: str | Path) -> tuple[str, Path | None]:
 
 
 def _provenance() -> dict[str, Any]:
-    from study.check import provenance
+    from study.gates.check import provenance
 
     return provenance()
 
@@ -840,7 +840,7 @@ def _finish(g: Grade, out_dir: Path | None, t0: float,
             strips: dict[str, dict[str, np.ndarray]] | None = None) -> Grade:
     g.provenance = _provenance()
     if out_dir is not None:
-        from study import buffers as buffers_mod
+        from study.core import buffers as buffers_mod
 
         out_dir = Path(out_dir)
         for v in g.views:
@@ -865,8 +865,8 @@ def _images(setting: drive.Setting, cache: Cache, truth, bufs) -> dict[str, np.n
     truth's pixels outside the patch quad, which no quad method covers, in dim blue);
     ``shadow``: truth visibility | yours | disagreement on the evaluated pixels (red
     missed, blue false; others dark gray)."""
-    from study import buffers as buffers_mod
-    from study.sweep import error_strip
+    from study.core import buffers as buffers_mod
+    from study.experiments.sweep import error_strip
 
     shape = drive.depth_map(setting.scene, cache).shape
     no_rad = {k: v for k, v in bufs.items() if k != "radiance"}
@@ -1030,7 +1030,7 @@ def _headline(c: CriterionResult) -> str:
 
 
 def main(args) -> int:
-    from study.paths import output_dir
+    from study.core.paths import output_dir
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     out_dir = output_dir(args.out if args.out is not None else default_out(args.file), "--out")

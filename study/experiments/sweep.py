@@ -1,6 +1,6 @@
 """The sweep: scene x view x light x method x step counts -> the results table.
 
-Each (scene, view, light) is a :class:`~study.drive.Setting`; its truth is computed once
+Each (scene, view, light) is a :class:`~study.core.drive.Setting`; its truth is computed once
 (and cached) and reused by every method render of it. Each render's metrics row is cached
 under a content key, so an interrupted run resumes where it stopped and a warm rerun
 renders nothing (the log counts renders done and rows taken from the cache).
@@ -23,9 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from study import __version__, drive, metrics
-from study import buffers as buffers_mod
-from study.cache import (
+from study import __version__
+from study.core import buffers as buffers_mod
+from study.core import drive, metrics
+from study.core.cache import (
+    CODE_SOURCES,
     BadEntry,
     Cache,
     atomic_path,
@@ -34,7 +36,7 @@ from study.cache import (
     require_numbers,
     write_text_atomic,
 )
-from study.scene import Preset, is_scene_file, load_preset, load_scene
+from study.core.scene import Preset, is_scene_file, load_preset, load_scene
 
 IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
                     "surface")
@@ -42,11 +44,7 @@ IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", 
 CURVED_COLUMNS = ("uv_err_world_mean", "uv_err_world_p95")
 PROVENANCE_COLUMNS = ("git_commit", "package_version", "gl_renderer", "mitsuba_variant")
 COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + CURVED_COLUMNS + PROVENANCE_COLUMNS
-ROW_SOURCES = (
-    "pom_gl", "study/drive.py", "study/metrics.py", "study/sweep.py", "study/truth.py", "study/mesh.py",
-    "study/heightfield.py", "study/camera.py", "study/scene.py", "study/curved.py",
-    "study/surfaces.py",
-)
+ROW_SOURCES = (*CODE_SOURCES, "study/experiments")  # whole folders: none can be left out
 # the per-angle table of curved renders (angles.parquet / angles.csv)
 ANGLE_COLUMNS = ("scene", "surface", "view", "elevation", "azimuth", "method", "steps",
                  "angle_lo", "angle_hi", "pixels", "hole_px", "false_px", "uv_err_mean",
@@ -312,7 +310,7 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
 
     ``on_render(job, computed)`` is called after each job (progress, interruption tests).
     """
-    from study.variant import active_variant
+    from study.core.variant import active_variant
 
     stats = RunStats()
     hits0, misses0 = dict(cache.hits), dict(cache.misses)
@@ -383,16 +381,15 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     return GroupResult(rows, stats, floor, hits, misses)
 
 
-FLAT_REF_SOURCES = ("pom_gl", "study/curved.py", "study/truth.py", "study/mesh.py",
-                    "study/metrics.py", "study/camera.py", "study/scene.py")
+FLAT_REF_SOURCES = ROW_SOURCES
 
 
 def flat_reference(setting: drive.Setting, job: Job, cache: Cache) -> list[dict[str, Any]]:
     """The flat patch's error for the curved scene's map, method and parameters at the
-    center angle of every view-angle bin (:func:`study.curved.flat_patch_by_view_angle`,
+    center angle of every view-angle bin (:func:`study.core.curved.flat_patch_by_view_angle`,
     patch size = the surface's depth unit, so the volume is as many texels deep), cached:
     it depends on the map, the method and its parameters, not on the view."""
-    from study import curved
+    from study.core import curved
 
     scene = setting.scene
     depth = drive.depth_map(scene, cache)
@@ -413,10 +410,10 @@ def flat_reference(setting: drive.Setting, job: Job, cache: Cache) -> list[dict[
 def angle_rows(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarray],
                cache: Cache) -> list[dict[str, Any]]:
     """The per-angle rows of one curved render (:data:`ANGLE_COLUMNS`): its errors per
-    view-angle bin (:func:`study.curved.by_view_angle`) beside the flat patch's at the bin's
+    view-angle bin (:func:`study.core.curved.by_view_angle`) beside the flat patch's at the bin's
     center angle; ``uv_err_excess`` = curved - flat mean UV error (texels), the part of the
     error the flat patch does not have: the flat-tangent-plane assumption's."""
-    from study import curved
+    from study.core import curved
 
     scene = setting.scene
     rows = curved.by_view_angle(truth.buffers, bufs, drive.surface_of(scene, cache),
@@ -452,7 +449,7 @@ def to_angle_frame(rows: list[dict[str, Any]]):
 def _remote_group(setting: drive.Setting, jobs: list[Job], cache_root: str, enabled: bool,
                   out_dir: str, write_images: bool, commit: str | None) -> GroupResult:
     """A Dask task: one setting in a worker process, with that worker's own GL context and
-    Mitsuba scenes (module-level in :mod:`study.drive` and :mod:`study.truth`)."""
+    Mitsuba scenes (module-level in :mod:`study.core.drive` and :mod:`study.core.truth`)."""
     return run_group(setting, jobs, Cache(cache_root, enabled=enabled), Path(out_dir),
                      write_images, commit)
 
@@ -622,8 +619,12 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
     return "\n".join(lines)
 
 
-def main(args) -> int:
-    from study.variant import active_variant
+def main(args, write_report: Callable[..., Any] | None = None) -> int:
+    """The run verb: plan, sweep, tables, run record. ``write_report(results_dir,
+    report_dir, cache=, preset_name=, run_info=)`` writes the report at the end (the CLI
+    passes :func:`study.report.document.write_report`: an experiment writes tables and
+    never imports the report); None or ``--no-report``: no report."""
+    from study.core.variant import active_variant
 
     t_start = time.perf_counter()
     preset = load_preset(args.preset)
@@ -635,11 +636,11 @@ def main(args) -> int:
         print(describe_plan(plan, cache))
         return 0
     import pom_gl
-    from study.paths import output_dir
+    from study.core.paths import output_dir
 
     out_dir = output_dir(Path(output_dir(args.results, "--results")) / preset.name,
                          "--results")
-    if not args.no_report:
+    if not args.no_report and write_report is not None:
         output_dir(args.report_dir, "--report-dir")
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
@@ -661,13 +662,11 @@ def main(args) -> int:
                f"truths computed: {stats.truths}; {cache.summary()}")
     print(summary)
     print(f"wrote {pq} and {csv} ({len(df)} rows)")
-    if not args.no_report:
-        from study import report
-
+    if not args.no_report and write_report is not None:
         t0 = time.perf_counter()
-        report.write_report(out_dir, Path(args.report_dir), cache=cache,
-                            preset_name=str(preset.path), run_info=_run_info(
-                                args, preset, choice, stats, t_start, plan))
+        write_report(out_dir, Path(args.report_dir), cache=cache,
+                     preset_name=str(preset.path), run_info=_run_info(
+                         args, preset, choice, stats, t_start, plan))
         stats.add("report", time.perf_counter() - t0)
     info = _run_info(args, preset, choice, stats, t_start, plan)
     write_text_atomic(out_dir / "run.json", json.dumps(info, indent=1, default=str))

@@ -33,11 +33,11 @@ Buffers (DESIGN record, row 0 at the top, uncovered pixels 0):
   the buffers, never in them.
 
 The sidecar records the camera, the light, ``depth_scale``, ``patch_size``, the mesh
-statistics with the reference floor (:func:`study.mesh.measure_floor`), the variant,
+statistics with the reference floor (:func:`study.core.mesh.measure_floor`), the variant,
 versions and content keys. Works in ``llvm_ad_rgb`` (one vectorized wavefront per ray
 batch) and in ``scalar_rgb`` (a per-pixel Python loop, slow but the same answer).
 
-``python -m study.truth --bench`` times mesh builds and truth buffers (see ``--help``).
+``python -m study.core.truth --bench`` times mesh builds and truth buffers (see ``--help``).
 """
 
 from __future__ import annotations
@@ -54,14 +54,14 @@ from typing import Any
 import numpy as np
 
 from study import __version__
-from study import buffers as buffers_mod
-from study.cache import Cache, hash_inputs, write_bytes_atomic
-from study.camera import Camera
-from study.mesh import DisplacedMesh, build_mesh, mesh_checksum, mesh_inputs
-from study.scene import Light
-from study.variant import active_variant, mitsuba
+from study.core import buffers as buffers_mod
+from study.core.cache import CODE_SOURCES, Cache, hash_inputs, write_bytes_atomic
+from study.core.camera import Camera
+from study.core.mesh import DisplacedMesh, build_mesh, mesh_checksum, mesh_inputs
+from study.core.scene import Light
+from study.core.variant import active_variant, mitsuba
 
-TRUTH_SOURCES = ("study/truth.py", "study/mesh.py", "study/camera.py", "study/scene.py")
+TRUTH_SOURCES = CODE_SOURCES
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 
@@ -402,7 +402,7 @@ def render_truth(
     ``depth`` (H, W) float in [0, 1] (row 0 at v = 0); ``depth_scale`` in UV units;
     ``camera`` the view; ``light`` None for geometry only (no visibility, no radiance);
     ``albedo`` an RGB triple or an (H', W'[, 3]) linear array. The mesh is built with
-    ``refine`` / ``max_error`` (see :func:`study.mesh.build_mesh`) unless ``mesh`` is given.
+    ``refine`` / ``max_error`` (see :func:`study.core.mesh.build_mesh`) unless ``mesh`` is given.
     ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
     path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
     ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or light
@@ -649,7 +649,7 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
     (mesh load + scene + buffers), on the largest map. Prints one line per measurement."""
     import tempfile
 
-    from study.scene import View
+    from study.core.scene import View
 
     choice = active_variant()
     print(choice.line())
@@ -709,11 +709,11 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m study.truth",
+        prog="python -m study.core.truth",
         description="Ground-truth tools. --bench times mesh builds and truth buffers.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-        epilog="Examples:\n  python -m study.truth --bench\n"
-        "  python -m study.truth --bench --maps 256 512 --image 256",
+        epilog="Examples:\n  python -m study.core.truth --bench\n"
+        "  python -m study.core.truth --bench --maps 256 512 --image 256",
     )
     parser.add_argument("--bench", action="store_true", help="run the benchmark")
     parser.add_argument("--maps", type=int, nargs="+", default=[512, 1024],

@@ -95,55 +95,57 @@ def _not_yet(verb: str) -> Callable[[argparse.Namespace], int]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from study import sweep
+    from study.experiments import sweep
+    from study.report import document
 
-    return sweep.main(args)
+    return sweep.main(args, write_report=document.write_report)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from study import report
+    from study.report import document as report
 
     return report.main(args)
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from study import drive
+    from study.core import drive
 
     return drive.render_main(args)
 
 
 def _cmd_truth(args: argparse.Namespace) -> int:
-    from study import drive
+    from study.core import drive
 
     return drive.truth_main(args)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from study import check
+    from study.gates import check
 
     return check.main(args)
 
 
 def _cmd_grade(args: argparse.Namespace) -> int:
-    from study import grade
+    from study.gates import grade
 
     return grade.main(args)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from study import bench
+    from study.experiments import bench
+    from study.report import bench_figures
 
-    return bench.main(args)
+    return bench.main(args, draw=bench_figures.draw)
 
 
 def _cmd_stress(args: argparse.Namespace) -> int:
-    from study import stress
+    from study.experiments import stress
 
     return stress.main(args)
 
 
 def _cmd_cache(args: argparse.Namespace) -> int:
-    from study.cache import MARKER, Cache
+    from study.core.cache import MARKER, Cache
 
     cache = Cache(args.cache_dir)
     if args.action == "info":
@@ -255,7 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int_in(1), default=5, help="timed frames per render (median)")
     p.add_argument("--threshold", type=positive_float, default=0.5,
                    help="p95 UV error (texels) of the fetch-ratio comparison")
-    from study import bench as bench_defaults
+    from study.experiments import bench as bench_defaults
 
     p.add_argument("--ratio-resolutions", nargs="*", type=int_in(1, 8192),
                    default=list(bench_defaults.RATIO_RESOLUTIONS),
@@ -332,7 +334,7 @@ def error_line(exc: BaseException) -> str | None:
     (a bug: its traceback is kept). Bad input anywhere raises a ValueError (SceneError,
     HeightfieldError, OutputError, ...), a shader error (refused, not compiling, a bad
     parameter), a CacheError, an OSError (a file, a full disk) or a MemoryError."""
-    from study.cache import CacheError
+    from study.core.cache import CacheError
 
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         text = f"{exc.filename}: {exc.strerror}"

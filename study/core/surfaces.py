@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from study.mesh import NORMAL_WEIGHTING, DisplacedMesh, _checksum, bilinear_depth
+from study.core.mesh import NORMAL_WEIGHTING, DisplacedMesh, arrays_checksum, bilinear_depth
 
 SURFACE_KINDS = ("cylinder", "sphere")
 
@@ -218,7 +218,7 @@ def displace_surface(surface: Surface, depth: np.ndarray, depth_scale: float) ->
     """The truth mesh of a curved surface: each vertex moved inward along its normal by
     ``depth_scale * depth_unit * D(uv)`` by pymeshlab.
 
-    ``D`` is :func:`study.mesh.bilinear_depth` of ``depth`` ((H, W) in [0, 1], row 0 at
+    ``D`` is :func:`study.core.mesh.bilinear_depth` of ``depth`` ((H, W) in [0, 1], row 0 at
     v = 0) at the vertex's :func:`tile_local` UV, given to pymeshlab as vertex quality ``q``;
     ``compute_coord_by_function`` moves ``p`` to ``p - n * q * K`` (``K = depth_scale *
     depth_unit``, ``n`` the surface's unit normal). pymeshlab's ``Mesh`` recomputes any
@@ -276,7 +276,7 @@ def displace_surface(surface: Surface, depth: np.ndarray, depth_scale: float) ->
         "vertices": int(arrays["vertices"].shape[0]),
         "faces": int(arrays["faces"].shape[0]),
         "normal_weighting": NORMAL_WEIGHTING,
-        "checksum": _checksum(arrays),
+        "checksum": arrays_checksum(arrays),
         "key": None,
     }
     return DisplacedMesh(stats=stats, **arrays)

@@ -2,8 +2,8 @@
 
 A view of 8192 x 8192 pixels crashes llvmpipe (SIGSEGV, no message) and a truth mesh of an
 8192^2 map aborts inside Mitsuba (``std::bad_alloc``): neither can be caught once it
-starts. So the renderers' entry points (:func:`study.drive.render_pom`,
-:func:`study.drive.truth_of`, the sweep's plan) estimate first and refuse, with the
+starts. So the renderers' entry points (:func:`study.core.drive.render_pom`,
+:func:`study.core.drive.truth_of`, the sweep's plan) estimate first and refuse, with the
 estimate, what would not fit in the memory this machine has available.
 
 The constants are peak resident memory measured here (``/usr/bin/time -f %M``) on
@@ -66,7 +66,7 @@ def truth_bytes(width: int, height: int, triangles: int) -> float:
 
 
 def patch_triangles(depth_shape: tuple[int, int], refine: int) -> int:
-    """Triangles of the truth mesh of a patch (study.mesh.grid_mesh: ``(n - 1) * refine + 3``
+    """Triangles of the truth mesh of a patch (study.core.mesh.grid_mesh: ``(n - 1) * refine + 3``
     vertices along each axis)."""
     h, w = depth_shape
     return 2 * ((w - 1) * refine + 2) * ((h - 1) * refine + 2)

@@ -2,7 +2,7 @@
 
 A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px, a handful of
 built-in methods at a few step counts, :data:`SUITE`) is rendered, every metric of docs/metrics.md is
-computed against the truth with :func:`study.metrics.compute`, and each value is compared
+computed against the truth with :func:`study.core.metrics.compute`, and each value is compared
 with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
 of :data:`TOLERANCES`. A value that moved in its bad direction by more than its tolerance
 is a **regression** (exit 1); one that moved the good way is an improvement (reported,
@@ -10,7 +10,7 @@ passes); a render or a metric that appeared or disappeared fails too, because th
 or a metric's definition changed and the baseline must be rewritten on purpose
 (``--update``, which prints the same table as the diff it writes).
 
-Truths and metric rows are cached (:mod:`study.cache`), so a rerun with nothing changed
+Truths and metric rows are cached (:mod:`study.core.cache`), so a rerun with nothing changed
 renders nothing; a changed shader or source file re-renders only what it touches. The
 runs are deterministic on one machine (llvmpipe, one Mitsuba variant); the tolerances are
 there for the small numeric noise between Mesa or Mitsuba builds and variants, and are
@@ -31,9 +31,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from study import __version__, drive, metrics
-from study.cache import REPO_ROOT, Cache, require_keys, require_numbers, write_text_atomic
-from study.scene import SCENES_DIR, data_dir, load_scene
+from study import __version__
+from study.core import drive, metrics
+from study.core.cache import (
+    CODE_SOURCES,
+    REPO_ROOT,
+    Cache,
+    require_keys,
+    require_numbers,
+    write_text_atomic,
+)
+from study.core.scene import SCENES_DIR, data_dir, load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
 DEFAULT_BASELINE = data_dir() / "baseline" / "check.json"
@@ -118,12 +126,9 @@ TOLERANCES: dict[str, Tolerance] = {
 NOT_GATED = ("gpu_ms", "wall_ms")
 HIGHER_IS_BETTER = frozenset(m for m, lower in metrics.LOWER_IS_BETTER.items() if not lower)
 
-# what a cached row depends on besides its inputs: all of pom_gl (the preprocessor and the
-# renderer as well as the shaders: a gate must never pass on a stale row) and the study code
-CHECK_SOURCES = (
-    "pom_gl", "study/check.py", "study/drive.py", "study/metrics.py", "study/truth.py",
-    "study/mesh.py", "study/heightfield.py", "study/camera.py", "study/scene.py",
-)
+# what a cached row depends on besides its inputs: whole folders, so no file can be left
+# out (a gate must never pass on a stale row): pom_gl, the core and the gates
+CHECK_SOURCES = (*CODE_SOURCES, "study/gates")
 
 
 # -- the suite ---------------------------------------------------------------------------
@@ -413,8 +418,8 @@ def summarize(changes: list[Change]) -> dict[str, int]:
 
 def provenance() -> dict[str, Any]:
     import pom_gl
-    from study.sweep import git_commit
-    from study.variant import active_variant
+    from study.core.variant import active_variant
+    from study.experiments.sweep import git_commit
 
     return {
         "gl_renderer": pom_gl.gl_renderer(),
@@ -471,8 +476,8 @@ def write_baseline(path: Path, rows: dict[str, dict[str, Any]], suite: Suite = S
 def write_failure_images(changes: list[Change], cache: Cache, out_dir: Path,
                          method_files: dict[str, Path] | None = None) -> list[Path]:
     """For every render with a failing value: truth | method | UV error | silhouette."""
-    from study import buffers as buffers_mod
-    from study.sweep import error_strip
+    from study.core import buffers as buffers_mod
+    from study.experiments.sweep import error_strip
 
     failing = {c.key for c in changes if c.fails and c.verdict != "missing"}
     paths = []
@@ -531,8 +536,8 @@ def main(args) -> int:
     if args.dry_run:
         print(describe(cache, method_files))
         return 0
-    from study.paths import output_dir
-    from study.variant import active_variant
+    from study.core.paths import output_dir
+    from study.core.variant import active_variant
 
     output_dir(args.out, "--out")
     active_variant(cache)  # the first call decides; its probe is kept in this cache

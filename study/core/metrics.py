@@ -91,7 +91,7 @@ def compute(
 ) -> dict[str, float | int | None]:
     """All DESIGN metric columns for one render against its truth.
 
-    ``truth`` and ``pom`` are buffers dicts (see :mod:`study.buffers`) of the same size;
+    ``truth`` and ``pom`` are buffers dicts (see :mod:`study.core.buffers`) of the same size;
     ``map_shape`` is the height map's (H, W) in texels; ``timing`` may hold ``gpu_ms`` and
     ``wall_ms`` of the render.
     """

@@ -1,0 +1,137 @@
+"""The layers of ``study/`` and the direction of imports (docs/architecture.md).
+
+Every import in every module is read from its syntax tree, lazy ones inside functions
+included: a module may import its own layer or a lower one, never a higher one; the module
+graph has no cycle; no module reaches a private (``_name``) of another; ``pom_gl`` never
+imports ``study``. A new module lands in a layer by the folder it is in.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+# lowest first: a layer may import the layers before it and itself
+LAYERS = ("core", "experiments", "gates", "report", "cli")
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def modules(package: str) -> dict[str, Path]:
+    return {module_name(p): p for p in sorted((ROOT / package).rglob("*.py"))
+            if "data" not in p.relative_to(ROOT).parts}
+
+
+STUDY = modules("study")
+
+
+def imports(path: Path) -> list[tuple[str, list[str], int]]:
+    """(module, imported names, line) of every import in the file."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, [], node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.append((node.module, [a.name for a in node.names], node.lineno))
+    return out
+
+
+def targets(module: str, names: list[str]) -> list[str]:
+    """The study modules an import statement loads: ``from study.core import drive`` loads
+    study.core.drive; ``from study.core.cache import Cache`` loads study.core.cache."""
+    found = [f"{module}.{n}" for n in names if f"{module}.{n}" in STUDY]
+    return found or ([module] if module in STUDY else [])
+
+
+def layer(module: str) -> int:
+    parts = module.split(".")
+    if len(parts) < 2:
+        return -1  # study/__init__.py: the version only
+    assert parts[1] in LAYERS, f"{module}: not in a layer folder ({', '.join(LAYERS)})"
+    return LAYERS.index(parts[1])
+
+
+def graph() -> dict[str, set[str]]:
+    return {m: {t for mod, names, _ in imports(p) for t in targets(mod, names)} - {m}
+            for m, p in STUDY.items()}
+
+
+def test_every_module_is_in_a_layer():
+    for m in STUDY:
+        layer(m)
+
+
+def test_no_module_imports_a_higher_layer():
+    upward = []
+    for m, p in STUDY.items():
+        for mod, names, line in imports(p):
+            for t in targets(mod, names):
+                if layer(t) > layer(m):
+                    upward.append(f"{p.relative_to(ROOT)}:{line}: {m} imports {t}")
+    assert not upward, "\n".join(upward)
+
+
+def test_the_module_graph_has_no_cycle():
+    g = graph()
+    state: dict[str, int] = {}  # 1: on the path, 2: done
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for t in sorted(g[m]):
+            if state.get(t) == 1:
+                cycle = path[path.index(t):] + [t]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if t not in state:
+                visit(t, [*path, t])
+        state[m] = 2
+
+    for m in sorted(g):
+        if m not in state:
+            visit(m, [m])
+
+
+def test_no_private_name_crosses_modules():
+    crossing = []
+    for m, p in STUDY.items():
+        tree = ast.parse(p.read_text())
+        bound = {}  # local name -> study module it refers to
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for a in node.names:
+                    full = f"{node.module}.{a.name}"
+                    if full in STUDY:
+                        bound[a.asname or a.name] = full
+                    elif node.module in STUDY and a.name.startswith("_") \
+                            and not a.name.startswith("__"):
+                        crossing.append(f"{p.relative_to(ROOT)}:{node.lineno}: "
+                                        f"from {node.module} import {a.name}")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and \
+                    node.value.id in bound and node.attr.startswith("_") and \
+                    not node.attr.startswith("__"):
+                crossing.append(f"{p.relative_to(ROOT)}:{node.lineno}: "
+                                f"{bound[node.value.id]}.{node.attr}")
+    assert not crossing, "\n".join(crossing)
+
+
+def test_pom_gl_does_not_import_study():
+    for m, p in modules("pom_gl").items():
+        for mod, _, line in imports(p):
+            assert not mod.startswith("study"), f"{p.relative_to(ROOT)}:{line}: {m} imports {mod}"
+
+
+def test_the_rule_catches_an_upward_import(tmp_path: Path):
+    # the check itself can fail: a core module importing the report is an upward import
+    fake = tmp_path / "x.py"
+    fake.write_text("def f():\n    from study.report import document\n")
+    [(mod, names, _)] = imports(fake)
+    assert [layer(t) for t in targets(mod, names)] == [LAYERS.index("report")]
+    assert layer("study.core.cache") < LAYERS.index("report")
