@@ -13,6 +13,9 @@ the shader, so a GL method and its reference agree to rounding, pixel by pixel:
   the visible UV, the ray depth, the fetch count and whether the UV stayed in [0, 1]^2.
 * :func:`exact_hit` is the first intersection of the ray with the surface function in
   float64 (a dense search plus bisection): what every method converges to.
+* :func:`exact_shadow` is the exact hard-shadow test of a visible point: the light ray
+  against every cell's bilinear patch it crosses (a 2-D DDA, a quadratic per cell),
+  float64: what ``shaders/shadow_exact.glsl`` computes and every shadow march converges to.
 
 All per-pixel arrays are flat or (H, W); UVs (..., 2).
 """
@@ -268,3 +271,100 @@ def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_sca
     covered = np.all((uv >= 0) & (uv <= 1), axis=-1)
     return {"uv": uv.reshape(*shape, 2), "depth": dhit.reshape(shape),
             "covered": covered.reshape(shape)}
+
+
+def _cell_corners(pad: np.ndarray, ci: np.ndarray, cj: np.ndarray) -> tuple:
+    """(c00, c10, c01, c11) of cells [ci, cj] (c_xy at texel [ci - 1 + y, cj - 1 + x],
+    clamped): ``pad`` is the map padded by one texel at the edges."""
+    return (pad[ci, cj], pad[ci, cj + 1], pad[ci + 1, cj], pad[ci + 1, cj + 1])
+
+
+def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
+                 depth_scale: float, point_depth: np.ndarray | None = None,
+                 tolerance: float = 1e-9) -> np.ndarray:
+    """Exact hard-shadow test on the surface function, float64: is the light ray blocked?
+
+    The ray starts at the visible point (uv, d0) with ``d0 = min(point_depth, D(uv))``
+    (``point_depth`` None: ``D(uv)``, the point on the surface; a point given below the
+    surface is lifted onto it) and climbs toward the light, ``lightTS`` (unit, z > 0, one
+    per point or one for all), to the reference plane: after climbing ``tau`` depth units it
+    is at ``uv + lightTS.xy / lightTS.z * depth_scale * tau`` at depth ``d0 - tau``. It is
+    blocked where the surface lies above it, ``g(tau) = (d0 - tau) - D > tolerance`` for
+    some tau in (0, d0], inside the patch (the surface ends at the patch's edges: a ray that
+    leaves the patch is lit from there on).
+
+    Exact, not sampled: a 2-D DDA visits every cell (bilinear patch between texel centers,
+    clamp to edge) the ray's footprint crosses, and in each cell g is a quadratic in tau,
+    whose maximum over the cell's interval (its ends or its vertex) decides. So a surface
+    facing away from the light (g rises from 0) is shadowed, a flat map is lit, and a
+    blocker is found however thin. uv (..., 2); returns (...) bool, True = shadowed.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    pad = np.pad(d, 1, mode="edge")
+    shape = np.shape(uv)[:-1]
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    n = uv.shape[0]
+    lts = np.broadcast_to(np.asarray(light_ts, dtype=np.float64), (*shape, 3)).reshape(-1, 3)
+    if not np.all(lts[:, 2] > 0):
+        raise ValueError("exact_shadow: the light must be above the horizon (lightTS.z > 0)")
+    size = np.array([w, h], np.float64)
+    p0 = uv * size + 0.5                                 # cell coordinates
+    step = lts[:, :2] / lts[:, 2:3] * depth_scale * size  # cells per unit of climbed depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(step != 0, 1.0 / step, np.inf)
+    sgn = np.sign(step)
+    lo, hi = 0.5, size + 0.5                              # the patch [0, 1]^2 in cells
+    # the depth climbed when the ray leaves the patch, per axis
+    with np.errstate(invalid="ignore"):
+        t_edge = np.where(step > 0, (hi - p0) * inv, np.where(step < 0, (lo - p0) * inv,
+                                                                  np.inf))
+    # the start cell: the one the ray goes into (a point on a cell edge takes the cell ahead)
+    start = p0 + sgn * 1e-9
+    cell = np.floor(start).astype(np.int64)
+    cell = np.clip(cell, 0, np.array([w, h]))
+    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
+    f0 = p0 - cell
+    d_surf = (c00 + (c10 - c00) * f0[:, 0] + (c01 - c00) * f0[:, 1]
+              + (c00 - c10 - c01 + c11) * f0[:, 0] * f0[:, 1])
+    top = d_surf if point_depth is None else np.minimum(
+        np.asarray(point_depth, np.float64).reshape(-1), d_surf)
+    end = np.minimum(np.maximum(top, 0.0), np.min(t_edge, axis=1))
+    shadowed = np.zeros(n, dtype=bool)
+    tau = np.zeros(n)
+    active = end > 0
+    while active.any():
+        idx = np.nonzero(active)[0]
+        ci, cj = cell[idx, 1], cell[idx, 0]
+        a, b, c, e = _cell_corners(pad, np.clip(ci, 0, h), np.clip(cj, 0, w))
+        bx, by, bxy = b - a, c - a, a - b - c + e
+        # the cell's far sides in the direction of travel: the depth climbed there
+        far = cell[idx] + (step[idx] > 0)
+        with np.errstate(invalid="ignore"):
+            t_out = np.where(step[idx] != 0, (far - p0[idx]) * inv[idx], np.inf)
+        t1 = np.minimum(np.min(t_out, axis=1), end[idx])
+        t1 = np.maximum(t1, tau[idx])
+        t0 = tau[idx]
+        fa = p0[idx] + step[idx] * t0[:, None] - cell[idx]
+        dx, dy = step[idx, 0], step[idx, 1]
+        # g(t0 + s) = g0 + g1 s + g2 s^2 with D(fa + dir s) bilinear
+        g0 = (top[idx] - t0) - (a + bx * fa[:, 0] + by * fa[:, 1] + bxy * fa[:, 0] * fa[:, 1])
+        g1 = -1.0 - (bx * dx + by * dy + bxy * (fa[:, 0] * dy + fa[:, 1] * dx))
+        g2 = -bxy * dx * dy
+        length = t1 - t0
+        g_end = g0 + length * (g1 + g2 * length)
+        best = np.maximum(g0, g_end)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_v = np.where(g2 < 0, -g1 / (2.0 * g2), -1.0)
+        inner = (s_v > 0) & (s_v < length)
+        best = np.where(inner, np.maximum(best, g0 + s_v * (g1 + g2 * s_v)), best)
+        # the start point itself (g0 <= 0 there) is not a blocker: only tau > 0 counts
+        hit = best > tolerance
+        shadowed[idx[hit]] = True
+        done = hit | (t1 >= end[idx])
+        # step into the next cell: along the axis (or both) whose side comes first
+        move = (t_out <= t1[:, None]) & (step[idx] != 0)
+        cell[idx] += (move * sgn[idx]).astype(np.int64)
+        tau[idx] = t1
+        active[idx[done]] = False
+    return shadowed.reshape(shape)

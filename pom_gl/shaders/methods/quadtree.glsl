@@ -19,7 +19,8 @@
 // tiled curved surface the walk goes from tile to tile (tileOf, surfaceContinues; see
 // tileExit below).
 // Fetches: one per node visited (fetchMinDepth, or fetchCellCorners in a cell); at most
-// `steps` when steps > 0. Shadows: shadow.glsl.
+// `steps` when steps > 0. Shadows: hard ones exact, by the same pyramid walked toward the
+// light (shadow_exact.glsl); soft ones by shadow.glsl's estimate.
 //
 // Parameters:
 //   steps  0  node visits before giving up (the deepest point known above the surface is
@@ -28,6 +29,7 @@
 
 #include "march.glsl"
 #include "shadow.glsl"
+#include "shadow_exact.glsl"
 
 uniform int steps = 0;
 
@@ -62,13 +64,6 @@ float cellHit(vec2 p0, vec2 dir, vec2 origin, vec4 c, float d0, float d1) {
     }
     if (tau >= 0.0 && tau <= len) return d0 + tau;
     return -1.0;
-}
-
-// After leaving `node` at depth d: 1 if the ray also left the node's parent (climb a
-// level, as in Tevs et al.), else 0 (stay: the next node is a sibling).
-int climb(vec2 p0, vec2 dir, vec2 nudge, vec2 node, float d, float cellSize) {
-    vec2 next = floor((p0 + dir * d + nudge) / cellSize);
-    return any(notEqual(floor(next * 0.5), floor(node * 0.5))) ? 1 : 0;
 }
 
 // The ray depth at which the ray (cells p0 + dir d) leaves its tile's cells [lo, hi] where
@@ -141,12 +136,12 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
                 if (dHit >= 0.0) return rayPoint(uv, delta, dHit);
             }
             d = dExit;
-            level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+            level = min(level + pyramidClimb(p0, dir, nudge, node, d, cellSize), top);
         } else {
             float m = fetchMinDepth(ivec2(node), level);
             if (m >= dExit) {
                 d = dExit;                        // passes over the whole node
-                level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+                level = min(level + pyramidClimb(p0, dir, nudge, node, d, cellSize), top);
             } else {
                 d = max(d, m);                    // cannot meet the surface above m here
                 level -= 1;
@@ -158,5 +153,7 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
 }
 
 float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
-    return shadowMarch(uv, depth, lightTS, depthScale);
+    if (shadowMode() == 2 && lightAngularRadius() > 0.0)
+        return shadowMarch(uv, depth, lightTS, depthScale);  // soft: Tatarchuk's estimate
+    return shadowExact(uv, depth, lightTS, depthScale);
 }

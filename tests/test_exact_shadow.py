@@ -1,0 +1,174 @@
+"""Exact hard shadows: the numpy shadow ray (reference.exact_shadow) on analytic cases, and
+the pyramid walk toward the light (shadow_exact.glsl, quadtree's hard shadow) against it.
+
+Each expected value says in a comment why it is right. The GL error state is checked
+clean before and after every GL test (gl_ctx).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from patch_views import patch_view
+
+import pom_gl
+from pom_gl import reference as ref
+from study.camera import direction_from_angles
+from study.heightfield import make_heightfield
+
+DS = 0.08
+
+
+def light(elevation: float, azimuth: float) -> np.ndarray:
+    return np.asarray(direction_from_angles(elevation, azimuth), np.float64)
+
+
+def row(xs: np.ndarray, v: float = 0.5) -> np.ndarray:
+    return np.stack([xs, np.full_like(xs, v)], axis=-1)
+
+
+# -- the numpy exact shadow ray -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("elevation", [60, 30, 10])
+def test_step_edge_shadow_band_follows_trigonometry(elevation):
+    # Texels 0..31 at depth 0 (the top), 32..63 at depth 1, the light from -x. The bilinear
+    # wall runs from the last top texel center x_a = 31.5 / 64 down to the next one. The top
+    # edge at x_a (depth 0) shadows every point whose light ray passes under it: a point at
+    # depth d and u reaches depth 0 at u - ds * d / tan(el), so the floor (d = 1) is dark
+    # from the wall to x_a + ds / tan(el), and the wall itself (steeper than the light at
+    # these elevations: 1 depth unit over one texel is ds * 64 = 5.1 = 79 deg) faces away:
+    # dark. So the shadowed points are exactly (x_a, x_a + ds / tan(el)), and the flat top
+    # right next to the edge is lit.
+    d = np.zeros((8, 64), np.float32)
+    d[:, 32:] = 1.0
+    xs = (np.arange(4000) + 0.5) / 4000
+    dark = ref.exact_shadow(d, row(xs), light(elevation, 180), DS)
+    x_a = 31.5 / 64
+    x_b = x_a + DS / np.tan(np.radians(elevation))
+    assert x_b < 1.0
+    inside = (xs > x_a + 1e-6) & (xs < x_b - 1e-6)
+    outside = (xs < x_a - 1e-6) | (xs > x_b + 1e-6)
+    assert dark[inside].all() and not dark[outside].any()
+    # the light from +x: the wall (normal (5.1, 0, 1)) faces it and the floor's light rays
+    # run away from the wall: everything is lit
+    assert not ref.exact_shadow(d, row(xs), light(elevation, 0), DS).any()
+
+
+def test_flat_map_is_always_lit():
+    # A plane D = c: the light ray from a point on it rises away from it at any elevation.
+    rng = np.random.default_rng(1)
+    uv = rng.random((2000, 2))
+    for el in (80, 30, 3):
+        for c in (0.0, 0.4, 1.0):
+            plane = np.full((16, 16), c, np.float32)
+            assert not ref.exact_shadow(plane, uv, light(el, 123), DS).any()
+
+
+@pytest.mark.parametrize("elevation,lit", [(60, True), (40, False)])
+def test_constant_slope_is_lit_by_the_sign_of_n_dot_l(elevation, lit):
+    # D rises by 1 over 4 texels (a 64-wide map): the surface z = -ds * D falls toward +x
+    # with slope ds * 64 / 4 = 1.28, i.e. 52 deg, normal (1.28, 0, 1) / |.|. Light from -x
+    # at elevation el: n.l = -1.28 cos(el) + sin(el) > 0 iff tan(el) > 1.28 (el > 52 deg).
+    # On the ramp's interior (bilinear = linear there) every point is then lit, or dark.
+    d = np.clip((np.arange(64) - 20.0) / 4.0, 0.0, 1.0).astype(np.float32)
+    d = np.tile(d, (8, 1))
+    xs = np.linspace(21.0 / 64, 24.0 / 64, 200)  # texel centers 20.5 .. 24.5: the ramp
+    dark = ref.exact_shadow(d, row(xs), light(elevation, 180), DS)
+    assert np.all(dark != lit)
+
+
+def test_a_thin_blocker_is_found():
+    # A one-texel spike (depth 0) in a plane at depth 1, a point on the plane whose light
+    # ray passes exactly over the spike's peak at depth 1e-3 below it: a sampled march of
+    # 16 steps misses it, the exact ray does not. Points just beside the spike's footprint
+    # are lit.
+    d = np.ones((64, 64), np.float32)
+    d[32, 32] = 0.0
+    el = 20.0
+    run = DS / np.tan(np.radians(el))  # UV travelled per unit depth climbed
+    peak = np.array([32.5 / 64, 32.5 / 64])
+    # from depth 1 it reaches the spike's column at depth 1e-3 (just below the peak)
+    start = peak - np.array([run * (1 - 1e-3), 0.0])
+    assert ref.exact_shadow(d, start[None], light(el, 0), DS)[0]
+    beside = start + np.array([0.0, 1.01 / 64])  # the ray passes a texel to the side
+    assert not ref.exact_shadow(d, beside[None], light(el, 0), DS)[0]
+
+
+def test_point_depth_above_the_surface_and_below():
+    # A point given in the air above a plateau that a tall wall does not reach: lit; the
+    # same uv given below the surface is lifted onto it (same answer as None).
+    d = np.zeros((8, 64), np.float32)
+    d[:, 32:] = 1.0
+    uv = row(np.array([0.55]))
+    on = ref.exact_shadow(d, uv, light(30, 180), DS)
+    assert on[0]  # in the band (0.492, 0.631)
+    assert not ref.exact_shadow(d, uv, light(30, 180), DS, point_depth=np.array([0.0]))[0]
+    np.testing.assert_array_equal(
+        ref.exact_shadow(d, uv, light(30, 180), DS, point_depth=np.array([1.5])), on)
+
+
+# -- the pyramid walk toward the light (GL) against the numpy ray ---------------------------
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_context):
+    return pom_gl.Renderer(gl_context)
+
+
+def smooth_map(size: int = 64, seed: int = 4) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    noise = rng.random((size + 4, size + 4))
+    k = sum(noise[i:i + size, j:j + size] for i in range(5) for j in range(5))
+    return ((k - k.min()) / (k.max() - k.min())).astype(np.float32)
+
+
+MAPS = {
+    "step_edge": lambda: make_heightfield(generator="step_edge", resolution=64),
+    "bricks": lambda: make_heightfield(generator="bricks", resolution=64, seed=1),
+    "smooth": smooth_map,
+}
+
+
+@pytest.mark.usefixtures("gl_ctx")
+@pytest.mark.parametrize("name", list(MAPS))
+@pytest.mark.parametrize("elevation", [60, 30, 10])
+def test_quadtree_shadow_is_the_exact_shadow_ray(renderer, name, elevation):
+    # quadtree's hard shadow (shadow_exact.glsl) from the visible points it found (its own
+    # uv and ray depth buffers) against reference.exact_shadow from the same points, with
+    # the same blocking tolerance (shadow_tolerance, 1e-4 depth units): the same answer at
+    # every pixel the frame marched (it faces the light by the frame's normal), to 3 px: a
+    # light ray that grazes the surface to within float32 rounding (the GL walk's cell
+    # coordinates are float32, about 1e-5 cell at 64 cells) may go either way. (Seen here:
+    # 0 px on all nine cases.)
+    d = MAPS[name]()
+    args = patch_view(45, 30, 96, 2.0, 40.0, depth_scale=DS)
+    ldir = light(elevation, 200)
+    buf, stats = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
+                                 method="quadtree", light_dir=ldir, irradiance=1.0,
+                                 shadows="hard")
+    marched = buf["coverage"] & (buf["normal"] @ ldir > 0)
+    assert marched.sum() > 1000 and stats["loop_budget_px"] == 0
+    dark = ref.exact_shadow(d, buf["uv"][marched], ldir, DS,
+                            point_depth=stats["ray_depth"][marched], tolerance=1e-4)
+    gl_dark = buf["visibility"][marched] < 0.5
+    assert set(np.unique(buf["visibility"][marched])) <= {0.0, 1.0}
+    assert 0.02 < dark.mean() or name == "smooth"  # a shadow to get right
+    assert (dark != gl_dark).sum() <= 3, (
+        (dark & ~gl_dark).sum(), (~dark & gl_dark).sum())
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_exact_shadow_costs_far_less_than_a_long_march(renderer):
+    # The walk skips the pyramid's nodes the ray passes over: on bricks at 10 deg (the
+    # longest light rays) it fetches under a quarter of what pom's 256-step shadow march
+    # (shadow.glsl, with its early exits) does from pom's 256-step visible points.
+    d = make_heightfield(generator="bricks", resolution=128, seed=1)
+    hf = renderer.heightfield(d)
+    args = patch_view(45, 30, 96, 2.0, 40.0, depth_scale=DS)
+    kw = dict(light_dir=light(10, 200), irradiance=1.0, shadows="hard")
+    exact, _ = renderer.render(hf, **args, depth_scale=DS, method="quadtree", **kw)
+    march, _ = renderer.render(hf, **args, depth_scale=DS, method="pom",
+                               params={"steps": 256, "shadow_steps": 256}, **kw)
+    cov = exact["coverage"] & march["coverage"]
+    assert exact["fetches_light"][cov].mean() < 0.25 * march["fetches_light"][cov].mean()
