@@ -507,7 +507,30 @@ def truth_main(args) -> int:
 # -- the reference floor -----------------------------------------------------------------
 
 FLOOR_SOURCES = ("study/drive.py", "study/mesh.py", "study/truth.py", "study/metrics.py",
-                 "pom_gl/renderer.py", "pom_gl/shaders")
+                 "pom_gl/renderer.py", "pom_gl/reference.py", "pom_gl/shaders")
+
+
+def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.ndarray,
+                          truth_buffers: dict[str, np.ndarray]) -> float | None:
+    """The truth's hard-shadow visibility against the exact shadow ray on the bilinear
+    surface (:func:`pom_gl.reference.exact_shadow`) from the truth's own visible points
+    (its ``uv``, at depth ``D(uv)``): the fraction of the truth's covered pixels whose
+    lit/unlit state (visibility > 0.5) differs. None where the truth covers nothing.
+
+    ``depth`` (R, R') float32; ``light_dir`` (3,) unit, toward the light (the patch's
+    tangent frame is the world's, so it is also the tangent-space direction)."""
+    from pom_gl import reference
+
+    covered = truth_buffers["coverage"]
+    if not covered.any():
+        return None
+    light_dir = np.asarray(light_dir, np.float64)
+    uv = truth_buffers["uv"][covered].astype(np.float64)
+    if light_dir[2] > 0:
+        lit = ~reference.exact_shadow(depth, uv, light_dir, depth_scale)
+    else:  # the light below the patch's plane lights nothing (the frame agrees)
+        lit = np.zeros(len(uv), dtype=bool)
+    return float(((truth_buffers["visibility"][covered] > 0.5) != lit).mean())
 
 
 def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any] | None:
@@ -517,7 +540,9 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     ``mesh_floor_max`` / ``mesh_floor_mean``: the truth mesh's deviation from the bilinear
     surface (depth units); ``gl_mesh_coverage_mismatch``: pixels where the same mesh drawn
     as GL geometry and Mitsuba's truth disagree on coverage; ``gl_mesh_uv_p95`` /
-    ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover.
+    ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover;
+    ``shadow_floor_disagree``: for a hard light, the truth's shadows against the exact
+    shadow ray (:func:`shadow_floor_disagree`), None otherwise.
     """
     from study import mesh as mesh_mod
     from study import metrics
@@ -539,6 +564,11 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
         )
         both = bufs["coverage"] & t.buffers["coverage"]
         err = metrics.uv_error_texels(bufs["uv"][both], t.buffers["uv"][both], depth.shape)
+        light = setting.light
+        hard = (setting.shadows and light is not None and light.angular_radius == 0
+                and "visibility" in t.buffers)
+        shadow_floor = (shadow_floor_disagree(depth, scene.depth_scale, light.direction(),
+                                              t.buffers) if hard else None)
         return {
             "scene": scene.name, "view": setting.view.name,
             "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
@@ -550,6 +580,7 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
             "gl_mesh_coverage_mismatch": int((bufs["coverage"] != t.buffers["coverage"]).sum()),
             "gl_mesh_uv_p95": float(np.percentile(err, 95)) if err.size else None,
             "gl_mesh_uv_max": float(err.max()) if err.size else None,
+            "shadow_floor_disagree": shadow_floor,
         }
 
     return cache.json("floor", inputs, FLOOR_SOURCES, compute, validate=_check_floor)
@@ -557,7 +588,7 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
 
 FLOOR_KEYS = ("scene", "view", "mesh_faces", "mesh_floor_max", "mesh_floor_mean",
               "truth_covered_px", "gl_mesh_coverage_mismatch", "gl_mesh_uv_p95",
-              "gl_mesh_uv_max")
+              "gl_mesh_uv_max", "shadow_floor_disagree")
 
 
 def _check_floor(value: Any) -> None:

@@ -172,3 +172,39 @@ def test_exact_shadow_costs_far_less_than_a_long_march(renderer):
                                params={"steps": 256, "shadow_steps": 256}, **kw)
     cov = exact["coverage"] & march["coverage"]
     assert exact["fetches_light"][cov].mean() < 0.25 * march["fetches_light"][cov].mean()
+
+
+# -- the measured shadow floor (study.drive) ------------------------------------------------
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_shadow_floor_of_the_step_edge_truth(tmp_path):
+    # The truth (Mitsuba, hard light, mesh refine 2) against the exact shadow ray from its
+    # own visible points: they are the same surface up to the mesh's residual, so they
+    # disagree only at the shadow's boundary (under 1% of the covered pixels; measured
+    # 0.0% here). A truth whose every pixel were lit would disagree wherever the exact ray
+    # is blocked: the band and the wall, over 5% of the view (measured 24%). A soft light
+    # has no floor.
+    from dataclasses import replace
+
+    from study import drive
+    from study.cache import Cache
+    from study.scene import Light, load_scene
+
+    scene = load_scene("step_edge")
+    scene = replace(scene, views=tuple(replace(v, width=64, height=64) for v in scene.views))
+    cache = Cache(tmp_path / "cache")
+    # the light from -x, over the top toward the floor (the map falls toward +x)
+    setting = drive.Setting(scene, scene.views[0], Light("sun", 30.0, 180.0), truth_spp=4,
+                            shadow_rays=4, mesh_refine=2)
+    floor = drive.reference_floor(setting, cache)
+    assert floor["shadow_floor_disagree"] is not None
+    assert floor["shadow_floor_disagree"] < 0.01, floor
+    truth = drive.truth_of(setting, cache).buffers
+    depth = drive.depth_map(scene, cache)
+    all_lit = dict(truth, visibility=np.ones_like(truth["visibility"]))
+    lit_floor = drive.shadow_floor_disagree(depth, scene.depth_scale,
+                                            setting.light.direction(), all_lit)
+    assert lit_floor > 0.05, lit_floor
+    soft = replace(setting, light=Light("wide", 30.0, 0.0, angular_radius=3.0))
+    assert drive.reference_floor(soft, cache)["shadow_floor_disagree"] is None
