@@ -25,6 +25,8 @@
 // Parameters:
 //   steps  0  node visits before giving up (the deepest point known above the surface is
 //             returned); 0 = until the hit (at most 2048); in [0, POM_MAX_STEPS]
+//   exact_shadow  1  hard shadows: 1 exact (shadow_exact.glsl), in [0, 1]; 0: the march
+//             of shadow.glsl (its shadow_steps samples), for comparison
 // Main parameter: steps
 
 #include "march.glsl"
@@ -32,6 +34,7 @@
 #include "shadow_exact.glsl"
 
 uniform int steps = 0;
+uniform int exact_shadow = 1;
 
 // First ray depth in [d0, d1] where the ray meets the bilinear patch of a cell, or -1.
 // Corners c = (c00, c10, c01, c11); the ray is p(d) = p0 + dir * d in cell coordinates and
@@ -153,7 +156,7 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
 }
 
 float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
-    if (shadowMode() == 2 && lightAngularRadius() > 0.0)
+    if ((shadowMode() == 2 && lightAngularRadius() > 0.0) || exact_shadow == 0)
         return shadowMarch(uv, depth, lightTS, depthScale);  // soft: Tatarchuk's estimate
     return shadowExact(uv, depth, lightTS, depthScale);
 }
