@@ -208,3 +208,39 @@ def test_shadow_floor_of_the_step_edge_truth(tmp_path):
     assert lit_floor > 0.05, lit_floor
     soft = replace(setting, light=Light("wide", 30.0, 0.0, angular_radius=3.0))
     assert drive.reference_floor(soft, cache)["shadow_floor_disagree"] is None
+
+
+EXACT_POM = """\
+// POM's view march with the exact hard shadow: shadow_exact.glsl is a building block
+#include "march.glsl"
+#include "shadow_exact.glsl"
+vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
+    vec2 delta = rayDelta(viewTS, depthScale);
+    RayBracket r = linearSearch(uv, delta, 64);
+    return rayPoint(uv, delta, segmentIntersection(r));
+}
+float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
+    return shadowExact(uv, depth, lightTS, depthScale);
+}
+"""
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_any_method_can_include_the_exact_shadow(renderer, tmp_path):
+    # A user's file (POM's march, 64 steps, whose visible point lies a little off the
+    # surface) with shadowExact: the renderer binds the pyramid for it, and its shadows
+    # are the exact ray's from its own visible points (lifted onto the surface where they
+    # lie below it), to the same 3 px as quadtree's.
+    path = tmp_path / "exact_pom.glsl"
+    path.write_text(EXACT_POM)
+    assert renderer.aux_kinds(path) == ["min_pyramid"]
+    d = MAPS["bricks"]()
+    args = patch_view(45, 30, 96, 2.0, 40.0, depth_scale=DS)
+    ldir = light(30, 200)
+    buf, stats = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
+                                 method_file=path, light_dir=ldir, irradiance=1.0,
+                                 shadows="hard")
+    marched = buf["coverage"] & (buf["normal"] @ ldir > 0)
+    dark = ref.exact_shadow(d, buf["uv"][marched], ldir, DS,
+                            point_depth=stats["ray_depth"][marched], tolerance=1e-4)
+    assert 0.02 < dark.mean() and (dark != (buf["visibility"][marched] < 0.5)).sum() <= 3
