@@ -26,7 +26,8 @@
 // Fetches: one per node visited; at most 2 * POM_MAX_STEPS (then: lit).
 //
 // Parameters:
-//   shadow_tolerance  0.0001  depth units the surface must rise above the light ray to block it (float32 rounding), in [0, 1]
+//   shadow_tolerance  0.0001  depth units a blocker must rise above the ray, in [0, 1]
+//             (it absorbs float32 rounding)
 
 #ifndef POM_SHADOW_EXACT_GLSL
 #define POM_SHADOW_EXACT_GLSL
