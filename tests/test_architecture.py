@@ -100,7 +100,7 @@ def test_the_module_graph_has_no_cycle():
 
 def test_no_private_name_crosses_modules():
     crossing = []
-    for m, p in STUDY.items():
+    for p in STUDY.values():
         tree = ast.parse(p.read_text())
         bound = {}  # local name -> study module it refers to
         for node in ast.walk(tree):

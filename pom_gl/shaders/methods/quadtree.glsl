@@ -19,17 +19,22 @@
 // tiled curved surface the walk goes from tile to tile (tileOf, surfaceContinues; see
 // tileExit below).
 // Fetches: one per node visited (fetchMinDepth, or fetchCellCorners in a cell); at most
-// `steps` when steps > 0. Shadows: shadow.glsl.
+// `steps` when steps > 0. Shadows: hard ones exact, by the same pyramid walked toward the
+// light (shadow_exact.glsl); soft ones by shadow.glsl's estimate.
 //
 // Parameters:
 //   steps  0  node visits before giving up (the deepest point known above the surface is
 //             returned); 0 = until the hit (at most 2048); in [0, POM_MAX_STEPS]
+//   exact_shadow  1  hard shadows: 1 exact (shadow_exact.glsl), in [0, 1]; 0: the march
+//             of shadow.glsl (its shadow_steps samples), for comparison
 // Main parameter: steps
 
 #include "march.glsl"
 #include "shadow.glsl"
+#include "shadow_exact.glsl"
 
 uniform int steps = 0;
+uniform int exact_shadow = 1;
 
 // First ray depth in [d0, d1] where the ray meets the bilinear patch of a cell, or -1.
 // Corners c = (c00, c10, c01, c11); the ray is p(d) = p0 + dir * d in cell coordinates and
@@ -62,13 +67,6 @@ float cellHit(vec2 p0, vec2 dir, vec2 origin, vec4 c, float d0, float d1) {
     }
     if (tau >= 0.0 && tau <= len) return d0 + tau;
     return -1.0;
-}
-
-// After leaving `node` at depth d: 1 if the ray also left the node's parent (climb a
-// level, as in Tevs et al.), else 0 (stay: the next node is a sibling).
-int climb(vec2 p0, vec2 dir, vec2 nudge, vec2 node, float d, float cellSize) {
-    vec2 next = floor((p0 + dir * d + nudge) / cellSize);
-    return any(notEqual(floor(next * 0.5), floor(node * 0.5))) ? 1 : 0;
 }
 
 // The ray depth at which the ray (cells p0 + dir d) leaves its tile's cells [lo, hi] where
@@ -141,12 +139,12 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
                 if (dHit >= 0.0) return rayPoint(uv, delta, dHit);
             }
             d = dExit;
-            level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+            level = min(level + pyramidClimb(p0, dir, nudge, node, d, cellSize), top);
         } else {
             float m = fetchMinDepth(ivec2(node), level);
             if (m >= dExit) {
                 d = dExit;                        // passes over the whole node
-                level = min(level + climb(p0, dir, nudge, node, d, cellSize), top);
+                level = min(level + pyramidClimb(p0, dir, nudge, node, d, cellSize), top);
             } else {
                 d = max(d, m);                    // cannot meet the surface above m here
                 level -= 1;
@@ -158,5 +156,7 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
 }
 
 float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
-    return shadowMarch(uv, depth, lightTS, depthScale);
+    if ((shadowMode() == 2 && lightAngularRadius() > 0.0) || exact_shadow == 0)
+        return shadowMarch(uv, depth, lightTS, depthScale);  // soft: Tatarchuk's estimate
+    return shadowExact(uv, depth, lightTS, depthScale);
 }
