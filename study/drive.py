@@ -376,6 +376,7 @@ def metric_options(setting: Setting, image: bool | None = None):
         shadows=setting.shadows,
         hard_light=light is not None and light.angular_radius == 0,
         image=setting.image if image is None else image,
+        light_dir=None if light is None else tuple(float(c) for c in light.direction()),
     )
 
 

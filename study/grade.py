@@ -631,7 +631,8 @@ def score_shadow(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> f
         "wrong_per_shadowed_px": _r(err, 4),
         "full_at": SHADOW_FULL,
         "zero_at": SHADOW_ZERO,
-        "shadow_disagree": {v.label: _r(v.metrics.get("shadow_disagree"), 4) for v in vs},
+        **{k: {v.label: _r(v.metrics.get(k), 4) for v in vs}
+           for k in ("shadow_disagree", "shadow_occl_disagree", "shadow_term_disagree")},
     }
     if shadowed and dark == 0:
         res.symptoms.append(

@@ -9,7 +9,15 @@ same light). Definitions (also in ``docs/metrics.md``):
   ``|(du * W, dv * H)|`` (Euclidean); mean, p95, p99, max, and the fraction above 1 texel.
 * **Self-shadow**: over pixels both cover whose UV error is under 1 texel, the mean absolute
   visibility difference ``shadow_mad``; for a hard light (angular radius 0) also the fraction
-  whose lit/unlit state (visibility > 0.5) disagrees, ``shadow_disagree``.
+  whose lit/unlit state (visibility > 0.5) disagrees, ``shadow_disagree``. Split by the
+  light-facing test (a pixel *faces* the light in a renderer when its ``normal`` buffer,
+  the normal that renderer's facing test used, has ``n . l > 0`` with ``l`` the light's
+  central direction): ``shadow_occl_disagree``, pixels where both face the light and the
+  lit state differs (did the light ray escape?), and ``shadow_term_disagree``, pixels where
+  they disagree on facing and on the lit state (the terminator); both are fractions of the
+  same compared pixels, so ``shadow_disagree = shadow_occl_disagree +
+  shadow_term_disagree``. For every light ``shadow_occl_mad``: mean |visibility
+  difference| over the compared pixels where both face the light.
 * **Depth**: mean ``|t_pom - t_gt|`` over pixels both cover, in units of ``depth_scale * S``.
 * **Image**: FLIP (LDR, on radiance clipped to [0, 1], linear input) and PSNR (peak 1, same
   clipped radiance, over all pixels) of ``radiance`` against the truth.
@@ -27,7 +35,8 @@ import numpy as np
 METRIC_COLUMNS = (
     "sil_1miou", "sil_false_px", "sil_hole_px",
     "uv_err_mean", "uv_err_p95", "uv_err_p99", "uv_err_max", "uv_frac_gt1",
-    "shadow_mad", "shadow_disagree", "depth_err_mean", "flip_mean", "psnr",
+    "shadow_mad", "shadow_disagree", "shadow_occl_disagree", "shadow_term_disagree",
+    "shadow_occl_mad", "depth_err_mean", "flip_mean", "psnr",
     "fetches_mean", "fetches_p95", "fetches_max", "gpu_ms", "wall_ms",
 )
 LOWER_IS_BETTER = {c: c != "psnr" for c in METRIC_COLUMNS}
@@ -36,11 +45,21 @@ LOWER_IS_BETTER = {c: c != "psnr" for c in METRIC_COLUMNS}
 @dataclass(frozen=True)
 class MetricOptions:
     """What to compute. ``shadows``: a light exists and shadows are compared;
-    ``hard_light``: its angular radius is 0; ``image``: shaded-image metrics."""
+    ``hard_light``: its angular radius is 0; ``image``: shaded-image metrics;
+    ``light_dir``: unit world direction toward the light's center, for the split of the
+    shadow error by the light-facing test (None: no split)."""
 
     shadows: bool = True
     hard_light: bool = True
     image: bool = False
+    light_dir: tuple[float, float, float] | None = None
+
+
+def faces_light(normal: np.ndarray, light_dir) -> np.ndarray:
+    """Whether each pixel's normal faces the light: ``(..., 3)`` world normals and a unit
+    direction toward the light -> ``(...)`` bool, ``n . l > 0``."""
+    n = np.asarray(normal, np.float64)
+    return (n @ np.asarray(light_dir, np.float64)) > 0.0
 
 
 def uv_error_texels(uv_pom: np.ndarray, uv_gt: np.ndarray, map_shape: tuple[int, int]) -> np.ndarray:
@@ -48,6 +67,50 @@ def uv_error_texels(uv_pom: np.ndarray, uv_gt: np.ndarray, map_shape: tuple[int,
     h, w = map_shape
     d = (uv_pom.astype(np.float64) - uv_gt.astype(np.float64)) * np.array([w, h], np.float64)
     return np.hypot(d[..., 0], d[..., 1])
+
+
+def surface_normal(depth: np.ndarray, uv: np.ndarray, depth_scale: float) -> np.ndarray:
+    """The exact normal of the surface function D at ``uv`` (..., 2), in float64: the
+    gradient of the bilinear patch of the cell the point lies in (texel centers at
+    ``(j + 1/2) / W``, clamp to edge, so 0 along an axis in the border half-texel; a point on
+    a cell boundary belongs to the cell on its +u / +v side), as the unit world normal of
+    the patch ``z = -depth_scale * S * D``: ``normalize(ds dD/du, ds dD/dv, 1)``, (..., 3).
+    The same definition as the frame's ``surfaceNormal``."""
+    depth = np.asarray(depth, np.float64)
+    h, w = depth.shape
+    uv = np.asarray(uv, np.float64)
+    x = uv[..., 0] * w - 0.5
+    y = uv[..., 1] * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = x - x0, y - y0
+    j0 = np.clip(x0.astype(np.int64), 0, w - 1)
+    j1 = np.clip(x0.astype(np.int64) + 1, 0, w - 1)
+    i0 = np.clip(y0.astype(np.int64), 0, h - 1)
+    i1 = np.clip(y0.astype(np.int64) + 1, 0, h - 1)
+    d00, d10, d01, d11 = depth[i0, j0], depth[i0, j1], depth[i1, j0], depth[i1, j1]
+    du = ((1 - fy) * (d10 - d00) + fy * (d11 - d01)) * w
+    dv = ((1 - fx) * (d01 - d00) + fx * (d11 - d10)) * h
+    n = np.stack([depth_scale * du, depth_scale * dv, np.ones_like(du)], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def normal_floor(truth_buffers: dict[str, np.ndarray], depth: np.ndarray,
+                 depth_scale: float) -> dict[str, float | None]:
+    """How far the truth's normal (the mesh's geometric normal, its ``normal`` buffer) lies
+    from the exact normal of the surface function (:func:`surface_normal`) at the truth's
+    own visible points (its ``uv``), over the pixels it covers: ``normal_floor_mean_deg``
+    and ``normal_floor_max_deg``, degrees (None where it covers nothing). Patch only (the
+    normal is the patch's world normal). The part of the terminator error no renderer
+    using the exact normal can remove."""
+    cov = truth_buffers["coverage"].astype(bool)
+    if not cov.any():
+        return {"normal_floor_mean_deg": None, "normal_floor_max_deg": None}
+    exact = surface_normal(depth, truth_buffers["uv"][cov], depth_scale)
+    n = np.asarray(truth_buffers["normal"][cov], np.float64)
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-30)
+    angle = np.degrees(np.arccos(np.clip(np.sum(n * exact, axis=-1), -1.0, 1.0)))
+    return {"normal_floor_mean_deg": float(angle.mean()),
+            "normal_floor_max_deg": float(angle.max())}
 
 
 def _stats(values: np.ndarray) -> tuple[float | None, ...]:
@@ -116,8 +179,19 @@ def compute(
         v_gt = truth["visibility"][both][close].astype(np.float64)
         if v_pom.size:
             out["shadow_mad"] = float(np.abs(v_pom - v_gt).mean())
+            lit_differs = (v_pom > 0.5) != (v_gt > 0.5)
             if options.hard_light:
-                out["shadow_disagree"] = float(((v_pom > 0.5) != (v_gt > 0.5)).mean())
+                out["shadow_disagree"] = float(lit_differs.mean())
+            if options.light_dir is not None:
+                f_pom = faces_light(pom["normal"][both][close], options.light_dir)
+                f_gt = faces_light(truth["normal"][both][close], options.light_dir)
+                both_face = f_pom & f_gt
+                if both_face.any():
+                    out["shadow_occl_mad"] = float(np.abs(v_pom - v_gt)[both_face].mean())
+                if options.hard_light:
+                    # fractions of the same compared pixels: the two parts sum to the total
+                    out["shadow_occl_disagree"] = float((lit_differs & both_face).mean())
+                    out["shadow_term_disagree"] = float((lit_differs & (f_pom != f_gt)).mean())
 
     if both.any():
         dt = np.abs(pom["t"][both].astype(np.float64) - truth["t"][both].astype(np.float64))

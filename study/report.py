@@ -25,6 +25,8 @@ ERROR_METRICS = {
     "sil_1miou": "silhouette 1 - IoU",
     "uv_err_p95": "UV error p95 (texels)",
     "shadow_mad": "shadow mean |dV|",
+    "shadow_occl_disagree": "shadow: occlusion disagree",
+    "shadow_term_disagree": "shadow: terminator disagree",
 }
 THRESHOLDS = (1.0, 0.5)
 STRIP_STEPS = (2, 8, 32)
@@ -253,7 +255,7 @@ def fig_error_vs_steps(df, out: Path) -> Path:
     base = baseline_methods(df)
     colors = _colors(methods + base)
     elevations = sorted(df["elevation"].unique(), reverse=True)
-    metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
+    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()]
     fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
                              figsize=(3.2 * len(elevations), 2.6 * len(metrics)), sharex=True)
     for r, metric in enumerate(metrics):
@@ -353,7 +355,7 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
     methods = step_methods(df)
     base = baseline_methods(df)
     colors = _colors(methods + base)
-    metrics = [m for m in ERROR_METRICS if df[m].notna().any()]
+    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()]
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
     for ax, metric in zip(axes[0], metrics, strict=True):
         for m in methods:
@@ -577,43 +579,31 @@ def findings(df, front) -> list[str]:
     return out
 
 
-def shadow_breakdown(df, preset, cache: Cache, method: str = "pom") -> str | None:
-    """Where ``method`` at its largest step count still disagrees with the truth on a hard
-    shadow: the share of those pixels where the two normals (POM's central differences, the
-    mesh's vertex normals) disagree on whether the surface faces the light, and the share
-    that POM darkens while the truth is lit. One sentence, or None without hard shadows."""
-    from study import drive, metrics
-
-    sub = df[(df["method"] == method) & df["shadow_disagree"].notna()]
-    if sub.empty or sub["steps"].isna().all():
+def shadow_breakdown(df) -> str | None:
+    """Where the hard shadows of each searching method at its largest step count still
+    disagree with the truth, from the table: the total ``shadow_disagree`` and its two
+    parts, occlusion (both face the light, the light ray's answer differs) and terminator
+    (the two normals disagree on facing the light), as means over the hard-light settings.
+    One sentence, or None without hard shadows."""
+    if "shadow_occl_disagree" not in df:  # a table from before the split
         return None
-    steps = int(sub["steps"].max())
-    total = facing = pom_dark = 0
-    for scene in preset.load_scenes():
-        for st in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
-                                    preset.mesh_refine):
-            if not st.shadows or st.light.angular_radius > 0:
-                continue
-            truth = drive.truth_of(st, cache).buffers
-            bufs, _ = drive.render_pom(st, method, {"steps": steps, "shadow_steps": steps}, cache)
-            shape = drive.depth_map(scene, cache).shape
-            both = truth["coverage"] & bufs["coverage"]
-            close = both & (metrics.uv_error_texels(bufs["uv"], truth["uv"], shape) < 1.0)
-            lit_pom, lit_gt = bufs["visibility"] > 0.5, truth["visibility"] > 0.5
-            wrong = close & (lit_pom != lit_gt)
-            light = st.light.direction()
-            faces = ((bufs["normal"] @ light) > 0) != ((truth["normal"] @ light) > 0)
-            total += int(wrong.sum())
-            facing += int((wrong & faces).sum())
-            pom_dark += int((wrong & ~lit_pom).sum())
-    if total == 0:
-        return f"**Hard shadows** of {method} at {steps} steps agree with the truth everywhere."
-    return (f"**Where hard shadows still disagree** ({method}, {steps} steps, {total} pixels "
-            f"over all settings): {100 * pom_dark / total:.0f}% are dark in POM and lit in "
-            f"the truth, and {100 * facing / total:.0f}% lie where POM's central-difference "
-            "normal and the mesh's vertex normal disagree on facing the light, where a "
-            "normal, not a march, decides the answer (neither renderer marches toward a light "
-            "its surface faces away from).")
+    sub = df[df["shadow_occl_disagree"].notna() & df["steps"].notna()]
+    if sub.empty:
+        return None
+    parts = []
+    for m in [m for m in STEP_METHOD_ORDER if m in set(sub["method"])]:
+        rows = sub[sub["method"] == m]
+        top = rows[rows["steps"] == rows["steps"].max()]
+        parts.append(f"{m} at {int(top['steps'].iloc[0])} steps "
+                     f"{100 * top['shadow_disagree'].mean():.2f}% (occlusion "
+                     f"{100 * top['shadow_occl_disagree'].mean():.2f}%, terminator "
+                     f"{100 * top['shadow_term_disagree'].mean():.2f}%)")
+    if not parts:
+        return None
+    return ("**Hard shadows, split** (fraction of compared pixels whose lit state differs, "
+            "mean over hard-light settings; occlusion: both renderers face the light and "
+            "the light ray's answer differs; terminator: their normals disagree on facing "
+            "it): " + "; ".join(parts) + ".")
 
 
 # -- the report --------------------------------------------------------------------------
@@ -653,7 +643,7 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     path, front = fig_error_vs_cost(df, figs)
     doc.h(2, "Findings")
     words = findings(df, front)
-    breakdown = shadow_breakdown(df, preset, cache)
+    breakdown = shadow_breakdown(df)
     if breakdown:
         words.append(breakdown)
     doc.bullets(words)
@@ -663,7 +653,11 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
                "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
                "dashed lines: methods without a search. Shadow error counts only pixels whose "
                "UV is within a texel of the truth's, so for the methods without a search it "
-               "covers little more than the top of the relief and is not comparable.", rep_cmd)
+               "covers little more than the top of the relief and is not comparable. The hard "
+               "shadows' disagreement is split into occlusion (both renderers face the light; "
+               "does the light ray escape?) and terminator (they disagree on facing it): the "
+               "first converges with the light march, the second is set by the normals.",
+               rep_cmd)
     doc.h(2, "Error against cost")
     doc.figure(str(path.relative_to(report_dir)),
                "p95 UV error against height fetches per pixel (deterministic) and wall frame "

@@ -91,6 +91,68 @@ def test_shadow_metrics_only_where_uv_agrees() -> None:
     assert none["shadow_mad"] is None and none["shadow_disagree"] is None
 
 
+def test_shadow_split_by_light_facing() -> None:
+    # Light l = (0.6, 0, 0.8); a normal (0, 0, 1) faces it, (-1, 0, 0) does not. Per row
+    # (truth faces, truth V, POM faces, POM V), 10 px each:
+    #   0: F 0 F 0 agree           1: F 0 F 1 occlusion       2: F 1 F 0 occlusion
+    #   3: F 0 N 0 facing differs but both dark: no disagreement
+    #   4: F 1 F 1 agree           5: F 1 F .75 agree (|dV| .25)
+    #   6: F 1 N 0 terminator      7: N 0 N 0 agree
+    # Column 0 has a 2-texel UV error (POM dark and facing away there): not compared, so
+    # the denominator is the 8 x 9 = 72 compared pixels, the same as shadow_disagree's.
+    # disagree = 27/72 (rows 1, 2, 6), occlusion = 18/72, terminator = 9/72; occlusion mad
+    # over the 45 both-facing pixels (rows 0, 1, 2, 4, 5) = (9 + 9 + 2.25) / 45 = 0.45.
+    cov = np.ones((H, W), bool)
+    up, away = np.array([0.0, 0.0, 1.0]), np.array([-1.0, 0.0, 0.0])
+    n_gt = np.broadcast_to(up, (H, W, 3)).copy()
+    n_gt[7] = away
+    n_pom = n_gt.copy()
+    n_pom[[3, 6]] = away
+    n_pom[:, 0] = away
+    v_gt = np.array([0, 0, 1, 0, 1, 1, 1, 0], np.float32)[:, None].repeat(W, 1)
+    v_pom = np.array([0, 1, 0, 0, 1, 0.75, 0, 0], np.float32)[:, None].repeat(W, 1)
+    v_pom[:, 0] = 0.0
+    uv_pom = np.zeros((H, W, 2))
+    uv_pom[:, 0, 0] = 2 / 32
+    truth = dict(buffers(cov, vis=v_gt), normal=n_gt.astype(np.float32))
+    pom = dict(buffers(cov, uv_pom, vis=v_pom), normal=n_pom.astype(np.float32))
+    light = (0.6, 0.0, 0.8)
+    m = compute(truth, pom, MAP, 0.1, options=MetricOptions(light_dir=light))
+    assert m["shadow_disagree"] == pytest.approx(27 / 72)
+    assert m["shadow_occl_disagree"] == pytest.approx(18 / 72)
+    assert m["shadow_term_disagree"] == pytest.approx(9 / 72)
+    assert m["shadow_occl_mad"] == pytest.approx(0.45)
+    soft = compute(truth, pom, MAP, 0.1, options=MetricOptions(hard_light=False, light_dir=light))
+    assert soft["shadow_occl_mad"] == pytest.approx(0.45)
+    assert soft["shadow_occl_disagree"] is None and soft["shadow_term_disagree"] is None
+    unsplit = compute(truth, pom, MAP, 0.1)  # no light direction given: no split
+    assert unsplit["shadow_disagree"] == pytest.approx(27 / 72)
+    assert unsplit["shadow_occl_disagree"] is None and unsplit["shadow_occl_mad"] is None
+
+
+def test_normal_floor_is_the_angle_to_the_exact_normal() -> None:
+    # A ramp D = j / 31 along u (32 columns): inside the map the exact normal is
+    # normalize(ds * 32 / 31, 0, 1); in the border half-texel (u < 1/64) clamp to edge makes
+    # it +z. A truth whose normal buffer is +z everywhere is off by atan(0.1 * 32 / 31)
+    # inside and by 0 at the border; uncovered pixels do not count.
+    from study.metrics import normal_floor, surface_normal
+
+    depth = np.tile(np.arange(32, dtype=np.float32) / 31, (4, 1))
+    cov = np.ones((H, W), bool)
+    cov[0] = False
+    uv = np.full((H, W, 2), 0.5)
+    uv[:, :2, 0] = 0.25 / 32  # border half-texel
+    truth = dict(buffers(cov, uv), normal=np.broadcast_to([0, 0, 1.0], (H, W, 3)).copy())
+    f = normal_floor(truth, depth, 0.1)
+    slope = math.degrees(math.atan(0.1 * 32 / 31))
+    assert f["normal_floor_max_deg"] == pytest.approx(slope)
+    assert f["normal_floor_mean_deg"] == pytest.approx(slope * 8 / 10)
+    n = surface_normal(depth, np.array([[0.25 / 32, 0.5], [0.5, 0.5]]), 0.1)
+    np.testing.assert_allclose(n[0], [0, 0, 1])
+    assert normal_floor(dict(truth, coverage=~cov & False), depth, 0.1) == {
+        "normal_floor_mean_deg": None, "normal_floor_max_deg": None}
+
+
 def test_depth_error_in_depth_units() -> None:
     # t differs by 0.02 world units; depth_scale 0.1 on a patch of size 2 makes the height
     # volume 0.2 deep, so the error is 0.1 of it.
