@@ -385,6 +385,84 @@ def test_hard_shadow_band_behind_a_step(renderer):
     assert not buf["fetches_light"][plateau].any()
 
 
+def coarse_step_lit(renderer, method: str = "pom", n: int = 32):
+    """A step from D = 0 (texels j < n/2) down to D = 0.5, lit from -x (over the plateau)
+    at 30 deg, seen from straight above: (u, visibility) of the covered pixels. The
+    bilinear ramp between the texel centers (n/2 - 1/2)/n and (n/2 + 1/2)/n is the wall."""
+    d = np.zeros((8, n), np.float32)
+    d[:, n // 2:] = 0.5
+    hf = renderer.heightfield(d)
+    args = view_args(90, azimuth=0, size=96, distance=1.6)
+    buf, _ = renderer.render(hf, **args, depth_scale=DS, method=method, params={
+        "steps": 64, "shadow_steps": 256}, shadows="hard",
+        light_dir=direction_from_angles(30, 180), irradiance=1.0)
+    cov = buf["coverage"]
+    return buf["uv"][..., 0][cov], buf["visibility"][cov], buf["normal"][cov]
+
+
+@pytest.mark.parametrize("method", ["pom", "relief"])
+def test_flat_top_next_to_a_step_is_lit(renderer, method):
+    # The cell of the plateau right next to the wall, u in [(n/2 - 3/2)/n, (n/2 - 1/2)/n],
+    # is flat (both its texel columns hold D = 0): its exact normal is +z, it faces the
+    # light and nothing lies above depth 0, so it is lit. A one-texel central difference
+    # there reaches into the wall and tilts the normal away from the light (dark).
+    n = 32
+    u, vis, normal = coarse_step_lit(renderer, method, n)
+    top = (u > (n / 2 - 1.5) / n + 1e-3) & (u < (n / 2 - 0.5) / n - 1e-3)
+    assert top.sum() > 100
+    np.testing.assert_allclose(normal[top], np.tile([0.0, 0.0, 1.0], (top.sum(), 1)),
+                               atol=1e-6)
+    assert np.all(vis[top] == 1.0)
+
+
+def test_hard_shadow_band_of_a_step_with_the_exact_normal(renderer):
+    # The same step: the lit plateau ends where the wall (the ramp cell) begins, at
+    # u0 = (n/2 - 1/2)/n; the wall faces away from the light (slope ds * 0.5 * n = 1.6,
+    # steeper than tan 30 toward the light's side) and is dark; the floor beyond it is
+    # shadowed while the light ray from it, climbing ds / tan 30 in u per unit depth,
+    # passes below the wall's top edge (u0, D = 0): up to u0 + 0.5 * ds / tan 30. So the
+    # dark band is [u0, u0 + 0.0866], its width set by trigonometry alone.
+    n = 32
+    u0 = (n / 2 - 0.5) / n
+    end = u0 + 0.5 * DS / math.tan(math.radians(30))
+    u, vis, _ = coarse_step_lit(renderer, "pom", n)
+    dark = vis < 0.5
+    assert np.all(~dark[u < u0 - 1e-3])
+    assert np.all(dark[(u > u0 + 1e-3) & (u < end - 0.005)])
+    assert np.all(~dark[u > end + 0.005])
+    lo, hi = u[dark].min(), u[dark].max()
+    pixel = 1.16 / 96  # u across one pixel at distance 1.6 and fov 40
+    assert abs(lo - u0) < pixel and abs(hi - end) < pixel
+    assert abs((hi - lo) - 0.5 * DS / math.tan(math.radians(30))) < 2 * pixel
+
+
+def test_frame_normal_is_the_exact_bilinear_normal(renderer):
+    # bump shows the entry point itself, so each pixel's normal is the frame's normal at
+    # its own uv. On a rough random map it must equal the numpy exact normal (the gradient
+    # of the cell's bilinear patch; 0 along an axis in the border half-texel) to float32
+    # rounding, 2e-5 per component. Points within 1e-3 texel of a cell boundary, where the
+    # gradient jumps and float32 and float64 may pick different cells, are left out.
+    from study.metrics import surface_normal
+
+    rng = np.random.default_rng(7)
+    d = rng.random((12, 16)).astype(np.float32)
+    hf = renderer.heightfield(d)
+    args = view_args(55, azimuth=20, size=96, distance=1.8)
+    buf, _ = renderer.render(hf, **args, depth_scale=DS, method="bump")
+    cov = buf["coverage"]
+    uv = buf["uv"][cov].astype(np.float64)
+    s = uv * (16, 12) - 0.5
+    frac = s - np.floor(s)
+    clear = np.all((frac > 1e-3) & (frac < 1 - 1e-3), axis=1)
+    assert clear.sum() > 4000
+    exact = surface_normal(d, uv[clear], DS)
+    np.testing.assert_allclose(buf["normal"][cov][clear], exact, atol=2e-5)
+    border = clear & (uv[:, 0] < 0.5 / 16)
+    assert border.sum() > 20  # clamp to edge: no slope along u there
+    assert np.abs(buf["normal"][cov][border][:, 0]).max() < 1e-6
+    assert not buf["fetches_view"][cov].any()  # the normal's taps are not counted
+
+
 def test_soft_shadow_penumbra_behind_a_step(renderer):
     # The same step with a light of angular radius 3 deg: deep in the band the plateau edge
     # is far above the light disc (V = 0), far beyond it far below (V = 1); at the band's

@@ -2,7 +2,8 @@
 // The common frame of every parallax method (docs/methods.md).
 //
 // Per fragment of the patch quad: entry point on z = 0 -> method's parallax() -> discard if
-// the UV left [0,1]^2 -> normal -> method's shadow() -> Lambertian shading -> buffers.
+// the UV left [0,1]^2 -> normal (surfaceNormal: the exact normal of the surface function
+// at the hit) -> method's shadow() -> Lambertian shading -> buffers.
 // (Composed with POM_SURFACE 1, main is surface_main.glsl instead: a curved base mesh with a
 // per-vertex frame; docs/curved.md.)
 // Tangent frame = world axes (tangent +x, bitangent +y, normal +z), so tangent-space
@@ -10,11 +11,11 @@
 // leaves directions unchanged. A ray from entry uv with unit viewTS reaches depth d at
 //     uv - viewTS.xy / viewTS.z * depthScale * d.
 //
-// The public API a method may use: fetchDepth, heightTexelSize, heightNormal,
-// normalMapNormal, lodSteps, clampSteps, shadowMode, lightAngularRadius, POM_MAX_STEPS;
-// for early exits and the accelerated methods mapMinDepth, mapMaxDepth, cellCoord,
-// minPyramidTop, fetchMinDepth, fetchCellCorners, fetchConeDepth, tileOf,
-// surfaceContinues.
+// The public API a method may use: fetchDepth, heightTexelSize, surfaceNormal,
+// surfaceGradient, heightNormal, normalMapNormal, lodSteps, clampSteps, shadowMode,
+// lightAngularRadius, POM_MAX_STEPS; for early exits and the accelerated methods
+// mapMinDepth, mapMaxDepth, cellCoord, minPyramidTop, fetchMinDepth, fetchCellCorners,
+// fetchConeDepth, tileOf, surfaceContinues.
 // Everything named _pom* is private to the frame.
 
 #define POM_MAX_STEPS 1024      // every step count is clamped to [1, POM_MAX_STEPS]
@@ -108,7 +109,8 @@ float fetchDepth(vec2 uv) {
 
 vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
 
-// Shading normal from the heightfield by central differences one texel apart; the world
+// A smoothed normal from the heightfield by central differences one texel apart (for a
+// method that wants it as its METHOD_NORMAL; the frame's own is surfaceNormal); the world
 // normal of z = -ds*S*D(x/S + 1/2, y/S + 1/2) is normalize(ds*dD/du, ds*dD/dv, 1).
 // These four taps are not ray fetches and are not counted.
 vec3 heightNormal(vec2 uv, float depthScale) {
@@ -120,6 +122,36 @@ vec3 heightNormal(vec2 uv, float depthScale) {
              - textureLod(_pom_height, _pom_tile_local(uv - vec2(0.0, h.y)), 0.0).r;
     vec2 grad = vec2(du / (2.0 * h.x), dv / (2.0 * h.y));
     return normalize(vec3(depthScale * grad, 1.0));
+}
+
+// The exact gradient (dD/du, dD/dv) of the surface function at uv, per UV unit: the
+// derivative of the bilinear patch of the cell the point lies in. With texel-center
+// coordinates s = uv * (W, H) - 1/2 the cell's corners are the texels floor(s) and
+// floor(s) + 1, clamped to the map (clamp to edge: in the border half-texel both corners
+// along an axis are the same texel, so the gradient along it is 0). A point exactly on a
+// cell boundary (s a whole number) belongs to the cell on its +u / +v side (floor), the
+// cell cellCoord names. Four texelFetch taps, not ray fetches, not counted.
+vec2 surfaceGradient(vec2 uv) {
+    vec2 s = _pom_tile_local(_pom_patch_uv(uv)) * _pom_height_size - 0.5;
+    vec2 c = floor(s);
+    vec2 f = s - c;
+    ivec2 top = ivec2(_pom_height_size) - 1;
+    ivec2 lo = clamp(ivec2(c), ivec2(0), top);
+    ivec2 hi = clamp(ivec2(c) + 1, ivec2(0), top);
+    float d00 = texelFetch(_pom_height, lo, 0).r;
+    float d10 = texelFetch(_pom_height, ivec2(hi.x, lo.y), 0).r;
+    float d01 = texelFetch(_pom_height, ivec2(lo.x, hi.y), 0).r;
+    float d11 = texelFetch(_pom_height, hi, 0).r;
+    vec2 perTexel = vec2(mix(d10 - d00, d11 - d01, f.y), mix(d01 - d00, d11 - d10, f.x));
+    return perTexel * _pom_height_size;
+}
+
+// The normal of a visible point: the exact normal of the surface function there,
+// normalize(ds * dD/du, ds * dD/dv, 1) (the world normal of z = -ds*S*D on the patch; on
+// a curved surface in UV units, scaled to the world by surface_main). The frame uses it
+// for the light-facing test and for shading unless the method defines METHOD_NORMAL.
+vec3 surfaceNormal(vec2 uv, float depthScale) {
+    return normalize(vec3(depthScale * surfaceGradient(uv), 1.0));
 }
 
 // The baked normal map (per texel center, same central differences), bilinear, renormalized.
@@ -241,7 +273,7 @@ void main() {
 #ifdef METHOD_NORMAL
     vec3 n = methodNormal(uvHit, ds);
 #else
-    vec3 n = heightNormal(uvHit, ds);
+    vec3 n = surfaceNormal(uvHit, ds);
 #endif
 
     // the marched point, its distance from the eye and its depth (pixel depth offset)

@@ -58,7 +58,7 @@ void main() {
 #ifdef METHOD_NORMAL
     vec3 nTS = methodNormal(uvHit, ds);
 #else
-    vec3 nTS = heightNormal(uvHit, ds);
+    vec3 nTS = surfaceNormal(uvHit, ds);
 #endif
     // nTS ~ (ds dD/du, ds dD/dv, 1) in UV units; over (u Su, v Sv) with depth ds Sd D the
     // world normal is ~ (ds Sd dD/du / Su, ds Sd dD/dv / Sv, 1) in (T, B, N)
