@@ -7,8 +7,12 @@ Buffers (DESIGN record, row 0 at the top, uncovered pixels 0):
   ``sample_ray`` would start on the near plane). A pixel is covered when its first hit is on
   the upper (front) side of the open surface: geometric normal ``si.n`` (counter-clockwise
   from +z, so up) against the ray, ``si.n . d < 0``. A first hit on the underside (a ray
-  that entered the volume through a side) is no coverage. ``normal`` is the shading normal
-  ``si.sh_frame.n`` (pymeshlab's per-vertex normals, interpolated).
+  that entered the volume through a side) is no coverage. ``normal`` is the same geometric
+  normal ``si.n``, the one the light-facing test below and the shading use: the mesh is
+  given to Mitsuba without vertex normals, so its shading frame is the facet's own (no
+  interpolated normal smears a wall's slope onto the flat top beside it). At mesh refine
+  >= 2 it lies close to the exact normal of the bilinear surface;
+  :func:`study.metrics.normal_floor` measures how close.
 * ``visibility``: shadow rays ``si.spawn_ray(l)`` tested with ``scene.ray_test``. A hard
   light (angular radius 0) casts one ray; a light of angular radius ``r`` casts
   ``shadow_rays`` (default 64) rays inside its cone, on a spherical Fibonacci lattice of
@@ -140,8 +144,9 @@ def albedo_texture(mi, albedo: Albedo) -> dict:
 
 def mitsuba_mesh(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO):
     """An ``mi.Mesh`` filled from numpy through ``mi.traverse`` (faster than a PLY), with
-    positions, faces, UVs and the vertex normals set in one ``update`` (else Mitsuba would
-    recompute the normals), and a diffuse BSDF with the albedo."""
+    positions, faces and UVs set in one ``update``, and a diffuse BSDF with the albedo. No
+    vertex normals: shading uses each facet's geometric normal, the normal of the
+    light-facing test (``mesh.normals`` are not used here)."""
     props = mi.Properties()
     props["bsdf"] = mi.load_dict({"type": "diffuse", "reflectance": albedo_texture(mi, albedo)})
     m = mi.Mesh(
@@ -149,7 +154,7 @@ def mitsuba_mesh(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO):
         mesh.vertex_count,
         mesh.face_count,
         props,
-        has_vertex_normals=True,
+        has_vertex_normals=False,
         has_vertex_texcoords=True,
     )
     params = mi.traverse(m)
@@ -157,7 +162,6 @@ def mitsuba_mesh(mi, mesh: DisplacedMesh, albedo: Albedo = DEFAULT_ALBEDO):
     uint_t = type(params["faces"])
     params["vertex_positions"] = float_t(np.ascontiguousarray(mesh.vertices, np.float32).ravel())
     params["faces"] = uint_t(np.ascontiguousarray(mesh.faces, np.uint32).ravel())
-    params["vertex_normals"] = float_t(np.ascontiguousarray(mesh.normals, np.float32).ravel())
     params["vertex_texcoords"] = float_t(np.ascontiguousarray(mesh.uv, np.float32).ravel())
     params.update()
     return m
@@ -300,7 +304,7 @@ def _trace_vectorized(mi, scene, o: np.ndarray, d: np.ndarray, light_dirs) -> di
         "coverage": np.asarray(covered, dtype=bool),
         "uv": np.asarray(si.uv, dtype=np.float32).T,
         "t": np.asarray(si.t, dtype=np.float32),
-        "normal": np.asarray(si.sh_frame.n, dtype=np.float32).T,
+        "normal": np.asarray(si.n, dtype=np.float32).T,
     }
     usable, total = _usable(light_dirs)
     if light_dirs is not None:
@@ -340,8 +344,7 @@ def _trace_scalar(mi, scene, o: np.ndarray, d: np.ndarray, light_dirs) -> dict:
         coverage[p] = True
         uv[p] = (si.uv[0], si.uv[1])
         t[p] = si.t
-        sn = si.sh_frame.n
-        normal[p] = (sn[0], sn[1], sn[2])
+        normal[p] = (n_geo[0], n_geo[1], n_geo[2])
         escaped = 0
         for lv in lvs:
             if n_geo[0] * lv[0] + n_geo[1] * lv[1] + n_geo[2] * lv[2] <= 0.0:

@@ -72,7 +72,10 @@ def test_cylinder_plain_texturing_matches_the_truth_of_the_undisplaced_cylinder(
     # GL rasterizes the same triangles that Mitsuba traces (displace_surface with D = 0
     # returns the base mesh), through the same pixel centers: the same pixels are covered,
     # from the outside only (the open top shows the inside, which neither covers), with the
-    # same uv, t and (interpolated) normal up to float32 rounding.
+    # same uv and t up to float32 rounding. The normals differ by the faceting alone: GL's
+    # is the interpolated base normal, the truth's the facet's geometric normal (what its
+    # light-facing test and shading use), at most half a segment's angle, 360 / 48 / 2 deg,
+    # apart, and along the cylinder's axis (z) not at all.
     from study.truth import render_truth
 
     s = make_surface("cylinder", radius=1.0, segments=(48, 4), height=2.0)
@@ -87,7 +90,10 @@ def test_cylinder_plain_texturing_matches_the_truth_of_the_undisplaced_cylinder(
     assert both.sum() > 1500
     assert np.abs(gl["uv"] - truth["uv"])[both].max() < 1e-5
     assert np.abs(gl["t"] - truth["t"])[both].max() < 1e-5
-    assert np.abs(gl["normal"] - truth["normal"])[both].max() < 1e-5
+    cos = np.sum(gl["normal"][both] * truth["normal"][both], axis=-1)
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    assert angle.max() < 360 / 48 / 2 + 0.01 and angle.max() > 0.5 * 360 / 48 / 2
+    assert np.abs(gl["normal"][both][:, 2] - truth["normal"][both][:, 2]).max() < 1e-5
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "sphere"])

@@ -81,6 +81,12 @@ def test_flat_map_radiance_is_albedo_over_pi_times_e_cos():
     assert inner.sum() > 1000
 
 
+def _neighbour_spread(values: np.ndarray) -> np.ndarray:
+    """max - min of ``values`` (H, W) over each pixel's 3 x 3 neighbourhood."""
+    shifted = [np.roll(np.roll(values, dy, 0), dx, 1) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    return np.max(shifted, axis=0) - np.min(shifted, axis=0)
+
+
 def _interior(mask: np.ndarray) -> np.ndarray:
     """Pixels of ``mask`` whose 8 neighbours are in it too (not on the image border)."""
     out = mask.copy()
@@ -93,9 +99,11 @@ def _interior(mask: np.ndarray) -> np.ndarray:
 
 def test_radiance_follows_the_lambert_convention_on_a_curved_map():
     # On a smooth map, away from shadow edges and the outline, Mitsuba's pixel average of
-    # albedo / pi * E * max(0, n.l) equals the formula evaluated with the buffers' shading
-    # normal at the pixel center, up to the normal's variation across one pixel; inside a
-    # shadow it is black.
+    # albedo / pi * E * max(0, n.l) equals the formula evaluated with the buffers' normal
+    # at the pixel center (the facet's geometric normal, which Mitsuba shades with), up to
+    # the normal's variation across one pixel: the facets are about a pixel wide, so the
+    # bound is 1% plus the spread of n.l over the pixel's 8 neighbours' centers (the
+    # facets a pixel's samples can land on); inside a shadow it is black.
     i, j = np.meshgrid(np.arange(32), np.arange(32), indexing="ij")
     depth = (0.5 + 0.5 * np.sin(2 * np.pi * j / 32) * np.cos(2 * np.pi * i / 32)).astype(
         np.float32)
@@ -108,15 +116,16 @@ def test_radiance_follows_the_lambert_convention_on_a_curved_map():
         lit = _interior(b["coverage"] & (b["visibility"] == 1.0))
         cos = np.maximum(0.0, b["normal"] @ light.direction())
         expected = 0.7 / math.pi * 2.5 * cos
+        bound = 0.01 * expected + 0.7 / math.pi * 2.5 * _neighbour_spread(cos)
+        err = np.abs(b["radiance"][..., 0] - expected)
         if light is high:
             assert lit.sum() > 3000
-            np.testing.assert_allclose(b["radiance"][..., 0][lit], expected[lit], rtol=0.01,
-                                       atol=1e-3)
+            assert np.all(err[lit] <= bound[lit] + 1e-3)
         else:
             core = _interior(b["coverage"] & (b["visibility"] == 0.0))
             assert core.sum() > 50 and lit.sum() > 1000
             assert (b["radiance"][core] == 0.0).all()
-            np.testing.assert_allclose(b["radiance"][..., 0][lit], expected[lit], atol=4e-3)
+            assert np.all(err[lit] <= bound[lit] + 4e-3)
 
 
 def test_albedo_bitmap_is_bilinear_clamped_with_row_zero_at_v_zero():
@@ -236,6 +245,30 @@ def test_step_edge_casts_the_shadow_band_trigonometry_predicts():
     assert last_dark < x_s < first_lit and first_lit - last_dark < 2 * pixel
     band = 0.5 * (last_dark + first_lit) - x_bot
     assert band == pytest.approx(h / math.tan(math.radians(theta)) - 1.0 / STEP_W, abs=pixel)
+
+
+def test_truth_normal_is_the_facet_normal_and_its_floor_is_measured():
+    # The truth's normal buffer is the mesh's geometric normal. On the step map every cell
+    # is planar (D is linear in u and constant in v within a cell), so the mesh's facets
+    # lie in the bilinear surface and their normals are its exact normals: the normal
+    # floor is float32 rounding. On a random map the cells are twisted (bilinear, not
+    # planar): the facets' normals differ from the exact ones, and a mesh refined to
+    # half-texel vertices (refine 2) follows the exact normal more closely than refine 1.
+    from study.metrics import normal_floor
+
+    light = Light("sun", elevation=40.0, azimuth=200.0)
+    cam = View("v", elevation=60.0, azimuth=30.0, distance=2.0, fov=40.0,
+               width=64, height=64).camera()
+    step = render_truth(step_map(), STEP_SCALE, cam, light, radiance=False).buffers
+    floor = normal_floor(step, step_map(), STEP_SCALE)
+    assert floor["normal_floor_max_deg"] < 0.05
+    rng = np.random.default_rng(5)
+    rough = rng.random((16, 16)).astype(np.float32)
+    coarse, fine = (normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
+                                              refine=r).buffers, rough, 0.05)
+                    for r in (1, 2))
+    assert coarse["normal_floor_mean_deg"] > 0.5
+    assert fine["normal_floor_mean_deg"] < 0.8 * coarse["normal_floor_mean_deg"]
 
 
 def test_step_edge_soft_shadow_has_umbra_and_penumbra_where_the_cone_predicts():
