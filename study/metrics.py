@@ -182,7 +182,7 @@ def compute(
             lit_differs = (v_pom > 0.5) != (v_gt > 0.5)
             if options.hard_light:
                 out["shadow_disagree"] = float(lit_differs.mean())
-            if options.light_dir is not None:
+            if options.light_dir is not None and "normal" in pom and "normal" in truth:
                 f_pom = faces_light(pom["normal"][both][close], options.light_dir)
                 f_gt = faces_light(truth["normal"][both][close], options.light_dir)
                 both_face = f_pom & f_gt
