@@ -153,7 +153,9 @@ def test_quadtree_shadow_is_the_exact_shadow_ray(renderer, name, elevation):
                             point_depth=stats["ray_depth"][marched], tolerance=1e-4)
     gl_dark = buf["visibility"][marched] < 0.5
     assert set(np.unique(buf["visibility"][marched])) <= {0.0, 1.0}
-    assert 0.02 < dark.mean() or name == "smooth"  # a shadow to get right
+    # a shadow to get right: at least 20 dark pixels (bricks at 60 deg has about 25 now that
+    # the exact normal no longer darkens the brick tops beside the grooves)
+    assert dark.sum() >= 20 or name == "smooth"
     assert (dark != gl_dark).sum() <= 3, (
         (dark & ~gl_dark).sum(), (~dark & gl_dark).sum())
 

@@ -387,7 +387,7 @@ def metric_options(setting: Setting, image: bool | None = None):
 
 def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
           image: bool | None = None, timing: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The DESIGN metrics of one POM render of ``setting`` against its ``truth``
+    """The metrics (docs/metrics.md) of one POM render of ``setting`` against its ``truth``
     (:class:`study.core.truth.Truth`): the one place that turns a setting into metric inputs."""
     from study.core import metrics
 
@@ -547,7 +547,9 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     as GL geometry and Mitsuba's truth disagree on coverage; ``gl_mesh_uv_p95`` /
     ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover;
     ``shadow_floor_disagree``: for a hard light, the truth's shadows against the exact
-    shadow ray (:func:`shadow_floor_disagree`), None otherwise.
+    shadow ray (:func:`shadow_floor_disagree`), None otherwise; ``normal_floor_mean_deg`` /
+    ``normal_floor_max_deg``: the truth's facet normal against the exact normal of the
+    surface function at its visible points (:func:`study.core.metrics.normal_floor`).
     """
     from study.core import mesh as mesh_mod
     from study.core import metrics
@@ -586,6 +588,7 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
             "gl_mesh_uv_p95": float(np.percentile(err, 95)) if err.size else None,
             "gl_mesh_uv_max": float(err.max()) if err.size else None,
             "shadow_floor_disagree": shadow_floor,
+            **metrics.normal_floor(t.buffers, depth, scene.depth_scale),
         }
 
     return cache.json("floor", inputs, FLOOR_SOURCES, compute, validate=_check_floor)
@@ -593,7 +596,8 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
 
 FLOOR_KEYS = ("scene", "view", "mesh_faces", "mesh_floor_max", "mesh_floor_mean",
               "truth_covered_px", "gl_mesh_coverage_mismatch", "gl_mesh_uv_p95",
-              "gl_mesh_uv_max", "shadow_floor_disagree")
+              "gl_mesh_uv_max", "shadow_floor_disagree", "normal_floor_mean_deg",
+              "normal_floor_max_deg")
 
 
 def _check_floor(value: Any) -> None:

@@ -1,4 +1,5 @@
-"""Per-render metrics: one function of (truth buffers, POM buffers), as DESIGN defines them.
+"""Per-render metrics: one function of (truth buffers, POM buffers), as docs/metrics.md
+defines them.
 
 All error statistics compare a POM render with the truth of the *same* view (same camera,
 same light). Definitions (also in ``docs/metrics.md``):
@@ -152,7 +153,7 @@ def compute(
     options: MetricOptions = MetricOptions(),
     timing: dict[str, float] | None = None,
 ) -> dict[str, float | int | None]:
-    """All DESIGN metric columns for one render against its truth.
+    """All metric columns (docs/metrics.md) for one render against its truth.
 
     ``truth`` and ``pom`` are buffers dicts (see :mod:`study.core.buffers`) of the same size;
     ``map_shape`` is the height map's (H, W) in texels; ``timing`` may hold ``gpu_ms`` and

@@ -1,6 +1,6 @@
 """The ground truth: the displaced mesh ray traced by Mitsuba 3 from a :class:`Camera`.
 
-Buffers (DESIGN record, row 0 at the top, uncovered pixels 0):
+Buffers (the record of docs/conventions.md, row 0 at the top, uncovered pixels 0):
 
 * ``coverage``, ``uv``, ``t``, ``normal`` from one primary ray per pixel **center**, built
   by hand from :meth:`Camera.primary_rays` (so ``t`` is the distance from the eye; Mitsuba's
@@ -74,7 +74,7 @@ Albedo = np.ndarray | tuple[float, float, float]
 
 @dataclass
 class Truth:
-    """Truth of one view: the DESIGN ``buffers``, the sidecar ``meta`` and, when asked
+    """Truth of one view: the ``buffers`` (docs/conventions.md), the sidecar ``meta`` and, when asked
     for, the path-traced ``radiance_gi`` (H, W, 3) float32."""
 
     buffers: dict[str, np.ndarray]

@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from study.report.document.style import EPS, legend_if_any, savefig
-from study.report.document.style import colors as method_colors
 
 from study.core.cache import Cache, write_text_atomic
+from study.report.style import EPS, legend_if_any, savefig
+from study.report.style import colors as method_colors
 
 STEP_METHOD_ORDER = ("steep", "pom", "relief", "secant", "contact")
 BASELINES = ("flat", "bump", "normal_map", "parallax", "offset_limiting")
@@ -27,6 +27,7 @@ ERROR_METRICS = {
     "sil_1miou": "silhouette 1 - IoU",
     "uv_err_p95": "UV error p95 (texels)",
     "shadow_mad": "shadow mean |dV|",
+    "shadow_disagree": "shadow: disagree (total)",
     "shadow_occl_disagree": "shadow: occlusion disagree",
     "shadow_term_disagree": "shadow: terminator disagree",
 }
@@ -191,9 +192,12 @@ def adaptive_rows(df):
 # -- figures -----------------------------------------------------------------------------
 
 
-def fig_error_vs_steps(df, out: Path) -> Path:
+def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
     """Error against step count, one curve per method; rows: silhouette, occlusion,
-    shadow; columns: view elevation. Mean over scenes, azimuths and lights."""
+    shadow (mean |dV|, the hard-shadow disagreement and its two parts); columns: view
+    elevation. Mean over scenes, azimuths and lights. The measured shadow floor (``floor``:
+    the floor table's ``shadow_floor_disagree``, the truth against the exact shadow ray) is
+    a grey band, its range over the column's views, on the total's row."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -219,6 +223,10 @@ def fig_error_vs_steps(df, out: Path) -> Path:
                 v = sub[sub["method"] == m][metric].mean()
                 if not math.isnan(v):
                     ax.axhline(max(v, EPS), color=colors[m], ls="--", lw=1, label=m)
+            band = _floor_band(floor, el) if metric == "shadow_disagree" else None
+            if band is not None:
+                ax.axhspan(max(band[0], EPS), max(band[1], EPS * 1.2), color="0.85", zorder=0,
+                           label="shadow floor")
             ax.set_xscale("log", base=2)
             ax.set_yscale("log")
             if r == 0:
@@ -234,6 +242,14 @@ def fig_error_vs_steps(df, out: Path) -> Path:
     path = out / "error_vs_steps.png"
     savefig(fig, path)
     return path
+
+
+def _floor_band(floor, elevation: float) -> tuple[float, float] | None:
+    """(min, max) of the shadow floor over the floor table's views at ``elevation``."""
+    if floor is None or "shadow_floor_disagree" not in floor:
+        return None
+    v = floor[floor["elevation"] == elevation]["shadow_floor_disagree"].dropna()
+    return (float(v.min()), float(v.max())) if len(v) else None
 
 
 def pareto_front(points: list[tuple[float, float, str]]) -> list[tuple[float, float, str]]:
@@ -597,9 +613,10 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     doc.bullets(words)
 
     doc.h(2, "Error against step count")
-    doc.figure(str(fig_error_vs_steps(df, figs).relative_to(report_dir)),
+    doc.figure(str(fig_error_vs_steps(df, figs, floor).relative_to(report_dir)),
                "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
-               "dashed lines: methods without a search. Shadow error counts only pixels whose "
+               "dashed lines: methods without a search; grey band: the measured shadow floor "
+               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
                "UV is within a texel of the truth's, so for the methods without a search it "
                "covers little more than the top of the relief and is not comparable. The hard "
                "shadows' disagreement is split into occlusion (both renderers face the light; "
@@ -923,11 +940,11 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
 def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
     """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
     (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
-    drawn here from bench.csv (``study.report.document.bench_figures``)."""
+    drawn here from bench.csv (``study.report.bench_figures``)."""
     import pandas as pd
 
     from study.experiments import bench
-    from study.report.document import bench_figures
+    from study.report import bench_figures
 
     bench_dir = Path(results_dir).parent / "bench"
     df = bench.load_table(bench_dir)
