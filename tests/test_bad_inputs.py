@@ -768,7 +768,7 @@ def shader_cases() -> list[Cli]:
         Cli("check_method_file_no_name", bad, ["check", "--method-file", "{tmp}/bad.glsl"],
             ["--method-file", "NAME=PATH"]),
         Cli("check_method_file_not_in_suite", bad,
-            ["check", "--method-file", "bump={tmp}/samp.glsl"], ["--method-file", "bump"]),
+            ["check", "--method-file", "nosuch={tmp}/samp.glsl"], ["--method-file", "nosuch"]),
         Cli("grade_syntax_error", bad, ["grade", "{tmp}/bad.glsl", "--out", "{tmp}/g",
                                         "--cache-dir", "{tmp}/cache"],
             ["{tmp}/bad.glsl", "does not compile", "syntax error"]),

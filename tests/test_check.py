@@ -126,7 +126,7 @@ def test_missing_baseline_and_bad_options_are_clear_errors(tmp_path, capsys):
     shader = FIXTURES / "pom_pinned_steps.glsl"
     assert run("--update", "--method-file", f"pom={shader}", "--cache-dir", str(tmp_path)) == 1
     assert "--update with --method-file" in capsys.readouterr().err
-    assert run("--method-file", f"bump={shader}", "--cache-dir", str(tmp_path)) == 1
+    assert run("--method-file", f"nosuch={shader}", "--cache-dir", str(tmp_path)) == 1
     assert "not a method of the check suite" in capsys.readouterr().err
     assert run("--method-file", "pom=nope.glsl", "--cache-dir", str(tmp_path)) == 1
     assert "does not exist" in capsys.readouterr().err
@@ -136,4 +136,9 @@ def test_dry_run_lists_the_suite(tmp_path, capsys):
     assert run("--dry-run", "--cache-dir", str(tmp_path)) == 0
     out = capsys.readouterr().out
     assert "check_bricks/grazing/soft pom default" in out
-    assert "0 of 77 rows cached" in out
+    assert "0 of 133 rows cached" in out
+    # the suite is the registry: every built-in method is gated (a new .glsl file too)
+    import pom_gl
+
+    for name in pom_gl.list_methods():
+        assert f"/sun {name}" in out, name

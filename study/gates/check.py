@@ -1,7 +1,7 @@
 """The shader-quality regression gate: ``pom-study check``.
 
 A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px, a handful of
-built-in methods at a few step counts, :data:`SUITE`) is rendered, every metric of docs/metrics.md is
+built-in methods at a few step counts, :func:`default_suite`) is rendered, every metric of docs/metrics.md is
 computed against the truth with :func:`study.core.metrics.compute`, and each value is compared
 with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
 of :data:`TOLERANCES`. A value that moved in its bad direction by more than its tolerance
@@ -23,6 +23,7 @@ tests prove the gate fails on a worse shader.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import sys
@@ -71,18 +72,28 @@ class Suite:
     mesh_refine: int = 1
 
 
-SUITE = Suite(
-    scenes=("check_bricks", "check_stairs", "check_spikes"),
-    methods=(
-        SuiteMethod("normal_map"),
-        SuiteMethod("parallax"),
-        SuiteMethod("steep", (4, 16)),
-        SuiteMethod("pom", (4, 16), default=True),
-        SuiteMethod("relief", (4, 16)),
-        SuiteMethod("secant", (8,)),
-        SuiteMethod("contact", (8,)),
-    ),
-)
+SUITE_SCENES = ("check_bricks", "check_stairs", "check_spikes")
+# Step counts where a method's differ from SUITE_DEFAULT_STEPS; every method of the registry
+# is in the suite (a new .glsl file is gated as soon as it lands), with its own default too
+# where that is adaptive (a main parameter whose default is 0: pom, quadtree).
+SUITE_STEPS = {"secant": (8,), "contact": (8,)}
+SUITE_DEFAULT_STEPS = (4, 16)
+
+
+@functools.cache
+def default_suite() -> Suite:
+    """The gate's suite: :data:`SUITE_SCENES` x every built-in method (``pom_gl``'s folder)."""
+    import pom_gl
+
+    methods = []
+    for name in pom_gl.list_methods():
+        info = pom_gl.method_info(name)
+        if info.main_param is None:
+            methods.append(SuiteMethod(name))
+        else:
+            methods.append(SuiteMethod(name, SUITE_STEPS.get(name, SUITE_DEFAULT_STEPS),
+                                       default=info.params[info.main_param] == 0))
+    return Suite(scenes=SUITE_SCENES, methods=tuple(methods))
 
 
 @dataclass(frozen=True)
@@ -176,13 +187,14 @@ def _jobs(m: SuiteMethod) -> list[tuple[str, dict[str, Any]]]:
     return jobs
 
 
-def suite_renders(suite: Suite = SUITE, method_files: dict[str, Path] | None = None,
+def suite_renders(suite: Suite | None = None, method_files: dict[str, Path] | None = None,
                   notes: list[str] | None = None) -> list[Render]:
     """Every render of ``suite``, in order. ``method_files`` maps a suite method name to a
     file that is rendered in its place, under its name; parameters the file does not
     declare are left out (and said in ``notes``)."""
     import pom_gl
 
+    suite = suite or default_suite()
     method_files = dict(method_files or {})
     names = [m.name for m in suite.methods]
     unknown = sorted(set(method_files) - set(names))
@@ -273,7 +285,7 @@ class Measured:
     notes: list[str] = field(default_factory=list)
 
 
-def measure(cache: Cache, suite: Suite = SUITE, method_files: dict[str, Path] | None = None,
+def measure(cache: Cache, suite: Suite | None = None, method_files: dict[str, Path] | None = None,
             progress: bool = False) -> Measured:
     """Render (or load from the cache) every row of the suite."""
     t0 = time.perf_counter()
@@ -447,10 +459,12 @@ def load_baseline(path: Path) -> dict[str, Any]:
     return data
 
 
-def write_baseline(path: Path, rows: dict[str, dict[str, Any]], suite: Suite = SUITE) -> None:
+def write_baseline(path: Path, rows: dict[str, dict[str, Any]], suite: Suite | None = None
+                   ) -> None:
     """Rewrite the baseline atomically (sorted, one value per line: readable diffs)."""
+    suite = suite or default_suite()
     data = {
-        "about": "Baseline of `pom-study check` (study/check.py). Written by "
+        "about": "Baseline of `pom-study check` (study/gates/check.py). Written by "
                  "`pom-study check --update`; do not edit by hand.",
         "written_by": provenance(),
         "suite": {
@@ -484,7 +498,7 @@ def write_failure_images(changes: list[Change], cache: Cache, out_dir: Path,
 
     failing = {c.key for c in changes if c.fails and c.verdict != "missing"}
     paths = []
-    for r in suite_renders(SUITE, method_files):
+    for r in suite_renders(default_suite(), method_files):
         if r.key not in failing:
             continue
         truth = drive.truth_of(r.setting, cache)
@@ -501,8 +515,8 @@ def write_failure_images(changes: list[Change], cache: Cache, out_dir: Path,
 
 def describe(cache: Cache, method_files: dict[str, Path] | None = None) -> str:
     notes: list[str] = []
-    renders = suite_renders(SUITE, method_files, notes)
-    lines = [f"check suite: {len(SUITE.scenes)} scenes, "
+    renders = suite_renders(default_suite(), method_files, notes)
+    lines = [f"check suite: {len(default_suite().scenes)} scenes, "
              f"{len({r.setting.label() for r in renders})} settings, {len(renders)} renders"]
     n_cached = 0
     for r in renders:
@@ -545,7 +559,7 @@ def main(args) -> int:
     output_dir(args.out, "--out")
     active_variant(cache)  # the first call decides; its probe is kept in this cache
     t0 = time.perf_counter()
-    measured = measure(cache, SUITE, method_files, progress=sys.stderr.isatty())
+    measured = measure(cache, default_suite(), method_files, progress=sys.stderr.isatty())
     for note in measured.notes:
         print(f"note: {note}")
     run_line = (f"{len(measured.rows)} renders ({measured.rendered} rendered, "
