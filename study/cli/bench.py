@@ -1,0 +1,61 @@
+"""``pom-study bench``: run time against error; its figures come from the report."""
+
+from __future__ import annotations
+
+import argparse
+
+from study.cli.options import elevation, int_in, positive_float
+
+HELP = ("run time against error: fetches, frame time and error per method and "
+        "step count on a preset's scenes; renders/s at 512^2, truth s/view, the study's "
+        "time by stage cold and warm; writes <out>/bench.csv, bench.json and "
+        "<figures>/bench_*.png. Examples: pom-study bench; pom-study bench --scenes "
+        "spikes --methods pom quadtree --elevations 30 20 10 --no-study-timing")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="quick", help="preset whose scenes are benchmarked")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="restrict to these scenes of the preset, or run scene files "
+                        "(FILE.toml) with the preset's settings")
+    p.add_argument("--methods", nargs="+", default=None,
+                   help="methods (names or .glsl paths; default: every built-in method)")
+    p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
+                   help="step counts (default: the preset's)")
+    p.add_argument("--elevations", nargs="+", type=elevation, default=None,
+                   help="replace the views' elevations (default: the preset's views)")
+    p.add_argument("--size", type=int_in(1, 8192), default=256, help="image width = height, pixels")
+    p.add_argument("--repeats", type=int_in(1), default=5, help="timed frames per render (median)")
+    p.add_argument("--threshold", type=positive_float, default=0.5,
+                   help="p95 UV error (texels) of the fetch-ratio comparison")
+    from study.experiments import bench as bench_defaults
+
+    p.add_argument("--ratio-resolutions", nargs="*", type=int_in(1, 8192),
+                   default=list(bench_defaults.RATIO_RESOLUTIONS),
+                   help="heightfield resolutions of the fetch-ratio sweep (POM against the "
+                        "accelerated methods; none: skip it)")
+    p.add_argument("--ratio-elevations", nargs="+", type=elevation,
+                   default=list(bench_defaults.RATIO_ELEVATIONS),
+                   help="view elevations of the fetch-ratio sweep")
+    p.add_argument("--cone-max-resolution", type=int_in(1, 8192),
+                   default=bench_defaults.CONE_MAX_RESOLUTION,
+                   help="largest map the sweep runs relaxed_cone on (its cone map takes "
+                        "minutes above)")
+    p.add_argument("--rate-size", type=int_in(0, 8192), default=512,
+                   help="image size of the renders-per-second measurement (0: skip)")
+    p.add_argument("--no-study-timing", action="store_true",
+                   help="skip timing `pom-study run` cold and warm")
+    p.add_argument("--study-preset", default=None,
+                   help="preset timed cold and warm (default: --preset)")
+    p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
+    p.add_argument("--figures", default=None,
+                   help="where bench_*.png go (default: <out>/figures; the report draws its "
+                        "own from bench.csv)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from study.experiments import bench
+    from study.report import bench_figures
+
+    return bench.main(args, draw=bench_figures.draw)

@@ -1,0 +1,22 @@
+"""``pom-study grade``: a parallax method graded against the truth."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = ("grade a parallax method (a .glsl file or a built-in name) against the "
+        "truth on a fixed suite: points per criterion, total, HTML feedback")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="the method: a .glsl file (docs/assignment.md) or a built-in name")
+    p.add_argument("--out", default=None,
+                   help="folder of the feedback page (default: results/grade/<file stem>)")
+    p.add_argument("--json", action="store_true",
+                   help="print the grade as JSON on stdout instead of the table")
+
+
+def run(args: argparse.Namespace) -> int:
+    from study.gates import grade
+
+    return grade.main(args)

@@ -1,0 +1,19 @@
+"""``pom-study report``: the report from a results table."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = ("write report/index.md and index.html from a results table")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="quick", help="which results/<preset> to report on")
+    p.add_argument("--results", default="results", help="results root")
+    p.add_argument("--report-dir", default="report", help="where the report is written")
+
+
+def run(args: argparse.Namespace) -> int:
+    from study.report import document as report
+
+    return report.main(args)

@@ -1,0 +1,35 @@
+"""``pom-study run``: the sweep of a preset, its tables and its report."""
+
+from __future__ import annotations
+
+import argparse
+
+from study.cli.options import int_in
+
+HELP = ("sweep scenes x views x lights x methods x steps; write table and report")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="quick", help="preset name in study/data/scenes/ or a path")
+    p.add_argument("--scenes", nargs="+", default=None,
+                   help="restrict to these scenes of the preset, or run scene files "
+                        "(FILE.toml) with the preset's settings")
+    p.add_argument("--methods", nargs="+", default=None, help="restrict to these methods")
+    p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
+                   help="override the step counts")
+    p.add_argument("--results", default="results", help="results root; writes <root>/<preset>/")
+    p.add_argument("--report-dir", default="report", help="where the report is written")
+    p.add_argument("--no-report", action="store_true", help="skip the report at the end")
+    p.add_argument("--dry-run", action="store_true", help="print the plan and what is cached")
+    p.add_argument("--workers", type=int_in(0), default=0,
+                   help="run settings on a Dask LocalCluster of this many worker processes "
+                        "(0: in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster (tcp://host:8786)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from study.experiments import sweep
+    from study.report import document
+
+    return sweep.main(args, write_report=document.write_report)
