@@ -199,6 +199,107 @@ def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
     return n.astype(np.float32)
 
 
+@dataclass(frozen=True)
+class FrameRequest:
+    """Where and how big: the camera's ``view``, ``proj`` ((4, 4) float64, column vectors)
+    and ``eye`` ((3,) world), the film, and the patch's ``depth_scale`` and ``patch_size``."""
+
+    view: np.ndarray
+    proj: np.ndarray
+    eye: np.ndarray
+    width: int
+    height: int
+    depth_scale: float
+    patch_size: float = 1.0
+
+    @classmethod
+    def of(cls, view, proj, eye, width, height, depth_scale: float,
+           patch_size: float = 1.0) -> FrameRequest:
+        """Checked: finite matrices, a film of at least 1 x 1, finite depth_scale >= 0,
+        patch_size > 0."""
+        width, height = int(width), int(height)
+        if width < 1 or height < 1:
+            raise ValueError(f"film must be at least 1x1, got {width}x{height}")
+        if not (depth_scale >= 0.0 and math.isfinite(depth_scale)):
+            raise ValueError(f"depth_scale must be finite and >= 0, got {depth_scale}")
+        if not (patch_size > 0.0):
+            raise ValueError(f"patch_size must be > 0, got {patch_size}")
+        return cls(_check_matrix(view, "view"), _check_matrix(proj, "proj"),
+                   np.asarray(eye, dtype=np.float64).reshape(3), width, height,
+                   float(depth_scale), float(patch_size))
+
+
+@dataclass(frozen=True)
+class LightRequest:
+    """The light: unit ``direction`` toward it (world), ``irradiance`` (0: no light),
+    ``angular_radius`` (degrees) and the shadow mode (None, ``'hard'``, ``'soft'``)."""
+
+    direction: np.ndarray
+    irradiance: float = 0.0
+    angular_radius: float = 0.0
+    shadows: str | None = None
+
+    @classmethod
+    def of(cls, light_dir, irradiance: float = 0.0, angular_radius: float = 0.0,
+           shadows: str | None = None) -> LightRequest:
+        """Checked; ``light_dir`` None is no light (straight up, E = 0)."""
+        if shadows not in SHADOW_MODES:
+            raise ValueError(f"shadows must be None, 'hard' or 'soft', got {shadows!r}")
+        if light_dir is None:
+            return cls(np.array([0.0, 0.0, 1.0]), 0.0, float(angular_radius), shadows)
+        light = np.asarray(light_dir, dtype=np.float64).reshape(3)
+        norm = float(np.linalg.norm(light))
+        if not (norm > 0.0 and math.isfinite(norm)):
+            raise ValueError(f"light_dir must be a non-zero vector, got {light_dir!r}")
+        return cls(light / norm, float(irradiance), float(angular_radius), shadows)
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How to render: the heightfield's sampled ``precision`` and the targets' (``'f32'``
+    or ``'f16'``), the LOD distance (None: off) and a UV offset (None: off)."""
+
+    precision: str = "f32"
+    lod_distance: float | None = None
+    uv_offset: tuple[float, float] | None = None
+    targets: str = "f32"
+
+    @classmethod
+    def of(cls, precision: str = "f32", lod_distance: float | None = None,
+           uv_offset: tuple[float, float] | None = None, targets: str = "f32"
+           ) -> RenderOptions:
+        if targets not in PRECISIONS:
+            raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
+        return cls(precision, lod_distance, uv_offset, targets)
+
+
+def _resolve_params(info, params: dict[str, Any] | None) -> dict[str, Any]:
+    """Every parameter of the method, ``params`` overriding its defaults (names and types
+    checked; ranges are checked where values are given, :func:`pom_gl.check_params`)."""
+    resolved = dict(info.params)
+    for name, value in (params or {}).items():
+        if name not in resolved:
+            raise ParamError(f"method {info.name!r} has no parameter {name!r}; "
+                             f"its parameters: {', '.join(resolved) or 'none'}")
+        resolved[name] = coerce_param(info.name, name, resolved[name], value)
+    return resolved
+
+
+def _buffers_of(rts: list[np.ndarray], patch_size: float) -> dict[str, np.ndarray]:
+    """The buffers record from the four render targets (docs/conventions.md)."""
+    rt0, rt1, rt2, rt3 = rts
+    return {
+        "coverage": rt0[..., 3] > 0.5,
+        "uv": rt0[..., 0:2].copy(),
+        "t": rt0[..., 2] * np.float32(patch_size),  # the frame writes t / S
+        "normal": rt1[..., 0:3].copy(),
+        "visibility": rt1[..., 3].copy(),
+        "radiance": rt2[..., 0:3].copy(),
+        "fetches_view": rt3[..., 0].copy(),
+        "fetches_light": rt3[..., 1].copy(),
+    }
+
+
 class Renderer:
     """Draws the patch with a parallax method, or a triangle mesh, into the buffers of docs/conventions.md.
 
@@ -426,61 +527,60 @@ class Renderer:
         """
         if method_file is not None:
             method = Path(method_file)
-        if shadows not in SHADOW_MODES:
-            raise ValueError(f"shadows must be None, 'hard' or 'soft', got {shadows!r}")
-        width, height = int(width), int(height)
-        if width < 1 or height < 1:
-            raise ValueError(f"film must be at least 1x1, got {width}x{height}")
-        if not (depth_scale >= 0.0 and math.isfinite(depth_scale)):
-            raise ValueError(f"depth_scale must be finite and >= 0, got {depth_scale}")
-        if not (patch_size > 0.0):
-            raise ValueError(f"patch_size must be > 0, got {patch_size}")
-        view = _check_matrix(view, "view")
-        proj = _check_matrix(proj, "proj")
-        eye = np.asarray(eye, dtype=np.float64).reshape(3)
-
+        frame = FrameRequest.of(view, proj, eye, width, height, depth_scale, patch_size)
+        light = LightRequest.of(light_dir, irradiance, light_angular_radius, shadows)
+        options = RenderOptions.of(precision, lod_distance, uv_offset, targets)
         info = method_info(method)
-        resolved = dict(info.params)
-        for name, value in (params or {}).items():
-            if name not in resolved:
-                raise ParamError(f"method {info.name!r} has no parameter {name!r}; "
-                                 f"its parameters: {', '.join(resolved) or 'none'}")
-            resolved[name] = coerce_param(info.name, name, resolved[name], value)
-
-        if light_dir is None:
-            light = np.array([0.0, 0.0, 1.0])
-            irradiance = 0.0
-        else:
-            light = np.asarray(light_dir, dtype=np.float64).reshape(3)
-            norm = float(np.linalg.norm(light))
-            if not (norm > 0.0 and math.isfinite(norm)):
-                raise ValueError(f"light_dir must be a non-zero vector, got {light_dir!r}")
-            light = light / norm
-
+        resolved = _resolve_params(info, params)
         prog = self._method_program(method, surface=_surface is not None)
-        # u is periodic where the surface closes on a whole number of tiles
-        wrap_u = int(_surface is not None and float(_surface.uv_max[0]).is_integer())
+        self._set_uniforms(prog, hf, frame, light, options, resolved, _surface)
+        self._bind_textures(prog, hf, frame, options, _surface)
+        draw, temporary = self._draw_call(prog, frame, _surface)
+        rts, timing = self._draw(frame.width, frame.height, draw, PRECISIONS[options.targets])
+        for obj in temporary:
+            obj.release()
+        stats = {
+            **timing,
+            "method": info.name,
+            "method_path": str(info.path),
+            "params": resolved,
+            "shadows": light.shadows,
+            "precision": options.precision,
+            "lod_distance": options.lod_distance,
+            "uv_offset": options.uv_offset,
+            "targets": options.targets,
+            "loop_budget_px": int((rts[2][..., 3] > 0.5).sum()),
+            "ray_depth": rts[3][..., 2].copy(),
+        }
+        return _buffers_of(rts, frame.patch_size), stats
+
+    def _set_uniforms(self, prog, hf: Heightfield, frame: FrameRequest, light: LightRequest,
+                      options: RenderOptions, resolved: dict[str, Any],
+                      surface: _SurfaceMesh | None) -> None:
+        """Every frame uniform and the method's parameters (an unused one is skipped)."""
+        sampled = self._sampled_depth(hf, options.precision)
         uniforms: dict[str, Any] = {
-            "_pom_view_proj": _gl_mat(proj @ view),
-            "_pom_eye": tuple(eye),
-            "_pom_patch_size": float(patch_size),
-            "_pom_depth_scale": float(depth_scale),
+            "_pom_view_proj": _gl_mat(frame.proj @ frame.view),
+            "_pom_eye": tuple(frame.eye),
+            "_pom_patch_size": float(frame.patch_size),
+            "_pom_depth_scale": float(frame.depth_scale),
             "_pom_height_size": (float(hf.shape[1]), float(hf.shape[0])),
-            "_pom_light_dir": tuple(light),
-            "_pom_irradiance": float(irradiance),
-            "_pom_light_radius": math.radians(float(light_angular_radius)),
-            "_pom_shadow_mode": SHADOW_MODES[shadows],
-            "_pom_lod_distance": float(lod_distance) if lod_distance else 0.0,
-            "_pom_uv_offset": _uv_offset(uv_offset),
-            "_pom_depth_min": float(self._sampled_depth(hf, precision).min()),
-            "_pom_depth_max": float(self._sampled_depth(hf, precision).max()),
+            "_pom_light_dir": tuple(light.direction),
+            "_pom_irradiance": float(light.irradiance),
+            "_pom_light_radius": math.radians(float(light.angular_radius)),
+            "_pom_shadow_mode": SHADOW_MODES[light.shadows],
+            "_pom_lod_distance": float(options.lod_distance) if options.lod_distance else 0.0,
+            "_pom_uv_offset": _uv_offset(options.uv_offset),
+            "_pom_depth_min": float(sampled.min()),
+            "_pom_depth_max": float(sampled.max()),
             "_pom_pyramid_top": max(0, math.ceil(math.log2(max(hf.shape) + 1))),
             **resolved,
         }
-        if _surface is not None:
-            uniforms["_pom_depth_unit"] = float(_surface.depth_unit)
-            uniforms["_pom_uv_max"] = _surface.uv_max
-            uniforms["_pom_wrap_u"] = wrap_u
+        if surface is not None:
+            uniforms["_pom_depth_unit"] = float(surface.depth_unit)
+            uniforms["_pom_uv_max"] = surface.uv_max
+            # u is periodic where the surface closes on a whole number of tiles
+            uniforms["_pom_wrap_u"] = int(float(surface.uv_max[0]).is_integer())
         for name, value in uniforms.items():
             u = prog.get(name, None)
             if u is None:
@@ -489,13 +589,18 @@ class Renderer:
                 u.write(value)
             else:
                 u.value = value
+
+    def _bind_textures(self, prog, hf: Heightfield, frame: FrameRequest,
+                       options: RenderOptions, surface: _SurfaceMesh | None) -> None:
+        """The textures the program reads, each on its own unit (made only when read)."""
+        precision = options.precision
         textures = {
             "_pom_height": lambda: self._height_texture(hf, precision),
             "_pom_albedo": lambda: hf.textures["albedo"],
-            "_pom_normal_map": lambda: self._normal_texture(hf, depth_scale),
+            "_pom_normal_map": lambda: self._normal_texture(hf, frame.depth_scale),
             "_pom_min_pyramid": lambda: self._aux_texture(hf, "min_pyramid", precision),
             "_pom_cone_map": lambda: self._aux_texture(
-                hf, "cone_map" if _surface is None else "cone_map_periodic", precision),
+                hf, "cone_map" if surface is None else "cone_map_periodic", precision),
         }
         for unit, (name, texture) in enumerate(textures.items()):
             u = prog.get(name, None)
@@ -504,63 +609,29 @@ class Renderer:
             u.value = unit
             texture().use(location=unit)
 
-        polygon = None if _surface is not None else patch_polygon(proj @ view, patch_size)
-        temporary: list[Any] = []
-        if polygon is not None:  # the quad clipped to the view (patch_polygon)
-            if len(polygon) >= 3:
-                vbo = self.ctx.buffer(np.ascontiguousarray(polygon).tobytes())
-                vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner")])
-                temporary = [vao, vbo]
-                draw = lambda: vao.render(moderngl.TRIANGLE_FAN)  # noqa: E731
-            else:
-                draw = lambda: None  # noqa: E731
-        elif _surface is None:
+    def _draw_call(self, prog, frame: FrameRequest, surface: _SurfaceMesh | None):
+        """(draw, temporary GL objects): the patch quad (clipped to the view where it
+        reaches far outside it, :func:`patch_polygon`) or the curved surface's mesh."""
+        if surface is not None:
+            vao = surface.vaos.get(prog.glo)
+            if vao is None:
+                used = [b for b in surface.buffers if prog.get(b[2], None) is not None]
+                vao = self.ctx.vertex_array(prog, used, index_buffer=surface.ibo,
+                                            index_element_size=4)  # unread ones optimized out
+                surface.vaos[prog.glo] = vao
+            return (lambda: vao.render(moderngl.TRIANGLES, vertices=3 * surface.faces)), []
+        polygon = patch_polygon(frame.proj @ frame.view, frame.patch_size)
+        if polygon is None:
             vao = self._patch_vaos.get(prog.glo)
             if vao is None:
                 vao = self.ctx.vertex_array(prog, [(self._quad, "2f", "in_corner")])
                 self._patch_vaos[prog.glo] = vao
-            draw = lambda: vao.render(moderngl.TRIANGLE_STRIP)  # noqa: E731
-        else:
-            surf = _surface
-            vao = surf.vaos.get(prog.glo)
-            if vao is None:
-                used = [b for b in surf.buffers if prog.get(b[2], None) is not None]
-                vao = self.ctx.vertex_array(prog, used, index_buffer=surf.ibo,
-                                            index_element_size=4)  # unread ones optimized out
-                surf.vaos[prog.glo] = vao
-            draw = lambda: vao.render(moderngl.TRIANGLES, vertices=3 * surf.faces)  # noqa: E731
-        if targets not in PRECISIONS:
-            raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
-        target_precision = targets
-        targets, timing = self._draw(width, height, draw, PRECISIONS[target_precision])
-        for obj in temporary:
-            obj.release()
-        rt0, rt1, rt2, rt3 = targets
-        coverage = rt0[..., 3] > 0.5
-        buffers = {
-            "coverage": coverage,
-            "uv": rt0[..., 0:2].copy(),
-            "t": rt0[..., 2] * np.float32(patch_size),  # frame writes t / S
-            "normal": rt1[..., 0:3].copy(),
-            "visibility": rt1[..., 3].copy(),
-            "radiance": rt2[..., 0:3].copy(),
-            "fetches_view": rt3[..., 0].copy(),
-            "fetches_light": rt3[..., 1].copy(),
-        }
-        stats = {
-            **timing,
-            "method": info.name,
-            "method_path": str(info.path),
-            "params": resolved,
-            "shadows": shadows,
-            "precision": precision,
-            "lod_distance": lod_distance,
-            "uv_offset": uv_offset,
-            "targets": target_precision,
-            "loop_budget_px": int((rt2[..., 3] > 0.5).sum()),
-            "ray_depth": rt3[..., 2].copy(),
-        }
-        return buffers, stats
+            return (lambda: vao.render(moderngl.TRIANGLE_STRIP)), []
+        if len(polygon) < 3:
+            return (lambda: None), []  # nothing of the patch in view
+        vbo = self.ctx.buffer(np.ascontiguousarray(polygon).tobytes())
+        vao = self.ctx.vertex_array(prog, [(vbo, "2f", "in_corner")])
+        return (lambda: vao.render(moderngl.TRIANGLE_FAN)), [vao, vbo]
 
     def _draw(self, width: int, height: int, draw, dtype: str = "f4"
               ) -> tuple[list[np.ndarray], dict[str, Any]]:
