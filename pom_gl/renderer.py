@@ -480,6 +480,8 @@ class Renderer:
 
     # -- the patch pass -------------------------------------------------------------------
 
+    # Over 60 lines by its keyword signature and docstring (the public API every caller
+    # uses); the body is 30 lines of typed steps.
     def render(
         self,
         hf: Heightfield,

@@ -379,6 +379,8 @@ def _albedo_key(albedo: Albedo) -> Any:
     return [float(c) for c in albedo]
 
 
+# Over 60 lines by its keyword signature and docstring (every caller's API) and the content
+# key's inputs, which are kept in one piece on purpose: what the key holds is readable at once.
 def render_truth(
     depth: np.ndarray,
     depth_scale: float,
@@ -415,8 +417,9 @@ def render_truth(
         raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     choice = active_variant()
-    do_radiance = radiance and light is not None
-    do_gi = gi and light is not None
+    opts = TruthOptions(shadow_rays=int(shadow_rays), spp=int(spp), seed=int(seed),
+                        radiance=radiance and light is not None, gi=gi and light is not None,
+                        gi_max_depth=int(gi_max_depth))
     inputs = {
         "mesh": (
             mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
@@ -426,31 +429,15 @@ def render_truth(
         ),
         "camera": camera.to_json(),
         "light": None if light is None else light.to_json(),
-        "albedo": _albedo_key(albedo) if do_radiance or do_gi else None,
-        "shadow_rays": int(shadow_rays) if light is not None else None,
-        "spp": int(spp) if do_radiance or do_gi else None,
-        "seed": int(seed),
-        "radiance": do_radiance,
-        "gi": do_gi,
-        "gi_max_depth": int(gi_max_depth) if do_gi else None,
+        **opts.key_inputs(albedo, light is not None),
         "variant": choice.name,
     }
+    key = None
     if cache is not None:
         key = cache.key("truth", inputs, TRUTH_SOURCES)
-        found = cache.load_arrays("truth", key, required=("meta_json", "coverage"))
+        found = _cached_truth(cache, key)
         if found is not None:
-            try:
-                meta = json.loads(str(found.pop("meta_json")))
-                gi_img = found.pop("radiance_gi", None)
-                bufs = buffers_mod.from_arrays(found)
-                buffers_mod.validate(bufs, "cached truth")
-                cache.hits["truth"] += 1
-                return Truth(bufs, meta, gi_img)
-            except (KeyError, ValueError):
-                cache.path("truth", key, "npz").unlink(missing_ok=True)
-        cache.misses["truth"] += 1
-    else:
-        key = None
+            return found
 
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -459,47 +446,8 @@ def render_truth(
             depth, depth_scale, patch_size, refine=refine, max_error=max_error, cache=cache
         )
     timing["mesh"] = time.perf_counter() - t0
-
-    mi = mitsuba()
-    t1 = time.perf_counter()
-    world_mesh = mesh
-    mesh, camera_n = normalized_frame(mesh, camera, float(patch_size))
-    emitters = int(shadow_rays) if light is not None else 0
-    scene = scene_for(mi, mesh, albedo, emitters, reuse=reuse_scene)
-    light_dirs = None
-    if light is not None:
-        set_light(mi, scene, light, shadow_rays)
-        light_dirs = cone_directions(light.direction(), light.angular_radius, shadow_rays)
-    timing["scene"] = time.perf_counter() - t1
-
-    t1 = time.perf_counter()
-    lo, hi = (np.asarray(f(mesh.vertices, axis=0), np.float64) for f in (np.min, np.max))
-    center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-    start = max(0.0, float(np.linalg.norm(center - camera_n.eye)) - 1.05 * radius)
-    raw = trace_geometry(mi, scene, camera_n, light_dirs, start)
-    raw["t"] = (raw["t"].astype(np.float64) * float(patch_size)).astype(np.float32)  # world
-    timing["geometry"] = time.perf_counter() - t1
-
-    sensor = None
-    if do_radiance or do_gi:
-        clip = camera_n.near_far(center, radius, (tuple(lo), tuple(hi)))
-        sensor = mi.load_dict(camera_n.mitsuba_sensor(mi, spp=int(spp), seed=int(seed),
-                                                      clip=clip))
-    if do_radiance:
-        t1 = time.perf_counter()
-        img = mi.render(scene, sensor=sensor, spp=int(spp), seed=int(seed))
-        raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
-        timing["radiance"] = time.perf_counter() - t1
-    gi_img = None
-    if do_gi:
-        t1 = time.perf_counter()
-        path = mi.load_dict({"type": "path", "max_depth": int(gi_max_depth)})
-        img = mi.render(scene, sensor=sensor, integrator=path, spp=int(spp), seed=int(seed))
-        cov = raw["coverage"][..., None]
-        gi_img = np.where(cov, np.asarray(img, dtype=np.float32)[..., :3], 0.0)
-        gi_img = np.nan_to_num(gi_img).astype(np.float32)
-        timing["gi"] = time.perf_counter() - t1
-
+    raw, gi_img = _trace(mesh, camera, light, albedo, float(patch_size), opts, reuse_scene,
+                         timing)
     bufs = buffers_mod.clean(raw)
     norm = np.linalg.norm(bufs["normal"], axis=-1, keepdims=True)
     bufs["normal"] = np.where(norm > 0, bufs["normal"] / np.maximum(norm, 1e-30), 0.0).astype(
@@ -508,36 +456,11 @@ def render_truth(
     buffers_mod.validate(bufs, "truth")
     timing["total"] = time.perf_counter() - t0
 
-    mesh_stats = dict(world_mesh.stats)
-    meta = {
-        "renderer": "truth",
-        "integrator": "direct" if do_radiance else None,
-        "gi_integrator": {"type": "path", "max_depth": int(gi_max_depth)} if do_gi else None,
-        "camera": camera.to_json(),
-        "light": None if light is None else light.to_json(),
-        "depth_scale": float(depth_scale),
-        "patch_size": float(patch_size),
-        "map_shape": list(depth.shape),
-        "shadow_rays": inputs["shadow_rays"],
-        "shadow_rays_cast": (None if light is None else
-                             1 if light.angular_radius <= 0 else int(shadow_rays)),
-        "spp": int(spp) if do_radiance or do_gi else None,
-        "seed": int(seed),
-        "albedo": "bitmap" if isinstance(albedo, np.ndarray) else [float(c) for c in albedo],
-        "mesh": mesh_stats,
-        "floor": {"max": mesh_stats.get("floor_max"), "mean": mesh_stats.get("floor_mean"),
-                  "units": "depth (fraction of depth_scale * patch_size)"},
-        "mitsuba_variant": choice.name,
-        "libllvm": choice.llvm_path,
-        "versions": _versions(),
-        "keys": {
-            "scene": scene_hash,
-            "depth_sha256": hash_inputs(depth),
-            "mesh": mesh_stats.get("key"),
-            "truth": key,
-        },
-        "timing_s": timing,
-    }
+    meta = _truth_meta(depth, depth_scale, float(patch_size), camera, light, albedo, opts,
+                       dict(mesh.stats), choice, {"scene": scene_hash,
+                                                  "depth_sha256": hash_inputs(depth),
+                                                  "mesh": mesh.stats.get("key"), "truth": key},
+                       timing)
     truth = Truth(bufs, meta, gi_img)
     if cache is not None and key is not None:
         arrays = buffers_mod.to_arrays(bufs)
@@ -546,6 +469,132 @@ def render_truth(
             arrays["radiance_gi"] = gi_img
         cache.save_arrays("truth", key, arrays)
     return truth
+
+
+@dataclass(frozen=True)
+class TruthOptions:
+    """What the truth computes beside the geometry: ``shadow_rays`` per pixel (a light of
+    angular radius > 0), the ``direct`` image (``radiance``) and the path-traced one
+    (``gi``, ``gi_max_depth`` bounces) at ``spp`` with ``seed``; radiance and gi only with
+    a light."""
+
+    shadow_rays: int = 64
+    spp: int = 64
+    seed: int = 0
+    radiance: bool = True
+    gi: bool = False
+    gi_max_depth: int = 8
+
+    @property
+    def images(self) -> bool:
+        return self.radiance or self.gi
+
+    def key_inputs(self, albedo: Albedo, lit: bool) -> dict[str, Any]:
+        """The options' part of the truth's content key (what does not apply is None)."""
+        return {
+            "albedo": _albedo_key(albedo) if self.images else None,
+            "shadow_rays": self.shadow_rays if lit else None,
+            "spp": self.spp if self.images else None,
+            "seed": self.seed,
+            "radiance": self.radiance,
+            "gi": self.gi,
+            "gi_max_depth": self.gi_max_depth if self.gi else None,
+        }
+
+
+def _cached_truth(cache: Cache, key: str) -> Truth | None:
+    """The cached truth under ``key`` (a hit), or None (a miss; a bad entry is deleted)."""
+    found = cache.load_arrays("truth", key, required=("meta_json", "coverage"))
+    if found is not None:
+        try:
+            meta = json.loads(str(found.pop("meta_json")))
+            gi_img = found.pop("radiance_gi", None)
+            bufs = buffers_mod.from_arrays(found)
+            buffers_mod.validate(bufs, "cached truth")
+            cache.hits["truth"] += 1
+            return Truth(bufs, meta, gi_img)
+        except (KeyError, ValueError):
+            cache.path("truth", key, "npz").unlink(missing_ok=True)
+    cache.misses["truth"] += 1
+    return None
+
+
+def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Albedo,
+           patch_size: float, opts: TruthOptions, reuse_scene: bool,
+           timing: dict[str, float]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """Ray trace one view in the patch's own units (:func:`normalized_frame`): the raw
+    geometry buffers (``t`` back in world units), the ``direct`` image and the path-traced
+    one where asked. Adds each stage's seconds to ``timing``."""
+    mi = mitsuba()
+    t1 = time.perf_counter()
+    mesh, camera_n = normalized_frame(mesh, camera, patch_size)
+    emitters = opts.shadow_rays if light is not None else 0
+    scene = scene_for(mi, mesh, albedo, emitters, reuse=reuse_scene)
+    light_dirs = None
+    if light is not None:
+        set_light(mi, scene, light, opts.shadow_rays)
+        light_dirs = cone_directions(light.direction(), light.angular_radius, opts.shadow_rays)
+    timing["scene"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    lo, hi = (np.asarray(f(mesh.vertices, axis=0), np.float64) for f in (np.min, np.max))
+    center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    start = max(0.0, float(np.linalg.norm(center - camera_n.eye)) - 1.05 * radius)
+    raw = trace_geometry(mi, scene, camera_n, light_dirs, start)
+    raw["t"] = (raw["t"].astype(np.float64) * patch_size).astype(np.float32)  # world
+    timing["geometry"] = time.perf_counter() - t1
+
+    gi_img = None
+    if opts.images:
+        clip = camera_n.near_far(center, radius, (tuple(lo), tuple(hi)))
+        sensor = mi.load_dict(camera_n.mitsuba_sensor(mi, spp=opts.spp, seed=opts.seed,
+                                                      clip=clip))
+    if opts.radiance:
+        t1 = time.perf_counter()
+        img = mi.render(scene, sensor=sensor, spp=opts.spp, seed=opts.seed)
+        raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
+        timing["radiance"] = time.perf_counter() - t1
+    if opts.gi:
+        t1 = time.perf_counter()
+        path = mi.load_dict({"type": "path", "max_depth": opts.gi_max_depth})
+        img = mi.render(scene, sensor=sensor, integrator=path, spp=opts.spp, seed=opts.seed)
+        cov = raw["coverage"][..., None]
+        gi_img = np.where(cov, np.asarray(img, dtype=np.float32)[..., :3], 0.0)
+        gi_img = np.nan_to_num(gi_img).astype(np.float32)
+        timing["gi"] = time.perf_counter() - t1
+    return raw, gi_img
+
+
+def _truth_meta(depth: np.ndarray, depth_scale: float, patch_size: float, camera: Camera,
+                light: Light | None, albedo: Albedo, opts: TruthOptions,
+                mesh_stats: dict[str, Any], choice, keys: dict[str, Any],
+                timing: dict[str, float]) -> dict[str, Any]:
+    """The truth's sidecar (docs/truth.md): camera, light, patch, mesh and its floor,
+    variant, versions, content keys, timing."""
+    return {
+        "renderer": "truth",
+        "integrator": "direct" if opts.radiance else None,
+        "gi_integrator": {"type": "path", "max_depth": opts.gi_max_depth} if opts.gi else None,
+        "camera": camera.to_json(),
+        "light": None if light is None else light.to_json(),
+        "depth_scale": float(depth_scale),
+        "patch_size": float(patch_size),
+        "map_shape": list(depth.shape),
+        "shadow_rays": opts.shadow_rays if light is not None else None,
+        "shadow_rays_cast": (None if light is None else
+                             1 if light.angular_radius <= 0 else opts.shadow_rays),
+        "spp": opts.spp if opts.images else None,
+        "seed": opts.seed,
+        "albedo": "bitmap" if isinstance(albedo, np.ndarray) else [float(c) for c in albedo],
+        "mesh": mesh_stats,
+        "floor": {"max": mesh_stats.get("floor_max"), "mean": mesh_stats.get("floor_mean"),
+                  "units": "depth (fraction of depth_scale * patch_size)"},
+        "mitsuba_variant": choice.name,
+        "libllvm": choice.llvm_path,
+        "versions": _versions(),
+        "keys": keys,
+        "timing_s": timing,
+    }
 
 
 # -- files ---------------------------------------------------------------------------------
