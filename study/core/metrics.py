@@ -1,5 +1,8 @@
 """Per-render metrics: one function of (truth buffers, POM buffers), as docs/metrics.md
-defines them.
+defines them, and the metric registry :data:`METRICS`, one :class:`Metric` record per
+metric, from which the results columns, the gate's tolerances, the report's labels and
+docs/metrics.md's table are derived (a new metric is one record there, its computation
+in :func:`compute`, and ``pom-study check --update``).
 
 All error statistics compare a POM render with the truth of the *same* view (same camera,
 same light). Definitions (also in ``docs/metrics.md``):
@@ -29,18 +32,153 @@ A metric that does not apply is ``None`` (an empty cell), never 0.
 
 from __future__ import annotations
 
+import argparse
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-METRIC_COLUMNS = (
-    "sil_1miou", "sil_false_px", "sil_hole_px",
-    "uv_err_mean", "uv_err_p95", "uv_err_p99", "uv_err_max", "uv_frac_gt1",
-    "shadow_mad", "shadow_disagree", "shadow_occl_disagree", "shadow_term_disagree",
-    "shadow_occl_mad", "depth_err_mean", "flip_mean", "psnr",
-    "fetches_mean", "fetches_p95", "fetches_max", "gpu_ms", "wall_ms",
+from study.core.cache import write_text_atomic
+
+NEEDS = ("none", "shadows", "hard light", "image", "timing")
+GROUPS = ("silhouette", "occlusion", "shadow", "depth", "image", "cost", "timing", "renderer")
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric, the one place it is declared: everything else (the results columns,
+    the gate's tolerances, the report's labels, docs/metrics.md's table) is derived from
+    :data:`METRICS`.
+
+    ``name``: its column; ``unit``: of its values; ``lower_is_better``: its direction;
+    ``tolerance``: the gate's ``(absolute, relative)`` (a value may move the bad way by
+    ``absolute + relative * |baseline|``), None when it is not gated; ``label``: short, for
+    figure axes; ``description``: one line for docs/metrics.md; ``needs``: what must hold
+    for it to be computed (one of :data:`NEEDS`; else it is None, an empty cell);
+    ``group``: the step of :attr:`computed_by` that computes it (one of :data:`GROUPS`);
+    ``computed_by``: the dotted name of the function that computes it; ``plotted``: drawn
+    against steps in the report's error-vs-steps figure; ``column``: a column of
+    results.csv (False: a value only the gate keeps, from the renderer's stats)."""
+
+    name: str
+    unit: str
+    lower_is_better: bool
+    tolerance: tuple[float, float] | None
+    label: str
+    description: str
+    needs: str = "none"
+    group: str = "silhouette"
+    computed_by: str = "study.core.metrics.compute"
+    plotted: bool = False
+    column: bool = True
+
+    def __post_init__(self) -> None:
+        if self.needs not in NEEDS:
+            raise ValueError(f"metric {self.name!r}: needs {self.needs!r} is not one of "
+                             f"{', '.join(NEEDS)}")
+        if self.group not in GROUPS:
+            raise ValueError(f"metric {self.name!r}: group {self.group!r} is not one of "
+                             f"{', '.join(GROUPS)}")
+        if self.tolerance is not None and (len(self.tolerance) != 2
+                                           or min(self.tolerance) < 0):
+            raise ValueError(f"metric {self.name!r}: tolerance {self.tolerance!r} is not "
+                             f"(absolute, relative) with both >= 0")
+
+
+# The registry, in the order of results.csv's metric columns (then the gate-only values).
+# Tolerances are the gate's, in the metrics' own units on its 64 x 64 px images: one pixel
+# of coverage is about 0.0005 of sil_1miou on a typical view; UV errors are in texels of a
+# 64-texel map. They are wide enough for the noise between Mesa and Mitsuba builds (a pixel
+# or two of coverage on an edge, float rounding in a march) and far below what a change of
+# a method does (a step count 16 -> 4 moves uv_err_p95 by 10x). Fetch counts are
+# deterministic: the maximum must not move at all, mean and p95 only by what one or two
+# pixels of coverage change. Timings (gpu_ms, wall_ms) are not gated (None): they measure
+# the machine, not the shader.
+METRICS: tuple[Metric, ...] = (
+    Metric("sil_1miou", "fraction", True, (0.002, 0.02), "silhouette 1 - IoU",
+           "1 - IoU of the two coverage masks (0 when both are empty)", plotted=True),
+    Metric("sil_false_px", "px", True, (3, 0.02), "false-surface pixels",
+           "pixels POM covers and the truth does not (false surface)"),
+    Metric("sil_hole_px", "px", True, (3, 0.02), "hole pixels",
+           "pixels the truth covers and POM does not (holes)"),
+    Metric("uv_err_mean", "texels", True, (0.005, 0.02), "UV error mean (texels)",
+           "over pixels both cover: mean UV distance in texels of the height map, "
+           "`|(du * W, dv * H)|`", group="occlusion"),
+    Metric("uv_err_p95", "texels", True, (0.01, 0.03), "UV error p95 (texels)",
+           "95th percentile of the same UV distance", group="occlusion", plotted=True),
+    Metric("uv_err_p99", "texels", True, (0.03, 0.05), "UV error p99 (texels)",
+           "99th percentile of the same UV distance", group="occlusion"),
+    Metric("uv_err_max", "texels", True, (0.25, 0.10), "UV error max (texels)",
+           "maximum of the same UV distance", group="occlusion"),
+    Metric("uv_frac_gt1", "fraction", True, (0.002, 0.02), "UV error > 1 texel",
+           "fraction of those pixels whose UV error exceeds 1 texel", group="occlusion"),
+    Metric("shadow_mad", "visibility", True, (0.003, 0.03), "shadow mean |dV|",
+           "over pixels both cover with UV error < 1 texel: mean |visibility difference|",
+           needs="shadows", group="shadow", plotted=True),
+    Metric("shadow_disagree", "fraction", True, (0.003, 0.03), "shadow: disagree (total)",
+           "fraction of those pixels whose lit state (visibility > 0.5) differs",
+           needs="hard light", group="shadow", plotted=True),
+    Metric("shadow_occl_disagree", "fraction", True, (0.003, 0.03),
+           "shadow: occlusion disagree",
+           "fraction of the same pixels where both renderers face the light and the lit "
+           "state differs (occlusion: does the light ray escape?)",
+           needs="hard light", group="shadow", plotted=True),
+    Metric("shadow_term_disagree", "fraction", True, (0.003, 0.03),
+           "shadow: terminator disagree",
+           "fraction of the same pixels where the renderers disagree on facing the light "
+           "and the lit state differs (terminator)",
+           needs="hard light", group="shadow", plotted=True),
+    Metric("shadow_occl_mad", "visibility", True, (0.003, 0.03), "shadow: occlusion |dV|",
+           "mean |visibility difference| over the compared pixels where both renderers "
+           "face the light (empty where there are none)", needs="shadows", group="shadow"),
+    Metric("depth_err_mean", "depth_scale * patch_size", True, (0.002, 0.02),
+           "depth error mean",
+           "mean |t_pom - t_truth| over pixels both cover, in units of "
+           "`depth_scale * patch_size`", group="depth"),
+    Metric("flip_mean", "FLIP", True, (0.002, 0.02), "FLIP mean",
+           "mean LDR FLIP of the radiance, clipped to [0, 1] (linear input)",
+           needs="image", group="image"),
+    Metric("psnr", "dB", False, (0.1, 0.005), "PSNR (dB)",
+           "PSNR in dB, peak 1, of the same clipped radiance over the whole image",
+           needs="image", group="image"),
+    Metric("fetches_mean", "fetches", True, (0.02, 0.001), "height fetches per pixel (mean)",
+           "mean height fetches per pixel (view + light ray) over pixels POM covers",
+           group="cost"),
+    Metric("fetches_p95", "fetches", True, (0.5, 0.0), "height fetches per pixel (p95)",
+           "95th percentile of the same fetch count", group="cost"),
+    Metric("fetches_max", "fetches", True, (0.0, 0.0), "height fetches per pixel (max)",
+           "maximum of the same fetch count", group="cost"),
+    Metric("gpu_ms", "ms", True, None, "GPU ms",
+           "GL timer-query time, recorded only where it means something (not on llvmpipe)",
+           needs="timing", group="timing"),
+    Metric("wall_ms", "ms", True, None, "frame time, wall ms",
+           "wall time around render + `ctx.finish()`", needs="timing", group="timing"),
+    Metric("loop_budget_px", "px", True, (0.0, 0.0), "pixels at the loop budget",
+           "gate only (not a results column): pixels whose loops hit the iteration "
+           "budget (0 for a sane method)", group="renderer",
+           computed_by="pom_gl.renderer.Renderer.render", column=False),
 )
-LOWER_IS_BETTER = {c: c != "psnr" for c in METRIC_COLUMNS}
+
+
+def metric_columns(registry: tuple[Metric, ...] | None = None) -> tuple[str, ...]:
+    """The metric columns of results.csv, in order (``registry``: default :data:`METRICS`)."""
+    return tuple(m.name for m in (METRICS if registry is None else registry) if m.column)
+
+
+def get(name: str) -> Metric:
+    """The record of metric ``name`` (KeyError naming it and the known ones)."""
+    for m in METRICS:
+        if m.name == name:
+            return m
+    raise KeyError(f"no metric named {name!r}; known: {', '.join(m.name for m in METRICS)}")
+
+
+METRIC_COLUMNS = metric_columns()
+LOWER_IS_BETTER = {m.name: m.lower_is_better for m in METRICS if m.column}
+LABELS = {m.name: m.label for m in METRICS}
+# the gate-only values the renderer's stats give (check.render_row copies them)
+RENDERER_STATS = tuple(m.name for m in METRICS if m.group == "renderer")
 
 
 @dataclass(frozen=True)
@@ -245,3 +383,73 @@ def error_images(
             both, np.abs(pom["visibility"] - truth["visibility"]), 0.0
         ).astype(np.float32)
     return out
+
+
+# -- docs/metrics.md's table, generated from the registry ----------------------------------
+
+DOCS_BEGIN = "<!-- metrics table: generated by python -m study.core.metrics --docs -->"
+DOCS_END = "<!-- end -->"
+
+
+def _tolerance_cell(t: tuple[float, float] | None) -> str:
+    if t is None:
+        return "not gated"
+    a, r = t
+    if a == 0 and r == 0:
+        return "exact"
+    return " + ".join(([f"{a:g}"] if a else []) + ([f"{100 * r:g}%"] if r else []))
+
+
+def docs_table(registry: tuple[Metric, ...] | None = None) -> str:
+    """The Markdown table of every metric (name, unit, better, needs, gate tolerance,
+    definition), between the :data:`DOCS_BEGIN` / :data:`DOCS_END` markers."""
+    rows = [DOCS_BEGIN,
+            "| column | unit | better | needs | gate tolerance (+ % of baseline) | computed by "
+            "| definition |",
+            "|---|---|---|---|---|---|---|"]
+    for m in METRICS if registry is None else registry:
+        cells = (f"`{m.name}`", m.unit, "lower" if m.lower_is_better else "higher", m.needs,
+                 _tolerance_cell(m.tolerance), f"`{'.'.join(m.computed_by.split('.')[-2:])}` "
+                 f"({m.group})", m.description)
+        rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    rows.append(DOCS_END)
+    return "\n".join(rows) + "\n"
+
+
+def docs_block(text: str, where: str = "the document") -> str:
+    """The generated block of a document's text, markers included (ValueError naming
+    ``where`` when the markers are missing)."""
+    i, j = text.find(DOCS_BEGIN), text.find(DOCS_END, max(text.find(DOCS_BEGIN), 0))
+    if i < 0 or j < 0:
+        raise ValueError(f"{where}: no metrics table between {DOCS_BEGIN!r} and {DOCS_END!r}")
+    return text[i:j + len(DOCS_END)] + "\n"
+
+
+def write_docs(path: str) -> None:
+    """Replace the generated block of the Markdown file ``path`` with :func:`docs_table`."""
+    text = Path(path).read_text(encoding="utf-8")
+    old = docs_block(text, path)
+    write_text_atomic(Path(path), text.replace(old, docs_table(), 1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m study.core.metrics --docs [FILE.md]``: print the generated table, or
+    rewrite FILE's block between the markers."""
+    parser = argparse.ArgumentParser(prog="python -m study.core.metrics",
+                                     description="The metric registry.")
+    parser.add_argument("--docs", nargs="?", const="-", metavar="FILE.md", required=True,
+                        help="print docs/metrics.md's table (or rewrite FILE's block)")
+    args = parser.parse_args(argv)
+    if args.docs == "-":
+        sys.stdout.write(docs_table())
+        return 0
+    try:
+        write_docs(args.docs)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

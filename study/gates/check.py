@@ -4,11 +4,12 @@ A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px
 built-in methods at a few step counts, :func:`default_suite`) is rendered, every metric of docs/metrics.md is
 computed against the truth with :func:`study.core.metrics.compute`, and each value is compared
 with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
-of :data:`TOLERANCES`. A value that moved in its bad direction by more than its tolerance
-is a **regression** (exit 1); one that moved the good way is an improvement (reported,
-passes); a render or a metric that appeared or disappeared fails too, because the suite
-or a metric's definition changed and the baseline must be rewritten on purpose
-(``--update``, which prints the same table as the diff it writes).
+of :data:`TOLERANCES` (derived from the metric registry, :data:`study.core.metrics.METRICS`).
+A value that moved in its bad direction by more than its tolerance is a **regression**
+(exit 1); one that moved the good way is an improvement (reported, passes); a render or a
+metric that appeared or disappeared fails too, because the suite or a metric's definition
+changed and the baseline must be rewritten on purpose (``--update``, which prints the same
+table as the diff it writes).
 
 Truths and metric rows are cached (:mod:`study.core.cache`), so a rerun with nothing changed
 renders nothing; a changed shader or source file re-renders only what it touches. The
@@ -107,38 +108,17 @@ class Tolerance:
         return self.absolute + self.relative * abs(baseline)
 
 
-# The one tolerance table of the gate. Units are the metrics' own (docs/metrics.md): 64 x 64
-# px images, so one pixel of coverage is about 0.0005 of sil_1miou on a typical view; UV
-# errors in texels of a 64-texel map. Values are wide enough for the noise between Mesa
-# and Mitsuba builds (a pixel or two of coverage on an edge, float rounding in a march)
-# and far below what a change of a method does (a step count 16 -> 4 moves uv_err_p95 by
-# 10x). Fetch counts are deterministic: the maximum must not move at all, mean and p95
-# only by what one or two pixels of coverage change. Timings (gpu_ms, wall_ms) are not
-# gated: they measure the machine, not the shader.
-TOLERANCES: dict[str, Tolerance] = {
-    "sil_1miou": Tolerance(0.002, 0.02),
-    "sil_false_px": Tolerance(3, 0.02),
-    "sil_hole_px": Tolerance(3, 0.02),
-    "uv_err_mean": Tolerance(0.005, 0.02),
-    "uv_err_p95": Tolerance(0.01, 0.03),
-    "uv_err_p99": Tolerance(0.03, 0.05),
-    "uv_err_max": Tolerance(0.25, 0.10),
-    "uv_frac_gt1": Tolerance(0.002, 0.02),
-    "shadow_mad": Tolerance(0.003, 0.03),
-    "shadow_disagree": Tolerance(0.003, 0.03),
-    "shadow_occl_disagree": Tolerance(0.003, 0.03),
-    "shadow_term_disagree": Tolerance(0.003, 0.03),
-    "shadow_occl_mad": Tolerance(0.003, 0.03),
-    "depth_err_mean": Tolerance(0.002, 0.02),
-    "flip_mean": Tolerance(0.002, 0.02),
-    "psnr": Tolerance(0.1, 0.005),
-    "fetches_mean": Tolerance(0.02, 0.001),
-    "fetches_p95": Tolerance(0.5),
-    "fetches_max": Tolerance(0.0),
-    "loop_budget_px": Tolerance(0.0),
-}
-NOT_GATED = ("gpu_ms", "wall_ms")
-HIGHER_IS_BETTER = frozenset(m for m, lower in metrics.LOWER_IS_BETTER.items() if not lower)
+def tolerance_table(registry: tuple[metrics.Metric, ...] | None = None) -> dict[str, Tolerance]:
+    """The gate's tolerances, derived from the metric registry (``registry``: default
+    :data:`study.core.metrics.METRICS`, where the values and the reasons for their sizes
+    live): {metric: Tolerance} for every gated metric, in registry order."""
+    reg = metrics.METRICS if registry is None else registry
+    return {m.name: Tolerance(*m.tolerance) for m in reg if m.tolerance is not None}
+
+
+TOLERANCES: dict[str, Tolerance] = tolerance_table()
+NOT_GATED = tuple(m.name for m in metrics.METRICS if m.tolerance is None)
+HIGHER_IS_BETTER = frozenset(m.name for m in metrics.METRICS if not m.lower_is_better)
 
 # what a cached row depends on besides its inputs: whole folders, so no file can be left
 # out (a gate must never pass on a stale row): pom_gl, the core and the gates
@@ -272,7 +252,8 @@ def render_row(render: Render, cache: Cache, truth=None) -> dict[str, Any]:
     truth = truth if truth is not None else drive.truth_of(setting, cache)
     bufs, stats = drive.render_pom(setting, render.method, dict(render.params), cache)
     m = drive.score(setting, truth, bufs, cache)
-    m["loop_budget_px"] = stats["loop_budget_px"]
+    for k in metrics.RENDERER_STATS:  # gate-only values from the renderer's stats
+        m[k] = stats[k]
     return {k: _stored(m[k]) for k in TOLERANCES}
 
 

@@ -17,20 +17,24 @@ from typing import Any
 
 import numpy as np
 
+from study.core import metrics as metric_registry
 from study.core.cache import Cache, write_text_atomic
+from study.core.metrics import LABELS, Metric
 from study.report.style import EPS, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
 STEP_METHOD_ORDER = ("steep", "pom", "relief", "secant", "contact")
 BASELINES = ("flat", "bump", "normal_map", "parallax", "offset_limiting")
-ERROR_METRICS = {
-    "sil_1miou": "silhouette 1 - IoU",
-    "uv_err_p95": "UV error p95 (texels)",
-    "shadow_mad": "shadow mean |dV|",
-    "shadow_disagree": "shadow: disagree (total)",
-    "shadow_occl_disagree": "shadow: occlusion disagree",
-    "shadow_term_disagree": "shadow: terminator disagree",
-}
+
+
+def error_metrics(registry: tuple[Metric, ...] | None = None) -> dict[str, str]:
+    """{metric: axis label} of the error-vs-steps figure's rows: every metric of the
+    registry (default :data:`study.core.metrics.METRICS`) marked ``plotted``, in order."""
+    reg = metric_registry.METRICS if registry is None else registry
+    return {m.name: m.label for m in reg if m.plotted}
+
+
+ERROR_METRICS = error_metrics()
 THRESHOLDS = (1.0, 0.5)
 STRIP_STEPS = (2, 8, 32)
 
@@ -284,8 +288,8 @@ def fig_error_vs_cost(df, out: Path) -> tuple[Path, list[tuple[float, float, str
     colors = method_colors(methods)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     front_fetch: list = []
-    for ax, cost, xlabel in ((axes[0], "fetches_mean", "height fetches per pixel (mean)"),
-                             (axes[1], "wall_ms", "frame time, wall ms (llvmpipe)")):
+    for ax, cost, xlabel in ((axes[0], "fetches_mean", LABELS["fetches_mean"]),
+                             (axes[1], "wall_ms", LABELS["wall_ms"] + " (llvmpipe)")):
         pts = cost_points(df, cost)
         for m in methods:
             mp = [p for p in pts if p[2].split(" ")[0] == m]
