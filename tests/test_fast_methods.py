@@ -322,10 +322,11 @@ float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     bool soft = shadowMode() == 2 && rho > 0.0;
     float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
     float alphaMax = -1e9;
+    float bias = shadow_bias / float(n);
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
         float h = fetchDepth(uv + delta * t);
-        float excess = (depth - t) - h - shadow_bias;
+        float excess = (depth - t) - h - bias;
         if (!soft) {
             if (excess > 0.0) return 0.0;
         } else {

@@ -62,7 +62,7 @@ def test_methods_listed_with_documented_params():
             assert p in info.doc, (name, p)
     # POM's adaptive step count: 8 to 50 by the view angle (seeds, Tatarchuk 2006)
     assert pom_gl.method_params("pom") == {"steps": 0, "min_steps": 8, "max_steps": 50,
-                                           "shadow_steps": 16, "shadow_bias": 0.01}
+                                           "shadow_steps": 16, "shadow_bias": 0.5}
     assert pom_gl.method_info("pom").main_param == "steps"
     assert pom_gl.method_info("flat").main_param is None
 
@@ -267,7 +267,8 @@ def test_fetch_counts_on_constant_depth(renderer):
     # binary_steps, secant its secant_steps. Contact's second pass runs from d = 2/8 in steps
     # of 1/32: the first j with 0.3 <= 0.25 + j/32 is j = 2 (2 fetches). The quadtree and
     # relaxed cones answer a plane analytically (0). Parallax mapping fetches once, the
-    # baselines never. Hard shadows with shadow_steps = 5 from a point at the surface (depth
+    # baselines never. Hard shadows with shadow_steps = 5 and shadow_bias = 0.05 (a bias of
+    # 0.05 / 5 = 0.01 depth units) from a point at the surface (depth
     # 0.3, or relief's 0.3047): the first light sample is already above the map's minimum
     # depth plus the bias (0.3 - 0.03 < 0.3 + 0.01), so the light ray ends lit, 0 fetches.
     # Steep's point is the layer d = 3/8, 0.075 below the surface: its first light sample
@@ -288,7 +289,7 @@ def test_fetch_counts_on_constant_depth(renderer):
     for m, (params, n_view) in expected.items():
         has_shadow = "shadow_steps" in pom_gl.method_params(m)
         if has_shadow:
-            params = {**params, "shadow_steps": 5}
+            params = {**params, "shadow_steps": 5, "shadow_bias": 0.05}
         buf, _ = renderer.render(hf, **args, depth_scale=DS, method=m, params=params, **light)
         cov = buf["coverage"]
         assert cov.sum() > 300
@@ -503,9 +504,11 @@ def test_no_march_where_surface_faces_away(renderer):
                              shadows="hard")
     cov = buf["coverage"]
     assert not buf["visibility"][cov].any() and not buf["fetches_light"].any()
+    # shadow_bias 0.16: 0.01 depth units at the 16 default shadow steps, under every facing
+    # point's depth, so each of them marches at least once (the last asserts below)
     L = direction_from_angles(5, 0)
     buf, _ = renderer.render(hf, **args, depth_scale=0.3, method="pom", light_dir=L,
-                             irradiance=1.0, shadows="hard")
+                             irradiance=1.0, shadows="hard", params={"shadow_bias": 0.16})
     cov = buf["coverage"]
     away = cov & (buf["normal"] @ L <= 0)
     assert away.sum() > 20

@@ -3,7 +3,8 @@
 //
 // Hard: Brawley & Tatarchuk 2004 / Policarpo et al. 2005: march the light ray from the
 // visible point (uv, depth) up to the reference plane; the point is shadowed if any sample
-// finds the surface above the ray by more than shadow_bias.
+// finds the surface above the ray by more than the bias, shadow_bias / n depth units
+// (n the sample count below).
 // Soft: after Tatarchuk 2006 (section 5, "soft shadows"): the penumbra is estimated from
 // the same samples, from the largest blocker height above the light ray relative to its
 // distance from the point (Tatarchuk weights blocker heights by inverse distance with a
@@ -22,13 +23,22 @@
 //
 // Parameters:
 //   shadow_steps  16    samples along the light ray (hard and soft), in [1, POM_MAX_STEPS]
-//   shadow_bias   0.01  depth units a blocker must rise above the ray to count, in [0, 1]
+//   shadow_bias   0.5   how far a blocker must rise above the ray to count, in units of
+//                       1/n of the depth range (bias = shadow_bias / n depth units), in [0, 1]
+//
+// Why the bias shrinks with n: it absorbs the visible point's own error (a view march of
+// about n steps leaves it up to ~1/n below the surface: acne without a bias), and any
+// fixed bias also hides every blocker that grazes the ray by less than it, so a fixed one
+// leaves an error that no step count removes (0.01: sine, sun at elevation 20, 0.72% of
+// pixels at n = 256 against a floor of 0.18%). With shadow_bias / n both go to 0 as n
+// grows; 0.5 was measured best of 0.25, 0.5, 1 and 2 (tools/shadow_bias.py prints the
+// disagreement on the quick preset's hard lights for any values).
 
 #ifndef POM_SHADOW_GLSL
 #define POM_SHADOW_GLSL
 
 uniform int shadow_steps = 16;
-uniform float shadow_bias = 0.01;
+uniform float shadow_bias = 0.5;
 
 float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     if (depth <= 0.0) return 1.0;
@@ -38,6 +48,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     bool soft = shadowMode() == 2 && rho > 0.0;
     float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
     float alphaMax = -1e9;
+    float bias = shadow_bias / float(n);  // depth units; -> 0 as the march refines
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
         // Early exit: once the light ray is above the map's minimum depth (plus the bias),
@@ -45,7 +56,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         // the blocker angles of the remaining samples are at most that of a blocker at the
         // minimum depth here, which only falls as t grows; stop once it cannot raise
         // alphaMax (or alphaMax cannot matter, below -rho). The result is unchanged.
-        float top = (depth - t) - mapMinDepth() - shadow_bias;
+        float top = (depth - t) - mapMinDepth() - bias;
         if (top <= 0.0) {
             if (!soft) return 1.0;
             float eTop = depthScale * top;
@@ -53,7 +64,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
             if (alphaTop <= max(alphaMax, -rho)) break;
         }
         float h = fetchDepth(uv + delta * t);
-        float excess = (depth - t) - h - shadow_bias;  // > 0: surface above the light ray
+        float excess = (depth - t) - h - bias;  // > 0: surface above the light ray
         if (!soft) {
             if (excess > 0.0) return 0.0;
         } else {

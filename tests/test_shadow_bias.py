@@ -1,0 +1,64 @@
+"""shadow.glsl's bias shrinks with the march (shadow_bias / n depth units): the hard-shadow
+disagreement with the truth converges to the measured shadow floor as shadow_steps grows,
+and a short march still has no acne. Real GL and Mitsuba on the quick preset's sine scene
+(its three view elevations, the sun), at 64 px.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from study.core import drive
+from study.core.cache import Cache
+from study.core.scene import load_preset
+from study.experiments.sweep import select_scenes
+
+
+@pytest.fixture(scope="module")
+def sine(tmp_path_factory):
+    """(setting, truth, floor) per hard-light setting of the quick preset's sine, 64 px."""
+    scene = select_scenes(load_preset("quick"), ["sine"])[0]
+    scene = replace(scene, views=tuple(replace(v, width=64, height=64) for v in scene.views))
+    cache = Cache(tmp_path_factory.mktemp("cache"))
+    out = []
+    for setting in drive.settings_of(scene, truth_spp=4, shadow_rays=4, mesh_refine=2):
+        truth = drive.truth_of(setting, cache)
+        floor = drive.reference_floor(setting, cache, truth)["shadow_floor_disagree"]
+        out.append((setting, truth, floor))
+    return cache, out
+
+
+def disagree(cache, setting, truth, method: str, n: int, **params) -> float:
+    bufs, _ = drive.render_pom(setting, method, {"steps": n, "shadow_steps": n, **params},
+                               cache)
+    return drive.score(setting, truth, bufs, cache, image=False)["shadow_disagree"]
+
+
+@pytest.mark.usefixtures("gl_ctx")
+@pytest.mark.parametrize("method", ["pom", "relief"])
+def test_hard_shadow_reaches_the_floor_at_256_steps(sine, method):
+    # Issue 14's goal: within the floor + 0.5% of the compared pixels. Measured here 0.00,
+    # 0.14, 0.00% against floors of 0.21, 0.28, 0.26%. The fixed bias of 0.01 depth units
+    # it replaces gave 0.80, 0.93, 0.44%: it hides every blocker grazing the light ray by
+    # less than 0.01, at any step count (el90 and el45 fail the bound).
+    cache, settings = sine
+    for setting, truth, floor in settings:
+        d = disagree(cache, setting, truth, method, 256)
+        assert d <= floor + 0.005, (setting.label(), d, floor)
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_a_short_march_has_no_acne(sine):
+    # At 16 steps the bias (0.5 / 16 depth units) still covers the view hit's error: under
+    # 5% of the pixels disagree (measured 2.8 to 3.5%). Without a bias the visible point,
+    # up to a step below the surface, shadows itself: sine at elevation 20 measured 25%
+    # for pom, so the bound is one acne would break.
+    cache, settings = sine
+    for setting, truth, _ in settings:
+        for method in ("pom", "relief"):
+            d = disagree(cache, setting, truth, method, 16)
+            assert d < 0.05, (setting.label(), method, d)
+    setting, truth, _ = next(s for s in settings if s[0].view.elevation == 20)
+    assert disagree(cache, setting, truth, "pom", 16, shadow_bias=0.0) > 0.10
