@@ -570,6 +570,50 @@ def shadow_breakdown(df) -> str | None:
             "it): " + "; ".join(parts) + ".")
 
 
+HEIGHT_NORMAL_POM = Path(__file__).with_name("pom_height_normal.glsl")
+
+
+def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
+    """What a method's own normal costs: pom with the frame's exact normal (surfaceNormal)
+    against the same pom with the one-texel central difference (heightNormal, as its
+    METHOD_NORMAL: ``pom_height_normal.glsl`` beside this file), rendered here through
+    :mod:`study.core.drive` on the preset's patch scenes and hard lights at ``steps`` view
+    and shadow steps. One sentence with the mean hard-shadow disagreement (and its
+    terminator part) and PSNR of each, or None where the preset has no hard light."""
+    from study.core import drive
+    from study.experiments.sweep import select_scenes
+
+    rows: dict[str, list[dict[str, Any]]] = {"exact": [], "central": []}
+    for scene in select_scenes(preset):
+        for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
+                                         preset.mesh_refine):
+            if not setting.shadows or setting.light.angular_radius != 0:
+                continue
+            truth = drive.truth_of(setting, cache)
+            for key, method in (("exact", "pom"), ("central", HEIGHT_NORMAL_POM)):
+                bufs, _ = drive.render_pom(setting, method,
+                                           {"steps": steps, "shadow_steps": steps}, cache)
+                rows[key].append(drive.score(setting, truth, bufs, cache))
+    if not rows["exact"]:
+        return None
+
+    def mean(key: str, col: str) -> float:
+        vals = [r[col] for r in rows[key] if r.get(col) is not None]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    def part(key: str) -> str:
+        return (f"{100 * mean(key, 'shadow_disagree'):.2f}% of pixels disagree on hard "
+                f"shadow (terminator {100 * mean(key, 'shadow_term_disagree'):.2f}%), PSNR "
+                f"{mean(key, 'psnr'):.2f} dB")
+
+    return (f"**What a method's own normal costs** (pom at {steps} steps, mean over "
+            f"{len(rows['exact'])} hard-light settings): with the surface's exact normal "
+            f"{part('exact')}; with the one-texel central-difference normal (heightNormal "
+            f"as its METHOD_NORMAL, `study/report/{HEIGHT_NORMAL_POM.name}`) "
+            f"{part('central')}. The smeared normal turns flat tops beside a wall away "
+            "from the light, so they are never marched (the terminator part).")
+
+
 # -- the report --------------------------------------------------------------------------
 
 
@@ -610,6 +654,9 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     breakdown = shadow_breakdown(df)
     if breakdown:
         words.append(breakdown)
+    normal_cost = method_normal_cost(preset, cache)
+    if normal_cost:
+        words.append(normal_cost)
     doc.bullets(words)
 
     doc.h(2, "Error against step count")
