@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from study.core.camera import Camera, direction_from_angles
+from study.core.schema import Field, SceneError, check_table, fmt_value
 
 
 @dataclass(frozen=True)
@@ -186,123 +187,6 @@ def data_dir() -> Path:
 SCENES_DIR = data_dir() / "scenes"
 
 
-class SceneError(ValueError):
-    """A scene or preset file is malformed; the message names file, key, value and what is
-    allowed."""
-
-
-@dataclass(frozen=True)
-class Field:
-    """One allowed key: its type, default, range and doc (``lo``/``hi`` inclusive unless
-    ``lo_open``/``hi_open``)."""
-
-    kind: str  # "float", "int", "bool", "str", "rgb", "list[int]", "list[float]", "list[str]"
-    default: Any = None
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    choices: tuple[str, ...] = ()
-    required: bool = False
-
-    def allowed(self) -> str:
-        what = {
-            "float": "a number",
-            "int": "an integer",
-            "bool": "true or false",
-            "str": "a string",
-            "rgb": "a list of 3 numbers in [0, 1]",
-            "list[int]": "a list of integers",
-            "list[float]": "a list of numbers",
-            "list[str]": "a list of strings",
-        }[self.kind]
-        if self.choices:
-            what += " out of " + ", ".join(repr(c) for c in self.choices)
-        if self.lo is not None or self.hi is not None:
-            lo = "-inf" if self.lo is None else f"{self.lo:g}"
-            hi = "inf" if self.hi is None else f"{self.hi:g}"
-            what += f" in {'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
-        return what
-
-
-def _fmt(value: Any) -> str:
-    return repr(value) if not isinstance(value, str) else f'"{value}"'
-
-
-def _check_value(f: Field, value: Any, where: str) -> Any:
-    def bad() -> SceneError:
-        return SceneError(f"{where} = {_fmt(value)}: expected {f.allowed()}")
-
-    def number(v: Any, integer: bool) -> float | int:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise bad()
-        if integer and not isinstance(v, int):
-            raise bad()
-        if isinstance(v, float) and not np.isfinite(v):
-            raise bad()
-        if f.lo is not None and (v < f.lo or (f.lo_open and v == f.lo)):
-            raise bad()
-        if f.hi is not None and (v > f.hi or (f.hi_open and v == f.hi)):
-            raise bad()
-        return v
-
-    if f.kind == "float":
-        return float(number(value, integer=False))
-    if f.kind == "int":
-        return int(number(value, integer=True))
-    if f.kind == "bool":
-        if not isinstance(value, bool):
-            raise bad()
-        return value
-    if f.kind == "str":
-        if not isinstance(value, str) or (f.choices and value not in f.choices):
-            raise bad()
-        return value
-    if f.kind == "rgb":
-        if not (isinstance(value, list) and len(value) == 3):
-            raise bad()
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v <= 1
-                   for v in value):
-            raise bad()
-        return tuple(float(v) for v in value)
-    if f.kind.startswith("list["):
-        if not isinstance(value, list) or not value:
-            raise SceneError(f"{where} = {_fmt(value)}: expected a non-empty {f.allowed()[2:]}")
-        inner = Field(f.kind[5:-1], lo=f.lo, hi=f.hi, lo_open=f.lo_open, hi_open=f.hi_open,
-                      choices=f.choices)
-        return tuple(_check_value(inner, v, f"{where}[{i}]") for i, v in enumerate(value))
-    raise AssertionError(f.kind)
-
-
-def _check_table(
-    table: Any, schema: dict[str, Field], where: str, extra: tuple[str, ...] = ()
-) -> dict[str, Any]:
-    """Validate a TOML table against ``schema``: unknown keys (with a suggestion), missing
-    required keys, types and ranges. Keys in ``extra`` pass through unchecked."""
-    if not isinstance(table, dict):
-        raise SceneError(f"{where}: expected a table, got {_fmt(table)}")
-    out: dict[str, Any] = {}
-    for key, value in table.items():
-        if key in extra:
-            out[key] = value
-            continue
-        if key not in schema:
-            valid = sorted([*schema, *extra])
-            near = difflib.get_close_matches(key, valid, n=1, cutoff=0.6)
-            hint = f" (did you mean '{near[0]}'?)" if near else ""
-            raise SceneError(
-                f"{where}: unknown key '{key}'{hint}; allowed keys: {', '.join(valid)}"
-            )
-        sep = "." if ": " in where else ": "
-        out[key] = _check_value(schema[key], value, f"{where}{sep}{key}")
-    for key, f in schema.items():
-        if key not in out:
-            if f.required:
-                raise SceneError(f"{where}: missing required key '{key}' ({f.allowed()})")
-            out[key] = f.default
-    return out
-
-
 SCENE_KEYS = {
     "kind": Field("str", "scene", choices=("scene",)),
     "name": Field("str"),
@@ -362,34 +246,34 @@ SURFACE_KEYS = {
 def _parse_surface(table: Any, where: str) -> SurfaceSpec:
     """The ``[surface]`` table: strict like every other table, plus the rules between
     keys (which keys a kind takes, list lengths, whole tiles around u, enough segments)."""
-    s = _check_table(table, SURFACE_KEYS, f"{where}: surface")
+    s = check_table(table, SURFACE_KEYS, f"{where}: surface")
     raw = table
     given = set(raw)
     kind = s["kind"]
     if kind == "patch":
         extra = sorted(given - {"kind"})
         if extra:
-            raise SceneError(f"{where}: surface.{extra[0]} = {_fmt(raw[extra[0]])}: a patch "
+            raise SceneError(f"{where}: surface.{extra[0]} = {fmt_value(raw[extra[0]])}: a patch "
                              "takes no surface parameters (its size is patch_size); expected "
                              "kind = \"cylinder\" or \"sphere\" to use it")
         return SurfaceSpec()
     if kind == "sphere" and "height" in given:
-        raise SceneError(f"{where}: surface.height = {_fmt(raw['height'])}: only a cylinder "
+        raise SceneError(f"{where}: surface.height = {fmt_value(raw['height'])}: only a cylinder "
                          "has a height (a sphere's is 2 radius)")
     for key in ("segments", "tiling"):
         if s[key] is not None and len(s[key]) != 2:
-            raise SceneError(f"{where}: surface.{key} = {_fmt(raw[key])}: expected a list "
+            raise SceneError(f"{where}: surface.{key} = {fmt_value(raw[key])}: expected a list "
                              "of 2 (along u, along v)")
     segments = None
     if s["segments"] is not None:
         n_a, n_b = s["segments"]
         if n_a < 3 or n_b < (2 if kind == "sphere" else 1):
-            raise SceneError(f"{where}: surface.segments = {_fmt(raw['segments'])}: expected "
+            raise SceneError(f"{where}: surface.segments = {fmt_value(raw['segments'])}: expected "
                              f"at least [3, {2 if kind == 'sphere' else 1}] for a {kind}")
         segments = (int(n_a), int(n_b))
     tile_u, tile_v = s["tiling"]
     if not float(tile_u).is_integer():
-        raise SceneError(f"{where}: surface.tiling = {_fmt(raw['tiling'])}: expected a whole "
+        raise SceneError(f"{where}: surface.tiling = {fmt_value(raw['tiling'])}: expected a whole "
                          "number of tiles around u (u is periodic; a fraction opens the seam)")
     return SurfaceSpec(kind=kind, radius=s["radius"], height=s["height"],
                        segments=segments, tiling=(float(tile_u), float(tile_v)))
@@ -424,10 +308,10 @@ def _resolve_file(path: Path, value: str, where: str) -> Path:
     if not p.is_absolute():
         p = path.parent / p
     if not p.exists():
-        raise SceneError(f"{where} = {_fmt(value)}: no such file {p}")
+        raise SceneError(f"{where} = {fmt_value(value)}: no such file {p}")
     if not p.is_file():
         what = "is a directory" if p.is_dir() else "is not a regular file"
-        raise SceneError(f"{where} = {_fmt(value)}: {p} {what}, not a file")
+        raise SceneError(f"{where} = {fmt_value(value)}: {p} {what}, not a file")
     return p
 
 
@@ -447,10 +331,10 @@ def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> 
     out = []
     names: set[str] = set()
     for i, item in enumerate(items):
-        fields = _check_table(item, schema, f"{where}[{i}]")
+        fields = check_table(item, schema, f"{where}[{i}]")
         _safe_name(fields["name"], f"{where}[{i}].name")
         if fields["name"] in names:
-            raise SceneError(f"{where}[{i}].name = {_fmt(fields['name'])}: duplicate name")
+            raise SceneError(f"{where}[{i}].name = {fmt_value(fields['name'])}: duplicate name")
         names.add(fields["name"])
         out.append(cls(**fields))
     return tuple(out)
@@ -459,7 +343,7 @@ def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> 
 def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     """Validate the parsed TOML ``data`` of the scene file ``path``."""
     where = str(path)
-    top = _check_table(
+    top = check_table(
         {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
     )
     name = _safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
@@ -468,7 +352,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
     if "heightfield" not in data:
         raise SceneError(f"{where}: missing required table [heightfield]")
     hf_raw = data["heightfield"]
-    hf = _check_table(hf_raw, HEIGHTFIELD_KEYS, f"{where}: heightfield", extra=("params",))
+    hf = check_table(hf_raw, HEIGHTFIELD_KEYS, f"{where}: heightfield", extra=("params",))
     source = _exactly_one(hf, ("generator", "file", "texture"), f"{where}: heightfield")
     params: dict[str, Any] = {}
     if source == "generator":
@@ -478,7 +362,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
             near = difflib.get_close_matches(hf["generator"], list(hfmod.GENERATORS), n=1)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
             raise SceneError(
-                f"{where}: heightfield.generator = {_fmt(hf['generator'])}{hint}: expected one "
+                f"{where}: heightfield.generator = {fmt_value(hf['generator'])}{hint}: expected one "
                 f"of {', '.join(sorted(hfmod.GENERATORS))}"
             )
         try:
@@ -491,7 +375,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         raise SceneError(f"{where}: heightfield.params only applies to a generator")
     if source == "texture" and hf["texture"] not in PHOTO_TEXTURES:
         raise SceneError(
-            f"{where}: heightfield.texture = {_fmt(hf['texture'])}: expected one of "
+            f"{where}: heightfield.texture = {fmt_value(hf['texture'])}: expected one of "
             f"{', '.join(PHOTO_TEXTURES)}"
         )
     spec = HeightfieldSpec(
@@ -504,12 +388,12 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         invert=top["invert"],
     )
 
-    al = _check_table(data.get("albedo", {"constant": [0.8, 0.8, 0.8]}), ALBEDO_KEYS,
+    al = check_table(data.get("albedo", {"constant": [0.8, 0.8, 0.8]}), ALBEDO_KEYS,
                       f"{where}: albedo")
     _exactly_one(al, ("constant", "checker", "file", "texture"), f"{where}: albedo")
     if al["texture"] is not None and al["texture"] not in PHOTO_TEXTURES:
         raise SceneError(
-            f"{where}: albedo.texture = {_fmt(al['texture'])}: expected one of "
+            f"{where}: albedo.texture = {fmt_value(al['texture'])}: expected one of "
             f"{', '.join(PHOTO_TEXTURES)}"
         )
     albedo = AlbedoSpec(
@@ -519,7 +403,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         texture=al["texture"],
     )
 
-    exercises = Exercises(**_check_table(data.get("exercises", {}), EXERCISE_KEYS,
+    exercises = Exercises(**check_table(data.get("exercises", {}), EXERCISE_KEYS,
                                          f"{where}: exercises"))
     if "views" not in data:
         raise SceneError(f"{where}: missing required [[views]] (at least one view)")
@@ -698,7 +582,7 @@ def _no_duplicates(values: tuple, where: str) -> None:
     seen: set = set()
     for i, v in enumerate(values):
         if v in seen:
-            raise SceneError(f"{where}[{i}] = {_fmt(v)}: duplicate (already at index "
+            raise SceneError(f"{where}[{i}] = {fmt_value(v)}: duplicate (already at index "
                              f"{values.index(v)}); each value makes its own rows")
         seen.add(v)
 
@@ -710,12 +594,12 @@ def load_preset(name_or_path: str | Path) -> Preset:
     where = str(path)
     if data.get("kind") != "preset":
         raise SceneError(f"{where}: not a preset (a preset file starts with kind = \"preset\")")
-    top = _check_table({k: v for k, v in data.items() if k != "view_grid"}, PRESET_KEYS, where)
+    top = check_table({k: v for k, v in data.items() if k != "view_grid"}, PRESET_KEYS, where)
     if top["mesh_refine"] not in (1, 2, 4):
         raise SceneError(f"{where}: mesh_refine = {top['mesh_refine']}: expected 1, 2 or 4")
     grid = None
     if "view_grid" in data:
-        g = _check_table(data["view_grid"], VIEW_GRID_KEYS, f"{where}: view_grid")
+        g = check_table(data["view_grid"], VIEW_GRID_KEYS, f"{where}: view_grid")
         for key in ("elevations", "azimuths"):
             _no_duplicates(g[key], f"{where}: view_grid.{key}")
         grid = ViewGrid(**g)
