@@ -22,12 +22,12 @@ import numpy as np
 
 from study.core import metrics
 from study.core.camera import Camera
-from study.core.surfaces import Surface, frame_at
+from study.core.surfaces import Tessellation, frame_at
 
 ANGLE_BINS = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0)
 
 
-def pixel_geometry(truth: dict[str, np.ndarray], surface: Surface, camera: Camera
+def pixel_geometry(truth: dict[str, np.ndarray], surface: Tessellation, camera: Camera
                    ) -> dict[str, np.ndarray]:
     """Per pixel the truth covers: ``view_angle_deg`` (H, W) float64 (NaN where it does
     not cover) and ``uv_scale`` (H, W, 2) float64, world per UV unit along u and v at the
@@ -48,7 +48,7 @@ def uv_error_world(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
     return np.hypot(d[..., 0] * uv_scale[..., 0], d[..., 1] * uv_scale[..., 1])
 
 
-def align_u(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface
+def align_u(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Tessellation
             ) -> dict[str, np.ndarray]:
     """``pom`` with its u moved by whole turns (``tile_u``) to the copy nearest the
     truth's u: u is periodic, and at the seam the truth reports u = 0 or tile_u (the two
@@ -60,7 +60,7 @@ def align_u(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: S
     return {**pom, "uv": uv.astype(np.float32)}
 
 
-def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface,
+def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Tessellation,
             camera: Camera, map_shape: tuple[int, int], depth_scale: float,
             options: metrics.MetricOptions | None = None,
             timing: dict[str, float] | None = None,
@@ -81,7 +81,7 @@ def compute(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: S
     return out
 
 
-def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Surface,
+def by_view_angle(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], surface: Tessellation,
                   camera: Camera, map_shape: tuple[int, int],
                   bins: tuple[float, ...] = ANGLE_BINS) -> list[dict[str, float | int | None]]:
     """One row per view-angle bin ``[lo, hi)`` (the last one closed) of the pixels the

@@ -187,19 +187,13 @@ def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) ->
 
     view, surface = setting.view, setting.scene.surface
     size = f"a {view.width} x {view.height} view"
-    if surface.curved:
-        n_a, n_b = surface.segments_for(depth_shape)
-        triangles = 2 * n_a * n_b
-        mesh = f"{surface.kind} segments [{n_a}, {n_b}]"
-    else:
-        triangles = budget.patch_triangles(depth_shape, setting.mesh_refine)
-        mesh = (f"a {depth_shape[1]} x {depth_shape[0]} map at mesh refine "
-                f"{setting.mesh_refine}")
+    triangles, mesh = surface.triangles(depth_shape, setting.mesh_refine)
     where = f"{setting.scene.path}: {setting.label()}"
     if truth:
         budget.require(budget.truth_bytes(view.width, view.height, triangles),
                        f"{where}: the truth of {size} and {mesh} ({triangles:,} triangles)")
     else:
+        # a curved surface's pom_gl pass uploads its mesh; the patch's is one quad
         base = budget.TRUTH_BYTES_PER_TRIANGLE * triangles if surface.curved else 0
         budget.require(budget.gl_render_bytes(view.width, view.height) + base,
                        f"{where}: a pom_gl render of {size}"
@@ -218,12 +212,11 @@ def truth_of(setting: Setting, cache: Cache):
     check_memory(setting, depth.shape, truth=True)
     light = setting.light
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else (0.8, 0.8, 0.8)
-    curved = setting.curved
+    depth_unit, mesh = truth_geometry(scene, cache)
     return truth.render_truth(
         depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
         else None,
-        albedo, patch_size=surface_of(scene, cache).depth_unit if curved else scene.patch_size,
-        refine=setting.mesh_refine, mesh=surface_mesh(scene, cache) if curved else None,
+        albedo, patch_size=depth_unit, refine=setting.mesh_refine, mesh=mesh,
         shadow_rays=setting.shadow_rays, spp=setting.truth_spp, radiance=setting.image,
         cache=cache, scene_hash=hash_inputs(scene)[:16],
     )
@@ -236,13 +229,24 @@ _SURFACES: dict[str, Any] = {}
 
 
 def surface_of(scene: Scene, cache: Cache):
-    """The scene's tessellated base surface (:class:`study.core.surfaces.Surface`) for its
-    depth map; made once per process (milliseconds)."""
+    """The scene's tessellated base surface (:class:`study.core.surfaces.Tessellation`)
+    for its depth map, None for the patch; made once per process (milliseconds)."""
     shape = depth_map(scene, cache).shape
     key = hash_inputs([scene.surface, list(shape)])
     if key not in _SURFACES:
-        _SURFACES[key] = scene.surface.make(shape)
+        _SURFACES[key] = scene.surface.tessellate(shape)
     return _SURFACES[key]
+
+
+def truth_geometry(scene: Scene, cache: Cache):
+    """What the truth takes for the scene's surface: (the world length of unit depth, the
+    displaced mesh). The patch: ``(patch_size, None)``, render_truth building the patch's
+    mesh at its ``refine``; a curved surface: its tessellation's depth unit and
+    :func:`surface_mesh`."""
+    tess = surface_of(scene, cache)
+    if tess is None:
+        return scene.patch_size, None
+    return tess.depth_unit, surface_mesh(scene, cache)
 
 
 def surface_mesh(scene: Scene, cache: Cache):
@@ -291,13 +295,8 @@ def renderer():
 def gl_inputs(setting: Setting) -> dict[str, Any]:
     """Matrices and light of a setting, in the form pom_gl takes."""
     cam = setting.camera
-    s = setting.scene.patch_size
-    if setting.curved:  # clip planes about the surface's bounding sphere
-        near, far = cam.near_far((0.0, 0.0, 0.0), 0.5 * setting.scene.view_size)
-        view, proj = cam.view_matrix(), cam.projection_matrix(near, far)
-        s = 1.0  # render_surface: t in world units
-    else:
-        view, proj = cam.patch_matrices(setting.scene.depth_scale, s)
+    scene = setting.scene
+    view, proj, s = scene.surface.gl_matrices(cam, scene.depth_scale, scene.patch_size)
     light = setting.light
     return {
         "view": view,
@@ -360,14 +359,8 @@ def render_pom(
     for kind in r.aux_kinds(method, surface=setting.curved):
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
-    if setting.curved:
-        srf = surface_of(scene, cache)
-        g = gl_inputs(setting)
-        return r.render_surface(
-            hf, srf.vertices, srf.faces, srf.uv, srf.normals, srf.tangents, srf.texel_scale,
-            depth_unit=srf.depth_unit, uv_max=srf.tiling, curvature=srf.curvature,
-            method=method, params=params, **g)
-    return r.render(hf, method=method, params=params, **gl_inputs(setting))
+    return scene.surface.render(r, hf, surface_of(scene, cache), method, params,
+                                gl_inputs(setting))
 
 
 def metric_options(setting: Setting, image: bool | None = None):
@@ -498,11 +491,10 @@ def truth_main(args) -> int:
     check_memory(setting, depth.shape, truth=True)
     albedo = albedo_map(scene, depth.shape[0], cache) if scene.exercises.image_metrics else (
         0.8, 0.8, 0.8)
-    curved = setting.curved  # a curved scene: its displaced surface mesh
+    depth_unit, mesh = truth_geometry(scene, cache)
     paths = truth.write_truth(
         args.out, depth, scene.depth_scale, setting.camera, setting.light, albedo,
-        patch_size=surface_of(scene, cache).depth_unit if curved else scene.patch_size,
-        mesh=surface_mesh(scene, cache) if curved else None, spp=args.spp, cache=cache,
+        patch_size=depth_unit, mesh=mesh, spp=args.spp, cache=cache,
         refine=setting.mesh_refine, scene_hash=hash_inputs(scene)[:16],
     )
     for p in paths.values():

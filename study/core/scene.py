@@ -22,6 +22,8 @@ import numpy as np
 
 from study.core.camera import Camera, direction_from_angles
 from study.core.schema import Field, SceneError, check_table, fmt_value
+from study.core.surfaces import Surface, parse_surface
+from study.core.surfaces.patch import Patch
 
 
 @dataclass(frozen=True)
@@ -105,55 +107,6 @@ class Exercises:
 
 
 @dataclass(frozen=True)
-class SurfaceSpec:
-    """The base surface (docs/curved.md): the flat ``patch`` (default) or a ``cylinder`` /
-    ``sphere`` of ``radius`` (world units) with ``segments = (n_a, n_b)`` quads along u and
-    v (None: two quads per texel, ``(2 tile_u W, 2 tile_v H)`` for a W x H map, so that a
-    vertex lies on every texel center, where the truth samples the map), ``tiling = (tile_u, tile_v)`` (tile_u a whole number: u is periodic) and,
-    for the cylinder, ``height`` (None: ``2 pi R tile_v / tile_u``, square texels of a
-    square map)."""
-
-    kind: str = "patch"
-    radius: float = 1.0
-    height: float | None = None
-    segments: tuple[int, int] | None = None
-    tiling: tuple[float, float] = (1.0, 1.0)
-
-    @property
-    def curved(self) -> bool:
-        return self.kind != "patch"
-
-    def segments_for(self, map_shape: tuple[int, int]) -> tuple[int, int]:
-        """The tessellation for a map of shape (H, W)."""
-        if self.segments is not None:
-            return self.segments
-        h, w = map_shape
-        return (max(3, round(2 * self.tiling[0] * w)), max(2, round(2 * self.tiling[1] * h)))
-
-    def make(self, map_shape: tuple[int, int]):
-        """The tessellated base surface for a map of shape (H, W),
-        :class:`study.core.surfaces.Surface` (curved kinds only)."""
-        from study.core.surfaces import make_surface
-
-        if not self.curved:
-            raise ValueError("the patch has no Surface object; it is drawn by Renderer.render")
-        return make_surface(self.kind, self.radius, self.segments_for(map_shape), self.tiling,
-                            self.height)
-
-    def size(self) -> float:
-        """World length that a view's ``distance`` is counted in: the patch's
-        ``patch_size`` is given by the scene; a curved surface's size is the diameter of
-        its bounding sphere (sphere ``2 R``; cylinder ``2 sqrt(R^2 + (Hc / 2)^2)``)."""
-        import math
-
-        if self.kind == "sphere":
-            return 2.0 * self.radius
-        height = self.height if self.height is not None else (
-            2.0 * math.pi * self.radius * self.tiling[1] / self.tiling[0])
-        return 2.0 * math.hypot(self.radius, 0.5 * height)
-
-
-@dataclass(frozen=True)
 class Scene:
     name: str
     path: Path
@@ -165,13 +118,13 @@ class Scene:
     lights: tuple[Light, ...] = ()
     exercises: Exercises = field(default_factory=Exercises)
     description: str = ""
-    surface: SurfaceSpec = field(default_factory=SurfaceSpec)
+    surface: Surface = field(default_factory=Patch)
 
     @property
     def view_size(self) -> float:
         """World length of one unit of a view's ``distance``: ``patch_size`` on the patch,
-        the bounding-sphere diameter of a curved surface (:meth:`SurfaceSpec.size`)."""
-        return self.surface.size() if self.surface.curved else self.patch_size
+        the bounding-sphere diameter of a curved surface (:meth:`Surface.view_size`)."""
+        return self.surface.view_size(self.patch_size)
 
 
 # ---------------------------------------------------------------------------------------
@@ -234,52 +187,6 @@ LIGHT_KEYS = {
     "angular_radius": Field("float", 0.0, lo=0.0, hi=45.0),
 }
 PHOTO_TEXTURES = ("brick", "gravel", "grass")
-SURFACE_KEYS = {
-    "kind": Field("str", "patch", choices=("patch", "cylinder", "sphere")),
-    "radius": Field("float", 1.0, lo=0.0, lo_open=True, hi=1e4),
-    "height": Field("float", lo=0.0, lo_open=True, hi=1e4),
-    "segments": Field("list[int]", lo=1, hi=8192),
-    "tiling": Field("list[float]", (1.0, 1.0), lo=0.0, lo_open=True, hi=1024.0),
-}
-
-
-def _parse_surface(table: Any, where: str) -> SurfaceSpec:
-    """The ``[surface]`` table: strict like every other table, plus the rules between
-    keys (which keys a kind takes, list lengths, whole tiles around u, enough segments)."""
-    s = check_table(table, SURFACE_KEYS, f"{where}: surface")
-    raw = table
-    given = set(raw)
-    kind = s["kind"]
-    if kind == "patch":
-        extra = sorted(given - {"kind"})
-        if extra:
-            raise SceneError(f"{where}: surface.{extra[0]} = {fmt_value(raw[extra[0]])}: a patch "
-                             "takes no surface parameters (its size is patch_size); expected "
-                             "kind = \"cylinder\" or \"sphere\" to use it")
-        return SurfaceSpec()
-    if kind == "sphere" and "height" in given:
-        raise SceneError(f"{where}: surface.height = {fmt_value(raw['height'])}: only a cylinder "
-                         "has a height (a sphere's is 2 radius)")
-    for key in ("segments", "tiling"):
-        if s[key] is not None and len(s[key]) != 2:
-            raise SceneError(f"{where}: surface.{key} = {fmt_value(raw[key])}: expected a list "
-                             "of 2 (along u, along v)")
-    segments = None
-    if s["segments"] is not None:
-        n_a, n_b = s["segments"]
-        if n_a < 3 or n_b < (2 if kind == "sphere" else 1):
-            raise SceneError(f"{where}: surface.segments = {fmt_value(raw['segments'])}: expected "
-                             f"at least [3, {2 if kind == 'sphere' else 1}] for a {kind}")
-        segments = (int(n_a), int(n_b))
-    tile_u, tile_v = s["tiling"]
-    if not float(tile_u).is_integer():
-        raise SceneError(f"{where}: surface.tiling = {fmt_value(raw['tiling'])}: expected a whole "
-                         "number of tiles around u (u is periodic; a fraction opens the seam)")
-    return SurfaceSpec(kind=kind, radius=s["radius"], height=s["height"],
-                       segments=segments, tiling=(float(tile_u), float(tile_v)))
-
-
-
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
@@ -420,7 +327,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         raise SceneError(
             f"{where}: exercises.soft_shadows needs a light with angular_radius > 0"
         )
-    surface = _parse_surface(data.get("surface", {}), where)
+    surface = parse_surface(data.get("surface", {}), where)
     if surface.curved and exercises.image_metrics and surface.tiling != (1.0, 1.0):
         raise SceneError(f"{where}: exercises.image_metrics = true: expected false on a tiled "
                          f"surface (tiling {list(surface.tiling)}): the truth's albedo bitmap "

@@ -1,0 +1,59 @@
+"""The flat patch (the default surface): the square ``[-S/2, S/2]^2`` in the z = 0 plane,
+``S`` the scene's ``patch_size``, the tangent frame the world's (+x, +y, +z).
+
+pom_gl draws it as one quad (``Renderer.render``, with the patch matrices that put the
+volume's depth in the camera's clip range); its truth mesh is the depth map's own, built at
+the truth's ``mesh_refine`` by :mod:`study.core.mesh`, so it has no :class:`Tessellation`.
+Its ``[surface]`` table takes no key but ``kind``: its size is the scene's ``patch_size``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from study.core import budget
+from study.core.surfaces.base import Surface, Tessellation, known_kinds, surface_class
+
+
+@dataclass(frozen=True)
+class Patch(Surface):
+    """The flat patch; its parameters are the scene's (``patch_size``)."""
+
+    kind = "patch"
+    curved: ClassVar[bool] = False
+    tiling: ClassVar[tuple[float, float]] = (1.0, 1.0)
+
+    @classmethod
+    def from_table(cls, values: dict[str, Any], raw: dict[str, Any], where: str) -> Surface:
+        return cls()
+
+    @classmethod
+    def refuse(cls, key: str) -> str:
+        owners = " or ".join(f'"{k}"' for k in known_kinds() if key in surface_class(k).keys)
+        return (f"a patch takes no surface parameters (its size is patch_size); expected "
+                f"kind = {owners} to use it")
+
+    def view_size(self, patch_size: float) -> float:
+        return patch_size
+
+    def triangles(self, map_shape: tuple[int, int], mesh_refine: int) -> tuple[int, str]:
+        return (budget.patch_triangles(map_shape, mesh_refine),
+                f"a {map_shape[1]} x {map_shape[0]} map at mesh refine {mesh_refine}")
+
+    def tessellate(self, map_shape: tuple[int, int]) -> Tessellation | None:
+        return None
+
+    def gl_matrices(self, camera: Any, depth_scale: float, patch_size: float
+                    ) -> tuple[np.ndarray, np.ndarray, float]:
+        view, proj = camera.patch_matrices(depth_scale, patch_size)
+        return view, proj, patch_size
+
+    def render(self, renderer: Any, hf: Any, tess: Tessellation | None, method: Any,
+               params: dict[str, Any], gl: dict[str, Any]) -> tuple[dict, dict]:
+        return renderer.render(hf, method=method, params=params, **gl)
+
+
+__all__ = ["Patch"]
