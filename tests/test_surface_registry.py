@@ -180,3 +180,28 @@ def test_a_new_surfaces_keys_and_rules_are_checked(tmp_path: Path, torus) -> Non
 def test_a_kind_is_registered_once(torus) -> None:
     with pytest.raises(ValueError, match="'torus': defined twice"):
         type("Again", (torus,), {"kind": "torus", "__module__": "elsewhere"})
+
+
+def test_a_new_surface_renders_and_is_traced_through_drive(tmp_path: Path, torus) -> None:
+    # the file gives no renderer code: Parametric's render_surface entry draws it and the
+    # truth traces its displaced tessellation; both must cover the same torus, seen from
+    # 60 deg above its plane (the hole in the middle shows: some pixels are not covered);
+    # only outline pixels may differ
+    from study.core import drive
+    from study.core.cache import Cache
+
+    path = scene_file(tmp_path, 'kind = "torus"\nradius = 0.5\nmajor = 1.5\n'
+                      'segments = [48, 16]\n')
+    # a thin shell (depth_scale * 2 pi r = 0.016), so the outlines nearly agree
+    path.write_text(path.read_text().replace("depth_scale = 0.08", "depth_scale = 0.005"))
+    scene = load_scene(path)
+    view = scene.views[0].__class__("top", elevation=60.0, distance=1.2, width=32, height=32)
+    setting = drive.Setting(scene, view, None, truth_spp=1)
+    cache = Cache(tmp_path / "cache")
+    bufs, _ = drive.render_pom(setting, "pom", {"steps": 16}, cache)
+    truth = drive.truth_of(setting, cache).buffers
+    gl, gt = bufs["coverage"].astype(bool), truth["coverage"].astype(bool)
+    assert 100 < gt.sum() < gt.size, gt.sum()
+    assert (gl & gt).sum() / (gl | gt).sum() > 0.97  # measured 0.99 (7 of 670 px differ)
+    m = drive.score(setting, drive.truth_of(setting, cache), bufs, cache)
+    assert m["uv_err_world_mean"] is not None
