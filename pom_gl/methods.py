@@ -170,15 +170,25 @@ def param_ranges(params: dict[str, int | float | bool], headers: list[str]
     POM_MAX_STEPS], or [0, POM_MAX_STEPS] where its default is 0 (0 = adaptive)."""
     ranges: dict[str, tuple[float, float]] = {}
     for doc in headers:
+        entries: dict[str, str] = {}  # parameter -> its line and the indented ones after it
+        current = None
         for line in doc.splitlines():
             words = line.split()
-            if len(words) >= 2 and words[0] in params and words[0] not in ranges:
-                m = _RANGE.search(line)
-                if m:
-                    try:
-                        ranges[words[0]] = (_bound(m.group(1)), _bound(m.group(2)))
-                    except ValueError:
-                        pass
+            if len(words) >= 2 and words[0] in params:
+                current = words[0]
+                entries.setdefault(current, "")
+                entries[current] += " " + line
+            elif current and words and line.startswith("   ") and words[0] not in params:
+                entries[current] += " " + line  # a continuation line of its description
+            else:
+                current = None
+        for name, text in entries.items():
+            m = _RANGE.search(text)
+            if m and name not in ranges:
+                try:
+                    ranges[name] = (_bound(m.group(1)), _bound(m.group(2)))
+                except ValueError:
+                    pass
     for name, default in params.items():
         if name in ranges or isinstance(default, bool) or not isinstance(default, int):
             continue

@@ -49,7 +49,7 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, mon
     assert cli_main(["bench", "--preset", str(preset), "--size", "64", "--methods", "pom",
                      "quadtree", "--steps", "2", "8", "--repeats", "2", "--rate-size", "64",
                      "--no-study-timing", "--ratio-resolutions", "32", "48",
-                     "--ratio-elevations", "20", "--out", str(out),
+                     "--ratio-elevations", "20", "--shadow-elevations", "30", "--out", str(out),
                      "--cache-dir", str(tmp_path / "cache"), "--quiet"]) == 0
     assert set(tmp_path.iterdir()) - before == {tmp_path / "results", tmp_path / "cache"}
     printed = capsys.readouterr().out
@@ -74,6 +74,13 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, mon
     assert all(r["renders_per_s"] > 0 for r in summary["render_rates"])
     assert summary["truth_times"][0]["truth_s_per_view"] > 0
     assert summary["study_timing"] == []
+    # the exact hard shadow against a 256-step march from the same points (issue 14's goal:
+    # at most a quarter of the light fetches), one row per light elevation
+    [shadow] = summary["shadow_fetches"]
+    assert shadow["light_elevation"] == 30.0 and shadow["views"] == 1
+    assert 0 < shadow["exact_fetches_light_mean"] < shadow["march256_fetches_light_mean"]
+    assert shadow["fetch_ratio"] <= bench.SHADOW_GOAL_RATIO
+    assert len(pd.read_csv(out / "shadow_fetches.csv")) == 1
     # the fetch ratio per (map resolution, elevation): the bench's own view at 32^2 (25
     # deg) and the ratio sweep at 32^2 and 48^2 (20 deg; pom and quadtree only)
     assert [(r["resolution"], r["elevation"], r["method"]) for r in summary["fetch_ratios"]] \

@@ -52,6 +52,18 @@ def bumpy_map(n: int = 24, seed: int = 3) -> np.ndarray:
 # -- registry and parameters ------------------------------------------------------------
 
 
+def test_every_built_in_parameter_has_a_range():
+    # a value is checked where it is given (pom_gl.check_params) only against a range the
+    # header declares (or a step count's default); a parameter without one escapes the check
+    for name in ALL_METHODS:
+        info = pom_gl.method_info(name)
+        for p, default in info.params.items():
+            if not isinstance(default, bool):
+                assert info.range_of(p) is not None, (name, p)
+                lo, hi = info.range_of(p)
+                assert lo <= default <= hi, (name, p, default, (lo, hi))
+
+
 def test_methods_listed_with_documented_params():
     assert pom_gl.list_methods() == ALL_METHODS and SHIPPED <= set(ALL_METHODS)
     for name in ALL_METHODS:

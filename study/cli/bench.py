@@ -41,6 +41,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    default=bench_defaults.CONE_MAX_RESOLUTION,
                    help="largest map the sweep runs relaxed_cone on (its cone map takes "
                         "minutes above)")
+    p.add_argument("--shadow-elevations", nargs="*", type=elevation,
+                   default=list(bench_defaults.SHADOW_ELEVATIONS),
+                   help="light elevations at which the exact hard shadow's light fetches are "
+                        "measured against a 256-step shadow march (none: skip)")
     p.add_argument("--rate-size", type=int_in(0, 8192), default=512,
                    help="image size of the renders-per-second measurement (0: skip)")
     p.add_argument("--no-study-timing", action="store_true",

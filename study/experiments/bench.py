@@ -340,6 +340,62 @@ def render_rates(setting: drive.Setting, methods: list[str], cache: Cache, size:
     return out
 
 
+SHADOW_ELEVATIONS = (60.0, 30.0, 10.0)
+SHADOW_MARCH = {"exact_shadow": 0, "shadow_steps": 256}  # quadtree's old hard shadow
+SHADOW_GOAL_RATIO = 0.25
+
+
+def shadow_fetch_rows(preset, scenes: list[str] | None, elevations: list[float],
+                      cache: Cache) -> list[dict[str, Any]]:
+    """The exact hard shadow (``shadow_exact.glsl``, quadtree's default) against a 256-step
+    shadow march from the same visible points (quadtree with ``exact_shadow = 0``): per
+    light elevation (each hard-light scene's sun moved there, its azimuth kept), over the
+    preset's patch scenes and views, mean light fetches per covered pixel of each, their
+    ratio, each one's ``shadow_disagree`` with the truth and the measured shadow floor
+    (means over the views)."""
+    from study.experiments.sweep import select_scenes
+
+    chosen = [s for s in select_scenes(preset, scenes)
+              if s.exercises.shadows and any(lt.angular_radius == 0 for lt in s.lights)]
+    rows = []
+    for el in elevations:
+        acc: dict[str, list[float]] = {k: [] for k in (
+            "exact_fetches", "march_fetches", "exact_disagree", "march_disagree", "floor")}
+        for scene in chosen:
+            sun = next(lt for lt in scene.lights if lt.angular_radius == 0)
+            light = replace(sun, name=f"el{el:g}", elevation=float(el))
+            for view in scene.views:
+                setting = drive.Setting(scene, view, light, preset.truth_spp,
+                                        preset.shadow_rays, preset.mesh_refine)
+                truth = drive.truth_of(setting, cache)
+                floor = drive.reference_floor(setting, cache, truth)
+                acc["floor"].append(_nan(floor and floor.get("shadow_floor_disagree")))
+                for kind, params in (("exact", {}), ("march", SHADOW_MARCH)):
+                    bufs, _ = drive.render_pom(setting, "quadtree", params, cache)
+                    cov = bufs["coverage"]
+                    acc[f"{kind}_fetches"].append(
+                        float(bufs["fetches_light"][cov].mean()) if cov.any() else 0.0)
+                    row = drive.score(setting, truth, bufs, cache, image=False)
+                    acc[f"{kind}_disagree"].append(_nan(row["shadow_disagree"]))
+        if not acc["exact_fetches"]:
+            continue
+        mean = {k: float(np.nanmean(v)) if np.isfinite(v).any() else None
+                for k, v in acc.items()}
+        rows.append({"light_elevation": float(el), "views": len(acc["exact_fetches"]),
+                     "exact_fetches_light_mean": mean["exact_fetches"],
+                     "march256_fetches_light_mean": mean["march_fetches"],
+                     "fetch_ratio": mean["exact_fetches"] / mean["march_fetches"]
+                     if mean["march_fetches"] else None,
+                     "exact_shadow_disagree": mean["exact_disagree"],
+                     "march256_shadow_disagree": mean["march_disagree"],
+                     "shadow_floor_disagree": mean["floor"]})
+    return rows
+
+
+def _nan(v: Any) -> float:
+    return float("nan") if v is None else float(v)
+
+
 def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, Any]]:
     """The truth's seconds per view, from the timing each truth recorded when it was
     computed (``meta.timing_s``): per view (scene build + trace + shaded image) and the
@@ -422,6 +478,11 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
         middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
         rates = render_rates(middle, methods, cache, args.rate_size, args.repeats)
+    shadow_fetches = []
+    if args.shadow_elevations:
+        shadow_fetches = shadow_fetch_rows(preset, args.scenes, args.shadow_elevations, cache)
+        with atomic_path(out / "shadow_fetches.csv") as tmp:
+            pd.DataFrame(shadow_fetches).to_csv(tmp, index=False)
     summary: dict[str, Any] = {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study bench",
         "preset": preset.name, "size": args.size, "repeats": args.repeats,
@@ -437,6 +498,7 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
         "frame_time_ratios": frame_time_ratios(df),
         "render_rates": rates,
         "truth_times": truth_times(settings, cache),
+        "shadow_fetches": shadow_fetches,
         "study_timing": [] if args.no_study_timing else study_timing(args.study_preset
                                                                      or args.preset),
         "figures": [str(p) for p in figs],
@@ -487,6 +549,17 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
              " (timer queries meaningless here: frame times are wall clock)"))
     print(f"{len(summary['settings'])} settings at {summary['size']} px, median of "
           f"{summary['repeats']} frames; {summary['bench_seconds']} s")
+    if summary.get("shadow_fetches"):
+        print("\nexact hard shadow (quadtree's shadow_exact.glsl) against a 256-step shadow "
+              f"march, light fetches per covered pixel (goal: ratio <= {SHADOW_GOAL_RATIO:g}):")
+        print(f"{'light el':>8} {'exact':>7} {'march256':>8} {'ratio':>6} {'disagree exact':>14} "
+              f"{'march256':>8} {'floor':>7}")
+        for r in summary["shadow_fetches"]:
+            print(f"{r['light_elevation']:8g} {r['exact_fetches_light_mean']:7.2f} "
+                  f"{r['march256_fetches_light_mean']:8.2f} {r['fetch_ratio']:6.3f} "
+                  f"{_fmt(r['exact_shadow_disagree'], '.4f'):>14} "
+                  f"{_fmt(r['march256_shadow_disagree'], '.4f'):>8} "
+                  f"{_fmt(r['shadow_floor_disagree'], '.4f'):>7}")
     print(f"\nfetch ratio at p95 UV error <= {summary['threshold']:g} texel "
           f"(cheapest passing config in every setting; view-ray fetches):")
     print(f"{'map':>5} {'elevation':>9} {'method':14} {'steps':>5} {'fetches':>8} "
