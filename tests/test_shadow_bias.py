@@ -37,7 +37,7 @@ def disagree(cache, setting, truth, method: str, n: int, **params) -> float:
 
 
 @pytest.mark.usefixtures("gl_ctx")
-@pytest.mark.parametrize("method", ["pom", "relief"])
+@pytest.mark.parametrize("method", ["pom", "relief", "steep"])  # steep: from the surface
 def test_hard_shadow_reaches_the_floor_at_256_steps(sine, method):
     # Issue 14's goal: within the floor + 0.5% of the compared pixels. Measured here 0.00,
     # 0.14, 0.00% against floors of 0.21, 0.28, 0.26%. The fixed bias of 0.01 depth units
