@@ -246,3 +246,67 @@ def test_any_method_can_include_the_exact_shadow(renderer, tmp_path):
     dark = ref.exact_shadow(d, buf["uv"][marched], ldir, DS,
                             point_depth=stats["ray_depth"][marched], tolerance=1e-4)
     assert 0.02 < dark.mean() and (dark != (buf["visibility"][marched] < 0.5)).sum() <= 3
+
+
+# -- the stratified soft shadow (shadowExactSoft, quadtree's soft shadow) --------------------
+
+
+def stratified_reference(d: np.ndarray, uv: np.ndarray, point_depth: np.ndarray,
+                         ldir: np.ndarray, radius_deg: float, k: int) -> np.ndarray:
+    """Visibility (N,) of the points: the fraction of the truth's K cone directions
+    (study.core.truth.cone_directions) whose exact ray escapes; at or below the horizon:
+    blocked."""
+    from study.core.truth import cone_directions
+
+    lit = np.zeros(len(uv))
+    for w in cone_directions(ldir, radius_deg, k):
+        if w[2] > 0:
+            lit += ~ref.exact_shadow(d, uv, w, DS, point_depth=point_depth, tolerance=1e-4)
+    return lit / k
+
+
+@pytest.mark.usefixtures("gl_ctx")
+@pytest.mark.parametrize("elevation,k", [(30, 16), (3, 8)])
+def test_stratified_soft_shadow_is_the_exact_rays_over_the_cone(renderer, elevation, k):
+    # A step edge under a disc light of radius 8 deg from -x: quadtree's soft shadow (K
+    # exact rays across the disc) against the numpy exact ray over the same K directions
+    # from the same visible points. Every pixel within 1/K (one ray grazing the surface to
+    # float32 rounding may go either way), and all but 3 px equal to 1e-6. At elevation 3
+    # some of the rays lie below the horizon: blocked, so even the open top is not lit.
+    # (Tatarchuk's estimate, the old soft shadow, is off by far more: checked below.)
+    d = make_heightfield(generator="step_edge", resolution=64)
+    args = patch_view(45, 30, 96, 2.0, 40.0, depth_scale=DS)
+    ldir = light(elevation, 180)
+    kw = dict(light_dir=ldir, light_angular_radius=8.0, irradiance=1.0, shadows="soft")
+    hf = renderer.heightfield(d)
+    buf, stats = renderer.render(hf, **args, depth_scale=DS, method="quadtree",
+                                 params={"soft_rays": k}, **kw)
+    marched = buf["coverage"] & (buf["normal"] @ ldir > 0)
+    assert marched.sum() > 1000 and stats["loop_budget_px"] == 0
+    want = stratified_reference(d, buf["uv"][marched], stats["ray_depth"][marched], ldir,
+                                8.0, k)
+    got = buf["visibility"][marched]
+    # a penumbra to get right: some pixels strictly between lit and dark
+    assert ((want > 0) & (want < 1)).sum() > 50
+    err = np.abs(got - want)
+    assert err.max() <= 1.0 / k + 1e-6 and (err > 1e-6).sum() <= 3, (err.max(),
+                                                                      (err > 1e-6).sum())
+    if elevation == 3:
+        assert want.max() < 1.0  # the rays below the horizon count as blocked
+    old, _ = renderer.render(hf, **args, depth_scale=DS, method="quadtree",
+                             params={"soft_mode": 0, "shadow_steps": 256}, **kw)
+    assert (np.abs(old["visibility"][marched] - want) > 1.0 / k).sum() > 20
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_stratified_soft_shadow_of_a_flat_map_is_lit(renderer):
+    # A plane under a disc light wholly above the horizon (elevation 30, radius 8): every
+    # exact ray rises away from it, so every covered pixel is fully lit.
+    d = np.full((32, 32), 0.6, np.float32)
+    args = patch_view(45, 30, 64, 2.0, 40.0, depth_scale=DS)
+    buf, _ = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
+                             method="quadtree", light_dir=light(30, 200),
+                             light_angular_radius=8.0, irradiance=1.0, shadows="soft",
+                             params={"soft_rays": 32})
+    assert buf["coverage"].sum() > 1000
+    np.testing.assert_array_equal(buf["visibility"][buf["coverage"]], 1.0)

@@ -20,19 +20,30 @@
 // the ray runs close to the surface) fetches. A surface facing away from the light is
 // shadowed by its own cell (the excess rises from 0). The walk starts in the visible
 // point's cell (one fetch, which also gives D(uv)) and ends once the ray is above the map's
-// minimum depth. Hard shadows only: soft lights keep shadow.glsl's estimate.
+// minimum depth.
+// Soft (shadowExactSoft): a disc light of angular radius rho (lightAngularRadius()) is
+// sampled by soft_rays exact rays on the truth's lattice (study/core/truth.py,
+// cone_directions): ray i at cos(theta_i) = 1 - (1 - cos rho) (i + 1/2) / K (one per ring
+// of equal solid angle), azimuth i * golden angle, in the frame around lightTS whose first
+// axis is normalize(lightTS x e), e = x unless |lightTS.x| >= 0.9 (then y); visibility is
+// the fraction of rays that escape (a ray at or below the horizon, z <= 0, is blocked).
+// So it converges to the truth's cone (the same directions at K = the truth's shadow_rays)
+// and costs K times a hard shadow.
 // On a tiled curved surface the walk ends at the visible point's tile: beyond it nothing
 // blocks (the pyramid describes one tile).
-// Fetches: one per node visited; at most 2 * POM_MAX_STEPS (then: lit).
+// Fetches: one per node visited; at most 2 * POM_MAX_STEPS (then: lit); soft: the sum
+// over its rays.
 //
 // Parameters:
 //   shadow_tolerance  0.0001  depth units a blocker must rise above the ray, in [0, 1]
 //             (it absorbs float32 rounding)
+//   soft_rays  16  exact rays across a soft light's disc (shadowExactSoft), in [1, 64]
 
 #ifndef POM_SHADOW_EXACT_GLSL
 #define POM_SHADOW_EXACT_GLSL
 
 uniform float shadow_tolerance = 0.0001;
+uniform int soft_rays = 16;
 
 // After leaving `node` (level cellSize = 2^level) at ray parameter t (the ray is p0 + dir t
 // in cell coordinates): 1 if the ray also left the node's parent (climb a level, as in
@@ -119,6 +130,29 @@ float shadowExact(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         }
     }
     return 1.0;
+}
+
+// Fraction in [0, 1] of soft_rays exact rays across the light's disc that escape (see the
+// header); the hard shadow where lightAngularRadius() is 0.
+float shadowExactSoft(vec2 uv, float depth, vec3 lightTS, float depthScale) {
+    vec3 d = normalize(lightTS);
+    float rho = lightAngularRadius();
+    if (rho <= 0.0) return d.z > 0.0 ? shadowExact(uv, depth, d, depthScale) : 0.0;
+    int k = clamp(soft_rays, 1, 64);
+    vec3 a = normalize(cross(d, abs(d.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0)));
+    vec3 b = cross(d, a);
+    float oneMinusCos = 2.0 * sin(0.5 * rho) * sin(0.5 * rho);  // 1 - cos(rho), no cancellation
+    const float golden = 2.39996322972865;                     // pi (3 - sqrt 5)
+    float lit = 0.0;
+    for (int i = 0; i < k; ++i) {
+        float oneMinusCosT = oneMinusCos * (float(i) + 0.5) / float(k);
+        float cosT = 1.0 - oneMinusCosT;
+        float sinT = sqrt(max(0.0, oneMinusCosT * (2.0 - oneMinusCosT)));
+        float phi = float(i) * golden;
+        vec3 w = normalize(cosT * d + sinT * cos(phi) * a + sinT * sin(phi) * b);
+        if (w.z > 0.0) lit += shadowExact(uv, depth, w, depthScale);  // z <= 0: blocked
+    }
+    return lit / float(k);
 }
 
 #endif

@@ -20,13 +20,16 @@
 // tileExit below).
 // Fetches: one per node visited (fetchMinDepth, or fetchCellCorners in a cell); at most
 // `steps` when steps > 0. Shadows: hard ones exact, by the same pyramid walked toward the
-// light (shadow_exact.glsl); soft ones by shadow.glsl's estimate.
+// light (shadow_exact.glsl); soft ones by soft_rays such exact rays across the light's
+// disc (shadowExactSoft), or by shadow.glsl's estimate (soft_mode 0).
 //
 // Parameters:
 //   steps  0  node visits before giving up (the deepest point known above the surface is
 //             returned); 0 = until the hit (at most 2048); in [0, POM_MAX_STEPS]
 //   exact_shadow  1  hard shadows: 1 exact (shadow_exact.glsl), in [0, 1]; 0: the march
 //             of shadow.glsl (its shadow_steps samples), for comparison
+//   soft_mode  1  soft shadows: 1 stratified exact rays (shadowExactSoft), in [0, 1]; 0:
+//             shadow.glsl's Tatarchuk-style estimate (its shadow_steps samples)
 // Main parameter: steps
 
 #include "march.glsl"
@@ -35,6 +38,7 @@
 
 uniform int steps = 0;
 uniform int exact_shadow = 1;
+uniform int soft_mode = 1;
 
 // First ray depth in [d0, d1] where the ray meets the bilinear patch of a cell, or -1.
 // Corners c = (c00, c10, c01, c11); the ray is p(d) = p0 + dir * d in cell coordinates and
@@ -156,7 +160,10 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
 }
 
 float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
-    if ((shadowMode() == 2 && lightAngularRadius() > 0.0) || exact_shadow == 0)
-        return shadowMarch(uv, depth, lightTS, depthScale);  // soft: Tatarchuk's estimate
+    if (shadowMode() == 2 && lightAngularRadius() > 0.0) {
+        if (soft_mode == 0) return shadowMarch(uv, depth, lightTS, depthScale);  // Tatarchuk
+        return shadowExactSoft(uv, depth, lightTS, depthScale);
+    }
+    if (exact_shadow == 0) return shadowMarch(uv, depth, lightTS, depthScale);
     return shadowExact(uv, depth, lightTS, depthScale);
 }
