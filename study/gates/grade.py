@@ -296,6 +296,109 @@ def shadow_masks(setting: drive.Setting, truth_bufs: dict[str, np.ndarray],
     return ev, truth_bufs["visibility"] < 0.5, bufs["visibility"] < 0.5
 
 
+def _measure_coverage(vm: ViewMeasure, gt: np.ndarray, cov: np.ndarray, truth_quad: np.ndarray,
+                      bufs: dict[str, np.ndarray], stats: dict[str, Any],
+                      probe: dict[str, np.ndarray] | None) -> None:
+    """Pixel counts: covered, truth inside the quad, coverage of it, loop budget, NaN probe.
+    Masks are (H, W) bool."""
+    vm.covered_px = int(cov.sum())
+    vm.truth_quad_px = int(truth_quad.sum())
+    vm.coverage = float((truth_quad & cov).sum() / max(vm.truth_quad_px, 1))
+    vm.loop_budget_px = int(stats.get("loop_budget_px", 0))
+    if probe is not None:
+        vm.nan_px = int((probe["coverage"] & ~cov).sum())
+        vm.shadow_nan_px = int((probe["coverage"] & cov
+                                & (probe["visibility"] != bufs["visibility"])).sum())
+
+
+def _measure_uv(vm: ViewMeasure, err: np.ndarray, uv: np.ndarray, truth_uv: np.ndarray,
+                uv0: np.ndarray, texels: np.ndarray, both: np.ndarray, inside: np.ndarray,
+                truth_quad: np.ndarray) -> None:
+    """UV error (texels, p95 and mean where both cover), the shift plain texturing would
+    miss, and the median ratio of the method's shift to the true one. uv (H, W, 2)."""
+    if both.any():
+        vm.uv_p95 = float(np.percentile(err[both], 95))
+        vm.uv_mean = float(err[both].mean())
+    true_shift = (truth_uv - uv0) * texels
+    if truth_quad.any():
+        vm.no_parallax_p95 = float(np.percentile(np.hypot(true_shift[..., 0],
+                                                          true_shift[..., 1])[truth_quad], 95))
+    shift = (uv - uv0) * texels
+    big = both & inside & (np.hypot(true_shift[..., 0], true_shift[..., 1]) > 0.5)
+    if big.sum() >= 10:
+        ratio = (shift * true_shift).sum(-1)[big] / (true_shift * true_shift).sum(-1)[big]
+        vm.shift_ratio = float(np.median(ratio))
+
+
+def _measure_depth(vm: ViewMeasure, d_truth: np.ndarray, returned: np.ndarray,
+                   truth_quad: np.ndarray, cov: np.ndarray) -> None:
+    """Depth reached: deep truth pixels (depth >= DEEP_DEPTH) the method returns within
+    DEEP_TOL, and the deepest depth each side returns. Depths (H, W) in [0, 1]."""
+    deep = truth_quad & (d_truth >= DEEP_DEPTH)
+    vm.deep_px = int(deep.sum())
+    vm.deep_reached = int((deep & cov & (np.abs(returned - d_truth) <= DEEP_TOL)).sum())
+    if cov.any():
+        vm.deepest_returned = float(returned[cov].max())
+    if truth_quad.any():
+        vm.deepest_truth = float(d_truth[truth_quad].max())
+
+
+def _measure_silhouettes(vm: ViewMeasure, gt: np.ndarray, cov: np.ndarray,
+                         truth_quad: np.ndarray, inside: np.ndarray) -> None:
+    """Silhouettes inside the quad's outline: false, holes and union pixel counts, for the
+    method and for the flat quad."""
+    vm.sil_false_px = int((cov & ~gt).sum())
+    vm.sil_holes_in_px = int((truth_quad & ~cov).sum())
+    vm.sil_union_in_px = int((truth_quad | cov).sum())
+    vm.quad_false_px = int((inside & ~gt).sum())
+    vm.quad_union_px = int((truth_quad | inside).sum())
+
+
+def _measure_shadows(vm: ViewMeasure, setting: drive.Setting, truth_bufs: dict[str, np.ndarray],
+                     bufs: dict[str, np.ndarray], err: np.ndarray) -> None:
+    """Cast shadows, where the setting has them: shadowed, missed, false and dark pixel
+    counts over the evaluated pixels (see shadow_masks)."""
+    if not setting.shadows:
+        return
+    ev, t_dark, m_dark = shadow_masks(setting, truth_bufs, bufs, err)
+    vm.shadowed_px = int((ev & t_dark).sum())
+    vm.shadow_missed_px = int((ev & t_dark & ~m_dark).sum())
+    vm.shadow_false_px = int((ev & ~t_dark & m_dark).sum())
+    vm.shadow_dark_px = int((ev & m_dark).sum())
+
+
+def _measure_cost(vm: ViewMeasure, setting: drive.Setting, bufs: dict[str, np.ndarray],
+                  cov: np.ndarray, shape: tuple[int, int]) -> None:
+    """Cost: mean fetches per covered pixel, the most view fetches, and the texels the ray
+    crosses per layer (below 89 degrees elevation). shape is the depth map's (H, W)."""
+    if not cov.any():
+        return
+    h, w = shape
+    fetches = bufs["fetches_view"] + bufs["fetches_light"]
+    vm.fetches_mean = float(fetches[cov].mean())
+    vm.fetches_view_max = float(bufs["fetches_view"][cov].max())
+    el = math.radians(setting.view.elevation)
+    if el < math.radians(89.0):
+        ray_texels = setting.scene.depth_scale * max(h, w) / math.tan(el)
+        vm.layer_texels = float(ray_texels / max(vm.fetches_view_max - 1.0, 1.0))
+
+
+def _measure_flat(vm: ViewMeasure, bufs: dict[str, np.ndarray], plain: dict[str, np.ndarray],
+                  returned: np.ndarray, cov: np.ndarray, shape: tuple[int, int]) -> None:
+    """Flat map: the method must equal plain texturing exactly (same coverage, UV within
+    FLAT_UV_TOL texels, depth within FLAT_DEPTH_TOL). shape is the depth map's (H, W)."""
+    same_cov = cov == plain["coverage"]
+    pc = plain["coverage"] & cov
+    uv_move = metrics.uv_error_texels(bufs["uv"], plain["uv"], shape)
+    ok = same_cov & (~pc | ((uv_move <= FLAT_UV_TOL)
+                            & (np.abs(returned) <= FLAT_DEPTH_TOL)))
+    union = cov | plain["coverage"]
+    vm.flat_unchanged = float(ok[union].mean()) if union.any() else 1.0
+    vm.flat_uv_max = float(uv_move[pc].max()) if pc.any() else None
+    vm.flat_depth_max = float(np.abs(returned[cov]).max()) if cov.any() else None
+    vm.flat_coverage_diff_px = int((~same_cov).sum())
+
+
 def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np.ndarray],
                  stats: dict[str, Any], probe: dict[str, np.ndarray] | None,
                  plain: dict[str, np.ndarray] | None) -> ViewMeasure:
@@ -313,79 +416,19 @@ def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np
     vm = ViewMeasure(label=setting.label(), scene=scene.name, view=setting.view.name,
                      elevation=setting.view.elevation,
                      metrics={k: v for k, v in m.items() if k not in ("gpu_ms", "wall_ms")})
-    vm.covered_px = int(cov.sum())
     truth_quad = gt & inside
-    vm.truth_quad_px = int(truth_quad.sum())
-    vm.coverage = float((truth_quad & cov).sum() / max(vm.truth_quad_px, 1))
-    vm.loop_budget_px = int(stats.get("loop_budget_px", 0))
-    if probe is not None:
-        vm.nan_px = int((probe["coverage"] & ~cov).sum())
-        vm.shadow_nan_px = int((probe["coverage"] & cov
-                                & (probe["visibility"] != bufs["visibility"])).sum())
-
+    _measure_coverage(vm, gt, cov, truth_quad, bufs, stats, probe)
     texels = np.array([w, h], np.float64)
     err = metrics.uv_error_texels(bufs["uv"], truth.buffers["uv"], depth.shape)
-    if both.any():
-        vm.uv_p95 = float(np.percentile(err[both], 95))
-        vm.uv_mean = float(err[both].mean())
-    true_shift = (truth.buffers["uv"] - uv0) * texels
-    if truth_quad.any():
-        vm.no_parallax_p95 = float(np.percentile(np.hypot(true_shift[..., 0],
-                                                          true_shift[..., 1])[truth_quad], 95))
-    shift = (bufs["uv"] - uv0) * texels
-    big = both & inside & (np.hypot(true_shift[..., 0], true_shift[..., 1]) > 0.5)
-    if big.sum() >= 10:
-        ratio = (shift * true_shift).sum(-1)[big] / (true_shift * true_shift).sum(-1)[big]
-        vm.shift_ratio = float(np.median(ratio))
-
-    # depth reached
+    _measure_uv(vm, err, bufs["uv"], truth.buffers["uv"], uv0, texels, both, inside, truth_quad)
     d_truth = reference.sample_depth(depth, truth.buffers["uv"])
     returned = stats["ray_depth"]
-    deep = truth_quad & (d_truth >= DEEP_DEPTH)
-    vm.deep_px = int(deep.sum())
-    vm.deep_reached = int((deep & cov & (np.abs(returned - d_truth) <= DEEP_TOL)).sum())
-    if cov.any():
-        vm.deepest_returned = float(returned[cov].max())
-    if truth_quad.any():
-        vm.deepest_truth = float(d_truth[truth_quad].max())
-
-    # silhouettes inside the quad's outline
-    vm.sil_false_px = int((cov & ~gt).sum())
-    vm.sil_holes_in_px = int((truth_quad & ~cov).sum())
-    vm.sil_union_in_px = int((truth_quad | cov).sum())
-    vm.quad_false_px = int((inside & ~gt).sum())
-    vm.quad_union_px = int((truth_quad | inside).sum())
-
-    # cast shadows
-    if setting.shadows:
-        ev, t_dark, m_dark = shadow_masks(setting, truth.buffers, bufs, err)
-        vm.shadowed_px = int((ev & t_dark).sum())
-        vm.shadow_missed_px = int((ev & t_dark & ~m_dark).sum())
-        vm.shadow_false_px = int((ev & ~t_dark & m_dark).sum())
-        vm.shadow_dark_px = int((ev & m_dark).sum())
-
-    # cost
-    if cov.any():
-        fetches = bufs["fetches_view"] + bufs["fetches_light"]
-        vm.fetches_mean = float(fetches[cov].mean())
-        vm.fetches_view_max = float(bufs["fetches_view"][cov].max())
-        el = math.radians(setting.view.elevation)
-        if el < math.radians(89.0):
-            ray_texels = scene.depth_scale * max(h, w) / math.tan(el)
-            vm.layer_texels = float(ray_texels / max(vm.fetches_view_max - 1.0, 1.0))
-
-    # flat map: plain texturing, exactly
+    _measure_depth(vm, d_truth, returned, truth_quad, cov)
+    _measure_silhouettes(vm, gt, cov, truth_quad, inside)
+    _measure_shadows(vm, setting, truth.buffers, bufs, err)
+    _measure_cost(vm, setting, bufs, cov, depth.shape)
     if plain is not None:
-        same_cov = cov == plain["coverage"]
-        pc = plain["coverage"] & cov
-        uv_move = metrics.uv_error_texels(bufs["uv"], plain["uv"], depth.shape)
-        ok = same_cov & (~pc | ((uv_move <= FLAT_UV_TOL)
-                                & (np.abs(returned) <= FLAT_DEPTH_TOL)))
-        union = cov | plain["coverage"]
-        vm.flat_unchanged = float(ok[union].mean()) if union.any() else 1.0
-        vm.flat_uv_max = float(uv_move[pc].max()) if pc.any() else None
-        vm.flat_depth_max = float(np.abs(returned[cov]).max()) if cov.any() else None
-        vm.flat_coverage_diff_px = int((~same_cov).sum())
+        _measure_flat(vm, bufs, plain, returned, cov, depth.shape)
     return vm
 
 
@@ -468,8 +511,9 @@ def score_flat(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> flo
     return 1.0 if frac >= 0.999 else frac
 
 
-def score_parallax(c: Criterion, vs: list[ViewMeasure], all_views: list[ViewMeasure],
-                   res: CriterionResult) -> float:
+def _parallax_view_scores(vs: list[ViewMeasure], res: CriterionResult) -> dict[str, float]:
+    """Each view's score, by label: log-scaled from UV_FULL_P95 down to the error plain
+    texturing would make; 0 where the method covers under MIN_COVERAGE of the patch."""
     scores = {}
     for v in vs:
         if v.coverage < MIN_COVERAGE or v.uv_p95 is None:
@@ -479,19 +523,12 @@ def score_parallax(c: Criterion, vs: list[ViewMeasure], all_views: list[ViewMeas
                                 "scores 0.")
             continue
         scores[v.label] = log_score(v.uv_p95, UV_FULL_P95, v.no_parallax_p95 or 0.0)
-    res.measured = {
-        "uv_err_p95_texels": {v.label: _r(v.uv_p95) for v in vs},
-        "uv_err_mean_texels": {v.label: _r(v.uv_mean) for v in vs},
-        "full_at_texels": UV_FULL_P95,
-        "zero_at_texels": {v.label: _r(v.no_parallax_p95) for v in vs},
-        "shift_ratio": {v.label: _r(v.shift_ratio) for v in vs},
-        "coverage": {v.label: _r(v.coverage) for v in vs},
-        "view_scores": {k: _r(s) for k, s in scores.items()},
-    }
-    score = float(np.mean(list(scores.values()))) if scores else 0.0
-    if score >= 0.9:
-        return score
-    # the shift's length, from the truth: too short, too long, shrinking toward grazing
+    return scores
+
+
+def _shift_symptom(vs: list[ViewMeasure], all_views: list[ViewMeasure],
+                   res: CriterionResult) -> None:
+    """The shift's length, from the truth: too short, too long, shrinking toward grazing."""
     moderate = [v.shift_ratio for v in all_views
                 if v.view == "moderate" and v.scene in RELIEF_SCENES and v.shift_ratio is not None]
     grazing = [v.shift_ratio for v in all_views
@@ -518,32 +555,57 @@ def score_parallax(c: Criterion, vs: list[ViewMeasure], all_views: list[ViewMeas
             f"The parallax shift overshoots: x{r:.2f} of the truth's. The UV moves too far "
             "along the view ray, as single-step parallax mapping does wherever the depth "
             "changes along the ray.")
-    # how the march samples the ray
+
+
+def _march_symptom(vs: list[ViewMeasure], all_views: list[ViewMeasure],
+                   res: CriterionResult) -> None:
+    """How the march samples the ray at grazing views: one fetch, a step count pinned at
+    its top-down value, or layers over 2 texels long."""
+    tops = [v.fetches_view_max for v in all_views if v.view == "top"
+            and v.scene in RELIEF_SCENES and v.fetches_view_max is not None]
+    graz = [v for v in vs if v.fetches_view_max is not None and v.layer_texels is not None]
+    if not graz:
+        return
+    f_graz = max(v.fetches_view_max for v in graz)
+    layer = float(np.median([v.layer_texels for v in graz]))
+    f_top = max(tops) if tops else None
+    if f_graz <= 2:
+        res.symptoms.append(
+            "One height fetch per pixel on the view ray: the method does not march, "
+            "so it cannot find where the ray meets the surface; occlusion is missed "
+            "and the error grows at grazing views.")
+    elif f_top is not None and f_graz <= 1.25 * f_top and layer > 2.0:
+        res.symptoms.append(
+            f"The view march takes at most {f_graz:.0f} fetches at 15 degrees, about as "
+            f"many as looking straight down ({f_top:.0f}): a layer then spans about "
+            f"{layer:.1f} texels along the ray and the march steps over features. The "
+            "step count should grow toward grazing views (Tatarchuk 2006: "
+            "mix(max_steps, min_steps, viewTS.z)); is it pinned at its minimum?")
+    elif layer > 2.0:
+        res.symptoms.append(
+            f"At 15 degrees a layer of the view march spans about {layer:.1f} texels "
+            "along the ray: too coarse to resolve the relief; take more steps at "
+            "grazing views or refine the hit.")
+
+
+def score_parallax(c: Criterion, vs: list[ViewMeasure], all_views: list[ViewMeasure],
+                   res: CriterionResult) -> float:
+    scores = _parallax_view_scores(vs, res)
+    res.measured = {
+        "uv_err_p95_texels": {v.label: _r(v.uv_p95) for v in vs},
+        "uv_err_mean_texels": {v.label: _r(v.uv_mean) for v in vs},
+        "full_at_texels": UV_FULL_P95,
+        "zero_at_texels": {v.label: _r(v.no_parallax_p95) for v in vs},
+        "shift_ratio": {v.label: _r(v.shift_ratio) for v in vs},
+        "coverage": {v.label: _r(v.coverage) for v in vs},
+        "view_scores": {k: _r(s) for k, s in scores.items()},
+    }
+    score = float(np.mean(list(scores.values()))) if scores else 0.0
+    if score >= 0.9:
+        return score
+    _shift_symptom(vs, all_views, res)
     if c.name == "parallax_grazing":
-        tops = [v.fetches_view_max for v in all_views if v.view == "top"
-                and v.scene in RELIEF_SCENES and v.fetches_view_max is not None]
-        graz = [v for v in vs if v.fetches_view_max is not None and v.layer_texels is not None]
-        if graz:
-            f_graz = max(v.fetches_view_max for v in graz)
-            layer = float(np.median([v.layer_texels for v in graz]))
-            f_top = max(tops) if tops else None
-            if f_graz <= 2:
-                res.symptoms.append(
-                    "One height fetch per pixel on the view ray: the method does not march, "
-                    "so it cannot find where the ray meets the surface; occlusion is missed "
-                    "and the error grows at grazing views.")
-            elif f_top is not None and f_graz <= 1.25 * f_top and layer > 2.0:
-                res.symptoms.append(
-                    f"The view march takes at most {f_graz:.0f} fetches at 15 degrees, about as "
-                    f"many as looking straight down ({f_top:.0f}): a layer then spans about "
-                    f"{layer:.1f} texels along the ray and the march steps over features. The "
-                    "step count should grow toward grazing views (Tatarchuk 2006: "
-                    "mix(max_steps, min_steps, viewTS.z)); is it pinned at its minimum?")
-            elif layer > 2.0:
-                res.symptoms.append(
-                    f"At 15 degrees a layer of the view march spans about {layer:.1f} texels "
-                    "along the ray: too coarse to resolve the relief; take more steps at "
-                    "grazing views or refine the hit.")
+        _march_symptom(vs, all_views, res)
     if not res.symptoms:
         worst = max(vs, key=lambda v: v.uv_p95 or 0.0)
         res.symptoms.append(
@@ -765,6 +827,83 @@ def _provenance() -> dict[str, Any]:
     return provenance()
 
 
+class _ZeroGrade(Exception):
+    """A method that scores zero during the suite: its status and the message to show."""
+
+    def __init__(self, status: str, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def _render_or_zero(setting: drive.Setting, method: str,
+                    cache: Cache) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(buffers, stats) of the method on one setting; _ZeroGrade where it does not compile,
+    is refused or cannot be rendered."""
+    import pom_gl
+
+    try:
+        return drive.render_pom(setting, method, {}, cache)
+    except pom_gl.ShaderCompileError as exc:
+        raise _ZeroGrade("does not compile", f"Does not compile:\n{exc}") from exc
+    except pom_gl.MethodRefused as exc:
+        raise _ZeroGrade("refused", str(exc)) from exc
+    except pom_gl.ShaderError as exc:
+        raise _ZeroGrade("refused", f"Cannot be rendered: {exc}") from exc
+
+
+def _measure_suite(method: str, path: Path | None, cache: Cache, images: bool
+                   ) -> tuple[list[ViewMeasure], dict[str, dict[str, np.ndarray]], list[str]]:
+    """(views, image strips by label when ``images``, messages): the method rendered and
+    measured on every setting of the suite, with the NaN probe and, on the flat map, plain
+    texturing beside it. _ZeroGrade where a render fails."""
+    import pom_gl
+
+    views: list[ViewMeasure] = []
+    strips: dict[str, dict[str, np.ndarray]] = {}
+    messages: list[str] = []
+    with tempfile.TemporaryDirectory(prefix="pom-grade-") as tmp:
+        probe_file = write_probe(path, Path(tmp)) if path is not None else None
+        if probe_file is None:
+            messages.append("NaN probe skipped: the file's name cannot be #included.")
+        for setting in suite_settings():
+            truth = drive.truth_of(setting, cache)
+            bufs, stats = _render_or_zero(setting, method, cache)
+            probe = None
+            if probe_file is not None:
+                try:
+                    probe, _ = drive.render_pom(setting, str(probe_file), {}, cache)
+                except pom_gl.ShaderError as exc:
+                    messages.append(f"NaN probe failed to build ({exc}); NaN not checked.")
+                    probe_file = None
+            plain = None
+            if setting.scene.name == FLAT_SCENE:
+                plain, _ = drive.render_pom(setting, "flat", {}, cache)
+            vm = measure_view(setting, cache, truth, bufs, stats, probe, plain)
+            views.append(vm)
+            if images:
+                strips[vm.label] = _images(setting, cache, truth, bufs)
+    return views, strips, messages
+
+
+def _suite_messages(views: list[ViewMeasure]) -> list[str]:
+    """The page's messages on NaN, Inf and loops that did not end, summed over the views."""
+    messages = []
+    nan = sum(v.nan_px for v in views)
+    if nan:
+        messages.append(f"parallax() returned NaN or Inf at {nan} pixels (those fragments are "
+                        "discarded): every criterion measured on such a view scores zero.")
+    snan = sum(v.shadow_nan_px for v in views)
+    if snan:
+        messages.append(f"shadow() returned NaN or Inf at {snan} pixels.")
+    loops = sum(v.loop_budget_px for v in views)
+    if loops:
+        messages.append(f"A loop did not end at {loops} pixels: pom_gl stopped it after "
+                        "POM_LOOP_BUDGET = 4096 iterations. Every loop must advance toward "
+                        "its exit; every criterion measured on such a view scores zero.")
+    return messages
+
+
 def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -> Grade:
     """Grade one method (a built-in name or a .glsl path) on the fixed suite; with
     ``out_dir``, also write the feedback page, its images and ``grade.json`` there."""
@@ -784,53 +923,12 @@ def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -
         g = _zero_grade(shown, name, "refused", f"Method file cannot be composed: {exc}")
         return _finish(g, out_dir, t0)
 
-    views: list[ViewMeasure] = []
-    strips: dict[str, dict[str, np.ndarray]] = {}
-    messages: list[str] = []
-    with tempfile.TemporaryDirectory(prefix="pom-grade-") as tmp:
-        probe_file = write_probe(path, Path(tmp)) if path is not None else None
-        if probe_file is None:
-            messages.append("NaN probe skipped: the file's name cannot be #included.")
-        for setting in suite_settings():
-            truth = drive.truth_of(setting, cache)
-            try:
-                bufs, stats = drive.render_pom(setting, method, {}, cache)
-            except pom_gl.ShaderCompileError as exc:
-                g = _zero_grade(shown, name, "does not compile", f"Does not compile:\n{exc}")
-                return _finish(g, out_dir, t0)
-            except pom_gl.MethodRefused as exc:
-                g = _zero_grade(shown, name, "refused", str(exc))
-                return _finish(g, out_dir, t0)
-            except pom_gl.ShaderError as exc:
-                g = _zero_grade(shown, name, "refused", f"Cannot be rendered: {exc}")
-                return _finish(g, out_dir, t0)
-            probe = None
-            if probe_file is not None:
-                try:
-                    probe, _ = drive.render_pom(setting, str(probe_file), {}, cache)
-                except pom_gl.ShaderError as exc:
-                    messages.append(f"NaN probe failed to build ({exc}); NaN not checked.")
-                    probe_file = None
-            plain = None
-            if setting.scene.name == FLAT_SCENE:
-                plain, _ = drive.render_pom(setting, "flat", {}, cache)
-            vm = measure_view(setting, cache, truth, bufs, stats, probe, plain)
-            views.append(vm)
-            if out_dir is not None:
-                strips[vm.label] = _images(setting, cache, truth, bufs)
+    try:
+        views, strips, messages = _measure_suite(method, path, cache, out_dir is not None)
+    except _ZeroGrade as z:
+        return _finish(_zero_grade(shown, name, z.status, z.message), out_dir, t0)
     criteria = score_criteria(views)
-    nan = sum(v.nan_px for v in views)
-    if nan:
-        messages.append(f"parallax() returned NaN or Inf at {nan} pixels (those fragments are "
-                        "discarded): every criterion measured on such a view scores zero.")
-    snan = sum(v.shadow_nan_px for v in views)
-    if snan:
-        messages.append(f"shadow() returned NaN or Inf at {snan} pixels.")
-    loops = sum(v.loop_budget_px for v in views)
-    if loops:
-        messages.append(f"A loop did not end at {loops} pixels: pom_gl stopped it after "
-                        "POM_LOOP_BUDGET = 4096 iterations. Every loop must advance toward "
-                        "its exit; every criterion measured on such a view scores zero.")
+    messages += _suite_messages(views)
     g = Grade(file=shown, method=name, status="graded",
               total=round(sum(c.points for c in criteria), 1), max_total=MAX_TOTAL,
               criteria=criteria, messages=messages, views=views)
