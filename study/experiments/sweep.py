@@ -303,6 +303,60 @@ class GroupResult:
     misses: dict[str, int]
 
 
+def _group_truth(setting: drive.Setting, cache: Cache, stats: RunStats):
+    """The setting's truth (cached or traced), its seconds added to ``stats`` as "truth"
+    and, when traced now, the tessellation's as "mesh"."""
+    t0 = time.perf_counter()
+    n_before = cache.misses["truth"]
+    truth = drive.truth_of(setting, cache)
+    dt = time.perf_counter() - t0
+    if cache.misses["truth"] > n_before:
+        stats.truths += 1
+        mesh_s = float(truth.meta.get("timing_s", {}).get("mesh", 0.0))
+        stats.add("mesh", mesh_s)
+        dt -= mesh_s
+    stats.add("truth", dt)
+    return truth
+
+
+def _render_row(setting: drive.Setting, job: Job, truth, cache: Cache, stats: RunStats,
+                out_dir: Path, write_images: bool, commit: str | None,
+                depth_shape: tuple[int, int]) -> dict[str, Any]:
+    """One job rendered and scored against the truth: its row (identity, metrics,
+    provenance, angle bins on a curved scene), its error strip written under
+    ``out_dir/images`` when ``write_images``; each stage's seconds added to ``stats``."""
+    from study.core.variant import active_variant
+
+    t0 = time.perf_counter()
+    bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
+    stats.add("gl", time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    m = drive.score(setting, truth, bufs, cache, timing={
+        "wall_ms": rstats.get("wall_ms"),
+        "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None})
+    stats.add("metrics", time.perf_counter() - t0)
+    row = _json_safe({
+        **_identity(setting, job, rstats.get("params", job.params_dict())),
+        **m,
+        "git_commit": commit,
+        "package_version": __version__,
+        "gl_renderer": rstats.get("gl_renderer"),
+        "mitsuba_variant": truth.meta.get("mitsuba_variant", active_variant().name),
+    })
+    if setting.curved:
+        t0 = time.perf_counter()
+        row["angle_bins"] = angle_rows(setting, job, truth, bufs, cache)
+        stats.add("angles", time.perf_counter() - t0)
+    if write_images:
+        t0 = time.perf_counter()
+        img = out_dir / "images" / setting.scene.name / \
+            f"{setting.view.name}__{row['light'] or 'nolight'}" / \
+            f"{job.label.replace(' ', '_')}.png"
+        buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape))
+        stats.add("images", time.perf_counter() - t0)
+    return row
+
+
 def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Path,
               write_images: bool = True, commit: str | None = None,
               on_render: Callable[[Job, bool], None] | None = None) -> GroupResult:
@@ -310,8 +364,6 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
 
     ``on_render(job, computed)`` is called after each job (progress, interruption tests).
     """
-    from study.core.variant import active_variant
-
     stats = RunStats()
     hits0, misses0 = dict(cache.hits), dict(cache.misses)
     t0 = time.perf_counter()
@@ -331,43 +383,9 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             continue
         cache.misses["row"] += 1
         if truth is None:
-            t0 = time.perf_counter()
-            n_before = cache.misses["truth"]
-            truth = drive.truth_of(setting, cache)
-            dt = time.perf_counter() - t0
-            if cache.misses["truth"] > n_before:
-                stats.truths += 1
-                mesh_s = float(truth.meta.get("timing_s", {}).get("mesh", 0.0))
-                stats.add("mesh", mesh_s)
-                dt -= mesh_s
-            stats.add("truth", dt)
-        t0 = time.perf_counter()
-        bufs, rstats = drive.render_pom(setting, job.method, job.params_dict(), cache)
-        stats.add("gl", time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        m = drive.score(setting, truth, bufs, cache, timing={
-            "wall_ms": rstats.get("wall_ms"),
-            "gpu_ms": rstats.get("gpu_ms") if rstats.get("gpu_ms_meaningful") else None})
-        stats.add("metrics", time.perf_counter() - t0)
-        row = _json_safe({
-            **_identity(setting, job, rstats.get("params", job.params_dict())),
-            **m,
-            "git_commit": commit,
-            "package_version": __version__,
-            "gl_renderer": rstats.get("gl_renderer"),
-            "mitsuba_variant": truth.meta.get("mitsuba_variant", active_variant().name),
-        })
-        if setting.curved:
-            t0 = time.perf_counter()
-            row["angle_bins"] = angle_rows(setting, job, truth, bufs, cache)
-            stats.add("angles", time.perf_counter() - t0)
-        if write_images:
-            t0 = time.perf_counter()
-            img = out_dir / "images" / setting.scene.name / \
-                f"{setting.view.name}__{row['light'] or 'nolight'}" / \
-                f"{job.label.replace(' ', '_')}.png"
-            buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape))
-            stats.add("images", time.perf_counter() - t0)
+            truth = _group_truth(setting, cache, stats)
+        row = _render_row(setting, job, truth, cache, stats, out_dir, write_images, commit,
+                          depth_shape)
         cache.save_json("row", key, row)
         rows.append(row)
         stats.renders += 1
