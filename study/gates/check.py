@@ -524,6 +524,71 @@ def _print_table(table: str, out_dir: Path) -> bool:
     return True
 
 
+def _update_baseline(baseline_path: Path, measured: Measured, run_line: str, out_dir: Path) -> int:
+    """``check --update``: rewrite the baseline from this run and print what moved against
+    the old one (or that there was none). Returns the exit status, 0."""
+    old = {}
+    if baseline_path.exists():
+        old = load_baseline(baseline_path)["rows"]
+    changes = compare(old, measured.rows) if old else []
+    write_baseline(baseline_path, measured.rows)
+    print(f"pom-study check --update: {run_line}")
+    if not old:
+        print(f"no earlier baseline; wrote {baseline_path} with {len(measured.rows)} renders")
+        return 0
+    counts = summarize(changes)
+    if not _print_table(format_changes(changes), out_dir):
+        print("no value moved beyond its tolerance")
+    print(f"diff against the old baseline: {counts['worse']} worse, {counts['better']} "
+          f"better, {counts['within']} within tolerance, {counts['new']} new renders, "
+          f"{counts['missing']} removed")
+    print(f"wrote {baseline_path} ({len(measured.rows)} renders); commit it with the change")
+    return 0
+
+
+def _print_failure(changes: list[Change], failing: list[Change], cache: Cache, out_dir: Path,
+                   method_files: dict[str, Path], baseline_path: Path) -> None:
+    """The failing gate's tail: the error strips written for the failing renders and the
+    FAIL line saying how to update the baseline if the change is intended."""
+    images = write_failure_images(changes, cache, out_dir, method_files)
+    if images:
+        print(f"wrote {len(images)} error strips (truth | method | UV error | silhouette) "
+              f"to {out_dir}/")
+    keys = sorted({c.key for c in failing})
+    print(f"FAIL: {len(failing)} values in {len(keys)} renders regressed. If the change "
+          "is intended, run `pom-study check --update` and commit "
+          f"{baseline_path.relative_to(REPO_ROOT) if baseline_path.is_relative_to(REPO_ROOT) else baseline_path}.")
+
+
+def _compare_baseline(baseline_path: Path, measured: Measured, run_line: str, cache: Cache,
+                      out_dir: Path, method_files: dict[str, Path], t0: float) -> int:
+    """The gate itself: compare this run with the baseline, print the table of changes
+    and the counts, and on a regression the error strips. Returns the exit status."""
+    data = load_baseline(baseline_path)
+    changes = compare(data["rows"], measured.rows)
+    counts = summarize(changes)
+    failing = [c for c in changes if c.fails]
+    print(f"pom-study check: {run_line}, against {baseline_path}")
+    then = data.get("written_by", {})
+    now = provenance()
+    for k in ("gl_renderer", "mitsuba_variant"):
+        if then.get(k) and then.get(k) != now[k]:
+            print(f"note: the baseline was written with {k} {then[k]!r}, this run uses "
+                  f"{now[k]!r}; differences within tolerance are expected")
+    _print_table(format_changes(changes), out_dir)
+    n_values = sum(len(r) for r in measured.rows.values())
+    print(f"{n_values} values compared: {counts['worse']} worse, {counts['better']} better, "
+          f"{counts['within']} within tolerance, {counts['missing']} renders missing, "
+          f"{counts['new']} new, {counts['emptied'] + counts['filled']} metrics that "
+          "stopped or started applying")
+    if failing:
+        _print_failure(changes, failing, cache, out_dir, method_files, baseline_path)
+        print(f"check took {time.perf_counter() - t0:.1f} s")
+        return 1
+    print(f"PASS ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 def main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     method_files = parse_method_files(args.method_file)
@@ -545,54 +610,8 @@ def main(args) -> int:
         print(f"note: {note}")
     run_line = (f"{len(measured.rows)} renders ({measured.rendered} rendered, "
                 f"{measured.cached} from cache) in {measured.seconds:.1f} s")
-
     if args.update:
-        old = {}
-        if baseline_path.exists():
-            old = load_baseline(baseline_path)["rows"]
-        changes = compare(old, measured.rows) if old else []
-        write_baseline(baseline_path, measured.rows)
-        print(f"pom-study check --update: {run_line}")
-        if not old:
-            print(f"no earlier baseline; wrote {baseline_path} with {len(measured.rows)} renders")
-            return 0
-        counts = summarize(changes)
-        if not _print_table(format_changes(changes), Path(args.out)):
-            print("no value moved beyond its tolerance")
-        print(f"diff against the old baseline: {counts['worse']} worse, {counts['better']} "
-              f"better, {counts['within']} within tolerance, {counts['new']} new renders, "
-              f"{counts['missing']} removed")
-        print(f"wrote {baseline_path} ({len(measured.rows)} renders); commit it with the change")
-        return 0
-
-    data = load_baseline(baseline_path)
-    changes = compare(data["rows"], measured.rows)
-    counts = summarize(changes)
-    failing = [c for c in changes if c.fails]
-    print(f"pom-study check: {run_line}, against {baseline_path}")
-    then = data.get("written_by", {})
-    now = provenance()
-    for k in ("gl_renderer", "mitsuba_variant"):
-        if then.get(k) and then.get(k) != now[k]:
-            print(f"note: the baseline was written with {k} {then[k]!r}, this run uses "
-                  f"{now[k]!r}; differences within tolerance are expected")
-    _print_table(format_changes(changes), Path(args.out))
-    n_values = sum(len(r) for r in measured.rows.values())
-    print(f"{n_values} values compared: {counts['worse']} worse, {counts['better']} better, "
-          f"{counts['within']} within tolerance, {counts['missing']} renders missing, "
-          f"{counts['new']} new, {counts['emptied'] + counts['filled']} metrics that "
-          "stopped or started applying")
-    if failing:
-        images = write_failure_images(changes, cache, Path(args.out), method_files)
-        if images:
-            print(f"wrote {len(images)} error strips (truth | method | UV error | silhouette) "
-                  f"to {Path(args.out)}/")
-        keys = sorted({c.key for c in failing})
-        print(f"FAIL: {len(failing)} values in {len(keys)} renders regressed. If the change "
-              "is intended, run `pom-study check --update` and commit "
-              f"{baseline_path.relative_to(REPO_ROOT) if baseline_path.is_relative_to(REPO_ROOT) else baseline_path}.")
-        print(f"check took {time.perf_counter() - t0:.1f} s")
-        return 1
-    print(f"PASS ({time.perf_counter() - t0:.1f} s)")
-    return 0
+        return _update_baseline(baseline_path, measured, run_line, Path(args.out))
+    return _compare_baseline(baseline_path, measured, run_line, cache, Path(args.out),
+                             method_files, t0)
 
