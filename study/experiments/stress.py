@@ -426,9 +426,10 @@ def _texels(duv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return np.hypot(duv[..., 0] * w, duv[..., 1] * h)
 
 
-def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
-                 geo: Geometry, shape: tuple[int, int], exact: dict | None) -> dict[str, Any]:
-    """The per-render checks (everything but error growth and drift)."""
+def _buffer_masks(bufs: dict[str, np.ndarray], stats: dict[str, Any]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(nonfinite, uncovered but nonzero, UV outside [0,1]^2 where covered), each (H, W)
+    bool, over the float buffers and the returned ray depth."""
     cov = bufs["coverage"]
     nonfinite = np.zeros(cov.shape, bool)
     for name in FLOAT_BUFFERS:
@@ -443,9 +444,14 @@ def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
         uncovered_nonzero |= nz & ~cov
     uv = bufs["uv"].astype(np.float64)
     outside = cov & np.any((uv < -1e-6) | (uv > 1 + 1e-6) | ~np.isfinite(uv), axis=-1)
+    return nonfinite, uncovered_nonzero, outside
 
-    # on the footprint: distance from the segment uv0 -> uv0 - delta, in texels
-    on = cov & geo.inside & ~nonfinite
+
+def _off_ray(uv: np.ndarray, on: np.ndarray, case: Case, geo: Geometry,
+             shape: tuple[int, int]) -> tuple[np.ndarray, float, np.ndarray]:
+    """(distance in texels from the segment uv0 -> uv0 - delta at each pixel ``on`` the
+    footprint, the footprint's longest segment in texels, which distances are off the ray
+    beyond the tolerance). uv (H, W, 2) float64, on (H, W) bool."""
     seg = -geo.delta[on]
     rel = uv[on] - geo.uv0[on]
     length2 = np.maximum((seg ** 2).sum(-1), 1e-300)
@@ -455,8 +461,44 @@ def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
     foot_max = float(foot.max()) if foot.size else 0.0
     tol = OFF_RAY_TEXELS + 1e-5 * _texels(seg, shape) + (
         2 * F16_EPS * max(shape) if case.targets == "f16" else 0.0)
-    off_ray = dist > tol
+    return dist, foot_max, dist > tol
 
+
+def _exact_errors(uv: np.ndarray, cov: np.ndarray, nonfinite: np.ndarray, exact: dict,
+                  shape: tuple[int, int]) -> dict[str, Any]:
+    """UV error in texels (mean, p95, max) against the exact hit where both cover, and the
+    pixels whose coverage differs."""
+    both = cov & exact["covered"] & ~nonfinite
+    err = _texels(uv[both] - exact["uv"][both], shape)
+    return {
+        "uv_err_mean": float(err.mean()) if err.size else None,
+        "uv_err_p95": float(np.percentile(err, 95)) if err.size else None,
+        "uv_err_max": float(err.max()) if err.size else None,
+        "coverage_mismatch_px": int((cov != exact["covered"]).sum()),
+    }
+
+
+def _render_problems(row: dict[str, Any]) -> list[str]:
+    """One line per failed invariant of a render's row."""
+    problems = []
+    if row["nonfinite_px"]:
+        problems.append(f"nonfinite: {row['nonfinite_px']} px")
+    if row["uncovered_nonzero_px"]:
+        problems.append(f"uncovered_nonzero: {row['uncovered_nonzero_px']} px")
+    if row["uv_outside_px"]:
+        problems.append(f"uv_outside: {row['uv_outside_px']} px")
+    if row["off_ray_px"]:
+        problems.append(f"off_ray: {row['off_ray_px']} px, up to {row['off_ray_max']:.3g} texels")
+    return problems
+
+
+def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
+                 geo: Geometry, shape: tuple[int, int], exact: dict | None) -> dict[str, Any]:
+    """The per-render checks (everything but error growth and drift)."""
+    cov = bufs["coverage"]
+    nonfinite, uncovered_nonzero, outside = _buffer_masks(bufs, stats)
+    uv = bufs["uv"].astype(np.float64)
+    dist, foot_max, off_ray = _off_ray(uv, cov & geo.inside & ~nonfinite, case, geo, shape)
     row: dict[str, Any] = {
         "covered_px": int(cov.sum()),
         "nonfinite_px": int(nonfinite.sum()),
@@ -471,24 +513,8 @@ def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
         "wall_ms": float(stats.get("wall_ms", float("nan"))),
     }
     if exact is not None:
-        both = cov & exact["covered"] & ~nonfinite
-        err = _texels(uv[both] - exact["uv"][both], shape)
-        row.update({
-            "uv_err_mean": float(err.mean()) if err.size else None,
-            "uv_err_p95": float(np.percentile(err, 95)) if err.size else None,
-            "uv_err_max": float(err.max()) if err.size else None,
-            "coverage_mismatch_px": int((cov != exact["covered"]).sum()),
-        })
-    problems = []
-    if row["nonfinite_px"]:
-        problems.append(f"nonfinite: {row['nonfinite_px']} px")
-    if row["uncovered_nonzero_px"]:
-        problems.append(f"uncovered_nonzero: {row['uncovered_nonzero_px']} px")
-    if row["uv_outside_px"]:
-        problems.append(f"uv_outside: {row['uv_outside_px']} px")
-    if row["off_ray_px"]:
-        problems.append(f"off_ray: {row['off_ray_px']} px, up to {row['off_ray_max']:.3g} texels")
-    row["problems"] = problems
+        row.update(_exact_errors(uv, cov, nonfinite, exact, shape))
+    row["problems"] = _render_problems(row)
     return row
 
 
