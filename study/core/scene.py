@@ -247,20 +247,9 @@ def _named_list(items: Any, schema: dict[str, Field], where: str, cls: type) -> 
     return tuple(out)
 
 
-def parse_scene(data: dict[str, Any], path: Path) -> Scene:
-    """Validate the parsed TOML ``data`` of the scene file ``path``."""
-    where = str(path)
-    top = check_table(
-        {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
-    )
-    name = _safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
-        path.stem, f"{where}: name (from the file name; set `name = ...`)")
-
-    if "heightfield" not in data:
-        raise SceneError(f"{where}: missing required table [heightfield]")
-    hf_raw = data["heightfield"]
-    hf = check_table(hf_raw, HEIGHTFIELD_KEYS, f"{where}: heightfield", extra=("params",))
-    source = _exactly_one(hf, ("generator", "file", "texture"), f"{where}: heightfield")
+def _heightfield_params(hf: dict[str, Any], source: str, where: str) -> dict[str, Any]:
+    """The generator's validated parameters (empty for a file or a texture); SceneError for
+    an unknown generator, a bad parameter, or parameters without a generator."""
     params: dict[str, Any] = {}
     if source == "generator":
         from study.core import heightfield as hfmod
@@ -280,21 +269,37 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
             raise SceneError(str(exc)) from None
     elif hf.get("params"):
         raise SceneError(f"{where}: heightfield.params only applies to a generator")
+    return params
+
+
+def _parse_heightfield(data: dict[str, Any], path: Path, invert: bool,
+                       where: str) -> HeightfieldSpec:
+    """The required [heightfield] table: exactly one of generator, file or texture."""
+    if "heightfield" not in data:
+        raise SceneError(f"{where}: missing required table [heightfield]")
+    hf_raw = data["heightfield"]
+    hf = check_table(hf_raw, HEIGHTFIELD_KEYS, f"{where}: heightfield", extra=("params",))
+    source = _exactly_one(hf, ("generator", "file", "texture"), f"{where}: heightfield")
+    params = _heightfield_params(hf, source, where)
     if source == "texture" and hf["texture"] not in PHOTO_TEXTURES:
         raise SceneError(
             f"{where}: heightfield.texture = {fmt_value(hf['texture'])}: expected one of "
             f"{', '.join(PHOTO_TEXTURES)}"
         )
-    spec = HeightfieldSpec(
+    return HeightfieldSpec(
         generator=hf["generator"],
         file=_resolve_file(path, hf["file"], f"{where}: heightfield.file") if hf["file"] else None,
         texture=hf["texture"],
         resolution=hf["resolution"],
         seed=hf["seed"],
         params=tuple(sorted(params.items())),
-        invert=top["invert"],
+        invert=invert,
     )
 
+
+def _parse_albedo(data: dict[str, Any], path: Path, where: str) -> AlbedoSpec:
+    """The [albedo] table (default: constant 0.8 gray): exactly one of constant, checker,
+    file or texture."""
     al = check_table(data.get("albedo", {"constant": [0.8, 0.8, 0.8]}), ALBEDO_KEYS,
                       f"{where}: albedo")
     _exactly_one(al, ("constant", "checker", "file", "texture"), f"{where}: albedo")
@@ -303,15 +308,18 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
             f"{where}: albedo.texture = {fmt_value(al['texture'])}: expected one of "
             f"{', '.join(PHOTO_TEXTURES)}"
         )
-    albedo = AlbedoSpec(
+    return AlbedoSpec(
         constant=al["constant"],
         checker=al["checker"],
         file=_resolve_file(path, al["file"], f"{where}: albedo.file") if al["file"] else None,
         texture=al["texture"],
     )
 
-    exercises = Exercises(**check_table(data.get("exercises", {}), EXERCISE_KEYS,
-                                         f"{where}: exercises"))
+
+def _parse_views_lights(data: dict[str, Any], exercises: Exercises,
+                        where: str) -> tuple[tuple[View, ...], tuple[Light, ...]]:
+    """(views, lights): at least one view, and the lights the exercises need (shadows and
+    image metrics need one, soft shadows one with angular_radius > 0)."""
     if "views" not in data:
         raise SceneError(f"{where}: missing required [[views]] (at least one view)")
     views = _named_list(data["views"], VIEW_KEYS, f"{where}: views", View)
@@ -327,6 +335,22 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         raise SceneError(
             f"{where}: exercises.soft_shadows needs a light with angular_radius > 0"
         )
+    return views, lights
+
+
+def parse_scene(data: dict[str, Any], path: Path) -> Scene:
+    """Validate the parsed TOML ``data`` of the scene file ``path``."""
+    where = str(path)
+    top = check_table(
+        {k: v for k, v in data.items() if k not in SCENE_TABLES}, SCENE_KEYS, where
+    )
+    name = _safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
+        path.stem, f"{where}: name (from the file name; set `name = ...`)")
+    spec = _parse_heightfield(data, path, top["invert"], where)
+    albedo = _parse_albedo(data, path, where)
+    exercises = Exercises(**check_table(data.get("exercises", {}), EXERCISE_KEYS,
+                                         f"{where}: exercises"))
+    views, lights = _parse_views_lights(data, exercises, where)
     surface = parse_surface(data.get("surface", {}), where)
     if surface.curved and exercises.image_metrics and surface.tiling != (1.0, 1.0):
         raise SceneError(f"{where}: exercises.image_metrics = true: expected false on a tiled "
