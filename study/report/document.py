@@ -621,6 +621,110 @@ def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
 # -- the report --------------------------------------------------------------------------
 
 
+def _section_findings(doc: Doc, df, preset, cache: Cache, figs: Path) -> Path:
+    """The "Findings" bullets (with the shadow breakdown and what a method's own normal
+    costs); returns the error-against-cost figure, drawn first for its Pareto front."""
+    path, front = fig_error_vs_cost(df, figs)
+    doc.h(2, "Findings")
+    words = findings(df, front)
+    breakdown = shadow_breakdown(df)
+    if breakdown:
+        words.append(breakdown)
+    normal_cost = method_normal_cost(preset, cache)
+    if normal_cost:
+        words.append(normal_cost)
+    doc.bullets(words)
+    return path
+
+
+def _section_error_figures(doc: Doc, df, figs: Path, floor, cost_fig: Path, report_dir: Path,
+                           rep_cmd: str) -> None:
+    """The three figure sections: error against step count, against cost, against view
+    elevation."""
+    doc.h(2, "Error against step count")
+    doc.figure(str(fig_error_vs_steps(df, figs, floor).relative_to(report_dir)),
+               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
+               "dashed lines: methods without a search; grey band: the measured shadow floor "
+               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
+               "UV is within a texel of the truth's, so for the methods without a search it "
+               "covers little more than the top of the relief and is not comparable. The hard "
+               "shadows' disagreement is split into occlusion (both renderers face the light; "
+               "does the light ray escape?) and terminator (they disagree on facing it): the "
+               "first converges with the light march, the second is set by the normals.",
+               rep_cmd)
+    doc.h(2, "Error against cost")
+    doc.figure(str(cost_fig.relative_to(report_dir)),
+               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
+               "time (llvmpipe, noisy), with the Pareto frontier.", rep_cmd)
+    doc.h(2, "Error against view elevation")
+    doc.figure(str(fig_error_vs_elevation(df, figs).relative_to(report_dir)),
+               "Error against elevation at 16 steps, down to grazing.", rep_cmd)
+
+
+def _section_steps_and_strips(doc: Doc, df, preset, cache: Cache, figs: Path,
+                              report_dir: Path, rep_cmd: str) -> None:
+    """The "Steps needed" section (one table per UV threshold) and "What the errors look like" (the
+    error strips of the settings where POM at 8 steps shows each kind of error most)."""
+    doc.h(2, "Steps needed")
+    for th in THRESHOLDS:
+        header, rows = table_steps_needed(df, th)
+        doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
+              "elevation (worst case over scenes, azimuths, lights):")
+        doc.table(header, rows)
+
+    doc.h(2, "What the errors look like")
+    for case in pick_strip_cases(df):
+        try:
+            p = fig_strip(case, preset, cache, figs)
+        except (StopIteration, KeyError):
+            continue
+        doc.figure(str(p.relative_to(report_dir)),
+                   f"{case.kind}: the setting where POM at 8 steps shows it most "
+                   f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
+                   rep_cmd)
+
+
+def _section_floor(doc: Doc, floor) -> None:
+    """The "The reference floor" section: how well the truth mesh, the surface function and GL agree,
+    and the table of it per setting (nothing but the heading without a floor table)."""
+    doc.h(2, "The reference floor")
+    if floor is not None and len(floor):
+        doc.p("How well the references agree with the surface function and with each other: "
+              f"the truth mesh deviates from the bilinear surface by at most "
+              f"{fmt(floor['mesh_floor_max'].max())} depth units (mean "
+              f"{fmt(floor['mesh_floor_mean'].mean())}); the same mesh drawn as GL geometry "
+              f"disagrees with Mitsuba's coverage on at most "
+              f"{int(floor['gl_mesh_coverage_mismatch'].max())} pixels of a view "
+              f"(p95 UV difference at most {fmt(floor['gl_mesh_uv_p95'].max())} texels). "
+              "Errors below these are not resolved by this study.")
+        doc.table(["scene", "view", "light", "faces", "mesh floor max", "mesh floor mean",
+                   "truth px", "GL mesh mismatch px", "GL mesh UV p95"],
+                  [[r["scene"], r["view"], r["light"], int(r["mesh_faces"]),
+                    r["mesh_floor_max"], r["mesh_floor_mean"], int(r["truth_covered_px"]),
+                    int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
+                   for _, r in floor.iterrows()])
+
+
+def _section_environment(doc: Doc, df, run: dict, results_dir: Path) -> None:
+    """The "Environment" section: Mitsuba variant, GL renderer, commit, versions, the run's counts and
+    stage timings, where the results are."""
+    doc.h(2, "Environment")
+    versions = run.get("versions", {})
+    doc.bullets([
+        f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "
+        f"({run.get('variant_reason', '')})",
+        f"GL renderer: `{run.get('gl_renderer', df['gl_renderer'].iloc[0])}` (frame times on "
+        "llvmpipe are CPU times, useful only as ratios; GPU timer queries are recorded only "
+        "where they mean something)",
+        f"git commit `{run.get('git_commit')}`, pom-study {run.get('package_version')}",
+        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        f"run: {run.get('renders_done', '?')} renders done, {run.get('rows_from_cache', '?')} "
+        f"rows from the cache, {run.get('seconds_total', '?')} s; stages (s): "
+        + ", ".join(f"{k} {v}" for k, v in run.get("seconds_by_stage", {}).items()),
+        f"results: `{results_dir}/results.parquet`, `results.csv`, `floor.csv`, `run.json`",
+    ])
+
+
 def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
                  preset_name: str | None = None, run_info: dict | None = None) -> Path:
     """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results.
@@ -651,93 +755,14 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
           "Every render is compared per pixel with a Mitsuba 3 ray trace of the same "
           "heightfield displaced into a mesh by pymeshlab, from the same camera. "
           f"Made by `{run_cmd}`; this page by `{rep_cmd}`.")
-
-    path, front = fig_error_vs_cost(df, figs)
-    doc.h(2, "Findings")
-    words = findings(df, front)
-    breakdown = shadow_breakdown(df)
-    if breakdown:
-        words.append(breakdown)
-    normal_cost = method_normal_cost(preset, cache)
-    if normal_cost:
-        words.append(normal_cost)
-    doc.bullets(words)
-
-    doc.h(2, "Error against step count")
-    doc.figure(str(fig_error_vs_steps(df, figs, floor).relative_to(report_dir)),
-               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
-               "dashed lines: methods without a search; grey band: the measured shadow floor "
-               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
-               "UV is within a texel of the truth's, so for the methods without a search it "
-               "covers little more than the top of the relief and is not comparable. The hard "
-               "shadows' disagreement is split into occlusion (both renderers face the light; "
-               "does the light ray escape?) and terminator (they disagree on facing it): the "
-               "first converges with the light march, the second is set by the normals.",
-               rep_cmd)
-    doc.h(2, "Error against cost")
-    doc.figure(str(path.relative_to(report_dir)),
-               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
-               "time (llvmpipe, noisy), with the Pareto frontier.", rep_cmd)
-    doc.h(2, "Error against view elevation")
-    doc.figure(str(fig_error_vs_elevation(df, figs).relative_to(report_dir)),
-               "Error against elevation at 16 steps, down to grazing.", rep_cmd)
-
-    doc.h(2, "Steps needed")
-    for th in THRESHOLDS:
-        header, rows = table_steps_needed(df, th)
-        doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
-              "elevation (worst case over scenes, azimuths, lights):")
-        doc.table(header, rows)
-
-    doc.h(2, "What the errors look like")
-    for case in pick_strip_cases(df):
-        try:
-            p = fig_strip(case, preset, cache, figs)
-        except (StopIteration, KeyError):
-            continue
-        doc.figure(str(p.relative_to(report_dir)),
-                   f"{case.kind}: the setting where POM at 8 steps shows it most "
-                   f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
-                   rep_cmd)
-
-    doc.h(2, "The reference floor")
-    if floor is not None and len(floor):
-        doc.p("How well the references agree with the surface function and with each other: "
-              f"the truth mesh deviates from the bilinear surface by at most "
-              f"{fmt(floor['mesh_floor_max'].max())} depth units (mean "
-              f"{fmt(floor['mesh_floor_mean'].mean())}); the same mesh drawn as GL geometry "
-              f"disagrees with Mitsuba's coverage on at most "
-              f"{int(floor['gl_mesh_coverage_mismatch'].max())} pixels of a view "
-              f"(p95 UV difference at most {fmt(floor['gl_mesh_uv_p95'].max())} texels). "
-              "Errors below these are not resolved by this study.")
-        doc.table(["scene", "view", "light", "faces", "mesh floor max", "mesh floor mean",
-                   "truth px", "GL mesh mismatch px", "GL mesh UV p95"],
-                  [[r["scene"], r["view"], r["light"], int(r["mesh_faces"]),
-                    r["mesh_floor_max"], r["mesh_floor_mean"], int(r["truth_covered_px"]),
-                    int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
-                   for _, r in floor.iterrows()])
-
+    cost_fig = _section_findings(doc, df, preset, cache, figs)
+    _section_error_figures(doc, df, figs, floor, cost_fig, report_dir, rep_cmd)
+    _section_steps_and_strips(doc, df, preset, cache, figs, report_dir, rep_cmd)
+    _section_floor(doc, floor)
     section_curved(doc, df_curved, results_dir, report_dir, rep_cmd)
-
     stress_section(doc, results_dir)
-
     section_performance(doc, results_dir, report_dir)
-
-    doc.h(2, "Environment")
-    versions = run.get("versions", {})
-    doc.bullets([
-        f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "
-        f"({run.get('variant_reason', '')})",
-        f"GL renderer: `{run.get('gl_renderer', df['gl_renderer'].iloc[0])}` (frame times on "
-        "llvmpipe are CPU times, useful only as ratios; GPU timer queries are recorded only "
-        "where they mean something)",
-        f"git commit `{run.get('git_commit')}`, pom-study {run.get('package_version')}",
-        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        f"run: {run.get('renders_done', '?')} renders done, {run.get('rows_from_cache', '?')} "
-        f"rows from the cache, {run.get('seconds_total', '?')} s; stages (s): "
-        + ", ".join(f"{k} {v}" for k, v in run.get("seconds_by_stage", {}).items()),
-        f"results: `{results_dir}/results.parquet`, `results.csv`, `floor.csv`, `run.json`",
-    ])
+    _section_environment(doc, df, run, results_dir)
 
     report_dir.mkdir(parents=True, exist_ok=True)
     md = report_dir / "index.md"
