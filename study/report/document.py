@@ -1013,26 +1013,12 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
     doc.table(header, rows)
 
 
-def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
-    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
-    (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
-    drawn here from bench.csv (``study.report.bench_figures``)."""
-    import pandas as pd
-
-    from study.experiments import bench
+def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, figs: Path,
+                report_dir: Path) -> None:
+    """The performance section's heading, what was timed and how, and its two error
+    against cost figures (frame time, view-ray fetches)."""
     from study.report import bench_figures
 
-    bench_dir = Path(results_dir).parent / "bench"
-    df = bench.load_table(bench_dir)
-    if df is None or not len(df):
-        doc.h(2, "Performance")
-        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
-              "table this section is made from.")
-        return
-    info = json.loads((bench_dir / "bench.json").read_text()) if (
-        bench_dir / "bench.json").exists() else {}
-    cmd = info.get("command") or "pom-study bench"
-    figs = Path(report_dir) / "figures"
     doc.h(2, "Performance")
     doc.p(f"{len(df)} renders: {df['method'].nunique()} methods at their step counts on "
           f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings of "
@@ -1048,67 +1034,78 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
         doc.figure(str(path.relative_to(report_dir)),
                    f"{caption}, one curve per method over its step counts (mean over "
                    "settings); stars: a method's own default.", cmd)
-    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
-    th = info.get("threshold", 0.5)
-    if ratios:
-        doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
-              f"elevation, the cheapest configuration of each whose p95 UV error is at most "
-              f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
-              f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
-              f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
-              "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
-              f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
-              f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
-              f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
-              f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
-        doc.p(_fetch_ratio_finding(ratios))
-        path = bench_figures.fig_fetch_ratio(ratios, figs)
-        doc.figure(str(path.relative_to(report_dir)),
-                   "Fetch ratio to POM against elevation, one line per method and map "
-                   "resolution; hollow markers: POM reaches the accuracy at no step count, so "
-                   "the ratio is below the point; shaded: the goal.", cmd)
-        doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
-                   "POM fetches", "fetch ratio", "frame-time ratio",
-                   f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
-                  [[r.get("resolution") or "", r["elevation"], r["method"],
-                    _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
-                    _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
-                    or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
-                    r["pom_fetches_view_mean"],
-                    r["fetch_ratio"] if r["fetch_ratio"] is not None else (
-                        f"< {fmt(r['fetch_ratio_bound'])}"
-                        if r.get("fetch_ratio_bound") is not None else None),
-                    r["wall_ratio"],
-                    "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
-                   for r in ratios])
-    ratio_df = bench.load_table(bench_dir, "ratio.csv")
-    costs = info.get("scene_costs") or bench.scene_costs(
-        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
-    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
-    if costs:
-        doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
-              "and below), the cheapest configuration passing on each scene alone, as steps / "
-              "mean view fetches ('-': none of the step counts passes). On spikes a linear "
-              "search passes with one step in most of these settings: its p95 error is set "
-              "by the floor between the "
-              "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
-              "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
-              "geometrically toward the floor next to the tall spikes.")
-        scenes = sorted({c["scene"] for c in costs})
-        keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
-                      key=lambda k: (k[0], -k[1], k[2]))
-        cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
-                for c in costs}
 
-        def show(c: dict[str, Any] | None) -> str:
-            if c is None or not c["passes"]:
-                return "-"
-            steps = "default" if c["steps"] is None else str(c["steps"])
-            return f"{steps} / {fmt(c['fetches_view_mean'])}"
 
-        doc.table(["map", "elevation", "method", *scenes],
-                  [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
-                   for r, el, m in keys])
+def _perf_fetch_ratios(doc: Doc, ratios: list[dict[str, Any]], th: float, info: dict[str, Any],
+                       cmd: str, bench_dir: Path, figs: Path, report_dir: Path) -> None:
+    """The fetch ratio of the accelerated methods to POM at accuracy ``th`` (texels): how
+    it is measured, the finding, its figure and its table."""
+    from study.experiments import bench
+    from study.report import bench_figures
+
+    doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
+          f"elevation, the cheapest configuration of each whose p95 UV error is at most "
+          f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
+          f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
+          f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
+          "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
+          f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
+          f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
+          f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
+          f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
+    doc.p(_fetch_ratio_finding(ratios))
+    path = bench_figures.fig_fetch_ratio(ratios, figs)
+    doc.figure(str(path.relative_to(report_dir)),
+               "Fetch ratio to POM against elevation, one line per method and map "
+               "resolution; hollow markers: POM reaches the accuracy at no step count, so "
+               "the ratio is below the point; shaded: the goal.", cmd)
+    doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
+               "POM fetches", "fetch ratio", "frame-time ratio",
+               f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
+              [[r.get("resolution") or "", r["elevation"], r["method"],
+                _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
+                _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
+                or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
+                r["pom_fetches_view_mean"],
+                r["fetch_ratio"] if r["fetch_ratio"] is not None else (
+                    f"< {fmt(r['fetch_ratio_bound'])}"
+                    if r.get("fetch_ratio_bound") is not None else None),
+                r["wall_ratio"],
+                "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
+               for r in ratios])
+
+
+def _perf_scene_costs(doc: Doc, costs: list[dict[str, Any]]) -> None:
+    """Which scene sets each method's cost: one row per (map, elevation, method), one
+    column per scene, steps / mean view fetches of the cheapest passing configuration."""
+    doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
+          "and below), the cheapest configuration passing on each scene alone, as steps / "
+          "mean view fetches ('-': none of the step counts passes). On spikes a linear "
+          "search passes with one step in most of these settings: its p95 error is set "
+          "by the floor between the "
+          "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
+          "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
+          "geometrically toward the floor next to the tall spikes.")
+    scenes = sorted({c["scene"] for c in costs})
+    keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
+                  key=lambda k: (k[0], -k[1], k[2]))
+    cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
+            for c in costs}
+
+    def show(c: dict[str, Any] | None) -> str:
+        if c is None or not c["passes"]:
+            return "-"
+        steps = "default" if c["steps"] is None else str(c["steps"])
+        return f"{steps} / {fmt(c['fetches_view_mean'])}"
+
+    doc.table(["map", "elevation", "method", *scenes],
+              [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
+               for r, el, m in keys])
+
+
+def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
+    """GL renders per second per method, then the truth's seconds per view and the study
+    runs' timings by stage, where bench.json has them."""
     rates = info.get("render_rates") or []
     if rates:
         doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "
@@ -1129,6 +1126,39 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
                      f"cache; by stage (s): {stages}")
     if lines:
         doc.bullets(lines)
+
+
+def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
+    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
+    (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
+    drawn here from bench.csv (``study.report.bench_figures``)."""
+    import pandas as pd
+
+    from study.experiments import bench
+
+    bench_dir = Path(results_dir).parent / "bench"
+    df = bench.load_table(bench_dir)
+    if df is None or not len(df):
+        doc.h(2, "Performance")
+        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
+              "table this section is made from.")
+        return
+    info = json.loads((bench_dir / "bench.json").read_text()) if (
+        bench_dir / "bench.json").exists() else {}
+    cmd = info.get("command") or "pom-study bench"
+    figs = Path(report_dir) / "figures"
+    _perf_intro(doc, df, info, cmd, bench_dir, figs, report_dir)
+    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
+    th = info.get("threshold", 0.5)
+    if ratios:
+        _perf_fetch_ratios(doc, ratios, th, info, cmd, bench_dir, figs, report_dir)
+    ratio_df = bench.load_table(bench_dir, "ratio.csv")
+    costs = info.get("scene_costs") or bench.scene_costs(
+        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
+    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
+    if costs:
+        _perf_scene_costs(doc, costs)
+    _perf_rates_and_timings(doc, info)
 
 
 def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
