@@ -462,13 +462,11 @@ def steps_needed(df, method: str, elevation: float, threshold: float) -> int | N
 # -- words -------------------------------------------------------------------------------
 
 
-def findings(df, front) -> list[str]:
-    """Sentences answering the study's question, each computed from the table."""
+def _steps_findings(df, methods: list[str], max_steps: int | None) -> list[str]:
+    """Per elevation, the steps each method needs for p95 UV error <= 1 (and 0.5) texel;
+    then where a method fails even at ``max_steps``."""
     out = []
-    elevations = sorted(df["elevation"].unique(), reverse=True)
-    methods = step_methods(df)
-    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
-    for el in elevations:
+    for el in sorted(df["elevation"].unique(), reverse=True):
         parts = []
         for m in methods:
             n1 = steps_needed(df, m, el, 1.0)
@@ -487,7 +485,12 @@ def findings(df, front) -> list[str]:
                 out.append(f"**{m} fails** even at {max_steps} steps at elevation "
                            f"{', '.join(f'{e:g}' for e in bad.index)} deg (worst p95 UV error "
                            f"{fmt(bad['uv_err_p95'].max())} texels).")
-    # baselines: what no parallax at all costs; methods with the same numbers share a line
+    return out
+
+
+def _baseline_findings(df) -> list[str]:
+    """What no parallax at all costs; methods with the same numbers share a line."""
+    out = []
     groups: dict[str, list[str]] = {}
     for b in baseline_methods(df):
         g = df[df["method"] == b].groupby("elevation")["uv_err_p95"].mean()
@@ -497,43 +500,55 @@ def findings(df, front) -> list[str]:
         what = " and ".join(f"**{n}**" for n in names)
         out.append(f"{what} (no search) {'have' if len(names) > 1 else 'has'} mean p95 UV "
                    f"error {text}.")
-    # silhouettes
-    if max_steps:
-        top = df[(df["steps"] == max_steps)]
-        g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
-        for el, r in g.sort_index(ascending=False).iterrows():
-            if r["sil_hole_px"] + r["sil_false_px"] < 1:
-                out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
-                           "truth (less than one wrong pixel per view on average).")
-                continue
-            worse = "holes (the truth sees relief entering through the patch's side, which "
-            worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
-                else "false surface (POM keeps fragments whose ray the truth sees leave)"
-            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
-                       f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
-                       f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
-                       f"mostly {worse}; more steps do not remove them.")
-    # shadows
+    return out
+
+
+def _silhouette_findings(df, max_steps: int) -> list[str]:
+    """Per elevation at ``max_steps``: silhouettes that match the truth, or their mean
+    holes and false-surface pixels and which of the two dominates."""
+    out = []
+    top = df[(df["steps"] == max_steps)]
+    g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
+    for el, r in g.sort_index(ascending=False).iterrows():
+        if r["sil_hole_px"] + r["sil_false_px"] < 1:
+            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
+                       "truth (less than one wrong pixel per view on average).")
+            continue
+        worse = "holes (the truth sees relief entering through the patch's side, which "
+        worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
+            else "false surface (POM keeps fragments whose ray the truth sees leave)"
+        out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
+                   f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
+                   f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
+                   f"mostly {worse}; more steps do not remove them.")
+    return out
+
+
+def _shadow_findings(df) -> list[str]:
+    """How the shadows' mean |visibility difference| and the fetches grow with the steps,
+    and whether it plateaus from 32 steps on (empty without shadow rows)."""
     sh = df[df["shadow_mad"].notna() & df["steps"].notna()]
-    if len(sh):
-        g = sh.groupby("steps")["shadow_mad"].mean()
-        f = sh.groupby("steps")["fetches_mean"].mean()
-        lo, hi = int(g.index.min()), int(g.index.max())
-        mid = [int(n) for n in g.index if n >= 32]
-        plateau = ""
-        if len(mid) >= 2:
-            spread = float(g[mid].max() - g[mid].min())
-            plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
-                       "does not come from the step count (the strips show it along shadow "
-                       "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
-        out.append(f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
-                   f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
-                   f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
-                   f"{fmt(f[hi])}.{plateau}")
-    if front:
-        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
-                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
-                   + ".")
+    if not len(sh):
+        return []
+    g = sh.groupby("steps")["shadow_mad"].mean()
+    f = sh.groupby("steps")["fetches_mean"].mean()
+    lo, hi = int(g.index.min()), int(g.index.max())
+    mid = [int(n) for n in g.index if n >= 32]
+    plateau = ""
+    if len(mid) >= 2:
+        spread = float(g[mid].max() - g[mid].min())
+        plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
+                   "does not come from the step count (the strips show it along shadow "
+                   "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
+    return [f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
+            f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
+            f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
+            f"{fmt(f[hi])}.{plateau}"]
+
+
+def _default_findings(df) -> list[str]:
+    """Each adaptive method at its own defaults: p95 UV error and fetches per elevation."""
+    out = []
     ad = adaptive_rows(df)
     for m in sorted(ad["method"].unique()):
         rows = ad[ad["method"] == m]
@@ -544,6 +559,23 @@ def findings(df, front) -> list[str]:
                    + ", ".join(f"{fmt(r['uv_err_p95'])} texels for {fmt(r['fetches_mean'])} "
                                f"fetches at {e:g} deg"
                                for e, r in g.sort_index(ascending=False).iterrows()) + ".")
+    return out
+
+
+def findings(df, front) -> list[str]:
+    """Sentences answering the study's question, each computed from the table."""
+    methods = step_methods(df)
+    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
+    out = _steps_findings(df, methods, max_steps)
+    out += _baseline_findings(df)
+    if max_steps:
+        out += _silhouette_findings(df, max_steps)
+    out += _shadow_findings(df)
+    if front:
+        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
+                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
+                   + ".")
+    out += _default_findings(df)
     return out
 
 
