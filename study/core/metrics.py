@@ -282,6 +282,45 @@ def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
     return (err[..., 0] if err.ndim == 3 else err), float(mean)
 
 
+def _shadow_metrics(out: dict[str, float | int | None], truth: dict[str, np.ndarray],
+                    pom: dict[str, np.ndarray], both: np.ndarray, err: np.ndarray,
+                    options: MetricOptions) -> None:
+    """The shadow columns into ``out``, over the pixels both cover (``both``, (H, W) bool)
+    whose UV error ``err`` (one per such pixel, texels) is under a texel."""
+    close = err < 1.0
+    v_pom = pom["visibility"][both][close].astype(np.float64)
+    v_gt = truth["visibility"][both][close].astype(np.float64)
+    if v_pom.size:
+        out["shadow_mad"] = float(np.abs(v_pom - v_gt).mean())
+        lit_differs = (v_pom > 0.5) != (v_gt > 0.5)
+        if options.hard_light:
+            out["shadow_disagree"] = float(lit_differs.mean())
+        if options.light_dir is not None and "normal" in pom and "normal" in truth:
+            f_pom = faces_light(pom["normal"][both][close], options.light_dir)
+            f_gt = faces_light(truth["normal"][both][close], options.light_dir)
+            both_face = f_pom & f_gt
+            if both_face.any():
+                out["shadow_occl_mad"] = float(np.abs(v_pom - v_gt)[both_face].mean())
+            if options.hard_light:
+                # fractions of the same compared pixels: the two parts sum to the total
+                out["shadow_occl_disagree"] = float((lit_differs & both_face).mean())
+                out["shadow_term_disagree"] = float((lit_differs & (f_pom != f_gt)).mean())
+
+
+def _fetch_metrics(out: dict[str, float | int | None], pom: dict[str, np.ndarray],
+                   pom_cov: np.ndarray) -> None:
+    """The height fetch columns into ``out`` (view plus light fetches per covered pixel:
+    mean, p95, max)."""
+    fetches = pom["fetches_view"].astype(np.float64)
+    if "fetches_light" in pom:
+        fetches = fetches + pom["fetches_light"]
+    f = fetches[pom_cov]
+    if f.size:
+        out["fetches_mean"] = float(f.mean())
+        out["fetches_p95"] = float(np.percentile(f, 95))
+        out["fetches_max"] = float(f.max())
+
+
 def compute(
     truth: dict[str, np.ndarray],
     pom: dict[str, np.ndarray],
@@ -313,24 +352,7 @@ def compute(
     out["uv_frac_gt1"] = float((err > 1.0).mean()) if err.size else None
 
     if options.shadows and "visibility" in pom and "visibility" in truth:
-        close = err < 1.0
-        v_pom = pom["visibility"][both][close].astype(np.float64)
-        v_gt = truth["visibility"][both][close].astype(np.float64)
-        if v_pom.size:
-            out["shadow_mad"] = float(np.abs(v_pom - v_gt).mean())
-            lit_differs = (v_pom > 0.5) != (v_gt > 0.5)
-            if options.hard_light:
-                out["shadow_disagree"] = float(lit_differs.mean())
-            if options.light_dir is not None and "normal" in pom and "normal" in truth:
-                f_pom = faces_light(pom["normal"][both][close], options.light_dir)
-                f_gt = faces_light(truth["normal"][both][close], options.light_dir)
-                both_face = f_pom & f_gt
-                if both_face.any():
-                    out["shadow_occl_mad"] = float(np.abs(v_pom - v_gt)[both_face].mean())
-                if options.hard_light:
-                    # fractions of the same compared pixels: the two parts sum to the total
-                    out["shadow_occl_disagree"] = float((lit_differs & both_face).mean())
-                    out["shadow_term_disagree"] = float((lit_differs & (f_pom != f_gt)).mean())
+        _shadow_metrics(out, truth, pom, both, err, options)
 
     if both.any():
         dt = np.abs(pom["t"][both].astype(np.float64) - truth["t"][both].astype(np.float64))
@@ -342,14 +364,7 @@ def compute(
         out["flip_mean"] = flip(ref, test)[1]
 
     if "fetches_view" in pom:
-        fetches = pom["fetches_view"].astype(np.float64)
-        if "fetches_light" in pom:
-            fetches = fetches + pom["fetches_light"]
-        f = fetches[pom_cov]
-        if f.size:
-            out["fetches_mean"] = float(f.mean())
-            out["fetches_p95"] = float(np.percentile(f, 95))
-            out["fetches_max"] = float(f.max())
+        _fetch_metrics(out, pom, pom_cov)
     if timing:
         for k in ("gpu_ms", "wall_ms"):
             if timing.get(k) is not None:
