@@ -390,30 +390,13 @@ def _weld_normals(vertices: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
 
 
-def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: float) -> DisplacedMesh:
-    """The truth mesh of a curved surface: each vertex moved inward along its normal by
-    ``depth_scale * depth_unit * D(uv)`` by pymeshlab.
-
-    ``D`` is :func:`study.core.mesh.bilinear_depth` of ``depth`` ((H, W) in [0, 1], row 0 at
-    v = 0) at the vertex's :func:`tile_local` UV, given to pymeshlab as vertex quality ``q``;
-    ``compute_coord_by_function`` moves ``p`` to ``p - n * q * K`` (``K = depth_scale *
-    depth_unit``, ``n`` the surface's unit normal). pymeshlab's ``Mesh`` recomputes any
-    normals it is given (checked with 2025.7), so the filter writes ``n`` from the position:
-    each kind's :meth:`Parametric.inward` (radial on the cylinder and the sphere, ``n = (x,
-    y, 0) / R`` and ``p / R``, so each coordinate scales by ``1 - q K / R``; the cylinder's
-    z stays). Normals are then
-    recomputed by pymeshlab (weighted by angle) and averaged over the seam's and the poles'
-    duplicated vertices. The surface function is sampled only at the vertices: tessellate
-    at least as finely as the map's texels (the truth's floor is then the flat patch's).
-    Faces keep the surface's outward winding; UVs are the surface's (tiled) UVs.
-    """
+def _displaced_arrays(surface: Tessellation, depth: np.ndarray,
+                      depth_scale: float) -> dict[str, np.ndarray]:
+    """pymeshlab's displacement of ``surface`` by ``depth`` ((H, W) float32 in [0, 1]), as
+    described in :func:`displace_surface`: vertices (N, 3) and normals (N, 3) float32,
+    faces (F, 3) uint32, uv (N, 2) float32."""
     import pymeshlab
 
-    depth = np.ascontiguousarray(depth, dtype=np.float32)
-    if depth.ndim != 2 or min(depth.shape) < 1 or not np.isfinite(depth).all():
-        raise ValueError(f"depth must be a finite (H, W) array, got shape {depth.shape}")
-    if not (depth_scale >= 0.0 and math.isfinite(depth_scale)):
-        raise ValueError(f"depth_scale must be finite and >= 0, got {depth_scale}")
     local = tile_local(surface.uv)
     q = bilinear_depth(depth, local[:, 0], local[:, 1])
     k = float(depth_scale) * surface.depth_unit
@@ -435,13 +418,19 @@ def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: floa
     m = ms.current_mesh()
     vertices = m.vertex_matrix().astype(np.float64)
     normals = _weld_normals(vertices, m.vertex_normal_matrix().astype(np.float64))
-    arrays = {
+    return {
         "vertices": vertices.astype(np.float32),
         "faces": m.face_matrix().astype(np.uint32),
         "uv": m.vertex_tex_coord_matrix().astype(np.float32),
         "normals": normals.astype(np.float32),
     }
-    stats: dict[str, Any] = {
+
+
+def _displaced_stats(surface: Tessellation, depth: np.ndarray,
+                     arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The displaced mesh's stats: the surface's shape, the map's size, the counts,
+    the normal weighting and the arrays' checksum (its cache key is set later)."""
+    return {
         "surface": surface.kind,
         "radius": surface.radius,
         "height": surface.height,
@@ -455,7 +444,32 @@ def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: floa
         "checksum": arrays_checksum(arrays),
         "key": None,
     }
-    return DisplacedMesh(stats=stats, **arrays)
+
+
+def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: float) -> DisplacedMesh:
+    """The truth mesh of a curved surface: each vertex moved inward along its normal by
+    ``depth_scale * depth_unit * D(uv)`` by pymeshlab.
+
+    ``D`` is :func:`study.core.mesh.bilinear_depth` of ``depth`` ((H, W) in [0, 1], row 0 at
+    v = 0) at the vertex's :func:`tile_local` UV, given to pymeshlab as vertex quality ``q``;
+    ``compute_coord_by_function`` moves ``p`` to ``p - n * q * K`` (``K = depth_scale *
+    depth_unit``, ``n`` the surface's unit normal). pymeshlab's ``Mesh`` recomputes any
+    normals it is given (checked with 2025.7), so the filter writes ``n`` from the position:
+    each kind's :meth:`Parametric.inward` (radial on the cylinder and the sphere, ``n = (x,
+    y, 0) / R`` and ``p / R``, so each coordinate scales by ``1 - q K / R``; the cylinder's
+    z stays). Normals are then
+    recomputed by pymeshlab (weighted by angle) and averaged over the seam's and the poles'
+    duplicated vertices. The surface function is sampled only at the vertices: tessellate
+    at least as finely as the map's texels (the truth's floor is then the flat patch's).
+    Faces keep the surface's outward winding; UVs are the surface's (tiled) UVs.
+    """
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    if depth.ndim != 2 or min(depth.shape) < 1 or not np.isfinite(depth).all():
+        raise ValueError(f"depth must be a finite (H, W) array, got shape {depth.shape}")
+    if not (depth_scale >= 0.0 and math.isfinite(depth_scale)):
+        raise ValueError(f"depth_scale must be finite and >= 0, got {depth_scale}")
+    arrays = _displaced_arrays(surface, depth, depth_scale)
+    return DisplacedMesh(stats=_displaced_stats(surface, depth, arrays), **arrays)
 
 
 
