@@ -696,6 +696,26 @@ def bench_depth(size: int, seed: int = 0) -> np.ndarray:
     return d.astype(np.float32)
 
 
+def _bench_mesh_builds(map_sizes, cache: Cache) -> dict[int, float]:
+    """Seconds of a cold mesh build of each ``map_sizes`` map into ``cache``, by size; one
+    line printed per map (vertices, faces, where the time went, the mesh's floor)."""
+    out: dict[int, float] = {}
+    for size in map_sizes:
+        depth = bench_depth(size)
+        t0 = time.perf_counter()
+        m = build_mesh(depth, 0.08, cache=cache)
+        dt = time.perf_counter() - t0
+        out[size] = dt
+        b = m.stats["build_s"]
+        print(
+            f"mesh build {size}^2 map: {dt:.2f} s ({m.vertex_count} vertices, "
+            f"{m.face_count} faces; grid+pymeshlab {b['mesh']:.2f} s, floor "
+            f"{b['total'] - b['mesh']:.2f} s, cache write {dt - b['total']:.2f} s); "
+            f"floor max {m.stats['floor_max']:.4g} mean {m.stats['floor_mean']:.3g}"
+        )
+    return out
+
+
 def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = True) -> dict:
     """Time mesh builds (cold) and the truth of an ``image``^2 view once the mesh is cached
     (mesh load + scene + buffers), on the largest map. Prints one line per measurement."""
@@ -714,19 +734,7 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
                        angular_radius=2.0)
     with tempfile.TemporaryDirectory(prefix="pom-bench-") as tmp:
         cache = Cache(tmp)
-        for size in map_sizes:
-            depth = bench_depth(size)
-            t0 = time.perf_counter()
-            m = build_mesh(depth, 0.08, cache=cache)
-            dt = time.perf_counter() - t0
-            results["mesh_build_s"][size] = dt
-            b = m.stats["build_s"]
-            print(
-                f"mesh build {size}^2 map: {dt:.2f} s ({m.vertex_count} vertices, "
-                f"{m.face_count} faces; grid+pymeshlab {b['mesh']:.2f} s, floor "
-                f"{b['total'] - b['mesh']:.2f} s, cache write {dt - b['total']:.2f} s); "
-                f"floor max {m.stats['floor_max']:.4g} mean {m.stats['floor_mean']:.3g}"
-            )
+        results["mesh_build_s"] = _bench_mesh_builds(map_sizes, cache)
         depth = bench_depth(map_sizes[-1])
         other = View("bench2", elevation=60.0, azimuth=120.0, distance=1.8, fov=40.0,
                      width=image, height=image).camera(1.0)
