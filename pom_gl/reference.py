@@ -147,6 +147,77 @@ def _segment(dA, hA, dB, hB):
     return np.where(ok, dA + w * (dB - dA), dB).astype(F32)
 
 
+def _relief(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+            hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+            fetches: np.ndarray, refine: int) -> np.ndarray:
+    """relief's ``refine`` binary steps inside the bracket [dA, dB] (one fetch each,
+    counted into ``fetches``); the midpoint of the last interval, or dB without a bracket."""
+    lo, hi = dA.copy(), dB.copy()
+    idx = np.nonzero(bracket)[0]
+    for _ in range(refine):
+        mid = (F32(0.5) * (lo[idx] + hi[idx])).astype(F32)
+        h = sample_depth(depth, uv0f[idx] - delta[idx] * mid[:, None])
+        fetches[idx] += 1
+        below = h <= mid
+        hi[idx[below]] = mid[below]
+        lo[idx[~below]] = mid[~below]
+    return np.where(bracket, F32(0.5) * (lo + hi), dB).astype(F32)
+
+
+def _secant(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+            hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+            fetches: np.ndarray, refine: int) -> np.ndarray:
+    """``refine`` secant steps inside the bracket (one fetch each, counted into
+    ``fetches``), stopping where the bracket degenerates; the last secant root, or dB."""
+    a, fa = dA.copy(), (hA - dA).astype(F32)
+    b, fb = dB.copy(), (hB - dB).astype(F32)
+    active = bracket.copy()
+    for _ in range(refine):
+        denom = (fa - fb).astype(F32)
+        active &= denom > 0
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        ds = (a[idx] + fa[idx] / denom[idx] * (b[idx] - a[idx])).astype(F32)
+        fs = (sample_depth(depth, uv0f[idx] - delta[idx] * ds[:, None]) - ds).astype(F32)
+        fetches[idx] += 1
+        up = fs > 0
+        a[idx[up]], fa[idx[up]] = ds[up], fs[up]
+        b[idx[~up]], fb[idx[~up]] = ds[~up], fs[~up]
+    denom = (fa - fb).astype(F32)
+    ok = denom > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = (a + fa / np.where(ok, denom, F32(1)) * (b - a)).astype(F32)
+    return np.where(bracket, np.where(ok, root, b), dB).astype(F32)
+
+
+def _contact(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+             hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+             fetches: np.ndarray, refine: int) -> np.ndarray:
+    """contact's second pass: ``refine`` even steps across the bracket (one fetch
+    each, counted into ``fetches``), then POM's segment intersection on the sub-step that
+    crosses; dB without a bracket."""
+    step = ((dB - dA) / F32(refine)).astype(F32)
+    sA, sHA, sB, sHB = dA.copy(), hA.copy(), dB.copy(), hB.copy()
+    d_prev, h_prev = dA.copy(), hA.copy()
+    active = bracket.copy()
+    for j in range(1, refine + 1):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        dj = (dA[idx] + F32(j) * step[idx]).astype(F32)
+        hj = sample_depth(depth, uv0f[idx] - delta[idx] * dj[:, None])
+        fetches[idx] += 1
+        hit = hj <= dj
+        hidx = idx[hit]
+        sA[hidx], sHA[hidx] = d_prev[hidx], h_prev[hidx]
+        sB[hidx], sHB[hidx] = dj[hit], hj[hit]
+        active[hidx] = False
+        midx = idx[~hit]
+        d_prev[midx], h_prev[midx] = dj[~hit], hj[~hit]
+    return np.where(bracket, _segment(sA, sHA, sB, sHB), dB).astype(F32)
+
+
 def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
           method: str, steps: int, refine: int = 0) -> dict:
     """The view march of a built-in searching method, as in march.glsl.
@@ -168,57 +239,11 @@ def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: 
     elif method == "pom":
         d = _segment(dA, hA, dB, hB)
     elif method == "relief":
-        lo, hi = dA.copy(), dB.copy()
-        idx = np.nonzero(bracket)[0]
-        for _ in range(refine):
-            mid = (F32(0.5) * (lo[idx] + hi[idx])).astype(F32)
-            h = sample_depth(depth, uv0f[idx] - delta[idx] * mid[:, None])
-            fetches[idx] += 1
-            below = h <= mid
-            hi[idx[below]] = mid[below]
-            lo[idx[~below]] = mid[~below]
-        d = np.where(bracket, F32(0.5) * (lo + hi), dB).astype(F32)
+        d = _relief(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     elif method == "secant":
-        a, fa = dA.copy(), (hA - dA).astype(F32)
-        b, fb = dB.copy(), (hB - dB).astype(F32)
-        active = bracket.copy()
-        for _ in range(refine):
-            denom = (fa - fb).astype(F32)
-            active &= denom > 0
-            idx = np.nonzero(active)[0]
-            if idx.size == 0:
-                break
-            ds = (a[idx] + fa[idx] / denom[idx] * (b[idx] - a[idx])).astype(F32)
-            fs = (sample_depth(depth, uv0f[idx] - delta[idx] * ds[:, None]) - ds).astype(F32)
-            fetches[idx] += 1
-            up = fs > 0
-            a[idx[up]], fa[idx[up]] = ds[up], fs[up]
-            b[idx[~up]], fb[idx[~up]] = ds[~up], fs[~up]
-        denom = (fa - fb).astype(F32)
-        ok = denom > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            root = (a + fa / np.where(ok, denom, F32(1)) * (b - a)).astype(F32)
-        d = np.where(bracket, np.where(ok, root, b), dB).astype(F32)
+        d = _secant(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     elif method == "contact":
-        step = ((dB - dA) / F32(refine)).astype(F32)
-        sA, sHA, sB, sHB = dA.copy(), hA.copy(), dB.copy(), hB.copy()
-        d_prev, h_prev = dA.copy(), hA.copy()
-        active = bracket.copy()
-        for j in range(1, refine + 1):
-            idx = np.nonzero(active)[0]
-            if idx.size == 0:
-                break
-            dj = (dA[idx] + F32(j) * step[idx]).astype(F32)
-            hj = sample_depth(depth, uv0f[idx] - delta[idx] * dj[:, None])
-            fetches[idx] += 1
-            hit = hj <= dj
-            hidx = idx[hit]
-            sA[hidx], sHA[hidx] = d_prev[hidx], h_prev[hidx]
-            sB[hidx], sHB[hidx] = dj[hit], hj[hit]
-            active[hidx] = False
-            midx = idx[~hit]
-            d_prev[midx], h_prev[midx] = dj[~hit], hj[~hit]
-        d = np.where(bracket, _segment(sA, sHA, sB, sHB), dB).astype(F32)
+        d = _contact(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     else:
         raise ValueError(f"no numpy reference for method {method!r}")
     uv = (uv0f - delta * d[:, None]).astype(F32)
