@@ -304,6 +304,73 @@ def _cell_corners(pad: np.ndarray, ci: np.ndarray, cj: np.ndarray) -> tuple:
     return (pad[ci, cj], pad[ci, cj + 1], pad[ci + 1, cj], pad[ci + 1, cj + 1])
 
 
+def _shadow_ray_start(pad: np.ndarray, uv: np.ndarray, lts: np.ndarray, depth_scale: float,
+                      point_depth: np.ndarray | None) -> tuple:
+    """(p0, step, inv, sgn, cell, top, end) of :func:`exact_shadow`'s rays, one row per
+    point: the start in cell coordinates (P, 2), the cells crossed per unit of climbed depth
+    (P, 2), its inverse and sign, the start cell (P, 2) int64 (a point on a cell edge takes
+    the cell ahead), the start depth ``d0`` (P,) and the depth climbed when the ray reaches
+    the reference plane or leaves the patch (P,). ``pad`` is the map padded by one texel."""
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    size = np.array([w, h], np.float64)
+    p0 = uv * size + 0.5                                 # cell coordinates
+    step = lts[:, :2] / lts[:, 2:3] * depth_scale * size  # cells per unit of climbed depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(step != 0, 1.0 / step, np.inf)
+    sgn = np.sign(step)
+    lo, hi = 0.5, size + 0.5                              # the patch [0, 1]^2 in cells
+    # the depth climbed when the ray leaves the patch, per axis
+    with np.errstate(invalid="ignore"):
+        t_edge = np.where(step > 0, (hi - p0) * inv, np.where(step < 0, (lo - p0) * inv,
+                                                                  np.inf))
+    # the start cell: the one the ray goes into (a point on a cell edge takes the cell ahead)
+    start = p0 + sgn * 1e-9
+    cell = np.floor(start).astype(np.int64)
+    cell = np.clip(cell, 0, np.array([w, h]))
+    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
+    f0 = p0 - cell
+    d_surf = (c00 + (c10 - c00) * f0[:, 0] + (c01 - c00) * f0[:, 1]
+              + (c00 - c10 - c01 + c11) * f0[:, 0] * f0[:, 1])
+    top = d_surf if point_depth is None else np.minimum(
+        np.asarray(point_depth, np.float64).reshape(-1), d_surf)
+    end = np.minimum(np.maximum(top, 0.0), np.min(t_edge, axis=1))
+    return p0, step, inv, sgn, cell, top, end
+
+
+def _shadow_cell_max(pad: np.ndarray, idx: np.ndarray, cell: np.ndarray, p0: np.ndarray,
+                     step: np.ndarray, inv: np.ndarray, top: np.ndarray, tau: np.ndarray,
+                     end: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(best, t1, t_out) for the rays ``idx`` in their current cells: the maximum of the
+    quadratic ``g`` over the climb [tau, t1] inside the cell (its ends or its vertex), the
+    depth climbed at the cell's exit (or ``end``), and per axis the depth climbed at the
+    cell's far side (inf where the ray does not move along it)."""
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    ci, cj = cell[idx, 1], cell[idx, 0]
+    a, b, c, e = _cell_corners(pad, np.clip(ci, 0, h), np.clip(cj, 0, w))
+    bx, by, bxy = b - a, c - a, a - b - c + e
+    # the cell's far sides in the direction of travel: the depth climbed there
+    far = cell[idx] + (step[idx] > 0)
+    with np.errstate(invalid="ignore"):
+        t_out = np.where(step[idx] != 0, (far - p0[idx]) * inv[idx], np.inf)
+    t1 = np.minimum(np.min(t_out, axis=1), end[idx])
+    t1 = np.maximum(t1, tau[idx])
+    t0 = tau[idx]
+    fa = p0[idx] + step[idx] * t0[:, None] - cell[idx]
+    dx, dy = step[idx, 0], step[idx, 1]
+    # g(t0 + s) = g0 + g1 s + g2 s^2 with D(fa + dir s) bilinear
+    g0 = (top[idx] - t0) - (a + bx * fa[:, 0] + by * fa[:, 1] + bxy * fa[:, 0] * fa[:, 1])
+    g1 = -1.0 - (bx * dx + by * dy + bxy * (fa[:, 0] * dy + fa[:, 1] * dx))
+    g2 = -bxy * dx * dy
+    length = t1 - t0
+    g_end = g0 + length * (g1 + g2 * length)
+    best = np.maximum(g0, g_end)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_v = np.where(g2 < 0, -g1 / (2.0 * g2), -1.0)
+    inner = (s_v > 0) & (s_v < length)
+    best = np.where(inner, np.maximum(best, g0 + s_v * (g1 + g2 * s_v)), best)
+    return best, t1, t_out
+
+
 def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
                  depth_scale: float, point_depth: np.ndarray | None = None,
                  tolerance: float = 1e-9) -> np.ndarray:
@@ -333,56 +400,14 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
     lts = np.broadcast_to(np.asarray(light_ts, dtype=np.float64), (*shape, 3)).reshape(-1, 3)
     if not np.all(lts[:, 2] > 0):
         raise ValueError("exact_shadow: the light must be above the horizon (lightTS.z > 0)")
-    size = np.array([w, h], np.float64)
-    p0 = uv * size + 0.5                                 # cell coordinates
-    step = lts[:, :2] / lts[:, 2:3] * depth_scale * size  # cells per unit of climbed depth
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(step != 0, 1.0 / step, np.inf)
-    sgn = np.sign(step)
-    lo, hi = 0.5, size + 0.5                              # the patch [0, 1]^2 in cells
-    # the depth climbed when the ray leaves the patch, per axis
-    with np.errstate(invalid="ignore"):
-        t_edge = np.where(step > 0, (hi - p0) * inv, np.where(step < 0, (lo - p0) * inv,
-                                                                  np.inf))
-    # the start cell: the one the ray goes into (a point on a cell edge takes the cell ahead)
-    start = p0 + sgn * 1e-9
-    cell = np.floor(start).astype(np.int64)
-    cell = np.clip(cell, 0, np.array([w, h]))
-    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
-    f0 = p0 - cell
-    d_surf = (c00 + (c10 - c00) * f0[:, 0] + (c01 - c00) * f0[:, 1]
-              + (c00 - c10 - c01 + c11) * f0[:, 0] * f0[:, 1])
-    top = d_surf if point_depth is None else np.minimum(
-        np.asarray(point_depth, np.float64).reshape(-1), d_surf)
-    end = np.minimum(np.maximum(top, 0.0), np.min(t_edge, axis=1))
+    p0, step, inv, sgn, cell, top, end = _shadow_ray_start(pad, uv, lts, depth_scale,
+                                                           point_depth)
     shadowed = np.zeros(n, dtype=bool)
     tau = np.zeros(n)
     active = end > 0
     while active.any():
         idx = np.nonzero(active)[0]
-        ci, cj = cell[idx, 1], cell[idx, 0]
-        a, b, c, e = _cell_corners(pad, np.clip(ci, 0, h), np.clip(cj, 0, w))
-        bx, by, bxy = b - a, c - a, a - b - c + e
-        # the cell's far sides in the direction of travel: the depth climbed there
-        far = cell[idx] + (step[idx] > 0)
-        with np.errstate(invalid="ignore"):
-            t_out = np.where(step[idx] != 0, (far - p0[idx]) * inv[idx], np.inf)
-        t1 = np.minimum(np.min(t_out, axis=1), end[idx])
-        t1 = np.maximum(t1, tau[idx])
-        t0 = tau[idx]
-        fa = p0[idx] + step[idx] * t0[:, None] - cell[idx]
-        dx, dy = step[idx, 0], step[idx, 1]
-        # g(t0 + s) = g0 + g1 s + g2 s^2 with D(fa + dir s) bilinear
-        g0 = (top[idx] - t0) - (a + bx * fa[:, 0] + by * fa[:, 1] + bxy * fa[:, 0] * fa[:, 1])
-        g1 = -1.0 - (bx * dx + by * dy + bxy * (fa[:, 0] * dy + fa[:, 1] * dx))
-        g2 = -bxy * dx * dy
-        length = t1 - t0
-        g_end = g0 + length * (g1 + g2 * length)
-        best = np.maximum(g0, g_end)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_v = np.where(g2 < 0, -g1 / (2.0 * g2), -1.0)
-        inner = (s_v > 0) & (s_v < length)
-        best = np.where(inner, np.maximum(best, g0 + s_v * (g1 + g2 * s_v)), best)
+        best, t1, t_out = _shadow_cell_max(pad, idx, cell, p0, step, inv, top, tau, end)
         # the start point itself (g0 <= 0 there) is not a blocker: only tau > 0 counts
         hit = best > tolerance
         shadowed[idx[hit]] = True
