@@ -58,36 +58,9 @@ def min_pyramid(depth: np.ndarray) -> list[np.ndarray]:
     return levels
 
 
-def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
-    """Relaxed cone ratios, (H, W) float32, UV units per unit of depth, in [0, max_ratio].
-
-    Policarpo & Oliveira's relaxed cone at texel A (apex on the surface at A, opening
-    upward) is the widest cone that a viewing ray entering it from above crosses the
-    surface at most once inside: it is limited only by the points where a ray from the top
-    of A's column, (a, depth 0), *leaves* the solid. A surface point q is such an exit point
-    when, along the direction o = q - a, the surface falls away faster than that ray
-    descends: D'(q; o) > D(q) / |o|. On the bilinear surface the shallowest exits of a face
-    lie on its upper edge, at texel centers, where the one-sided derivative leaving q along o
-    is ``(|o_x| dD_x + |o_y| dD_y) / |o|`` (dD: the difference to the next texel in the
-    direction of o, 0 beyond the map's edge: clamp). So, in texel units,
-
-        exit(a, q)  <=>  |o_x| dD_x(q) + |o_y| dD_y(q) > D(q),
-        ratio(A)    =    min over exits q with D(q) < D(A) of |o|_uv / (D(A) - D(q)),
-
-    capped at ``max_ratio``; |o|_uv = |(o_x / W, o_y / H)|. One pass per offset o in order
-    of length, vectorized over the texels whose ratio that length can still undercut
-    (|o|_uv < ratio(A) (D(A) - min D)); it ends when none is left. (That set shrinks fast:
-    1.4 to 2 times faster than a pass over every texel at 256^2, same output.)
-    """
-    d = np.asarray(depth, dtype=np.float32)
-    if d.ndim != 2:
-        raise ValueError(f"depth must be (H, W), got shape {d.shape}")
-    h, w = d.shape
-    dmin, dmax = float(d.min()), float(d.max())
-    ratio = np.full((h, w), np.float32(max_ratio), np.float32)
-    if dmax <= dmin:
-        return ratio
-    # one-sided differences to the next texel in +x, -x, +y, -y (0 beyond the edge)
+def _one_sided_differences(d: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(dxp, dxm, dyp, dym), each (H, W) like ``d``: the differences to the next texel in
+    +x, -x, +y, -y (0 beyond the edge: clamp)."""
     dxp = np.zeros_like(d)
     dxm = np.zeros_like(d)
     dyp = np.zeros_like(d)
@@ -96,14 +69,27 @@ def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
     dxm[:, 1:] = d[:, :-1] - d[:, 1:]
     dyp[:-1, :] = d[1:, :] - d[:-1, :]
     dym[1:, :] = d[:-1, :] - d[1:, :]
-    # offsets within the largest radius any ratio could need, by increasing UV length
-    reach = max_ratio * (dmax - dmin)  # UV
+    return dxp, dxm, dyp, dym
+
+
+def _offsets_by_length(h: int, w: int, reach: float) -> np.ndarray:
+    """Every texel offset of UV length in (0, ``reach``] on an (h, w) map, by increasing
+    length (stable): (K, 3) rows of (dy, dx, length in UV)."""
     rx, ry = min(w - 1, int(math.ceil(reach * w))), min(h - 1, int(math.ceil(reach * h)))
     oy, ox = np.mgrid[-ry:ry + 1, -rx:rx + 1]
     length = np.hypot(ox / w, oy / h)
     keep = (length > 0) & (length <= reach)
     order = np.argsort(length[keep], kind="stable")
-    offsets = np.stack([oy[keep][order], ox[keep][order], length[keep][order]], axis=1)
+    return np.stack([oy[keep][order], ox[keep][order], length[keep][order]], axis=1)
+
+
+def _narrow_cones(d: np.ndarray, ratio: np.ndarray, offsets: np.ndarray,
+                  diffs: tuple[np.ndarray, ...], dmin: float) -> None:
+    """Narrow ``ratio`` ((H, W) float32, in place) offset by offset (``offsets`` from
+    :func:`_offsets_by_length`) to the exits of :func:`relaxed_cone_map`; ``diffs`` are
+    :func:`_one_sided_differences` of ``d``."""
+    h, w = d.shape
+    dxp, dxm, dyp, dym = diffs
     # A texel A can still narrow at an offset of length |o| only while |o| < ratio(A) (D(A) -
     # min D) (the rise to any exit is at most D(A) - min D): only those "open" texels are
     # visited, a shrinking set, re-filtered every few offsets.
@@ -135,6 +121,39 @@ def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
         target = a_idx[ok]
         cand = (np.float32(dist) / rise[ok]).astype(np.float32)
         ratio_flat[target] = np.minimum(ratio_flat[target], cand)
+
+
+def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0) -> np.ndarray:
+    """Relaxed cone ratios, (H, W) float32, UV units per unit of depth, in [0, max_ratio].
+
+    Policarpo & Oliveira's relaxed cone at texel A (apex on the surface at A, opening
+    upward) is the widest cone that a viewing ray entering it from above crosses the
+    surface at most once inside: it is limited only by the points where a ray from the top
+    of A's column, (a, depth 0), *leaves* the solid. A surface point q is such an exit point
+    when, along the direction o = q - a, the surface falls away faster than that ray
+    descends: D'(q; o) > D(q) / |o|. On the bilinear surface the shallowest exits of a face
+    lie on its upper edge, at texel centers, where the one-sided derivative leaving q along o
+    is ``(|o_x| dD_x + |o_y| dD_y) / |o|`` (dD: the difference to the next texel in the
+    direction of o, 0 beyond the map's edge: clamp). So, in texel units,
+
+        exit(a, q)  <=>  |o_x| dD_x(q) + |o_y| dD_y(q) > D(q),
+        ratio(A)    =    min over exits q with D(q) < D(A) of |o|_uv / (D(A) - D(q)),
+
+    capped at ``max_ratio``; |o|_uv = |(o_x / W, o_y / H)|. One pass per offset o in order
+    of length, vectorized over the texels whose ratio that length can still undercut
+    (|o|_uv < ratio(A) (D(A) - min D)); it ends when none is left. (That set shrinks fast:
+    1.4 to 2 times faster than a pass over every texel at 256^2, same output.)
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {d.shape}")
+    h, w = d.shape
+    dmin, dmax = float(d.min()), float(d.max())
+    ratio = np.full((h, w), np.float32(max_ratio), np.float32)
+    if dmax <= dmin:
+        return ratio
+    offsets = _offsets_by_length(h, w, max_ratio * (dmax - dmin))  # UV
+    _narrow_cones(d, ratio, offsets, _one_sided_differences(d), dmin)
     return ratio
 
 
