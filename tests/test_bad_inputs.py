@@ -736,6 +736,7 @@ def output_cases() -> list[Cli]:
     ]
 
 
+# A flat table of cases, one row each: long on purpose (issue 18).
 def shader_cases() -> list[Cli]:
     """Item 7 (shaders) and item 3 (the sandbox), through every verb that takes a file."""
     bad = {"bad.glsl": SYNTAX_ERROR, "samp.glsl": SAMPLER}
@@ -801,6 +802,7 @@ def shader_cases() -> list[Cli]:
     ]
 
 
+# A flat table of cases, one row each: long on purpose (issue 18).
 def cache_and_env_cases() -> list[Cli]:
     """Items 1, 7 and 8: the cache, the variant, the scheduler, results files, memory."""
     big_view = scene("width = 16\nheight = 16", "width = 8192\nheight = 8192")
@@ -867,6 +869,7 @@ def cache_and_env_cases() -> list[Cli]:
     ]
 
 
+# A flat table of cases, one row each: long on purpose (issue 18).
 def scene_cases() -> list[Cli]:
     """More scene and preset keys: type, range and rule errors name file, key and value."""
     rep = [
