@@ -315,28 +315,35 @@ def test_cone_directions_lie_in_the_cone_and_spread_evenly():
 # -- the numpy bilinear intersection --------------------------------------------------------
 
 
+def bilinear_cells(depth: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(u0, u1, v0, v1, A, B, C, E), each (1, cells): the UV bounds of every cell of the
+    grid of texel centers plus the border, and its bilinear D = A + B s + C r + E s r
+    (s, r in [0, 1] across the cell; clamp to edge)."""
+    h, w = depth.shape
+    us = np.concatenate([[0.0], (np.arange(w) + 0.5) / w, [1.0]])
+    vs = np.concatenate([[0.0], (np.arange(h) + 0.5) / h, [1.0]])
+    iu = np.concatenate([[0], np.arange(w), [w - 1]])
+    iv = np.concatenate([[0], np.arange(h), [h - 1]])
+    cu, cv = np.meshgrid(np.arange(w + 1), np.arange(h + 1))
+    cu, cv = cu.ravel()[None, :], cv.ravel()[None, :]
+    c00 = depth[iv[cv], iu[cu]].astype(np.float64)
+    c10 = depth[iv[cv], iu[cu + 1]].astype(np.float64)
+    c01 = depth[iv[cv + 1], iu[cu]].astype(np.float64)
+    c11 = depth[iv[cv + 1], iu[cu + 1]].astype(np.float64)
+    return (us[cu], us[cu + 1], vs[cv], vs[cv + 1],
+            c00, c10 - c00, c01 - c00, c00 - c10 - c01 + c11)
+
+
 def exact_bilinear_hits(depth: np.ndarray, depth_scale: float, camera: Camera):
     """Exact first hit of each pixel-center ray with the bilinear clamp-to-edge surface,
     independently of study.core.mesh: per cell of the grid (texel centers plus the border) the
     surface is z = -K (A + B s + C r + E s r) with s, r linear along the ray, so
     ray z - surface z is a quadratic in t; the smallest root inside its cell wins.
     Returns coverage, uv, t (as truth buffers) and |d(gap)/dt| at the hit."""
-    h, w = depth.shape
     k = depth_scale  # patch size 1
-    us = np.concatenate([[0.0], (np.arange(w) + 0.5) / w, [1.0]])
-    vs = np.concatenate([[0.0], (np.arange(h) + 0.5) / h, [1.0]])
-    iu = np.concatenate([[0], np.arange(w), [w - 1]])
-    iv = np.concatenate([[0], np.arange(h), [h - 1]])
     o, d = camera.primary_rays()
     o, d = o.reshape(-1, 1, 3), d.reshape(-1, 1, 3)
-    cu, cv = np.meshgrid(np.arange(w + 1), np.arange(h + 1))
-    cu, cv = cu.ravel()[None, :], cv.ravel()[None, :]
-    u0, u1, v0, v1 = us[cu], us[cu + 1], vs[cv], vs[cv + 1]
-    c00 = depth[iv[cv], iu[cu]].astype(np.float64)
-    c10 = depth[iv[cv], iu[cu + 1]].astype(np.float64)
-    c01 = depth[iv[cv + 1], iu[cu]].astype(np.float64)
-    c11 = depth[iv[cv + 1], iu[cu + 1]].astype(np.float64)
-    a_, b_, c_, e_ = c00, c10 - c00, c01 - c00, c00 - c10 - c01 + c11
+    u0, u1, v0, v1, a_, b_, c_, e_ = bilinear_cells(depth)
     # s(t) = s0 + s1 t, r(t) = r0 + r1 t (u = x + 1/2)
     s0 = (o[..., 0] + 0.5 - u0) / (u1 - u0)
     s1 = d[..., 0] / (u1 - u0)
