@@ -14,6 +14,7 @@ from study.experiments import bench
 from study.report.document import Doc, section_performance
 
 
+# Long on purpose: one tiny bench run (the slow part) with every one of its outputs checked.
 def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, monkeypatch):
     # One scene, one view at 64 px, two methods at 2 step counts (plus each method's own
     # default, as the sweep plans it), no cold/warm study timing; renders/s at 64 px.
