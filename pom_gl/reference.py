@@ -147,6 +147,77 @@ def _segment(dA, hA, dB, hB):
     return np.where(ok, dA + w * (dB - dA), dB).astype(F32)
 
 
+def _relief(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+            hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+            fetches: np.ndarray, refine: int) -> np.ndarray:
+    """relief's ``refine`` binary steps inside the bracket [dA, dB] (one fetch each,
+    counted into ``fetches``); the midpoint of the last interval, or dB without a bracket."""
+    lo, hi = dA.copy(), dB.copy()
+    idx = np.nonzero(bracket)[0]
+    for _ in range(refine):
+        mid = (F32(0.5) * (lo[idx] + hi[idx])).astype(F32)
+        h = sample_depth(depth, uv0f[idx] - delta[idx] * mid[:, None])
+        fetches[idx] += 1
+        below = h <= mid
+        hi[idx[below]] = mid[below]
+        lo[idx[~below]] = mid[~below]
+    return np.where(bracket, F32(0.5) * (lo + hi), dB).astype(F32)
+
+
+def _secant(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+            hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+            fetches: np.ndarray, refine: int) -> np.ndarray:
+    """``refine`` secant steps inside the bracket (one fetch each, counted into
+    ``fetches``), stopping where the bracket degenerates; the last secant root, or dB."""
+    a, fa = dA.copy(), (hA - dA).astype(F32)
+    b, fb = dB.copy(), (hB - dB).astype(F32)
+    active = bracket.copy()
+    for _ in range(refine):
+        denom = (fa - fb).astype(F32)
+        active &= denom > 0
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        ds = (a[idx] + fa[idx] / denom[idx] * (b[idx] - a[idx])).astype(F32)
+        fs = (sample_depth(depth, uv0f[idx] - delta[idx] * ds[:, None]) - ds).astype(F32)
+        fetches[idx] += 1
+        up = fs > 0
+        a[idx[up]], fa[idx[up]] = ds[up], fs[up]
+        b[idx[~up]], fb[idx[~up]] = ds[~up], fs[~up]
+    denom = (fa - fb).astype(F32)
+    ok = denom > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = (a + fa / np.where(ok, denom, F32(1)) * (b - a)).astype(F32)
+    return np.where(bracket, np.where(ok, root, b), dB).astype(F32)
+
+
+def _contact(depth: np.ndarray, uv0f: np.ndarray, delta: np.ndarray, dA: np.ndarray,
+             hA: np.ndarray, dB: np.ndarray, hB: np.ndarray, bracket: np.ndarray,
+             fetches: np.ndarray, refine: int) -> np.ndarray:
+    """contact's second pass: ``refine`` even steps across the bracket (one fetch
+    each, counted into ``fetches``), then POM's segment intersection on the sub-step that
+    crosses; dB without a bracket."""
+    step = ((dB - dA) / F32(refine)).astype(F32)
+    sA, sHA, sB, sHB = dA.copy(), hA.copy(), dB.copy(), hB.copy()
+    d_prev, h_prev = dA.copy(), hA.copy()
+    active = bracket.copy()
+    for j in range(1, refine + 1):
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        dj = (dA[idx] + F32(j) * step[idx]).astype(F32)
+        hj = sample_depth(depth, uv0f[idx] - delta[idx] * dj[:, None])
+        fetches[idx] += 1
+        hit = hj <= dj
+        hidx = idx[hit]
+        sA[hidx], sHA[hidx] = d_prev[hidx], h_prev[hidx]
+        sB[hidx], sHB[hidx] = dj[hit], hj[hit]
+        active[hidx] = False
+        midx = idx[~hit]
+        d_prev[midx], h_prev[midx] = dj[~hit], hj[~hit]
+    return np.where(bracket, _segment(sA, sHA, sB, sHB), dB).astype(F32)
+
+
 def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
           method: str, steps: int, refine: int = 0) -> dict:
     """The view march of a built-in searching method, as in march.glsl.
@@ -168,57 +239,11 @@ def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: 
     elif method == "pom":
         d = _segment(dA, hA, dB, hB)
     elif method == "relief":
-        lo, hi = dA.copy(), dB.copy()
-        idx = np.nonzero(bracket)[0]
-        for _ in range(refine):
-            mid = (F32(0.5) * (lo[idx] + hi[idx])).astype(F32)
-            h = sample_depth(depth, uv0f[idx] - delta[idx] * mid[:, None])
-            fetches[idx] += 1
-            below = h <= mid
-            hi[idx[below]] = mid[below]
-            lo[idx[~below]] = mid[~below]
-        d = np.where(bracket, F32(0.5) * (lo + hi), dB).astype(F32)
+        d = _relief(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     elif method == "secant":
-        a, fa = dA.copy(), (hA - dA).astype(F32)
-        b, fb = dB.copy(), (hB - dB).astype(F32)
-        active = bracket.copy()
-        for _ in range(refine):
-            denom = (fa - fb).astype(F32)
-            active &= denom > 0
-            idx = np.nonzero(active)[0]
-            if idx.size == 0:
-                break
-            ds = (a[idx] + fa[idx] / denom[idx] * (b[idx] - a[idx])).astype(F32)
-            fs = (sample_depth(depth, uv0f[idx] - delta[idx] * ds[:, None]) - ds).astype(F32)
-            fetches[idx] += 1
-            up = fs > 0
-            a[idx[up]], fa[idx[up]] = ds[up], fs[up]
-            b[idx[~up]], fb[idx[~up]] = ds[~up], fs[~up]
-        denom = (fa - fb).astype(F32)
-        ok = denom > 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            root = (a + fa / np.where(ok, denom, F32(1)) * (b - a)).astype(F32)
-        d = np.where(bracket, np.where(ok, root, b), dB).astype(F32)
+        d = _secant(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     elif method == "contact":
-        step = ((dB - dA) / F32(refine)).astype(F32)
-        sA, sHA, sB, sHB = dA.copy(), hA.copy(), dB.copy(), hB.copy()
-        d_prev, h_prev = dA.copy(), hA.copy()
-        active = bracket.copy()
-        for j in range(1, refine + 1):
-            idx = np.nonzero(active)[0]
-            if idx.size == 0:
-                break
-            dj = (dA[idx] + F32(j) * step[idx]).astype(F32)
-            hj = sample_depth(depth, uv0f[idx] - delta[idx] * dj[:, None])
-            fetches[idx] += 1
-            hit = hj <= dj
-            hidx = idx[hit]
-            sA[hidx], sHA[hidx] = d_prev[hidx], h_prev[hidx]
-            sB[hidx], sHB[hidx] = dj[hit], hj[hit]
-            active[hidx] = False
-            midx = idx[~hit]
-            d_prev[midx], h_prev[midx] = dj[~hit], hj[~hit]
-        d = np.where(bracket, _segment(sA, sHA, sB, sHB), dB).astype(F32)
+        d = _contact(depth, uv0f, delta, dA, hA, dB, hB, bracket, fetches, refine)
     else:
         raise ValueError(f"no numpy reference for method {method!r}")
     uv = (uv0f - delta * d[:, None]).astype(F32)
@@ -279,6 +304,73 @@ def _cell_corners(pad: np.ndarray, ci: np.ndarray, cj: np.ndarray) -> tuple:
     return (pad[ci, cj], pad[ci, cj + 1], pad[ci + 1, cj], pad[ci + 1, cj + 1])
 
 
+def _shadow_ray_start(pad: np.ndarray, uv: np.ndarray, lts: np.ndarray, depth_scale: float,
+                      point_depth: np.ndarray | None) -> tuple:
+    """(p0, step, inv, sgn, cell, top, end) of :func:`exact_shadow`'s rays, one row per
+    point: the start in cell coordinates (P, 2), the cells crossed per unit of climbed depth
+    (P, 2), its inverse and sign, the start cell (P, 2) int64 (a point on a cell edge takes
+    the cell ahead), the start depth ``d0`` (P,) and the depth climbed when the ray reaches
+    the reference plane or leaves the patch (P,). ``pad`` is the map padded by one texel."""
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    size = np.array([w, h], np.float64)
+    p0 = uv * size + 0.5                                 # cell coordinates
+    step = lts[:, :2] / lts[:, 2:3] * depth_scale * size  # cells per unit of climbed depth
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(step != 0, 1.0 / step, np.inf)
+    sgn = np.sign(step)
+    lo, hi = 0.5, size + 0.5                              # the patch [0, 1]^2 in cells
+    # the depth climbed when the ray leaves the patch, per axis
+    with np.errstate(invalid="ignore"):
+        t_edge = np.where(step > 0, (hi - p0) * inv, np.where(step < 0, (lo - p0) * inv,
+                                                                  np.inf))
+    # the start cell: the one the ray goes into (a point on a cell edge takes the cell ahead)
+    start = p0 + sgn * 1e-9
+    cell = np.floor(start).astype(np.int64)
+    cell = np.clip(cell, 0, np.array([w, h]))
+    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
+    f0 = p0 - cell
+    d_surf = (c00 + (c10 - c00) * f0[:, 0] + (c01 - c00) * f0[:, 1]
+              + (c00 - c10 - c01 + c11) * f0[:, 0] * f0[:, 1])
+    top = d_surf if point_depth is None else np.minimum(
+        np.asarray(point_depth, np.float64).reshape(-1), d_surf)
+    end = np.minimum(np.maximum(top, 0.0), np.min(t_edge, axis=1))
+    return p0, step, inv, sgn, cell, top, end
+
+
+def _shadow_cell_max(pad: np.ndarray, idx: np.ndarray, cell: np.ndarray, p0: np.ndarray,
+                     step: np.ndarray, inv: np.ndarray, top: np.ndarray, tau: np.ndarray,
+                     end: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(best, t1, t_out) for the rays ``idx`` in their current cells: the maximum of the
+    quadratic ``g`` over the climb [tau, t1] inside the cell (its ends or its vertex), the
+    depth climbed at the cell's exit (or ``end``), and per axis the depth climbed at the
+    cell's far side (inf where the ray does not move along it)."""
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    ci, cj = cell[idx, 1], cell[idx, 0]
+    a, b, c, e = _cell_corners(pad, np.clip(ci, 0, h), np.clip(cj, 0, w))
+    bx, by, bxy = b - a, c - a, a - b - c + e
+    # the cell's far sides in the direction of travel: the depth climbed there
+    far = cell[idx] + (step[idx] > 0)
+    with np.errstate(invalid="ignore"):
+        t_out = np.where(step[idx] != 0, (far - p0[idx]) * inv[idx], np.inf)
+    t1 = np.minimum(np.min(t_out, axis=1), end[idx])
+    t1 = np.maximum(t1, tau[idx])
+    t0 = tau[idx]
+    fa = p0[idx] + step[idx] * t0[:, None] - cell[idx]
+    dx, dy = step[idx, 0], step[idx, 1]
+    # g(t0 + s) = g0 + g1 s + g2 s^2 with D(fa + dir s) bilinear
+    g0 = (top[idx] - t0) - (a + bx * fa[:, 0] + by * fa[:, 1] + bxy * fa[:, 0] * fa[:, 1])
+    g1 = -1.0 - (bx * dx + by * dy + bxy * (fa[:, 0] * dy + fa[:, 1] * dx))
+    g2 = -bxy * dx * dy
+    length = t1 - t0
+    g_end = g0 + length * (g1 + g2 * length)
+    best = np.maximum(g0, g_end)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_v = np.where(g2 < 0, -g1 / (2.0 * g2), -1.0)
+    inner = (s_v > 0) & (s_v < length)
+    best = np.where(inner, np.maximum(best, g0 + s_v * (g1 + g2 * s_v)), best)
+    return best, t1, t_out
+
+
 def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
                  depth_scale: float, point_depth: np.ndarray | None = None,
                  tolerance: float = 1e-9) -> np.ndarray:
@@ -308,56 +400,14 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
     lts = np.broadcast_to(np.asarray(light_ts, dtype=np.float64), (*shape, 3)).reshape(-1, 3)
     if not np.all(lts[:, 2] > 0):
         raise ValueError("exact_shadow: the light must be above the horizon (lightTS.z > 0)")
-    size = np.array([w, h], np.float64)
-    p0 = uv * size + 0.5                                 # cell coordinates
-    step = lts[:, :2] / lts[:, 2:3] * depth_scale * size  # cells per unit of climbed depth
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(step != 0, 1.0 / step, np.inf)
-    sgn = np.sign(step)
-    lo, hi = 0.5, size + 0.5                              # the patch [0, 1]^2 in cells
-    # the depth climbed when the ray leaves the patch, per axis
-    with np.errstate(invalid="ignore"):
-        t_edge = np.where(step > 0, (hi - p0) * inv, np.where(step < 0, (lo - p0) * inv,
-                                                                  np.inf))
-    # the start cell: the one the ray goes into (a point on a cell edge takes the cell ahead)
-    start = p0 + sgn * 1e-9
-    cell = np.floor(start).astype(np.int64)
-    cell = np.clip(cell, 0, np.array([w, h]))
-    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
-    f0 = p0 - cell
-    d_surf = (c00 + (c10 - c00) * f0[:, 0] + (c01 - c00) * f0[:, 1]
-              + (c00 - c10 - c01 + c11) * f0[:, 0] * f0[:, 1])
-    top = d_surf if point_depth is None else np.minimum(
-        np.asarray(point_depth, np.float64).reshape(-1), d_surf)
-    end = np.minimum(np.maximum(top, 0.0), np.min(t_edge, axis=1))
+    p0, step, inv, sgn, cell, top, end = _shadow_ray_start(pad, uv, lts, depth_scale,
+                                                           point_depth)
     shadowed = np.zeros(n, dtype=bool)
     tau = np.zeros(n)
     active = end > 0
     while active.any():
         idx = np.nonzero(active)[0]
-        ci, cj = cell[idx, 1], cell[idx, 0]
-        a, b, c, e = _cell_corners(pad, np.clip(ci, 0, h), np.clip(cj, 0, w))
-        bx, by, bxy = b - a, c - a, a - b - c + e
-        # the cell's far sides in the direction of travel: the depth climbed there
-        far = cell[idx] + (step[idx] > 0)
-        with np.errstate(invalid="ignore"):
-            t_out = np.where(step[idx] != 0, (far - p0[idx]) * inv[idx], np.inf)
-        t1 = np.minimum(np.min(t_out, axis=1), end[idx])
-        t1 = np.maximum(t1, tau[idx])
-        t0 = tau[idx]
-        fa = p0[idx] + step[idx] * t0[:, None] - cell[idx]
-        dx, dy = step[idx, 0], step[idx, 1]
-        # g(t0 + s) = g0 + g1 s + g2 s^2 with D(fa + dir s) bilinear
-        g0 = (top[idx] - t0) - (a + bx * fa[:, 0] + by * fa[:, 1] + bxy * fa[:, 0] * fa[:, 1])
-        g1 = -1.0 - (bx * dx + by * dy + bxy * (fa[:, 0] * dy + fa[:, 1] * dx))
-        g2 = -bxy * dx * dy
-        length = t1 - t0
-        g_end = g0 + length * (g1 + g2 * length)
-        best = np.maximum(g0, g_end)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_v = np.where(g2 < 0, -g1 / (2.0 * g2), -1.0)
-        inner = (s_v > 0) & (s_v < length)
-        best = np.where(inner, np.maximum(best, g0 + s_v * (g1 + g2 * s_v)), best)
+        best, t1, t_out = _shadow_cell_max(pad, idx, cell, p0, step, inv, top, tau, end)
         # the start point itself (g0 <= 0 there) is not a blocker: only tau > 0 counts
         hit = best > tolerance
         shadowed[idx[hit]] = True

@@ -462,13 +462,11 @@ def steps_needed(df, method: str, elevation: float, threshold: float) -> int | N
 # -- words -------------------------------------------------------------------------------
 
 
-def findings(df, front) -> list[str]:
-    """Sentences answering the study's question, each computed from the table."""
+def _steps_findings(df, methods: list[str], max_steps: int | None) -> list[str]:
+    """Per elevation, the steps each method needs for p95 UV error <= 1 (and 0.5) texel;
+    then where a method fails even at ``max_steps``."""
     out = []
-    elevations = sorted(df["elevation"].unique(), reverse=True)
-    methods = step_methods(df)
-    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
-    for el in elevations:
+    for el in sorted(df["elevation"].unique(), reverse=True):
         parts = []
         for m in methods:
             n1 = steps_needed(df, m, el, 1.0)
@@ -487,7 +485,12 @@ def findings(df, front) -> list[str]:
                 out.append(f"**{m} fails** even at {max_steps} steps at elevation "
                            f"{', '.join(f'{e:g}' for e in bad.index)} deg (worst p95 UV error "
                            f"{fmt(bad['uv_err_p95'].max())} texels).")
-    # baselines: what no parallax at all costs; methods with the same numbers share a line
+    return out
+
+
+def _baseline_findings(df) -> list[str]:
+    """What no parallax at all costs; methods with the same numbers share a line."""
+    out = []
     groups: dict[str, list[str]] = {}
     for b in baseline_methods(df):
         g = df[df["method"] == b].groupby("elevation")["uv_err_p95"].mean()
@@ -497,43 +500,55 @@ def findings(df, front) -> list[str]:
         what = " and ".join(f"**{n}**" for n in names)
         out.append(f"{what} (no search) {'have' if len(names) > 1 else 'has'} mean p95 UV "
                    f"error {text}.")
-    # silhouettes
-    if max_steps:
-        top = df[(df["steps"] == max_steps)]
-        g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
-        for el, r in g.sort_index(ascending=False).iterrows():
-            if r["sil_hole_px"] + r["sil_false_px"] < 1:
-                out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
-                           "truth (less than one wrong pixel per view on average).")
-                continue
-            worse = "holes (the truth sees relief entering through the patch's side, which "
-            worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
-                else "false surface (POM keeps fragments whose ray the truth sees leave)"
-            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
-                       f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
-                       f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
-                       f"mostly {worse}; more steps do not remove them.")
-    # shadows
+    return out
+
+
+def _silhouette_findings(df, max_steps: int) -> list[str]:
+    """Per elevation at ``max_steps``: silhouettes that match the truth, or their mean
+    holes and false-surface pixels and which of the two dominates."""
+    out = []
+    top = df[(df["steps"] == max_steps)]
+    g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
+    for el, r in g.sort_index(ascending=False).iterrows():
+        if r["sil_hole_px"] + r["sil_false_px"] < 1:
+            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
+                       "truth (less than one wrong pixel per view on average).")
+            continue
+        worse = "holes (the truth sees relief entering through the patch's side, which "
+        worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
+            else "false surface (POM keeps fragments whose ray the truth sees leave)"
+        out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
+                   f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
+                   f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
+                   f"mostly {worse}; more steps do not remove them.")
+    return out
+
+
+def _shadow_findings(df) -> list[str]:
+    """How the shadows' mean |visibility difference| and the fetches grow with the steps,
+    and whether it plateaus from 32 steps on (empty without shadow rows)."""
     sh = df[df["shadow_mad"].notna() & df["steps"].notna()]
-    if len(sh):
-        g = sh.groupby("steps")["shadow_mad"].mean()
-        f = sh.groupby("steps")["fetches_mean"].mean()
-        lo, hi = int(g.index.min()), int(g.index.max())
-        mid = [int(n) for n in g.index if n >= 32]
-        plateau = ""
-        if len(mid) >= 2:
-            spread = float(g[mid].max() - g[mid].min())
-            plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
-                       "does not come from the step count (the strips show it along shadow "
-                       "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
-        out.append(f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
-                   f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
-                   f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
-                   f"{fmt(f[hi])}.{plateau}")
-    if front:
-        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
-                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
-                   + ".")
+    if not len(sh):
+        return []
+    g = sh.groupby("steps")["shadow_mad"].mean()
+    f = sh.groupby("steps")["fetches_mean"].mean()
+    lo, hi = int(g.index.min()), int(g.index.max())
+    mid = [int(n) for n in g.index if n >= 32]
+    plateau = ""
+    if len(mid) >= 2:
+        spread = float(g[mid].max() - g[mid].min())
+        plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
+                   "does not come from the step count (the strips show it along shadow "
+                   "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
+    return [f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
+            f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
+            f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
+            f"{fmt(f[hi])}.{plateau}"]
+
+
+def _default_findings(df) -> list[str]:
+    """Each adaptive method at its own defaults: p95 UV error and fetches per elevation."""
+    out = []
     ad = adaptive_rows(df)
     for m in sorted(ad["method"].unique()):
         rows = ad[ad["method"] == m]
@@ -544,6 +559,23 @@ def findings(df, front) -> list[str]:
                    + ", ".join(f"{fmt(r['uv_err_p95'])} texels for {fmt(r['fetches_mean'])} "
                                f"fetches at {e:g} deg"
                                for e, r in g.sort_index(ascending=False).iterrows()) + ".")
+    return out
+
+
+def findings(df, front) -> list[str]:
+    """Sentences answering the study's question, each computed from the table."""
+    methods = step_methods(df)
+    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
+    out = _steps_findings(df, methods, max_steps)
+    out += _baseline_findings(df)
+    if max_steps:
+        out += _silhouette_findings(df, max_steps)
+    out += _shadow_findings(df)
+    if front:
+        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
+                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
+                   + ".")
+    out += _default_findings(df)
     return out
 
 
@@ -621,6 +653,110 @@ def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
 # -- the report --------------------------------------------------------------------------
 
 
+def _section_findings(doc: Doc, df, preset, cache: Cache, figs: Path) -> Path:
+    """The "Findings" bullets (with the shadow breakdown and what a method's own normal
+    costs); returns the error-against-cost figure, drawn first for its Pareto front."""
+    path, front = fig_error_vs_cost(df, figs)
+    doc.h(2, "Findings")
+    words = findings(df, front)
+    breakdown = shadow_breakdown(df)
+    if breakdown:
+        words.append(breakdown)
+    normal_cost = method_normal_cost(preset, cache)
+    if normal_cost:
+        words.append(normal_cost)
+    doc.bullets(words)
+    return path
+
+
+def _section_error_figures(doc: Doc, df, figs: Path, floor, cost_fig: Path, report_dir: Path,
+                           rep_cmd: str) -> None:
+    """The three figure sections: error against step count, against cost, against view
+    elevation."""
+    doc.h(2, "Error against step count")
+    doc.figure(str(fig_error_vs_steps(df, figs, floor).relative_to(report_dir)),
+               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
+               "dashed lines: methods without a search; grey band: the measured shadow floor "
+               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
+               "UV is within a texel of the truth's, so for the methods without a search it "
+               "covers little more than the top of the relief and is not comparable. The hard "
+               "shadows' disagreement is split into occlusion (both renderers face the light; "
+               "does the light ray escape?) and terminator (they disagree on facing it): the "
+               "first converges with the light march, the second is set by the normals.",
+               rep_cmd)
+    doc.h(2, "Error against cost")
+    doc.figure(str(cost_fig.relative_to(report_dir)),
+               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
+               "time (llvmpipe, noisy), with the Pareto frontier.", rep_cmd)
+    doc.h(2, "Error against view elevation")
+    doc.figure(str(fig_error_vs_elevation(df, figs).relative_to(report_dir)),
+               "Error against elevation at 16 steps, down to grazing.", rep_cmd)
+
+
+def _section_steps_and_strips(doc: Doc, df, preset, cache: Cache, figs: Path,
+                              report_dir: Path, rep_cmd: str) -> None:
+    """The "Steps needed" section (one table per UV threshold) and "What the errors look like" (the
+    error strips of the settings where POM at 8 steps shows each kind of error most)."""
+    doc.h(2, "Steps needed")
+    for th in THRESHOLDS:
+        header, rows = table_steps_needed(df, th)
+        doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
+              "elevation (worst case over scenes, azimuths, lights):")
+        doc.table(header, rows)
+
+    doc.h(2, "What the errors look like")
+    for case in pick_strip_cases(df):
+        try:
+            p = fig_strip(case, preset, cache, figs)
+        except (StopIteration, KeyError):
+            continue
+        doc.figure(str(p.relative_to(report_dir)),
+                   f"{case.kind}: the setting where POM at 8 steps shows it most "
+                   f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
+                   rep_cmd)
+
+
+def _section_floor(doc: Doc, floor) -> None:
+    """The "The reference floor" section: how well the truth mesh, the surface function and GL agree,
+    and the table of it per setting (nothing but the heading without a floor table)."""
+    doc.h(2, "The reference floor")
+    if floor is not None and len(floor):
+        doc.p("How well the references agree with the surface function and with each other: "
+              f"the truth mesh deviates from the bilinear surface by at most "
+              f"{fmt(floor['mesh_floor_max'].max())} depth units (mean "
+              f"{fmt(floor['mesh_floor_mean'].mean())}); the same mesh drawn as GL geometry "
+              f"disagrees with Mitsuba's coverage on at most "
+              f"{int(floor['gl_mesh_coverage_mismatch'].max())} pixels of a view "
+              f"(p95 UV difference at most {fmt(floor['gl_mesh_uv_p95'].max())} texels). "
+              "Errors below these are not resolved by this study.")
+        doc.table(["scene", "view", "light", "faces", "mesh floor max", "mesh floor mean",
+                   "truth px", "GL mesh mismatch px", "GL mesh UV p95"],
+                  [[r["scene"], r["view"], r["light"], int(r["mesh_faces"]),
+                    r["mesh_floor_max"], r["mesh_floor_mean"], int(r["truth_covered_px"]),
+                    int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
+                   for _, r in floor.iterrows()])
+
+
+def _section_environment(doc: Doc, df, run: dict, results_dir: Path) -> None:
+    """The "Environment" section: Mitsuba variant, GL renderer, commit, versions, the run's counts and
+    stage timings, where the results are."""
+    doc.h(2, "Environment")
+    versions = run.get("versions", {})
+    doc.bullets([
+        f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "
+        f"({run.get('variant_reason', '')})",
+        f"GL renderer: `{run.get('gl_renderer', df['gl_renderer'].iloc[0])}` (frame times on "
+        "llvmpipe are CPU times, useful only as ratios; GPU timer queries are recorded only "
+        "where they mean something)",
+        f"git commit `{run.get('git_commit')}`, pom-study {run.get('package_version')}",
+        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+        f"run: {run.get('renders_done', '?')} renders done, {run.get('rows_from_cache', '?')} "
+        f"rows from the cache, {run.get('seconds_total', '?')} s; stages (s): "
+        + ", ".join(f"{k} {v}" for k, v in run.get("seconds_by_stage", {}).items()),
+        f"results: `{results_dir}/results.parquet`, `results.csv`, `floor.csv`, `run.json`",
+    ])
+
+
 def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
                  preset_name: str | None = None, run_info: dict | None = None) -> Path:
     """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results.
@@ -651,93 +787,14 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
           "Every render is compared per pixel with a Mitsuba 3 ray trace of the same "
           "heightfield displaced into a mesh by pymeshlab, from the same camera. "
           f"Made by `{run_cmd}`; this page by `{rep_cmd}`.")
-
-    path, front = fig_error_vs_cost(df, figs)
-    doc.h(2, "Findings")
-    words = findings(df, front)
-    breakdown = shadow_breakdown(df)
-    if breakdown:
-        words.append(breakdown)
-    normal_cost = method_normal_cost(preset, cache)
-    if normal_cost:
-        words.append(normal_cost)
-    doc.bullets(words)
-
-    doc.h(2, "Error against step count")
-    doc.figure(str(fig_error_vs_steps(df, figs, floor).relative_to(report_dir)),
-               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
-               "dashed lines: methods without a search; grey band: the measured shadow floor "
-               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
-               "UV is within a texel of the truth's, so for the methods without a search it "
-               "covers little more than the top of the relief and is not comparable. The hard "
-               "shadows' disagreement is split into occlusion (both renderers face the light; "
-               "does the light ray escape?) and terminator (they disagree on facing it): the "
-               "first converges with the light march, the second is set by the normals.",
-               rep_cmd)
-    doc.h(2, "Error against cost")
-    doc.figure(str(path.relative_to(report_dir)),
-               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
-               "time (llvmpipe, noisy), with the Pareto frontier.", rep_cmd)
-    doc.h(2, "Error against view elevation")
-    doc.figure(str(fig_error_vs_elevation(df, figs).relative_to(report_dir)),
-               "Error against elevation at 16 steps, down to grazing.", rep_cmd)
-
-    doc.h(2, "Steps needed")
-    for th in THRESHOLDS:
-        header, rows = table_steps_needed(df, th)
-        doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
-              "elevation (worst case over scenes, azimuths, lights):")
-        doc.table(header, rows)
-
-    doc.h(2, "What the errors look like")
-    for case in pick_strip_cases(df):
-        try:
-            p = fig_strip(case, preset, cache, figs)
-        except (StopIteration, KeyError):
-            continue
-        doc.figure(str(p.relative_to(report_dir)),
-                   f"{case.kind}: the setting where POM at 8 steps shows it most "
-                   f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
-                   rep_cmd)
-
-    doc.h(2, "The reference floor")
-    if floor is not None and len(floor):
-        doc.p("How well the references agree with the surface function and with each other: "
-              f"the truth mesh deviates from the bilinear surface by at most "
-              f"{fmt(floor['mesh_floor_max'].max())} depth units (mean "
-              f"{fmt(floor['mesh_floor_mean'].mean())}); the same mesh drawn as GL geometry "
-              f"disagrees with Mitsuba's coverage on at most "
-              f"{int(floor['gl_mesh_coverage_mismatch'].max())} pixels of a view "
-              f"(p95 UV difference at most {fmt(floor['gl_mesh_uv_p95'].max())} texels). "
-              "Errors below these are not resolved by this study.")
-        doc.table(["scene", "view", "light", "faces", "mesh floor max", "mesh floor mean",
-                   "truth px", "GL mesh mismatch px", "GL mesh UV p95"],
-                  [[r["scene"], r["view"], r["light"], int(r["mesh_faces"]),
-                    r["mesh_floor_max"], r["mesh_floor_mean"], int(r["truth_covered_px"]),
-                    int(r["gl_mesh_coverage_mismatch"]), r["gl_mesh_uv_p95"]]
-                   for _, r in floor.iterrows()])
-
+    cost_fig = _section_findings(doc, df, preset, cache, figs)
+    _section_error_figures(doc, df, figs, floor, cost_fig, report_dir, rep_cmd)
+    _section_steps_and_strips(doc, df, preset, cache, figs, report_dir, rep_cmd)
+    _section_floor(doc, floor)
     section_curved(doc, df_curved, results_dir, report_dir, rep_cmd)
-
     stress_section(doc, results_dir)
-
     section_performance(doc, results_dir, report_dir)
-
-    doc.h(2, "Environment")
-    versions = run.get("versions", {})
-    doc.bullets([
-        f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "
-        f"({run.get('variant_reason', '')})",
-        f"GL renderer: `{run.get('gl_renderer', df['gl_renderer'].iloc[0])}` (frame times on "
-        "llvmpipe are CPU times, useful only as ratios; GPU timer queries are recorded only "
-        "where they mean something)",
-        f"git commit `{run.get('git_commit')}`, pom-study {run.get('package_version')}",
-        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
-        f"run: {run.get('renders_done', '?')} renders done, {run.get('rows_from_cache', '?')} "
-        f"rows from the cache, {run.get('seconds_total', '?')} s; stages (s): "
-        + ", ".join(f"{k} {v}" for k, v in run.get("seconds_by_stage", {}).items()),
-        f"results: `{results_dir}/results.parquet`, `results.csv`, `floor.csv`, `run.json`",
-    ])
+    _section_environment(doc, df, run, results_dir)
 
     report_dir.mkdir(parents=True, exist_ok=True)
     md = report_dir / "index.md"
@@ -988,26 +1045,12 @@ def stress_section(doc: Doc, results_dir: Path) -> None:
     doc.table(header, rows)
 
 
-def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
-    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
-    (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
-    drawn here from bench.csv (``study.report.bench_figures``)."""
-    import pandas as pd
-
-    from study.experiments import bench
+def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, figs: Path,
+                report_dir: Path) -> None:
+    """The performance section's heading, what was timed and how, and its two error
+    against cost figures (frame time, view-ray fetches)."""
     from study.report import bench_figures
 
-    bench_dir = Path(results_dir).parent / "bench"
-    df = bench.load_table(bench_dir)
-    if df is None or not len(df):
-        doc.h(2, "Performance")
-        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
-              "table this section is made from.")
-        return
-    info = json.loads((bench_dir / "bench.json").read_text()) if (
-        bench_dir / "bench.json").exists() else {}
-    cmd = info.get("command") or "pom-study bench"
-    figs = Path(report_dir) / "figures"
     doc.h(2, "Performance")
     doc.p(f"{len(df)} renders: {df['method'].nunique()} methods at their step counts on "
           f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings of "
@@ -1023,67 +1066,78 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
         doc.figure(str(path.relative_to(report_dir)),
                    f"{caption}, one curve per method over its step counts (mean over "
                    "settings); stars: a method's own default.", cmd)
-    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
-    th = info.get("threshold", 0.5)
-    if ratios:
-        doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
-              f"elevation, the cheapest configuration of each whose p95 UV error is at most "
-              f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
-              f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
-              f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
-              "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
-              f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
-              f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
-              f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
-              f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
-        doc.p(_fetch_ratio_finding(ratios))
-        path = bench_figures.fig_fetch_ratio(ratios, figs)
-        doc.figure(str(path.relative_to(report_dir)),
-                   "Fetch ratio to POM against elevation, one line per method and map "
-                   "resolution; hollow markers: POM reaches the accuracy at no step count, so "
-                   "the ratio is below the point; shaded: the goal.", cmd)
-        doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
-                   "POM fetches", "fetch ratio", "frame-time ratio",
-                   f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
-                  [[r.get("resolution") or "", r["elevation"], r["method"],
-                    _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
-                    _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
-                    or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
-                    r["pom_fetches_view_mean"],
-                    r["fetch_ratio"] if r["fetch_ratio"] is not None else (
-                        f"< {fmt(r['fetch_ratio_bound'])}"
-                        if r.get("fetch_ratio_bound") is not None else None),
-                    r["wall_ratio"],
-                    "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
-                   for r in ratios])
-    ratio_df = bench.load_table(bench_dir, "ratio.csv")
-    costs = info.get("scene_costs") or bench.scene_costs(
-        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
-    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
-    if costs:
-        doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
-              "and below), the cheapest configuration passing on each scene alone, as steps / "
-              "mean view fetches ('-': none of the step counts passes). On spikes a linear "
-              "search passes with one step in most of these settings: its p95 error is set "
-              "by the floor between the "
-              "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
-              "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
-              "geometrically toward the floor next to the tall spikes.")
-        scenes = sorted({c["scene"] for c in costs})
-        keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
-                      key=lambda k: (k[0], -k[1], k[2]))
-        cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
-                for c in costs}
 
-        def show(c: dict[str, Any] | None) -> str:
-            if c is None or not c["passes"]:
-                return "-"
-            steps = "default" if c["steps"] is None else str(c["steps"])
-            return f"{steps} / {fmt(c['fetches_view_mean'])}"
 
-        doc.table(["map", "elevation", "method", *scenes],
-                  [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
-                   for r, el, m in keys])
+def _perf_fetch_ratios(doc: Doc, ratios: list[dict[str, Any]], th: float, info: dict[str, Any],
+                       cmd: str, bench_dir: Path, figs: Path, report_dir: Path) -> None:
+    """The fetch ratio of the accelerated methods to POM at accuracy ``th`` (texels): how
+    it is measured, the finding, its figure and its table."""
+    from study.experiments import bench
+    from study.report import bench_figures
+
+    doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
+          f"elevation, the cheapest configuration of each whose p95 UV error is at most "
+          f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
+          f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
+          f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
+          "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
+          f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
+          f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
+          f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
+          f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
+    doc.p(_fetch_ratio_finding(ratios))
+    path = bench_figures.fig_fetch_ratio(ratios, figs)
+    doc.figure(str(path.relative_to(report_dir)),
+               "Fetch ratio to POM against elevation, one line per method and map "
+               "resolution; hollow markers: POM reaches the accuracy at no step count, so "
+               "the ratio is below the point; shaded: the goal.", cmd)
+    doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
+               "POM fetches", "fetch ratio", "frame-time ratio",
+               f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
+              [[r.get("resolution") or "", r["elevation"], r["method"],
+                _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
+                _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
+                or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
+                r["pom_fetches_view_mean"],
+                r["fetch_ratio"] if r["fetch_ratio"] is not None else (
+                    f"< {fmt(r['fetch_ratio_bound'])}"
+                    if r.get("fetch_ratio_bound") is not None else None),
+                r["wall_ratio"],
+                "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
+               for r in ratios])
+
+
+def _perf_scene_costs(doc: Doc, costs: list[dict[str, Any]]) -> None:
+    """Which scene sets each method's cost: one row per (map, elevation, method), one
+    column per scene, steps / mean view fetches of the cheapest passing configuration."""
+    doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
+          "and below), the cheapest configuration passing on each scene alone, as steps / "
+          "mean view fetches ('-': none of the step counts passes). On spikes a linear "
+          "search passes with one step in most of these settings: its p95 error is set "
+          "by the floor between the "
+          "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
+          "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
+          "geometrically toward the floor next to the tall spikes.")
+    scenes = sorted({c["scene"] for c in costs})
+    keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
+                  key=lambda k: (k[0], -k[1], k[2]))
+    cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
+            for c in costs}
+
+    def show(c: dict[str, Any] | None) -> str:
+        if c is None or not c["passes"]:
+            return "-"
+        steps = "default" if c["steps"] is None else str(c["steps"])
+        return f"{steps} / {fmt(c['fetches_view_mean'])}"
+
+    doc.table(["map", "elevation", "method", *scenes],
+              [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
+               for r, el, m in keys])
+
+
+def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
+    """GL renders per second per method, then the truth's seconds per view and the study
+    runs' timings by stage, where bench.json has them."""
     rates = info.get("render_rates") or []
     if rates:
         doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "
@@ -1104,6 +1158,39 @@ def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
                      f"cache; by stage (s): {stages}")
     if lines:
         doc.bullets(lines)
+
+
+def section_performance(doc: Doc, results_dir: Path, report_dir: Path) -> None:
+    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
+    (made by ``pom-study bench``) when they exist; nothing otherwise. Its two figures are
+    drawn here from bench.csv (``study.report.bench_figures``)."""
+    import pandas as pd
+
+    from study.experiments import bench
+
+    bench_dir = Path(results_dir).parent / "bench"
+    df = bench.load_table(bench_dir)
+    if df is None or not len(df):
+        doc.h(2, "Performance")
+        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
+              "table this section is made from.")
+        return
+    info = json.loads((bench_dir / "bench.json").read_text()) if (
+        bench_dir / "bench.json").exists() else {}
+    cmd = info.get("command") or "pom-study bench"
+    figs = Path(report_dir) / "figures"
+    _perf_intro(doc, df, info, cmd, bench_dir, figs, report_dir)
+    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
+    th = info.get("threshold", 0.5)
+    if ratios:
+        _perf_fetch_ratios(doc, ratios, th, info, cmd, bench_dir, figs, report_dir)
+    ratio_df = bench.load_table(bench_dir, "ratio.csv")
+    costs = info.get("scene_costs") or bench.scene_costs(
+        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
+    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
+    if costs:
+        _perf_scene_costs(doc, costs)
+    _perf_rates_and_timings(doc, info)
 
 
 def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
