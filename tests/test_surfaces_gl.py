@@ -62,8 +62,17 @@ def test_cylinder_with_a_flat_map_every_method_equals_plain_texturing(renderer):
                 **light, shadows=shadows, light_angular_radius=2.0, curvature=s.curvature)
             validate(buf)
             assert stats["loop_budget_px"] == 0
+            # quadtree's stratified soft shadow counts the cone's directions below the
+            # horizon as blocked, as the truth does: near the terminator, where the light
+            # sits within its 2 deg radius of the tangent plane, it is below 1; elsewhere
+            # it equals the flat method's
+            whole_cone_up = buf["normal"] @ np.asarray(light["light_dir"]) > np.sin(
+                np.radians(2.0))
+            stratified = m == "quadtree" and shadows == "soft"
             for name in ("coverage", "uv", "t", "normal", "visibility", "radiance"):
-                np.testing.assert_allclose(buf[name], base[name], atol=1e-6,
+                keep = whole_cone_up if stratified and name in ("visibility", "radiance") \
+                    else np.ones(whole_cone_up.shape, bool)
+                np.testing.assert_allclose(buf[name][keep], base[name][keep], atol=1e-6,
                                            err_msg=f"{m} {shadows} {name}")
             assert not buf["fetches_light"].any()
 

@@ -28,5 +28,6 @@ float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     // than the march's bias (shadow_bias / n): from there the light ray starts inside the
     // relief and the surface shadows itself at every step count. Start on the surface at
     // the returned UV instead (one light fetch).
+    if (depth <= 0.0) return 1.0;  // on the reference plane: nothing above, no fetch
     return shadowMarch(uv, min(depth, fetchDepth(uv)), lightTS, depthScale);
 }
