@@ -445,6 +445,7 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     import pandas as pd
 
     import pom_gl
+    from study.core.paths import output_dir
     from study.core.scene import load_preset
     from study.experiments.sweep import resolve_methods
 
@@ -453,8 +454,6 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     methods = resolve_methods(args.methods or ["all"])
     steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
     settings = bench_settings(preset, args.scenes, args.size, args.elevations)
-    from study.core.paths import output_dir
-
     out = output_dir(args.out, "--out")
     figures = output_dir(args.figures if args.figures is not None else out / "figures",
                          "--figures")
@@ -463,8 +462,7 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
                       progress=not getattr(args, "quiet", False))
     bench_s = time.perf_counter() - t0
     df = to_frame(rows)
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out / "bench.csv") as tmp:
+    with atomic_path(out / "bench.csv") as tmp:  # atomic_path makes the folder
         df.to_csv(tmp, index=False)
     ratio_df = None
     if args.ratio_resolutions:
@@ -478,11 +476,7 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
         middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
         rates = render_rates(middle, methods, cache, args.rate_size, args.repeats)
-    shadow_fetches = []
-    if args.shadow_elevations:
-        shadow_fetches = shadow_fetch_rows(preset, args.scenes, args.shadow_elevations, cache)
-        with atomic_path(out / "shadow_fetches.csv") as tmp:
-            pd.DataFrame(shadow_fetches).to_csv(tmp, index=False)
+    shadow_fetches = _shadow_table(preset, args, cache, out)
     summary: dict[str, Any] = {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study bench",
         "preset": preset.name, "size": args.size, "repeats": args.repeats,
@@ -505,6 +499,19 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     }
     write_text_atomic(out / "bench.json", json.dumps(summary, indent=1, default=_json_default))
     return summary
+
+
+def _shadow_table(preset, args, cache: Cache, out: Path) -> list[dict[str, Any]]:
+    """:func:`shadow_fetch_rows` at ``--shadow-elevations`` (none: skipped), also written
+    to ``<out>/shadow_fetches.csv``."""
+    import pandas as pd
+
+    if not args.shadow_elevations:
+        return []
+    rows = shadow_fetch_rows(preset, args.scenes, args.shadow_elevations, cache)
+    with atomic_path(out / "shadow_fetches.csv") as tmp:
+        pd.DataFrame(rows).to_csv(tmp, index=False)
+    return rows
 
 
 def ratio_rows(preset, args, methods: list[str], steps: tuple[int, ...], cache: Cache
