@@ -13,7 +13,7 @@ import textwrap
 
 from study.cli.options import HelpFormatter, Parser
 
-VERBS = ('run', 'report', 'render', 'truth', 'bench', 'stress', 'check', 'grade', 'cache')
+VERBS = ("run", "report", "render", "truth", "bench", "stress", "check", "grade", "cache")
 
 EXAMPLES = """\
 Examples:
