@@ -11,7 +11,8 @@ import pytest
 
 from study.cli import main as cli_main
 from study.experiments import bench
-from study.report.document import Doc, section_performance
+from study.report.document import Doc, Report
+from study.report.sections import performance
 
 
 # Long on purpose: one tiny bench run (the slow part) with every one of its outputs checked.
@@ -105,7 +106,7 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, mon
     # the report's performance section reads the same folder (results root / bench)
     doc = Doc()
     report_dir = tmp_path / "report"
-    section_performance(doc, tmp_path / "results" / "quick", report_dir)
+    performance.write(doc, Report(tmp_path / "results" / "quick", report_dir))
     md = doc.markdown()
     assert "## Performance" in md and "figures/bench_error_vs_time.png" in md
     assert "Fetch ratio" in md and "renders per second" in md

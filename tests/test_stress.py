@@ -170,12 +170,13 @@ def test_stress_bad_options_are_clear(tmp_path, capsys):
 
 
 def test_report_section_from_the_stress_table(tmp_path):
-    from study.report.document import Doc, stress_section
+    from study.report.document import Doc, Report
+    from study.report.sections import stress as stress_section
 
     results = tmp_path / "results"
     (results / "quick").mkdir(parents=True)
     doc = Doc()
-    stress_section(doc, results / "quick")
+    stress_section.write(doc, Report(results / "quick", tmp_path / "report"))
     # no table: the section only says how to make it
     assert "Not run" in doc.markdown() and "pom-study stress" in doc.markdown()
     doc = Doc()
@@ -185,7 +186,7 @@ def test_report_section_from_the_stress_table(tmp_path):
         "method": "pom", "steps": 8, "ok": True, "problems": "", "nonfinite_px": 0,
         "uv_outside_px": 0, "off_ray_px": 0, "uv_err_mean": 0.1}]
     stress.write_table(stress.to_frame(rows), results / "stress")
-    stress_section(doc, results / "quick")
+    stress_section.write(doc, Report(results / "quick", tmp_path / "report"))
     md = doc.markdown()
     assert "Numerical stress test" in md and "pom-study stress" in md and "angles" in md
 

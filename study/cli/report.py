@@ -14,6 +14,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from study.report import document as report
+    from study.report import build
 
-    return report.main(args)
+    return build.main(args)

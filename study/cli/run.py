@@ -30,6 +30,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from study.experiments import sweep
-    from study.report import document
+    from study.report import build
 
-    return sweep.main(args, write_report=document.write_report)
+    return sweep.main(args, write_report=build.write_report)

@@ -640,7 +640,7 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
 def main(args, write_report: Callable[..., Any] | None = None) -> int:
     """The run verb: plan, sweep, tables, run record. ``write_report(results_dir,
     report_dir, cache=, preset_name=, run_info=)`` writes the report at the end (the CLI
-    passes :func:`study.report.document.write_report`: an experiment writes tables and
+    passes :func:`study.report.build.write_report`: an experiment writes tables and
     never imports the report); None or ``--no-report``: no report."""
     from study.core.variant import active_variant
 

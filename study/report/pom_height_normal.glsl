@@ -4,7 +4,7 @@
 // the frame's heightNormal: the normal the frame used before it took the surface's own
 // (surfaceNormal, the analytic gradient of the bilinear patch). The report renders both on
 // the preset's hard-light settings to show what that choice of normal costs
-// (study/report/document.py, method_normal_cost).
+// (study/report/sections/findings.py, method_normal_cost).
 //
 // Parameters: those of pom.glsl and shadow.glsl.
 // Main parameter: steps

@@ -1,0 +1,92 @@
+"""The study report: ``report/index.md`` and ``report/index.html`` with figures.
+
+:data:`SECTIONS` is the page, in order: each entry is a section module's
+``write(doc, report)`` (``study/report/sections/``), which reads the
+:class:`~study.report.document.Report` context's tables and draws its own figures. A new
+section or figure is one module there plus one entry here (docs/architecture.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from study.core.cache import Cache, write_text_atomic
+from study.report.document import Doc, Report, load_results, split_surfaces
+from study.report.sections import (
+    curved,
+    environment,
+    errors,
+    findings,
+    floor,
+    intro,
+    performance,
+    steps,
+    stress,
+)
+
+SECTIONS: tuple[Callable[[Doc, Report], None], ...] = (
+    intro.write,
+    findings.write,
+    errors.write,
+    steps.write,
+    floor.write,
+    curved.write,
+    stress.write,
+    performance.write,
+    environment.write,
+)
+
+
+def load_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
+                preset_name: str | None = None, run_info: dict | None = None) -> Report:
+    """The :class:`Report` context of ``results_dir``'s tables (``run_info``, the run's own
+    record, defaults to run.json; the preset to the one the run names, else the folder's
+    name), writing to ``report_dir``."""
+    from study.core.scene import load_preset
+
+    df, floor_table, run = load_results(results_dir)
+    df, df_curved = split_surfaces(df)
+    run = run_info or run
+    preset = load_preset(preset_name or run.get("preset_path") or results_dir.name)
+    return Report(results_dir=results_dir, report_dir=report_dir, df=df, df_curved=df_curved,
+                  floor=floor_table, run=run, preset=preset, cache=cache or Cache(),
+                  command=f"pom-study report --preset {preset.name}")
+
+
+def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
+                 preset_name: str | None = None, run_info: dict | None = None) -> Path:
+    """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results: every
+    entry of :data:`SECTIONS` in order, on one :class:`Doc`.
+
+    ``run_info`` (the run's options, versions and timings) defaults to ``run.json``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    report = load_report(results_dir, report_dir, cache, preset_name, run_info)
+    report.figures.mkdir(parents=True, exist_ok=True)
+    doc = Doc()
+    for section in SECTIONS:
+        section(doc, report)
+    report_dir.mkdir(parents=True, exist_ok=True)
+    md = report_dir / "index.md"
+    write_text_atomic(md, doc.markdown())
+    write_text_atomic(report_dir / "index.html", doc.html("pom-study report"))
+    print(f"wrote {md} and {report_dir / 'index.html'}")
+    return md
+
+
+def main(args) -> int:
+    from study.core.paths import check_name, output_dir
+    from study.core.scene import load_preset
+
+    cache = Cache(args.cache_dir, enabled=not args.no_cache)
+    name = (load_preset(args.preset).name if Path(args.preset).suffix == ".toml"
+            else check_name(args.preset, "--preset"))
+    results = Path(output_dir(args.results, "--results")) / name
+    if not (results / "results.parquet").is_file():
+        raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
+                                f"{args.preset}` first)", str(results / "results.parquet"))
+    write_report(results, output_dir(args.report_dir, "--report-dir"), cache=cache,
+                 preset_name=args.preset if Path(args.preset).suffix == ".toml" else None)
+    return 0

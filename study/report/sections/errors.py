@@ -1,0 +1,178 @@
+"""The three error figures' sections: error against step count, against cost (with the
+Pareto frontier), against view elevation."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from study.core.metrics import LABELS
+from study.report.document import (
+    ERROR_METRICS,
+    Doc,
+    Report,
+    adaptive_rows,
+    baseline_methods,
+    cost_points,
+    pareto_front,
+    step_methods,
+)
+from study.report.style import EPS, legend_if_any, savefig
+from study.report.style import colors as method_colors
+
+
+def write(doc: Doc, report: Report) -> None:
+    """Three headings, one figure each."""
+    df, figs, rel, cmd = report.df, report.figures, report.rel, report.command
+    doc.h(2, "Error against step count")
+    doc.figure(rel(fig_error_vs_steps(df, figs, report.floor)),
+               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
+               "dashed lines: methods without a search; grey band: the measured shadow floor "
+               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
+               "UV is within a texel of the truth's, so for the methods without a search it "
+               "covers little more than the top of the relief and is not comparable. The hard "
+               "shadows' disagreement is split into occlusion (both renderers face the light; "
+               "does the light ray escape?) and terminator (they disagree on facing it): the "
+               "first converges with the light march, the second is set by the normals.",
+               cmd)
+    doc.h(2, "Error against cost")
+    doc.figure(rel(fig_error_vs_cost(df, figs)),
+               "p95 UV error against height fetches per pixel (deterministic) and wall frame "
+               "time (llvmpipe, noisy), with the Pareto frontier.", cmd)
+    doc.h(2, "Error against view elevation")
+    doc.figure(rel(fig_error_vs_elevation(df, figs)),
+               "Error against elevation at 16 steps, down to grazing.", cmd)
+
+
+def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
+    """Error against step count, one curve per method; rows: silhouette, occlusion,
+    shadow (mean |dV|, the hard-shadow disagreement and its two parts); columns: view
+    elevation. Mean over scenes, azimuths and lights. The measured shadow floor (``floor``:
+    the floor table's ``shadow_floor_disagree``, the truth against the exact shadow ray) is
+    a grey band, its range over the column's views, on the total's row."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df)
+    base = baseline_methods(df)
+    colors = method_colors(methods + base)
+    elevations = sorted(df["elevation"].unique(), reverse=True)
+    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()]
+    fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
+                             figsize=(3.2 * len(elevations), 2.6 * len(metrics)), sharex=True)
+    for r, metric in enumerate(metrics):
+        for c, el in enumerate(elevations):
+            ax = axes[r][c]
+            sub = df[df["elevation"] == el]
+            for m in methods:
+                g = sub[(sub["method"] == m) & sub["steps"].notna()].groupby("steps")[metric].mean()
+                if g.notna().any():
+                    ax.plot(g.index.astype(float), np.maximum(g.values, EPS), "o-", ms=3,
+                            color=colors[m], label=m)
+            for m in base:
+                v = sub[sub["method"] == m][metric].mean()
+                if not math.isnan(v):
+                    ax.axhline(max(v, EPS), color=colors[m], ls="--", lw=1, label=m)
+            band = _floor_band(floor, el) if metric == "shadow_disagree" else None
+            if band is not None:
+                ax.axhspan(max(band[0], EPS), max(band[1], EPS * 1.2), color="0.85", zorder=0,
+                           label="shadow floor")
+            ax.set_xscale("log", base=2)
+            ax.set_yscale("log")
+            if r == 0:
+                ax.set_title(f"elevation {el:g} deg")
+            if c == 0:
+                ax.set_ylabel(ERROR_METRICS[metric])
+            if r == len(metrics) - 1:
+                ax.set_xlabel("steps")
+            ax.grid(alpha=0.3, which="both")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 10),
+               bbox_to_anchor=(0.5, 1.04))
+    path = out / "error_vs_steps.png"
+    savefig(fig, path)
+    return path
+
+
+def _floor_band(floor, elevation: float) -> tuple[float, float] | None:
+    """(min, max) of the shadow floor over the floor table's views at ``elevation``."""
+    if floor is None or "shadow_floor_disagree" not in floor:
+        return None
+    v = floor[floor["elevation"] == elevation]["shadow_floor_disagree"].dropna()
+    return (float(v.min()), float(v.max())) if len(v) else None
+
+
+def fig_error_vs_cost(df, out: Path) -> Path:
+    """UV error p95 against fetches per pixel and against frame time, every method and step
+    count (mean over all settings), with the Pareto frontier (on the left, the findings'
+    :func:`~study.report.document.fetch_front`)."""
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df) + baseline_methods(df)
+    colors = method_colors(methods)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, cost, xlabel in ((axes[0], "fetches_mean", LABELS["fetches_mean"]),
+                             (axes[1], "wall_ms", LABELS["wall_ms"] + " (llvmpipe)")):
+        pts = cost_points(df, cost)
+        for m in methods:
+            mp = [p for p in pts if p[2].split(" ")[0] == m]
+            if mp:
+                ax.scatter([max(p[0], 0.5 if cost == "fetches_mean" else 1e-3) for p in mp],
+                           [max(p[1], EPS) for p in mp], s=18, color=colors[m], label=m)
+        front = pareto_front([p for p in pts if p[0] > 0] if cost == "fetches_mean" else pts)
+        ax.step([p[0] for p in front], [max(p[1], EPS) for p in front], where="post",
+                color="k", lw=1.2, label="Pareto frontier")
+        for p in front:
+            ax.annotate(p[2], (p[0], max(p[1], EPS)), fontsize=6, xytext=(3, 3),
+                        textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ERROR_METRICS["uv_err_p95"])
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, loc="lower left")
+    path = out / "error_vs_cost.png"
+    savefig(fig, path)
+    return path
+
+
+def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
+    """Error against view elevation at a fixed step count (and POM's adaptive default),
+    mean over scenes, azimuths and lights."""
+    import matplotlib.pyplot as plt
+
+    methods = step_methods(df)
+    base = baseline_methods(df)
+    colors = method_colors(methods + base)
+    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for m in methods:
+            g = df[(df["method"] == m) & (df["steps"] == steps)].groupby("elevation")[metric].mean()
+            if g.notna().any():
+                ax.plot(g.index, np.maximum(g.values, EPS), "o-", ms=3, color=colors[m],
+                        label=f"{m} {steps}")
+        for m in base:
+            g = df[df["method"] == m].groupby("elevation")[metric].mean()
+            if g.notna().any():
+                ax.plot(g.index, np.maximum(g.values, EPS), "--", color=colors[m], label=m)
+        ad = adaptive_rows(df)
+        for m in sorted(ad["method"].unique()):
+            g = ad[ad["method"] == m].groupby("elevation")[metric].mean()
+            ax.plot(g.index, np.maximum(g.values, EPS), "s:", ms=4, color=colors[m],
+                    label=f"{m} default")
+        ax.set_yscale("log")
+        ax.set_xlabel("view elevation (deg; 90 = straight down)")
+        ax.set_ylabel(ERROR_METRICS[metric])
+        ax.invert_xaxis()
+        ax.grid(alpha=0.3, which="both")
+    legend_if_any(axes[0][0])
+    fig.tight_layout()
+    path = out / "error_vs_elevation.png"
+    savefig(fig, path)
+    return path
+

@@ -1,0 +1,235 @@
+"""The "Findings" section: sentences answering the study's question, each computed from the
+results table, with the hard shadows' breakdown and what a method's own normal costs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from study.core.cache import Cache
+from study.report.document import (
+    STEP_METHOD_ORDER,
+    Doc,
+    Report,
+    adaptive_rows,
+    baseline_methods,
+    fetch_front,
+    fmt,
+    step_methods,
+)
+
+
+def write(doc: Doc, report: Report) -> None:
+    """The heading and the bullets (the Pareto front is :func:`fetch_front`'s, the one the
+    error-against-cost figure draws)."""
+    df = report.df
+    doc.h(2, "Findings")
+    words = findings(df, fetch_front(df))
+    breakdown = shadow_breakdown(df)
+    if breakdown:
+        words.append(breakdown)
+    normal_cost = method_normal_cost(report.preset, report.cache)
+    if normal_cost:
+        words.append(normal_cost)
+    doc.bullets(words)
+
+
+def steps_needed(df, method: str, elevation: float, threshold: float) -> int | None:
+    sub = df[(df["method"] == method) & (df["elevation"] == elevation) & df["steps"].notna()]
+    worst = sub.groupby("steps")["uv_err_p95"].max()
+    ok = worst[worst <= threshold]
+    return int(ok.index.min()) if len(ok) else None
+
+
+
+def _steps_findings(df, methods: list[str], max_steps: int | None) -> list[str]:
+    """Per elevation, the steps each method needs for p95 UV error <= 1 (and 0.5) texel;
+    then where a method fails even at ``max_steps``."""
+    out = []
+    for el in sorted(df["elevation"].unique(), reverse=True):
+        parts = []
+        for m in methods:
+            n1 = steps_needed(df, m, el, 1.0)
+            n05 = steps_needed(df, m, el, 0.5)
+            parts.append(f"{m} {n1 if n1 else f'> {max_steps}'}"
+                         f" ({n05 if n05 else f'> {max_steps}'} for 0.5)")
+        out.append(f"**Steps needed at {el:g} deg** for p95 UV error <= 1 texel in every "
+                   f"setting: " + ", ".join(parts) + ".")
+    # where each method fails at its largest step count
+    if max_steps:
+        top = df[df["steps"] == max_steps]
+        for m in methods:
+            g = top[top["method"] == m].groupby("elevation")[["uv_err_p95", "sil_1miou"]].max()
+            bad = g[g["uv_err_p95"] > 1.0]
+            if len(bad):
+                out.append(f"**{m} fails** even at {max_steps} steps at elevation "
+                           f"{', '.join(f'{e:g}' for e in bad.index)} deg (worst p95 UV error "
+                           f"{fmt(bad['uv_err_p95'].max())} texels).")
+    return out
+
+
+def _baseline_findings(df) -> list[str]:
+    """What no parallax at all costs; methods with the same numbers share a line."""
+    out = []
+    groups: dict[str, list[str]] = {}
+    for b in baseline_methods(df):
+        g = df[df["method"] == b].groupby("elevation")["uv_err_p95"].mean()
+        text = ", ".join(f"{fmt(v)} at {e:g} deg" for e, v in g.sort_index(ascending=False).items())
+        groups.setdefault(text, []).append(b)
+    for text, names in groups.items():
+        what = " and ".join(f"**{n}**" for n in names)
+        out.append(f"{what} (no search) {'have' if len(names) > 1 else 'has'} mean p95 UV "
+                   f"error {text}.")
+    return out
+
+
+def _silhouette_findings(df, max_steps: int) -> list[str]:
+    """Per elevation at ``max_steps``: silhouettes that match the truth, or their mean
+    holes and false-surface pixels and which of the two dominates."""
+    out = []
+    top = df[(df["steps"] == max_steps)]
+    g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
+    for el, r in g.sort_index(ascending=False).iterrows():
+        if r["sil_hole_px"] + r["sil_false_px"] < 1:
+            out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
+                       "truth (less than one wrong pixel per view on average).")
+            continue
+        worse = "holes (the truth sees relief entering through the patch's side, which "
+        worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
+            else "false surface (POM keeps fragments whose ray the truth sees leave)"
+        out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
+                   f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
+                   f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
+                   f"mostly {worse}; more steps do not remove them.")
+    return out
+
+
+def _shadow_findings(df) -> list[str]:
+    """How the shadows' mean |visibility difference| and the fetches grow with the steps,
+    and whether it plateaus from 32 steps on (empty without shadow rows)."""
+    sh = df[df["shadow_mad"].notna() & df["steps"].notna()]
+    if not len(sh):
+        return []
+    g = sh.groupby("steps")["shadow_mad"].mean()
+    f = sh.groupby("steps")["fetches_mean"].mean()
+    lo, hi = int(g.index.min()), int(g.index.max())
+    mid = [int(n) for n in g.index if n >= 32]
+    plateau = ""
+    if len(mid) >= 2:
+        spread = float(g[mid].max() - g[mid].min())
+        plateau = (f" From {mid[0]} steps on it changes by only {fmt(spread)}: the rest "
+                   "does not come from the step count (the strips show it along shadow "
+                   "edges).") if spread < 0.25 * float(g[mid].mean()) else ""
+    return [f"**Shadows**: mean |visibility difference| goes from {fmt(g[lo])} at "
+            f"{lo} step{'s' if lo > 1 else ''} to {fmt(g[hi])} at {hi} (light march "
+            f"steps = view steps), while fetches per pixel grow from {fmt(f[lo])} to "
+            f"{fmt(f[hi])}.{plateau}"]
+
+
+def _default_findings(df) -> list[str]:
+    """Each adaptive method at its own defaults: p95 UV error and fetches per elevation."""
+    out = []
+    ad = adaptive_rows(df)
+    for m in sorted(ad["method"].unique()):
+        rows = ad[ad["method"] == m]
+        params = json.loads(rows["params"].iloc[0])
+        shown = ", ".join(f"{k} = {v}" for k, v in params.items() if not k.startswith("shadow"))
+        g = rows.groupby("elevation")[["uv_err_p95", "fetches_mean"]].mean()
+        out.append(f"**{m} at its defaults** ({shown}): "
+                   + ", ".join(f"{fmt(r['uv_err_p95'])} texels for {fmt(r['fetches_mean'])} "
+                               f"fetches at {e:g} deg"
+                               for e, r in g.sort_index(ascending=False).iterrows()) + ".")
+    return out
+
+
+def findings(df, front) -> list[str]:
+    """Sentences answering the study's question, each computed from the table."""
+    methods = step_methods(df)
+    max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
+    out = _steps_findings(df, methods, max_steps)
+    out += _baseline_findings(df)
+    if max_steps:
+        out += _silhouette_findings(df, max_steps)
+    out += _shadow_findings(df)
+    if front:
+        out.append("**Pareto frontier** (mean p95 UV error against fetches): "
+                   + ", ".join(f"{lab} ({fmt(c)} fetches, {fmt(e)} texels)" for c, e, lab in front)
+                   + ".")
+    out += _default_findings(df)
+    return out
+
+
+def shadow_breakdown(df) -> str | None:
+    """Where the hard shadows of each searching method at its largest step count still
+    disagree with the truth, from the table: the total ``shadow_disagree`` and its two
+    parts, occlusion (both face the light, the light ray's answer differs) and terminator
+    (the two normals disagree on facing the light), as means over the hard-light settings.
+    One sentence, or None without hard shadows."""
+    if "shadow_occl_disagree" not in df:  # a table from before the split
+        return None
+    sub = df[df["shadow_occl_disagree"].notna() & df["steps"].notna()]
+    if sub.empty:
+        return None
+    parts = []
+    for m in [m for m in STEP_METHOD_ORDER if m in set(sub["method"])]:
+        rows = sub[sub["method"] == m]
+        top = rows[rows["steps"] == rows["steps"].max()]
+        parts.append(f"{m} at {int(top['steps'].iloc[0])} steps "
+                     f"{100 * top['shadow_disagree'].mean():.2f}% (occlusion "
+                     f"{100 * top['shadow_occl_disagree'].mean():.2f}%, terminator "
+                     f"{100 * top['shadow_term_disagree'].mean():.2f}%)")
+    if not parts:
+        return None
+    return ("**Hard shadows, split** (fraction of compared pixels whose lit state differs, "
+            "mean over hard-light settings; occlusion: both renderers face the light and "
+            "the light ray's answer differs; terminator: their normals disagree on facing "
+            "it): " + "; ".join(parts) + ".")
+
+
+HEIGHT_NORMAL_POM = Path(__file__).parent.parent / "pom_height_normal.glsl"  # study/report/
+
+
+def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
+    """What a method's own normal costs: pom with the frame's exact normal (surfaceNormal)
+    against the same pom with the one-texel central difference (heightNormal, as its
+    METHOD_NORMAL: ``study/report/pom_height_normal.glsl``), rendered here through
+    :mod:`study.core.drive` on the preset's patch scenes and hard lights at ``steps`` view
+    and shadow steps. One sentence with the mean hard-shadow disagreement (and its
+    terminator part) and PSNR of each, or None where the preset has no hard light."""
+    from study.core import drive
+    from study.experiments.sweep import select_scenes
+
+    rows: dict[str, list[dict[str, Any]]] = {"exact": [], "central": []}
+    for scene in select_scenes(preset):
+        for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
+                                         preset.mesh_refine):
+            if not setting.shadows or setting.light.angular_radius != 0:
+                continue
+            truth = drive.truth_of(setting, cache)
+            for key, method in (("exact", "pom"), ("central", HEIGHT_NORMAL_POM)):
+                bufs, _ = drive.render_pom(setting, method,
+                                           {"steps": steps, "shadow_steps": steps}, cache)
+                rows[key].append(drive.score(setting, truth, bufs, cache))
+    if not rows["exact"]:
+        return None
+
+    def mean(key: str, col: str) -> float:
+        vals = [r[col] for r in rows[key] if r.get(col) is not None]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    def part(key: str) -> str:
+        return (f"{100 * mean(key, 'shadow_disagree'):.2f}% of pixels disagree on hard "
+                f"shadow (terminator {100 * mean(key, 'shadow_term_disagree'):.2f}%), PSNR "
+                f"{mean(key, 'psnr'):.2f} dB")
+
+    return (f"**What a method's own normal costs** (pom at {steps} steps, mean over "
+            f"{len(rows['exact'])} hard-light settings): with the surface's exact normal "
+            f"{part('exact')}; with the one-texel central-difference normal (heightNormal "
+            f"as its METHOD_NORMAL, `study/report/{HEIGHT_NORMAL_POM.name}`) "
+            f"{part('central')}. The smeared normal turns flat tops beside a wall away "
+            "from the light, so they are never marched (the terminator part).")
+
+

@@ -1,0 +1,191 @@
+"""The "Performance" section, from ``<results root>/bench/`` (bench.csv, ratio.csv and
+bench.json, made by ``pom-study bench``): frame times, view-ray fetches, the fetch ratio of
+the accelerated methods to POM, which scene sets each method's cost, render rates."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from study.report.document import Doc, Report, fmt
+
+
+def write(doc: Doc, report: Report) -> None:
+    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
+    (made by ``pom-study bench``) when they exist; a note otherwise. Its two figures are
+    drawn here from bench.csv (``study.report.bench_figures``)."""
+    import pandas as pd
+
+    from study.experiments import bench
+
+    results_dir, report_dir = report.results_dir, report.report_dir
+    bench_dir = Path(results_dir).parent / "bench"
+    df = bench.load_table(bench_dir)
+    if df is None or not len(df):
+        doc.h(2, "Performance")
+        doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
+              "table this section is made from.")
+        return
+    info = json.loads((bench_dir / "bench.json").read_text()) if (
+        bench_dir / "bench.json").exists() else {}
+    cmd = info.get("command") or "pom-study bench"
+    figs = Path(report_dir) / "figures"
+    _perf_intro(doc, df, info, cmd, bench_dir, figs, report_dir)
+    ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
+    th = info.get("threshold", 0.5)
+    if ratios:
+        _perf_fetch_ratios(doc, ratios, th, info, cmd, bench_dir, figs, report_dir)
+    ratio_df = bench.load_table(bench_dir, "ratio.csv")
+    costs = info.get("scene_costs") or bench.scene_costs(
+        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
+    costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
+    if costs:
+        _perf_scene_costs(doc, costs)
+    _perf_rates_and_timings(doc, info)
+
+
+def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, figs: Path,
+                report_dir: Path) -> None:
+    """The performance section's heading, what was timed and how, and its two error
+    against cost figures (frame time, view-ray fetches)."""
+    from study.report import bench_figures
+
+    doc.h(2, "Performance")
+    doc.p(f"{len(df)} renders: {df['method'].nunique()} methods at their step counts on "
+          f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings of "
+          f"{df['scene'].nunique()} scenes at {int(df['size'].iloc[0])} px, each timed as the "
+          f"median of {int(df['repeats'].iloc[0])} frames (wall clock around the draw and "
+          f"`ctx.finish()`, GL renderer `{df['gl_renderer'].iloc[0]}`"
+          + ("" if info.get("timer_queries_meaningful") else
+             "; a software rasterizer, so times are CPU times, useful as ratios")
+          + f"). Made by `{cmd}`; table `{bench_dir / 'bench.csv'}`.")
+    for cost, caption in (("wall_ms", "p95 UV error against frame time"),
+                          ("fetches_view_mean", "p95 UV error against view-ray fetches")):
+        path = bench_figures.fig_bench_error_vs_cost(df, figs, cost)
+        doc.figure(str(path.relative_to(report_dir)),
+                   f"{caption}, one curve per method over its step counts (mean over "
+                   "settings); stars: a method's own default.", cmd)
+
+
+def _perf_fetch_ratios(doc: Doc, ratios: list[dict[str, Any]], th: float, info: dict[str, Any],
+                       cmd: str, bench_dir: Path, figs: Path, report_dir: Path) -> None:
+    """The fetch ratio of the accelerated methods to POM at accuracy ``th`` (texels): how
+    it is measured, the finding, its figure and its table."""
+    from study.experiments import bench
+    from study.report import bench_figures
+
+    doc.p(f"Fetch ratio of the accelerated methods to POM: per heightfield resolution and "
+          f"elevation, the cheapest configuration of each whose p95 UV error is at most "
+          f"{th:g} texel in every setting there, its mean view-ray fetches over POM's "
+          f"(same rule). The goal is at most {bench.GOAL_RATIO:g} at "
+          f"{bench.GOAL_ELEVATION:g} deg and below. Besides the bench's own views (the "
+          "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
+          f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
+          f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
+          f" (table `{bench_dir / 'ratio.csv'}`; relaxed_cone only on maps of at most "
+          f"{bench.CONE_MAX_RESOLUTION}^2, where its cone map takes minutes to build).")
+    doc.p(_fetch_ratio_finding(ratios))
+    path = bench_figures.fig_fetch_ratio(ratios, figs)
+    doc.figure(str(path.relative_to(report_dir)),
+               "Fetch ratio to POM against elevation, one line per method and map "
+               "resolution; hollow markers: POM reaches the accuracy at no step count, so "
+               "the ratio is below the point; shaded: the goal.", cmd)
+    doc.table(["map", "elevation", "method", "steps", "fetches", "POM steps",
+               "POM fetches", "fetch ratio", "frame-time ratio",
+               f"goal (<= {bench.GOAL_ELEVATION:g} deg)"],
+              [[r.get("resolution") or "", r["elevation"], r["method"],
+                _steps_cell(r["steps"], r["fetches_view_mean"]), r["fetches_view_mean"],
+                _steps_cell(r["pom_steps"], r["pom_fetches_view_mean"])
+                or ("none passes" if r.get("fetch_ratio_bound") is not None else ""),
+                r["pom_fetches_view_mean"],
+                r["fetch_ratio"] if r["fetch_ratio"] is not None else (
+                    f"< {fmt(r['fetch_ratio_bound'])}"
+                    if r.get("fetch_ratio_bound") is not None else None),
+                r["wall_ratio"],
+                "" if r["goal_met"] is None else ("met" if r["goal_met"] else "not met")]
+               for r in ratios])
+
+
+def _perf_scene_costs(doc: Doc, costs: list[dict[str, Any]]) -> None:
+    """Which scene sets each method's cost: one row per (map, elevation, method), one
+    column per scene, steps / mean view fetches of the cheapest passing configuration."""
+    doc.p("Which scene sets each method's cost: per map resolution and elevation (30 deg "
+          "and below), the cheapest configuration passing on each scene alone, as steps / "
+          "mean view fetches ('-': none of the step counts passes). On spikes a linear "
+          "search passes with one step in most of these settings: its p95 error is set "
+          "by the floor between the "
+          "spikes, which a sample at depth 1 hits exactly, while the few pixels on the "
+          "thin spikes stay under the 5% the p95 ignores; relaxed cones there converge "
+          "geometrically toward the floor next to the tall spikes.")
+    scenes = sorted({c["scene"] for c in costs})
+    keys = sorted({(c["resolution"] or 0, c["elevation"], c["method"]) for c in costs},
+                  key=lambda k: (k[0], -k[1], k[2]))
+    cell = {(c["resolution"] or 0, c["elevation"], c["method"], c["scene"]): c
+            for c in costs}
+
+    def show(c: dict[str, Any] | None) -> str:
+        if c is None or not c["passes"]:
+            return "-"
+        steps = "default" if c["steps"] is None else str(c["steps"])
+        return f"{steps} / {fmt(c['fetches_view_mean'])}"
+
+    doc.table(["map", "elevation", "method", *scenes],
+              [[r or "", el, m, *(show(cell.get((r, el, m, sc))) for sc in scenes)]
+               for r, el, m in keys])
+
+
+def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
+    """GL renders per second per method, then the truth's seconds per view and the study
+    runs' timings by stage, where bench.json has them."""
+    rates = info.get("render_rates") or []
+    if rates:
+        doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "
+              f"parameters ({rates[0]['setting']}):")
+        doc.table(["method", "frame ms", "renders / s"],
+                  [[r["method"], r["wall_ms"], r["renders_per_s"]] for r in rates])
+    truth = [t for t in info.get("truth_times") or [] if t.get("truth_s_per_view") is not None]
+    lines = []
+    if truth:
+        per = sorted(t["truth_s_per_view"] for t in truth)
+        lines.append(f"truth: {fmt(per[len(per) // 2])} s per view (median of {len(per)} "
+                     f"views at {truth[0]['size']} px; the mesh, shared by a scene's views, "
+                     f"at most {fmt(max(t['mesh_s'] for t in truth))} s)")
+    for r in info.get("study_timing") or []:
+        stages = ", ".join(f"{k} {fmt(v)}" for k, v in r["seconds_by_stage"].items())
+        lines.append(f"study {r['run']} (`{r['command']}`): {fmt(r['seconds_total'])} s, "
+                     f"{r['renders_done']} renders, {r['rows_from_cache']} rows from the "
+                     f"cache; by stage (s): {stages}")
+    if lines:
+        doc.bullets(lines)
+
+
+def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
+    """One generated sentence per accelerated method: where it meets the fetch-ratio goal
+    (map resolution x elevation) and its best ratio at the goal's highest elevation."""
+    from study.experiments import bench
+
+    parts = []
+    for m in sorted({r["method"] for r in ratios}):
+        mine = [r for r in ratios if r["method"] == m and r["goal_met"] is not None]
+        if not mine:
+            continue
+        met = [f"{r['resolution'] or '?'}^2 at {r['elevation']:g} deg" for r in mine
+               if r["goal_met"]]
+        top = max(r["elevation"] for r in mine)
+        at_top = [r["fetch_ratio"] for r in mine
+                  if r["elevation"] == top and r["fetch_ratio"] is not None]
+        parts.append(f"**{m}** meets it " + (f"on {', '.join(met)}" if met else "nowhere")
+                     + (f"; at {top:g} deg its ratio is {fmt(min(at_top))} at best"
+                        if at_top else "") + ".")
+    return (f"Where the goal (at most {bench.GOAL_RATIO:g} of POM's fetches at "
+            f"{bench.GOAL_ELEVATION:g} deg and below) holds: " + " ".join(parts)
+            + " A linear search needs steps in proportion to the texels the ray crosses, "
+            "a hierarchy about one more level per doubling, so the ratio falls with the map's "
+            "resolution and the view's obliquity; at moderate angles POM, which starts at "
+            "the map's minimum depth and stops at the first sample below it, is already "
+            "cheap.")
+
+
+def _steps_cell(steps: Any, cost: Any) -> str:
+    return "" if cost is None else ("default" if steps is None else str(steps))
