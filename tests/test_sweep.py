@@ -96,6 +96,38 @@ def test_tiny_sweep_writes_table_and_report_and_reruns_from_cache(tiny, tmp_path
 
 
 @pytest.mark.slow
+def test_a_new_report_figure_is_one_section_module_plus_one_list_entry(tiny, tmp_path,
+                                                                        monkeypatch):
+    # docs/architecture.md, "Adding things": a section's write(doc, report) reads the
+    # Report context's tables, draws its figure through style.savefig, and is one more
+    # entry of build.SECTIONS; nothing else changes
+    import matplotlib.pyplot as plt
+
+    from study.report import build
+    from study.report.document import Doc, Report, step_methods
+    from study.report.style import savefig
+
+    def write(doc: Doc, report: Report) -> None:
+        doc.h(2, "Fetches per method")
+        means = report.df.groupby("method")["fetches_mean"].mean()
+        fig, ax = plt.subplots()
+        ax.bar(list(means.index), means.to_numpy())
+        path = report.figures / "fetches_per_method.png"
+        savefig(fig, path)
+        doc.figure(report.rel(path), "Mean fetches per pixel per method.", report.command)
+        doc.p(f"Methods with steps: {', '.join(step_methods(report.df))}.")
+
+    monkeypatch.setattr(build, "SECTIONS", (*build.SECTIONS, write))
+    assert run_cli(tiny, tmp_path) == 0
+    md = (tmp_path / "report" / "index.md").read_text()
+    assert md.index("## Environment") < md.index("## Fetches per method")
+    assert "figures/fetches_per_method.png" in md and "Methods with steps: pom, relief." in md
+    assert "Made by `pom-study report --preset tiny`" in md
+    assert "<h2>Fetches per method</h2>" in (tmp_path / "report" / "index.html").read_text()
+    assert (tmp_path / "report" / "figures" / "fetches_per_method.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_to_the_same_table(tiny, tmp_path):
     preset = load_preset(tiny)
     plan = sweep.build_plan(preset)
