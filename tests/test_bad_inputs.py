@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_scenes import tiny_bricks
 
 from study.cli import main as cli_main
 from study.core.cache import Cache, CacheError
@@ -423,25 +424,7 @@ TIMING = ["wall_ms", "gpu_ms", "git_commit"]
 
 
 def _tiny_preset(tmp: Path) -> Path:
-    (tmp / "tiny_bricks.toml").write_text(textwrap.dedent("""\
-        depth_scale = 0.08
-        [heightfield]
-        generator = "bricks"
-        resolution = 32
-        seed = 1
-        [exercises]
-        shadows = true
-        [[views]]
-        name = "oblique"
-        elevation = 35
-        azimuth = 30
-        width = 48
-        height = 48
-        [[lights]]
-        name = "sun"
-        elevation = 40
-        azimuth = 200
-        """))
+    tiny_bricks(tmp / "tiny_bricks.toml")
     preset = tmp / "tiny_kill.toml"
     preset.write_text(textwrap.dedent(f"""\
         kind = "preset"

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from tiny_scenes import tiny_bricks
 
 from study.cli import main as cli_main
 from study.experiments import bench
@@ -19,23 +20,7 @@ from study.report.sections import performance
 def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, monkeypatch):
     # One scene, one view at 64 px, two methods at 2 step counts (plus each method's own
     # default, as the sweep plans it), no cold/warm study timing; renders/s at 64 px.
-    (tmp_path / "tiny_bricks.toml").write_text(textwrap.dedent("""\
-        depth_scale = 0.08
-        [heightfield]
-        generator = "bricks"
-        resolution = 32
-        seed = 1
-        [exercises]
-        shadows = true
-        [[views]]
-        name = "oblique"
-        elevation = 25
-        azimuth = 30
-        [[lights]]
-        name = "sun"
-        elevation = 40
-        azimuth = 200
-        """))
+    tiny_bricks(tmp_path / "tiny_bricks.toml", elevation=25, size=None)
     preset = tmp_path / "tiny.toml"
     preset.write_text(textwrap.dedent(f"""\
         kind = "preset"

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from tiny_scenes import tiny_bricks
 
 from study.cli import main as cli_main
 from study.core import cache as cache_mod
@@ -326,25 +327,7 @@ def test_a_wrong_heightfield_entry_is_recomputed(tmp_path, corrupt: str) -> None
 
 
 def _tiny(tmp: Path) -> Path:
-    (tmp / "tiny.toml").write_text(textwrap.dedent("""\
-        depth_scale = 0.08
-        [heightfield]
-        generator = "bricks"
-        resolution = 32
-        seed = 1
-        [exercises]
-        shadows = true
-        [[views]]
-        name = "oblique"
-        elevation = 35
-        azimuth = 30
-        width = 32
-        height = 32
-        [[lights]]
-        name = "sun"
-        elevation = 40
-        azimuth = 200
-        """))
+    tiny_bricks(tmp / "tiny.toml", size=32)
     preset = tmp / "tiny_cache.toml"
     preset.write_text(textwrap.dedent(f"""\
         kind = "preset"

@@ -1,0 +1,18 @@
+"""The tiny bricks scene the end-to-end tests run (a killed run, corrupt cache rows, the
+bench): a 32^2 bricks map with hard shadows, one view and one sun."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def tiny_bricks(path: Path, elevation: float = 35, size: int | None = 48) -> Path:
+    """Write the scene to ``path`` (view ``oblique`` at ``elevation``, azimuth 30, ``size``
+    px square, or the default size where None; light ``sun`` at 40 deg, azimuth 200)."""
+    film = "" if size is None else f"width = {size}\nheight = {size}\n"
+    path.write_text(
+        'depth_scale = 0.08\n[heightfield]\ngenerator = "bricks"\nresolution = 32\nseed = 1\n'
+        "[exercises]\nshadows = true\n"
+        f'[[views]]\nname = "oblique"\nelevation = {elevation}\nazimuth = 30\n{film}'
+        '[[lights]]\nname = "sun"\nelevation = 40\nazimuth = 200\n')
+    return path
