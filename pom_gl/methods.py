@@ -228,14 +228,14 @@ def coerce_param(method: str, name: str, default: Any, value: Any) -> int | floa
     return f
 
 
-def check_params(info: MethodInfo, params: dict[str, Any], where: str = "") -> dict[str, Any]:
-    """Every parameter of ``info`` (defaults overridden by ``params``), each checked: a known
-    name, the right type, inside its range (:func:`param_ranges`), and ``min_steps <=
-    max_steps`` where both exist. So what a row or sidecar records is what the shader runs.
-    ``where`` prefixes the message (``"--param"``, a preset file)."""
+def resolve_params(info: MethodInfo, params: dict[str, Any] | None,
+                   where: str = "") -> dict[str, Any]:
+    """Every parameter of ``info``, ``params`` overriding its defaults: each name known,
+    each value of its default's type (:func:`coerce_param`). Ranges are
+    :func:`check_params`'s. ``where`` prefixes a message."""
     prefix = f"{where}: " if where else ""
     resolved = dict(info.params)
-    for name, value in params.items():
+    for name, value in (params or {}).items():
         if name not in resolved:
             raise ParamError(f"{prefix}method {info.name!r} has no parameter {name!r}; its "
                              f"parameters: {', '.join(resolved) or 'none'}")
@@ -243,6 +243,17 @@ def check_params(info: MethodInfo, params: dict[str, Any], where: str = "") -> d
             resolved[name] = coerce_param(info.name, name, resolved[name], value)
         except ParamError as exc:
             raise ParamError(prefix + str(exc)) from None
+    return resolved
+
+
+def check_params(info: MethodInfo, params: dict[str, Any], where: str = "") -> dict[str, Any]:
+    """Every parameter of ``info`` (defaults overridden by ``params``), each checked: a known
+    name, the right type, inside its range (:func:`param_ranges`), and ``min_steps <=
+    max_steps`` where both exist. So what a row or sidecar records is what the shader runs.
+    ``where`` prefixes the message (``"--param"``, a preset file)."""
+    prefix = f"{where}: " if where else ""
+    resolved = resolve_params(info, params, where)
+    for name, value in params.items():
         bounds = info.range_of(name)
         v = resolved[name]
         if bounds is not None and not bounds[0] <= v <= bounds[1]:

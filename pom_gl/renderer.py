@@ -38,11 +38,10 @@ from pom_gl.glsl import (
     map_log,
 )
 from pom_gl.methods import (
-    ParamError,
-    coerce_param,
     is_method_path,
     load_method,
     method_info,
+    resolve_params,
 )
 
 SHADOW_MODES = {None: 0, "none": 0, "hard": 1, "soft": 2}
@@ -271,18 +270,6 @@ class RenderOptions:
         if targets not in PRECISIONS:
             raise ValueError(f"targets must be one of {list(PRECISIONS)}, got {targets!r}")
         return cls(precision, lod_distance, uv_offset, targets)
-
-
-def _resolve_params(info, params: dict[str, Any] | None) -> dict[str, Any]:
-    """Every parameter of the method, ``params`` overriding its defaults (names and types
-    checked; ranges are checked where values are given, :func:`pom_gl.check_params`)."""
-    resolved = dict(info.params)
-    for name, value in (params or {}).items():
-        if name not in resolved:
-            raise ParamError(f"method {info.name!r} has no parameter {name!r}; "
-                             f"its parameters: {', '.join(resolved) or 'none'}")
-        resolved[name] = coerce_param(info.name, name, resolved[name], value)
-    return resolved
 
 
 def _buffers_of(rts: list[np.ndarray], patch_size: float) -> dict[str, np.ndarray]:
@@ -533,7 +520,7 @@ class Renderer:
         light = LightRequest.of(light_dir, irradiance, light_angular_radius, shadows)
         options = RenderOptions.of(precision, lod_distance, uv_offset, targets)
         info = method_info(method)
-        resolved = _resolve_params(info, params)
+        resolved = resolve_params(info, params)
         prog = self._method_program(method, surface=_surface is not None)
         self._set_uniforms(prog, hf, frame, light, options, resolved, _surface)
         self._bind_textures(prog, hf, frame, options, _surface)
