@@ -45,6 +45,21 @@
 uniform float shadow_tolerance = 0.0001;
 uniform int soft_rays = 16;
 
+// Per axis, the ray parameter at which p0 + dir t reaches the far side (in the direction of
+// travel) of the box [lo, hi]; 1e30 along an axis the ray does not move on. Shared with
+// methods/quadtree.glsl (its tiles and nodes).
+vec2 rayToFarSides(vec2 p0, vec2 dir, vec2 lo, vec2 hi) {
+    vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
+    return vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
+                dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
+}
+
+// The ray parameter at which the ray leaves the pyramid node `node` of side cellSize.
+float nodeExit(vec2 p0, vec2 dir, vec2 node, float cellSize) {
+    vec2 t = rayToFarSides(p0, dir, node * cellSize, (node + 1.0) * cellSize);
+    return min(t.x, t.y);
+}
+
 // After leaving `node` (level cellSize = 2^level) at ray parameter t (the ray is p0 + dir t
 // in cell coordinates): 1 if the ray also left the node's parent (climb a level, as in
 // Tevs et al.), else 0 (the next node is a sibling). Shared with methods/quadtree.glsl.
@@ -96,9 +111,7 @@ float shadowExact(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float d0 = min(depth, dSurf);
     // the walk ends above the map's minimum (nothing can block from there) or where the ray
     // leaves the patch (the border cells reach half a cell beyond it: not surface)
-    vec2 edge = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
-    vec2 tEdge = vec2(dir.x != 0.0 ? (edge.x - p0.x) / dir.x : 1e30,
-                      dir.y != 0.0 ? (edge.y - p0.y) / dir.y : 1e30);
+    vec2 tEdge = rayToFarSides(p0, dir, lo, hi);
     float tauEnd = min(d0 - mapMinDepth() - tol, min(tEdge.x, tEdge.y));
     float tau = 0.0;
     int level = 0;
@@ -109,10 +122,7 @@ float shadowExact(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         if (any(lessThan(p, lo)) || any(greaterThan(p, hi))) return 1.0;  // left the patch
         float cellSize = float(1 << level);
         vec2 node = floor((p + nudge) / cellSize);
-        vec2 far = (node + step(0.0, dir)) * cellSize;
-        vec2 tExit = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
-                          dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
-        float tOut = max(min(min(tExit.x, tExit.y), tauEnd), tau);
+        float tOut = max(min(nodeExit(p0, dir, node, cellSize), tauEnd), tau);
         if (level == 0) {
             if (!haveCorners || any(notEqual(node, cell))) c = fetchCellCorners(ivec2(node));
             haveCorners = false;

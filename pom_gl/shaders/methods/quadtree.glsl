@@ -76,15 +76,9 @@ float cellHit(vec2 p0, vec2 dir, vec2 origin, vec4 c, float d0, float d1) {
 // The ray depth at which the ray (cells p0 + dir d) leaves its tile's cells [lo, hi] where
 // the surface goes on beyond (surfaceContinues, just past that point); 1e30 where it does
 // not (the patch's edges, a cylinder's rim): there the walk ends as the ray leaves.
-// Per axis, the ray depth at which the ray reaches the tile's far side (1e30: never).
-vec2 tileSides(vec2 p0, vec2 dir, vec2 lo, vec2 hi) {
-    vec2 far = vec2(dir.x > 0.0 ? hi.x : lo.x, dir.y > 0.0 ? hi.y : lo.y);
-    return vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
-                dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
-}
 
 float tileExit(vec2 p0, vec2 dir, vec2 lo, vec2 hi, vec2 uv, vec2 delta) {
-    vec2 t = tileSides(p0, dir, lo, hi);
+    vec2 t = rayToFarSides(p0, dir, lo, hi);
     float dOut = min(t.x, t.y);
     if (dOut > 1.0) return 1e30;                  // it reaches the bottom inside the tile
     vec2 past = uv - delta * dOut - sign(delta) * 1e-4 * heightTexelSize();
@@ -119,7 +113,7 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
     float dTile = tileExit(p0, dir, lo, hi, uv, delta);
     for (int it = 0; it < n; ++it) {
         if (d >= dTile) {                         // into the next tile (both at a corner)
-            vec2 crossed = vec2(lessThanEqual(tileSides(p0, dir, lo, hi),
+            vec2 crossed = vec2(lessThanEqual(rayToFarSides(p0, dir, lo, hi),
                                               vec2(dTile * (1.0 + 1e-6) + 1e-7)));
             p0 -= crossed * sign(dir) * size;
             slack = vec2(1e-3);
@@ -130,11 +124,7 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
         if (any(lessThan(p, lo - slack)) || any(greaterThan(p, hi + slack))) break;  // left
         float cellSize = float(1 << level);
         vec2 node = floor((p + nudge) / cellSize);
-        // depth at which the ray leaves the node (its far sides in the direction of travel)
-        vec2 far = (node + step(0.0, dir)) * cellSize;
-        vec2 tExit = vec2(dir.x != 0.0 ? (far.x - p0.x) / dir.x : 1e30,
-                          dir.y != 0.0 ? (far.y - p0.y) / dir.y : 1e30);
-        float dExit = max(min(min(tExit.x, tExit.y), dTile), d);
+        float dExit = max(min(nodeExit(p0, dir, node, cellSize), dTile), d);
         if (level == 0) {
             vec4 c = fetchCellCorners(ivec2(node));
             float cmin = min(min(c.x, c.y), min(c.z, c.w));
