@@ -36,7 +36,6 @@ corrupt or altered entry is deleted and rebuilt, never used.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
@@ -45,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from study.core.cache import CODE_SOURCES, Cache
+from study.core.cache import CODE_SOURCES, Cache, arrays_digest
 
 MESH_SOURCES = CODE_SOURCES
 REFINE_CHOICES = (1, 2, 4)
@@ -300,12 +299,9 @@ def measure_floor(
 
 
 def arrays_checksum(arrays: dict[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for name in _ARRAY_NAMES:
-        a = np.ascontiguousarray(arrays[name])
-        h.update(f"{name}:{a.dtype.str}:{a.shape}\n".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+    """The mesh's identity: the cache's digest (:func:`study.core.cache.arrays_digest`) of
+    its geometry arrays alone (vertices, faces, uv, normals), whatever else travels along."""
+    return arrays_digest({name: arrays[name] for name in _ARRAY_NAMES})
 
 
 def mesh_checksum(mesh: DisplacedMesh) -> str:
