@@ -27,27 +27,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from tiny_scenes import tiny_bricks
+from tiny_scenes import SINE_16, tiny_bricks
 
 from study.cli import main as cli_main
 from study.core.cache import Cache, CacheError
 from study.core.heightfield import HeightfieldError, load_image
 from study.core.scene import SceneError, load_preset, load_scene
 
-GOOD_SCENE = """\
-depth_scale = 0.08
-[heightfield]
-generator = "sine"
-resolution = 16
-[[views]]
-name = "v"
-elevation = 45
-width = 16
-height = 16
-[[lights]]
-name = "sun"
-elevation = 30
-"""
+GOOD_SCENE = SINE_16
 
 
 def scene_with_file(name: str, extra: str = "") -> str:

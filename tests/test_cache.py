@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from tiny_scenes import tiny_bricks
+from tiny_scenes import SINE_16, tiny_bricks
 
 from study.cli import main as cli_main
 from study.core import cache as cache_mod
@@ -274,20 +274,7 @@ def test_a_wrong_row_entry_is_recomputed(tmp_path, corrupt: str) -> None:
     assert len(calls) == 2  # the rewritten entry is sound and used
 
 
-SCENE = """\
-depth_scale = 0.08
-[heightfield]
-generator = "sine"
-resolution = 16
-[[views]]
-name = "v"
-elevation = 45
-width = 16
-height = 16
-[[lights]]
-name = "sun"
-elevation = 30
-"""
+SCENE = SINE_16
 
 
 def _npz(arrays: dict) -> bytes:

@@ -1,9 +1,26 @@
-"""The tiny bricks scene the end-to-end tests run (a killed run, corrupt cache rows, the
-bench): a 32^2 bricks map with hard shadows, one view and one sun."""
+"""The tiny scenes the tests share: a 16^2 sine scene (the bad-input table's, the cache's
+corrupt-entry cases) and the bricks scene the end-to-end tests run (a killed run, corrupt
+cache rows, the bench): a 32^2 bricks map with hard shadows, one view and one sun."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+# 16 x 16 sine map, one 16 px view `v` at 45 deg, one light `sun` at 30 deg
+SINE_16 = """\
+depth_scale = 0.08
+[heightfield]
+generator = "sine"
+resolution = 16
+[[views]]
+name = "v"
+elevation = 45
+width = 16
+height = 16
+[[lights]]
+name = "sun"
+elevation = 30
+"""
 
 
 def tiny_bricks(path: Path, elevation: float = 35, size: int | None = 48) -> Path:
