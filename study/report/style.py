@@ -68,3 +68,11 @@ def legend_if_any(ax) -> None:
     """A small legend on ``ax``, if it has labelled curves (a table with none: no legend)."""
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
+
+
+def figure_legend(fig, ax, max_columns: int, top: float) -> None:
+    """One legend for a grid of plots, centered above it (at ``top`` in figure units), from
+    the curves of ``ax``, at most ``max_columns`` entries a row."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), max_columns),
+               bbox_to_anchor=(0.5, top))

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from study.report.document import BASELINES, STEP_METHOD_ORDER, Doc, Report, fmt, read_table
-from study.report.style import EPS, legend_if_any, savefig
+from study.report.style import EPS, figure_legend, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
 
@@ -126,9 +126,7 @@ def fig_curved_silhouette_vs_angle(angles, out: Path) -> Path:
                 ax.set_title(kind)
             else:
                 ax.set_xlabel("angle between view and surface normal (deg)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 8),
-               bbox_to_anchor=(0.5, 1.05))
+    figure_legend(fig, axes[0][0], 8, 1.05)
     path = out / "curved_silhouette_vs_angle.png"
     savefig(fig, path)
     return path

@@ -19,7 +19,7 @@ from study.report.document import (
     pareto_front,
     step_methods,
 )
-from study.report.style import EPS, legend_if_any, savefig
+from study.report.style import EPS, figure_legend, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
 
@@ -90,9 +90,7 @@ def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
             if r == len(metrics) - 1:
                 ax.set_xlabel("steps")
             ax.grid(alpha=0.3, which="both")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 10),
-               bbox_to_anchor=(0.5, 1.04))
+    figure_legend(fig, axes[0][0], 10, 1.04)
     path = out / "error_vs_steps.png"
     savefig(fig, path)
     return path
