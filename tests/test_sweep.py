@@ -363,3 +363,58 @@ def test_a_presets_scene_paths_are_relative_to_the_preset(tmp_path: Path, monkey
     monkeypatch.chdir(tmp_path / "scenes")  # any other folder: the paths do not move
     preset = load_preset(tmp_path / "presets" / "p.toml")
     assert [s.name for s in preset.load_scenes()] == ["s", "bricks"]
+
+
+def test_error_strip_has_the_pixels_matplotlib_writes_for_its_float_panels(tiny, tmp_path):
+    """The strip is quantized panel by panel, the UV error and the silhouette through
+    tables of their colors; the pixels must be those of ``matplotlib.image.imsave`` of the
+    float strip (truth | method | magma of UV error / 4 texels | silhouette colors), which
+    is what the strips were before."""
+    import io
+
+    import matplotlib.image
+    import numpy as np
+    import PIL.Image
+
+    from study.core import buffers, drive, metrics
+    from study.core.scene import load_scene
+
+    scene = load_scene(tmp_path / "tiny_bricks.toml")
+    setting = drive.settings_of(scene, truth_spp=4, shadow_rays=4)[0]
+    cache = Cache(tmp_path / "cache")
+    truth = drive.truth_of(setting, cache)
+    shape = drive.depth_map(scene, cache).shape
+    for steps in (1, 4):  # a coarse march: UV errors over the whole magma range
+        bufs, _ = drive.render_pom(setting, "pom", {"steps": steps}, cache)
+        exposure = buffers.exposure(truth.buffers)
+        errs = metrics.error_images(truth.buffers, bufs, shape)
+        assert errs["uv_err"].max() > 0.2
+        floats = np.concatenate([
+            buffers.picture(truth.buffers, exposure=exposure),
+            buffers.picture(bufs, exposure=exposure),
+            matplotlib.colormaps["magma"](np.clip(errs["uv_err"] / 4.0, 0, 1))[..., :3],
+            metrics.SILHOUETTE_COLORS[errs["silhouette"].astype(int)]], axis=1)
+        png = io.BytesIO()
+        matplotlib.image.imsave(png, floats, format="png")
+        expected = np.asarray(PIL.Image.open(png).convert("RGBA"))
+        strip = sweep.error_strip(truth.buffers, bufs, shape)
+        assert strip.dtype == np.uint8 and strip.shape == expected.shape
+        np.testing.assert_array_equal(strip, expected)
+        shared = sweep.error_strip(truth.buffers, bufs, shape,
+                                   sweep.truth_picture_of(truth.buffers))
+        np.testing.assert_array_equal(shared, expected)
+        written = buffers.save_png(tmp_path / f"s{steps}.png", strip)
+        np.testing.assert_array_equal(np.asarray(PIL.Image.open(written)), expected)
+
+
+def test_the_strips_magma_table_picks_matplotlibs_color_for_every_value():
+    """Every float32 of the UV error panel's range, the boundaries k / 256 and their
+    neighbours included, gets the color matplotlib's magma gives it (bytes)."""
+    import matplotlib
+    import numpy as np
+
+    k = np.arange(257, dtype=np.float32) / np.float32(256)
+    x = np.concatenate([np.linspace(-0.5, 1.5, 200001, dtype=np.float32), k,
+                        np.nextafter(k, np.float32(-1)), np.nextafter(k, np.float32(2))])
+    expected = matplotlib.colormaps["magma"](np.clip(x, 0, 1), bytes=True)
+    np.testing.assert_array_equal(sweep._magma_rgba8()[sweep._magma_index(x)], expected)

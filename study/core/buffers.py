@@ -170,15 +170,11 @@ def picture(buffers: dict[str, np.ndarray], kind: str = "shaded", exposure: floa
     return np.where(cov, np.clip(img, 0.0, 1.0), 0.0)
 
 
-def save_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write an (H, W, 3) float image in [0, 1] as PNG, atomically: the pixels of
-    ``matplotlib.image.imsave`` (RGBA, each channel ``uint8(x * 255)``, its Software text),
-    at zlib level 1 (a third of the time of the default level; a sweep writes one a
-    render)."""
-    import matplotlib
-    import PIL.Image
-    import PIL.PngImagePlugin
-
+def rgba8(image: np.ndarray) -> np.ndarray:
+    """An (H, W, 3) float image in [0, 1] as the (H, W, 4) uint8 RGBA that
+    ``matplotlib.image.imsave`` writes: each channel ``uint8(clip(x) * 255)`` (truncated),
+    alpha 255, a NaN pixel transparent black. Elementwise, so panels quantized apart and
+    put side by side equal the quantized whole."""
     image = np.clip(np.asarray(image, dtype=np.float64), 0, 1)
     if image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) image, got shape {image.shape}")
@@ -186,6 +182,23 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
     rgba[..., :3] = (np.nan_to_num(image) * 255).astype(np.uint8)
     rgba[..., 3] = 255
     rgba[np.isnan(image).any(axis=2)] = 0  # as imsave: a NaN pixel is transparent black
+    return rgba
+
+
+def save_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write an image as PNG, atomically: an (H, W, 3) float image in [0, 1] (quantized by
+    :func:`rgba8`) or an (H, W, 4) uint8 RGBA one as it is, with matplotlib's Software text,
+    at zlib level 1 (a third of the time of the default level; a sweep writes one a
+    render)."""
+    import matplotlib
+    import PIL.Image
+    import PIL.PngImagePlugin
+
+    image = np.asarray(image)
+    if image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 4:
+        rgba = np.ascontiguousarray(image)
+    else:
+        rgba = rgba8(image)
     info = PIL.PngImagePlugin.PngInfo()
     info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, "
                               "https://matplotlib.org/")

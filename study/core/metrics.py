@@ -393,12 +393,14 @@ SILHOUETTE_COLORS = np.array([[0, 0, 0], [0.35, 0.35, 0.35], [1.0, 0.2, 0.1], [0
 
 
 def error_images(
-    truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], map_shape: tuple[int, int]
+    truth: dict[str, np.ndarray], pom: dict[str, np.ndarray], map_shape: tuple[int, int],
+    shadow: bool = True,
 ) -> dict[str, np.ndarray]:
     """Per-pixel error maps for figures, each (H, W) float32:
 
     ``silhouette``: 0 neither covers, 1 both, 2 false surface (POM only), 3 hole (truth only);
-    ``uv_err``: texels where both cover, else 0; ``shadow_err``: |visibility difference|.
+    ``uv_err``: texels where both cover, else 0; ``shadow_err`` (where both have visibility
+    and ``shadow``): |visibility difference|.
     """
     gt_cov = truth["coverage"].astype(bool)
     pom_cov = pom["coverage"].astype(bool)
@@ -409,7 +411,7 @@ def error_images(
     both = gt_cov & pom_cov
     uv = np.where(both, uv_error_texels(pom["uv"], truth["uv"], map_shape), 0.0)
     out = {"silhouette": sil, "uv_err": uv.astype(np.float32)}
-    if "visibility" in pom and "visibility" in truth:
+    if shadow and "visibility" in pom and "visibility" in truth:
         out["shadow_err"] = np.where(
             both, np.abs(pom["visibility"] - truth["visibility"]), 0.0
         ).astype(np.float32)

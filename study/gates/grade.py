@@ -1444,7 +1444,8 @@ def _images(setting: drive.Setting, cache: Cache, truth, bufs) -> dict[str, np.n
     _, _, inside = _entry(setting)
     w = bufs["coverage"].shape[1]
     sil = strip[:, 3 * w:]
-    sil[truth.buffers["coverage"] & ~inside & ~bufs["coverage"]] = (0.1, 0.2, 0.4)
+    sil[truth.buffers["coverage"] & ~inside & ~bufs["coverage"]] = buffers_mod.rgba8(
+        np.array([[[0.1, 0.2, 0.4]]]))[0, 0]
     out = {"view": strip}
     shadow_views = next(c.views for c in RUBRIC if c.name == "shadow")
     if setting.shadows and setting.view.name in shadow_views:
