@@ -151,6 +151,10 @@ def test_the_full_preset_estimate_scales_a_sample_by_settings_per_scene(tmp_path
     assert row["settings"] == 3 and row["sampled"] == 2
     assert row["estimate_s"] == pytest.approx(row["first_s"] + 2 * row["other_s"], abs=0.02)
     assert est["seconds"] == pytest.approx(row["estimate_s"] + est["plan_s"], abs=0.1)
+    # the stages are scaled the same way: GL, metrics and strips all ran
+    by_stage = est["seconds_by_stage"]
+    assert {"gl", "metrics", "images", "truth"} <= set(by_stage)
+    assert all(v >= 0 for v in by_stage.values()) and by_stage["gl"] > 0
 
 
 def test_scoring_beside_the_gl_thread_gives_the_serial_rows(tiny, tmp_path, monkeypatch):

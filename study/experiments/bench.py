@@ -477,25 +477,38 @@ def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False
     for setting, jobs in plan.groups:
         by_scene.setdefault(setting.scene.name, []).append((setting, jobs))
     scenes, total, sampled = [], plan_s, 0
+    stages: dict[str, float] = {}
     for name, groups in by_scene.items():
-        times = []
+        times, staged = [], []
         k = min(max(1, per_scene), len(groups))
         # the first, then k - 1 spread evenly over the others
         picks = [0, *(1 + int((j + 0.5) * (len(groups) - 1) / (k - 1)) for j in range(k - 1))]
         for setting, jobs in (groups[i] for i in picks):
             t0 = time.perf_counter()
-            sweep.run_group(setting, jobs, cache, tmp / "results", write_images=True)
+            res = sweep.run_group(setting, jobs, cache, tmp / "results", write_images=True)
             times.append(time.perf_counter() - t0)
+            staged.append(res.stats.seconds)
             sampled += len(jobs)
-        rest = statistics.mean(times[1:]) if len(times) > 1 else times[0]
-        estimate = times[0] + (len(groups) - 1) * rest
+        estimate = _scene_estimate(times, len(groups))
         total += estimate
+        for stage in {s for st in staged for s in st}:
+            stages[stage] = stages.get(stage, 0.0) + _scene_estimate(
+                [st.get(stage, 0.0) for st in staged], len(groups))
         scenes.append({"scene": name, "settings": len(groups), "sampled": len(times),
-                       "first_s": round(times[0], 3), "other_s": round(rest, 3),
+                       "first_s": round(times[0], 3),
+                       "other_s": round(statistics.mean(times[1:] or times), 3),
                        "estimate_s": round(estimate, 2)})
     return {"kind": "estimate", "preset": preset, "seconds": round(total, 1),
             "renders": plan.total, "renders_sampled": sampled, "plan_s": round(plan_s, 3),
-            "per_scene": per_scene, "scenes": scenes}
+            "per_scene": per_scene, "scenes": scenes, "score_threads": sweep.SCORE_THREADS,
+            "seconds_by_stage": {s: round(stages[s], 1) for s in STAGES + ("angles",)
+                                 if s in stages}}
+
+
+def _scene_estimate(seconds: list[float], settings: int) -> float:
+    """A scene's total from its sampled settings' seconds: the first (which also builds
+    the scene's mesh) plus (settings - 1) x the mean of the others."""
+    return seconds[0] + (settings - 1) * statistics.mean(seconds[1:] or seconds)
 
 
 def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
@@ -976,6 +989,11 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
                "first + (settings - 1) x mean(others); the report not included")
         print(f"full preset: {full['seconds']} s = {minutes:.1f} min, {full['renders']} renders "
               f"(goal <= {FULL_GOAL_S / 60:g} min; {how})")
+        if full.get("seconds_by_stage"):
+            print("  by stage, estimated the same way (thread-seconds: scoring runs on "
+                  f"{full['score_threads']} threads beside the GL thread, so they add up "
+                  "to more than the wall time): "
+                  + ", ".join(f"{k} {v:g}" for k, v in full["seconds_by_stage"].items()))
     print(f"\nwrote {out / 'bench.csv'}, {out / 'bench.json'}, "
           + ", ".join(summary["figures"]))
 

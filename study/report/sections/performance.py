@@ -211,7 +211,9 @@ def _photo_finding(ratios: list[dict[str, Any]], goal: float, top: float) -> str
 
 def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
     """GL renders per second per method, then the truth's seconds per view and the study
-    runs' timings by stage, where bench.json has them."""
+    runs' timings by stage and the full preset's time, where bench.json has them."""
+    from study.experiments import bench
+
     rates = info.get("render_rates") or []
     if rates:
         doc.p(f"GL renders per second at {rates[0]['size']}^2 with each method's default "
@@ -230,6 +232,19 @@ def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
         lines.append(f"study {r['run']} (`{r['command']}`): {fmt(r['seconds_total'])} s, "
                      f"{r['renders_done']} renders, {r['rows_from_cache']} rows from the "
                      f"cache; by stage (s): {stages}")
+    full = info.get("full_preset")
+    if full and full.get("seconds") is not None:
+        how = (f"measured by `{full['command']}`" if full["kind"] == "run" else
+               f"estimated from {full['renders_sampled']} of its renders: per scene, its first "
+               "setting plus the others at the mean of the sampled ones, on a fresh cache")
+        stages = ", ".join(f"{k} {fmt(v)}" for k, v in (full.get("seconds_by_stage")
+                                                         or {}).items())
+        lines.append(f"the full preset from a fresh cache: {fmt(full['seconds'])} s "
+                     f"({full['renders']} renders; {how}; the goal is "
+                     f"{fmt(bench.FULL_GOAL_S)} s)"
+                     + (f"; by stage in thread-seconds (scoring runs on threads beside "
+                        f"the GL thread, so they add up to more than the wall time): {stages}"
+                        if stages else ""))
     if lines:
         doc.bullets(lines)
 
