@@ -206,10 +206,18 @@ def exit_pyramid(depth: np.ndarray, slope: float = 1.0) -> list[tuple[np.ndarray
 
 CONE_TILE = 256  # texels per side of one compute dispatch (keeps each one short)
 CONE_MAX_SIDE = 8192  # cone_map.comp.glsl packs a node's x, y in 13 bits each
+# the passes before the full one: every 16th texel, then 8th, then 4th, each seeded with the
+# exits the one before found (measured on fbm 2048^2: a pass at every 2nd texel costs more
+# than it saves)
+CONE_SEED_STRIDES = (16, 8, 4)
 
 
-def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0) -> np.ndarray:
-    """The cone map of a non-constant (H, W) float32 depth map on the GL context."""
+def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0,
+                 seed_strides: tuple[int, ...] = CONE_SEED_STRIDES) -> np.ndarray:
+    """The cone map of a non-constant (H, W) float32 depth map on the GL context: the
+    passes of ``shaders/cone_map.comp.glsl`` at ``seed_strides`` (decreasing, each a
+    multiple of the next), then at every texel, each seeded with the exits the one before
+    found (the seeds change the time, not the map: tests/test_cone_map.py)."""
     import moderngl
 
     from pom_gl.context import get_context
@@ -226,7 +234,8 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0) -> np.ndar
         depth_tex = ctx.texture((w, h), 1, data=np.ascontiguousarray(d).tobytes(), dtype="f4")
         diff_tex = ctx.texture((w, h), 4, data=diffs.tobytes(), dtype="f4")
         out_tex = ctx.texture((w, h), 1, dtype="f4")
-        made = [depth_tex, diff_tex, out_tex]
+        arg_tex = ctx.texture((w, h), 1, dtype="i4")
+        made = [depth_tex, diff_tex, out_tex, arg_tex]
         pyramids = []
         for which in (0, 1):  # depths, reaches
             tex = ctx.texture((p, p), 4, data=levels[0][which].tobytes(), dtype="f4")
@@ -239,6 +248,7 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0) -> np.ndar
         depth_tex.bind_to_image(0, read=True, write=False)
         diff_tex.bind_to_image(1, read=True, write=False)
         out_tex.bind_to_image(2, read=False, write=True)
+        arg_tex.bind_to_image(3, read=True, write=True)
         pyramids[0].use(location=3)
         pyramids[1].use(location=4)
         prog["exitDepth"] = 3
@@ -246,12 +256,19 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0) -> np.ndar
         prog["levels"] = len(levels)
         prog["maxRatio"] = float(max_ratio)
         prog["slope"] = float(slope)
-        for y0 in range(0, h, CONE_TILE):
-            for x0 in range(0, w, CONE_TILE):
-                prog["origin"] = (x0, y0)
-                prog.run(math.ceil(min(CONE_TILE, w - x0) / 8),
-                         math.ceil(min(CONE_TILE, h - y0) / 8))
-                ctx.finish()
+        seed_stride = 0
+        for stride in (*seed_strides, 1):
+            prog["stride"] = stride
+            prog["seedStride"] = seed_stride
+            gw, gh = -(-w // stride), -(-h // stride)  # this pass's texels
+            for y0 in range(0, gh, CONE_TILE):
+                for x0 in range(0, gw, CONE_TILE):
+                    prog["origin"] = (x0, y0)
+                    prog.run(math.ceil(min(CONE_TILE, gw - x0) / 8),
+                             math.ceil(min(CONE_TILE, gh - y0) / 8))
+                    ctx.finish()
+            ctx.memory_barrier()  # the next pass reads this one's exits (argImg)
+            seed_stride = stride
         out = np.frombuffer(out_tex.read(), np.float32).reshape(h, w).copy()
     finally:
         for t in made:

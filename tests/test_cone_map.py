@@ -61,6 +61,39 @@ def test_fast_cone_map_equals_reference_for_exits_at_any_depth(name):
                                   accel.relaxed_cone_map_reference(depth, slope=0.0))
 
 
+def _bench_map(name: str, resolution: int) -> np.ndarray:
+    """A map of the bench's cone map timing (study.experiments.bench CONE_TIME_MAPS)."""
+    from study.core.heightfield import TEXTURES, make_heightfield
+    from study.core.scene import load_scene
+
+    if name in TEXTURES:
+        return make_heightfield(texture=name, resolution=resolution)
+    hf = load_scene(name).heightfield
+    return make_heightfield(generator=hf.generator, resolution=resolution, seed=hf.seed,
+                            params=hf.params_dict(), invert=hf.invert)
+
+
+@pytest.mark.parametrize("name,resolution", [("gravel", 256), ("fbm", 128), ("fbm", 200)])
+def test_fast_cone_map_equals_reference_on_the_bench_maps(name, resolution):
+    # a photograph and the slowest generator, large enough for every seeding pass (16, 8,
+    # 4 texels apart) to run and, at 200, to end inside a coarse cell at the far edges
+    depth = _bench_map(name, resolution)
+    fast = accel.relaxed_cone_map(depth)
+    ref = accel.relaxed_cone_map_reference(depth)
+    assert (ref < 1.0).mean() > 0.9
+    np.testing.assert_array_equal(fast.view(np.uint32), ref.view(np.uint32))
+
+
+def test_seeds_change_the_time_not_the_map():
+    # 384^2 fbm, too slow for the reference here: the seeded passes against one full walk per
+    # texel without seeds (the walk that equals the reference above), bit for bit
+    depth = _bench_map("fbm", 384)
+    seeded = accel._cone_map_gl(depth, 1.0)
+    plain = accel._cone_map_gl(depth, 1.0, seed_strides=())
+    assert accel.CONE_SEED_STRIDES and (plain < 1.0).mean() > 0.9
+    np.testing.assert_array_equal(seeded.view(np.uint32), plain.view(np.uint32))
+
+
 def test_cell_min_bounds_the_bilinear_fetch():
     # the bilinear fetch of the filtered map anywhere in a cell is <= each corner's ratio
     cone = np.random.default_rng(3).random((6, 9)).astype(np.float32)

@@ -13,6 +13,14 @@
 // operations (`precise`: no fused multiply-add), and |o|_uv is rounded from double, as
 // numpy computes it, so the walk returns the reference's minimum (the bounds only prune,
 // with a margin for rounding).
+//
+// Passes, coarse to fine (pom_gl/accel.py CONE_SEED_STRIDES): a pass computes the texels at
+// multiples of `stride` and stores, besides the ratio, the exit that gave it (argImg). A
+// pass with seedStride > 0 first evaluates, for A, the exits found for the 2 x 2 texels of
+// the previous pass (at multiples of seedStride) around A: neighbours mostly share their
+// limiting exit, so the walk starts with a ratio at or near A's own and prunes most nodes
+// at once (fbm 2048^2: half the nodes visited). A seed is a real candidate of A (the same
+// leaf test), so the minimum does not change; texels the previous pass computed are kept.
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -24,16 +32,56 @@ uniform sampler2D exitReach;    // quadrant of o: min exit depth, min reach (tex
 uniform int levels;             // mip count: P = 2^(levels - 1)
 uniform float maxRatio;
 uniform float slope;            // 1: Policarpo's exits (rays from the column's top)
-uniform ivec2 origin;           // offset of this dispatch's tile, texels
+uniform ivec2 origin;           // offset of this dispatch's tile, in this pass's texels
+uniform int stride;             // this pass computes texel A = (invocation + origin) * stride
+uniform int seedStride;         // the previous pass's stride; 0: no previous pass
+// per texel of a pass: its ratio's exit q, x | y << 16; -1: none (ratio = max_ratio)
+layout(r32i, binding = 3) uniform iimage2D argImg;
 
 const int STACK = 48;  // 3 per level + 4: maps up to 8192^2
 
+// The candidate ratio of exit q for texel A (the reference's float32 operations), or a
+// value above any cap where q is no exit below A.
+float candidate(ivec2 a, float dA, ivec2 q, ivec2 size) {
+    ivec2 o = q - a;
+    vec4 dd = imageLoad(diffImg, q);
+    precise float fx = o.x > 0 ? dd.x : dd.y;
+    precise float fy = o.y > 0 ? dd.z : dd.w;
+    precise float lhs = float(abs(o.x)) * fx;
+    precise float rhs = float(abs(o.y)) * fy;
+    precise float sum = lhs + rhs;
+    float dq = imageLoad(depthImg, q).r;
+    precise float rise = dA - dq;
+    if (sum > slope * dq && rise > 0.0) {
+        // |o|_uv rounded from double, as numpy computes it
+        float dist = float(length(dvec2(o) / dvec2(size)));
+        precise float cand = dist / rise;
+        return cand;
+    }
+    return 3.0e38;
+}
+
 void main() {
     ivec2 size = imageSize(depthImg);
-    ivec2 a = ivec2(gl_GlobalInvocationID.xy) + origin;
+    ivec2 a = (ivec2(gl_GlobalInvocationID.xy) + origin) * stride;
     if (a.x >= size.x || a.y >= size.y) return;
+    if (seedStride > 0 && a % seedStride == ivec2(0)) return;  // the previous pass's
     float dA = imageLoad(depthImg, a).r;
     float best = maxRatio;
+    int arg = -1;
+    if (seedStride > 0) {
+        ivec2 c0 = (a / seedStride) * seedStride;
+        for (int j = 0; j < 2; j++) {
+            for (int i = 0; i < 2; i++) {
+                ivec2 c = c0 + ivec2(i, j) * seedStride;
+                if (c.x >= size.x || c.y >= size.y) continue;
+                int s = imageLoad(argImg, c).r;
+                if (s < 0) continue;
+                float cand = candidate(a, dA, ivec2(s & 65535, s >> 16), size);
+                if (cand < best) { best = cand; arg = s; }
+            }
+        }
+    }
     // stack of nodes, packed: x | y << 13 | level << 26 (x, y < 8192 at level 0)
     int stack[STACK];
     int top = 0;
@@ -65,22 +113,9 @@ void main() {
         float near = max(length(vec2(gap) / fsize) * 0.9999, node.y * invLong);
         if (near >= best * headroom * 1.0001) continue;  // margin: float rounding
         if (n.z == 0) {
-            ivec2 o = n.xy - a;
-            if (o == ivec2(0)) continue;
-            vec4 dd = imageLoad(diffImg, n.xy);
-            precise float fx = o.x > 0 ? dd.x : dd.y;
-            precise float fy = o.y > 0 ? dd.z : dd.w;
-            precise float lhs = float(abs(o.x)) * fx;
-            precise float rhs = float(abs(o.y)) * fy;
-            precise float sum = lhs + rhs;
-            float q = imageLoad(depthImg, n.xy).r;
-            precise float rise = dA - q;
-            if (sum > slope * q && rise > 0.0) {
-                // |o|_uv rounded from double, as numpy computes it
-                float dist = float(length(dvec2(o) / dvec2(size)));
-                precise float cand = dist / rise;
-                best = min(best, cand);
-            }
+            if (n.xy == a) continue;
+            float cand = candidate(a, dA, n.xy, size);
+            if (cand < best) { best = cand; arg = n.x | (n.y << 16); }
             continue;
         }
         // children: the one on a's side of the node's middle is walked first, the
@@ -96,4 +131,5 @@ void main() {
         c = c0 + side; stack[top++] = c.x | (c.y << 13) | l;
     }
     imageStore(ratioImg, a, vec4(best));
+    imageStore(argImg, a, ivec4(arg));
 }
