@@ -17,10 +17,11 @@ the depth convention (0 = top, 1 = deepest):
 * :func:`relaxed_cone_map`: the **relaxed cone ratio** per texel of the ``relaxed_cone``
   method (Policarpo & Oliveira, GPU Gems 3 ch. 18, 2007), in UV units per unit of depth,
   computed on the GL context (``shaders/cone_map.comp.glsl``, a search bounded by a pyramid
-  of exits: :func:`exit_pyramid`); :func:`relaxed_cone_map_reference` is the same map in
-  numpy, offset by offset (minutes at 512^2), kept as the definition the tests compare to;
-  :func:`periodic_cone_map`, the same for a map that repeats (curved surfaces' tiles and
-  seam).
+  of exits, :func:`exit_pyramid`, in passes from every 16th texel to every texel, each
+  search started from the exits its coarser neighbours found);
+  :func:`relaxed_cone_map_reference` is the same map in numpy, offset by offset (minutes at
+  512^2), kept as the definition the tests compare to; :func:`periodic_cone_map`, the same
+  for a map that repeats (curved surfaces' tiles and seam).
 
 The renderer builds them on first use (``Renderer.aux_map``); ``study`` passes cached copies
 (``Renderer.set_aux``) so each is computed once per heightfield.
@@ -131,8 +132,9 @@ def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0, slope: float = 1
     """Relaxed cone ratios, (H, W) float32, UV units per unit of depth, in [0, max_ratio]:
     :func:`relaxed_cone_map_reference`'s map, computed on the GL context by
     ``shaders/cone_map.comp.glsl`` (a walk of a pyramid of exit depths that visits only
-    the nodes that could still narrow a texel's cone; the same float32 leaf test, so the
-    same map: tests/test_cone_map.py compares them).
+    the nodes that could still narrow a texel's cone, in passes coarse to fine, each walk
+    seeded with the exits found for the texel's neighbours of the pass before; the same
+    float32 leaf test, so the same map: tests/test_cone_map.py compares them).
 
     ``slope`` scales the exit test's right side (``... > slope D(q)``): 1 is Policarpo's
     (rays from the top of A's column, depth 0); 0 counts every point where the surface
