@@ -501,7 +501,7 @@ def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False
     return {"kind": "estimate", "preset": preset, "seconds": round(total, 1),
             "renders": plan.total, "renders_sampled": sampled, "plan_s": round(plan_s, 3),
             "per_scene": per_scene, "scenes": scenes, "score_threads": sweep.SCORE_THREADS,
-            "seconds_by_stage": {s: round(stages[s], 1) for s in STAGES + ("angles",)
+            "seconds_by_stage": {s: round(stages[s], 3) for s in STAGES + ("angles",)
                                  if s in stages}}
 
 
@@ -993,7 +993,7 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
             print("  by stage, estimated the same way (thread-seconds: scoring runs on "
                   f"{full['score_threads']} threads beside the GL thread, so they add up "
                   "to more than the wall time): "
-                  + ", ".join(f"{k} {v:g}" for k, v in full["seconds_by_stage"].items()))
+                  + ", ".join(f"{k} {v:.1f}" for k, v in full["seconds_by_stage"].items()))
     print(f"\nwrote {out / 'bench.csv'}, {out / 'bench.json'}, "
           + ", ".join(summary["figures"]))
 
