@@ -147,6 +147,12 @@ def relaxed_cone_map(depth: np.ndarray, max_ratio: float = 1.0, slope: float = 1
     if max(h, w) > CONE_MAX_SIDE:
         raise ValueError(f"depth of shape {d.shape}: the cone map is built for maps of at most "
                          f"{CONE_MAX_SIDE} texels a side")
+    if not np.isfinite(d).all():
+        raise ValueError("depth holds NaN or Inf: the cone map needs finite depths")
+    if not (math.isfinite(max_ratio) and max_ratio > 0):
+        raise ValueError(f"max_ratio must be finite and > 0, got {max_ratio}")
+    if not (math.isfinite(slope) and slope >= 0):
+        raise ValueError(f"slope must be finite and >= 0, got {slope}")
     if float(d.max()) <= float(d.min()):
         return np.full((h, w), np.float32(max_ratio), np.float32)
     return _cone_map_gl(d, max_ratio, float(slope))

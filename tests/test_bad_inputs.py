@@ -278,6 +278,15 @@ BAD: list[Bad] = [
     Bad("cone_map_not_2d", {}, lambda tmp: __import__("pom_gl.accel", fromlist=["x"])
         .relaxed_cone_map(np.zeros((2, 2, 2), np.float32)), ValueError,
         ["must be (H, W)", "(2, 2, 2)"]),
+    Bad("cone_map_nan_depth", {}, lambda tmp: __import__("pom_gl.accel", fromlist=["x"])
+        .relaxed_cone_map(np.array([[0.1, np.nan]], np.float32)), ValueError,
+        ["depth", "NaN", "finite"]),
+    Bad("cone_map_bad_cap", {}, lambda tmp: __import__("pom_gl.accel", fromlist=["x"])
+        .relaxed_cone_map(np.zeros((2, 2), np.float32), max_ratio=0.0), ValueError,
+        ["max_ratio", "> 0", "0.0"]),
+    Bad("cone_map_bad_slope", {}, lambda tmp: __import__("pom_gl.accel", fromlist=["x"])
+        .relaxed_cone_map(np.zeros((2, 2), np.float32), slope=-1.0), ValueError,
+        ["slope", ">= 0", "-1.0"]),
 ]
 
 
