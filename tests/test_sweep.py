@@ -407,14 +407,18 @@ def test_error_strip_has_the_pixels_matplotlib_writes_for_its_float_panels(tiny,
         np.testing.assert_array_equal(np.asarray(PIL.Image.open(written)), expected)
 
 
-def test_the_strips_magma_table_picks_matplotlibs_color_for_every_value():
-    """Every float32 of the UV error panel's range, the boundaries k / 256 and their
-    neighbours included, gets the color matplotlib's magma gives it (bytes)."""
+def test_the_strips_uv_error_panel_has_the_float_strips_colors_for_every_value():
+    """matplotlib's uint8 magma table gives every UV error of the panel's range (the
+    boundaries k / 256 of 4 texels and their float32 neighbours included) the pixel that
+    quantizing its float colors (the strips before) gave."""
     import matplotlib
     import numpy as np
+
+    from study.core import buffers
 
     k = np.arange(257, dtype=np.float32) / np.float32(256)
     x = np.concatenate([np.linspace(-0.5, 1.5, 200001, dtype=np.float32), k,
                         np.nextafter(k, np.float32(-1)), np.nextafter(k, np.float32(2))])
-    expected = matplotlib.colormaps["magma"](np.clip(x, 0, 1), bytes=True)
-    np.testing.assert_array_equal(sweep._magma_rgba8()[sweep._magma_index(x)], expected)
+    uv_err = (x * np.float32(4))[None, :]  # (1, N) texels
+    floats = matplotlib.colormaps["magma"](np.clip(uv_err / 4.0, 0, 1))[..., :3]
+    np.testing.assert_array_equal(sweep.uv_error_panel(uv_err), buffers.rgba8(floats))

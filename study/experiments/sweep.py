@@ -12,7 +12,6 @@ with the options, versions and counts of the run.
 
 from __future__ import annotations
 
-import functools
 import json
 import subprocess
 import sys
@@ -324,15 +323,23 @@ def error_strip(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
     """truth | method | UV error | silhouette, (H, 4W, 4) uint8 RGBA as
     :func:`study.core.buffers.save_png` writes it, for one render. ``truth_picture``:
     :func:`truth_picture_of` of ``truth``, where a group's renders share it. Each panel is
-    quantized alone (:func:`study.core.buffers.rgba8` is elementwise), the UV error's and
-    the silhouette's through a table of their colors, so no float strip is made."""
+    quantized alone (:func:`study.core.buffers.rgba8` is elementwise; the silhouette's
+    through a table of its four colors), so no float strip is made."""
     errs = metrics.error_images(truth, pom, map_shape, shadow=False)
-    heat = _magma_rgba8()[_magma_index(errs["uv_err"] / 4.0)]
     sil = _SILHOUETTE_RGBA8[errs["silhouette"].astype(np.intp)]
     exposure, picture = truth_picture if truth_picture is not None else truth_picture_of(truth)
     return np.concatenate(
-        [picture, buffers_mod.rgba8(buffers_mod.picture(pom, exposure=exposure)), heat, sil],
-        axis=1)
+        [picture, buffers_mod.rgba8(buffers_mod.picture(pom, exposure=exposure)),
+         uv_error_panel(errs["uv_err"]), sil], axis=1)
+
+
+def uv_error_panel(uv_err: np.ndarray) -> np.ndarray:
+    """The strip's UV error panel, (H, W, 4) uint8: magma over 0 to 4 texels, from
+    matplotlib's own uint8 table (``bytes=True``: the table's ``uint8(x * 255)``, which is
+    :func:`study.core.buffers.rgba8` of its float colors)."""
+    import matplotlib
+
+    return matplotlib.colormaps["magma"](np.clip(uv_err / 4.0, 0, 1), bytes=True)
 
 
 def truth_picture_of(truth: dict[str, np.ndarray]) -> tuple[float, np.ndarray]:
@@ -342,22 +349,6 @@ def truth_picture_of(truth: dict[str, np.ndarray]) -> tuple[float, np.ndarray]:
 
 
 _SILHOUETTE_RGBA8 = buffers_mod.rgba8(metrics.SILHOUETTE_COLORS[None])[0]  # (4, 4) uint8
-
-
-@functools.cache
-def _magma_rgba8() -> np.ndarray:
-    """matplotlib's magma table, (256, 4) uint8, quantized as :func:`buffers.rgba8`."""
-    import matplotlib
-
-    cmap = matplotlib.colormaps["magma"]
-    return buffers_mod.rgba8(cmap(np.arange(cmap.N))[None, :, :3])[0]
-
-
-def _magma_index(x: np.ndarray) -> np.ndarray:
-    """The entry of a 256-color matplotlib table that ``Colormap.__call__`` picks for
-    float values ``x`` (clipped to [0, 1]; 1 takes the last entry)."""
-    xa = np.clip(np.asarray(x, np.float32), 0, 1) * np.float32(256)
-    return np.minimum(xa.astype(np.intp), 255)
 
 
 @dataclass
