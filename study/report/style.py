@@ -80,6 +80,16 @@ def no_empty_log_axis(ax) -> None:
 
 
 
+def elevation_axes(ax, ylabel: str) -> None:
+    """An error-against-elevation panel's axes: log error, the view elevation from
+    straight down (90, left) to grazing (right), a grid."""
+    ax.set_yscale("log")
+    ax.set_xlabel("view elevation (deg; 90 = straight down)")
+    ax.set_ylabel(ylabel)
+    ax.invert_xaxis()
+    ax.grid(alpha=0.3, which="both")
+
+
 def legend_if_any(ax) -> None:
     """A small legend on ``ax``, if it has labelled curves (a table with none: no legend)."""
     if ax.get_legend_handles_labels()[0]:

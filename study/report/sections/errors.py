@@ -19,7 +19,14 @@ from study.report.document import (
     pareto_front,
     step_methods,
 )
-from study.report.style import EPS, cached_figure, figure_legend, legend_if_any, savefig
+from study.report.style import (
+    EPS,
+    cached_figure,
+    elevation_axes,
+    figure_legend,
+    legend_if_any,
+    savefig,
+)
 from study.report.style import colors as method_colors
 
 
@@ -164,11 +171,7 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
             g = ad[ad["method"] == m].groupby("elevation")[metric].mean()
             ax.plot(g.index, np.maximum(g.values, EPS), "s:", ms=4, color=colors[m],
                     label=f"{m} default")
-        ax.set_yscale("log")
-        ax.set_xlabel("view elevation (deg; 90 = straight down)")
-        ax.set_ylabel(ERROR_METRICS[metric])
-        ax.invert_xaxis()
-        ax.grid(alpha=0.3, which="both")
+        elevation_axes(ax, ERROR_METRICS[metric])
     legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "error_vs_elevation.png"

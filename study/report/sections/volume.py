@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from study.report.document import Doc, Report, fmt
-from study.report.style import EPS, cached_figure, legend_if_any, savefig
+from study.report.style import EPS, cached_figure, elevation_axes, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
 KEYS = ["scene", "view", "light", "method", "params"]
@@ -125,11 +125,7 @@ def fig_volume_silhouettes(shown, labels: list[str], out: Path) -> Path:
                 if v.notna().any():
                     ax.plot(v.index, np.maximum(v.values.astype(float), EPS), ls, marker="o",
                             ms=3, color=colors[label], label=f"{label} ({entry})")
-        ax.set_yscale("log")
-        ax.set_xlabel("view elevation (deg; 90 = straight down)")
-        ax.set_ylabel(name)
-        ax.invert_xaxis()
-        ax.grid(alpha=0.3, which="both")
+        elevation_axes(ax, name)
     legend_if_any(axes[0][0])
     fig.tight_layout()
     path = out / "volume_silhouettes.png"
