@@ -422,3 +422,14 @@ def test_the_strips_uv_error_panel_has_the_float_strips_colors_for_every_value()
     uv_err = (x * np.float32(4))[None, :]  # (1, N) texels
     floats = matplotlib.colormaps["magma"](np.clip(uv_err / 4.0, 0, 1))[..., :3]
     np.testing.assert_array_equal(sweep.uv_error_panel(uv_err), buffers.rgba8(floats))
+
+
+def test_report_numbers_are_never_printed_in_exponent_form_above_one():
+    """Large counts and seconds print as integers (a table cell "2.36e+03 holes" read as
+    2.36 in review); small values keep three significant digits."""
+    from study.report.document import fmt
+
+    assert fmt(2357.3) == "2357" and fmt(1668.8) == "1669" and fmt(-1234.5) == "-1234"
+    assert fmt(123.456) == "123" and fmt(0.000156) == "0.000156" and fmt(1.15e-05) == "1.15e-05"
+    assert fmt(None) == "n/a" and fmt(float("nan")) == "n/a" and fmt(0) == "0"
+    assert fmt(float("inf")) == "inf"

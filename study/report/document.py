@@ -138,10 +138,14 @@ def _cell(v: Any) -> str:
 
 
 def fmt(v: float, digits: int = 3) -> str:
+    """``digits`` significant digits; a value of ``digits`` or more integer digits rounded to
+    an integer (2360, not 2.36e+03); "n/a" for None or NaN."""
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "n/a"
     if v == 0:
         return "0"
+    if abs(v) >= 10 ** digits and math.isfinite(v):
+        return f"{v:.0f}"
     return f"{v:.{digits}g}"
 
 
