@@ -392,13 +392,14 @@ def _group_truth(setting: drive.Setting, cache: Cache, stats: RunStats):
 
 def _render_row(setting: drive.Setting, job: Job, truth, cache: Cache, stats: RunStats,
                 out_dir: Path, write_images: bool, commit: str | None,
-                depth_shape: tuple[int, int]) -> dict[str, Any]:
+                depth_shape: tuple[int, int],
+                truth_picture: tuple[float, np.ndarray] | None = None) -> dict[str, Any]:
     """One job rendered and scored against the truth: its row (identity, metrics,
     provenance, angle bins on a curved scene), its error strip written under
     ``out_dir/images`` when ``write_images``; each stage's seconds added to ``stats``."""
     bufs, rstats = _render(setting, job, cache, stats)
     return _score_row(setting, job, truth, bufs, rstats, cache, stats, out_dir, write_images,
-                      commit, depth_shape)
+                      commit, depth_shape, truth_picture)
 
 
 def _render(setting: drive.Setting, job: Job, cache: Cache, stats: RunStats):
@@ -493,17 +494,17 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             cache.misses["row"] += 1
             if truth is None:
                 truth = _group_truth(setting, cache, stats)
+                # the truth's panel of the strips, once per group
+                truth_picture = truth_picture_of(truth.buffers) if write_images else None
             if pool is None:
                 row = _render_row(setting, job, truth, cache, stats, out_dir, write_images,
-                                  commit, depth_shape)
+                                  commit, depth_shape, truth_picture)
                 cache.save_json("row", key, row)
                 rows[i] = row
                 stats.renders += 1
                 if on_render is not None:
                     on_render(job, True)
                 continue
-            if truth_picture is None and write_images:
-                truth_picture = truth_picture_of(truth.buffers)
             job_stats = RunStats()
             bufs, rstats = _render(setting, job, cache, job_stats)
             finish(SCORE_THREADS)  # at most SCORE_THREADS rows in flight, beside this one
