@@ -50,10 +50,15 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pom_gl.glsl_bounds import ExpansionTooLarge, measure_method_side
+
 MAX_INCLUDE_DEPTH = 8
 METHOD_MARKER = "<method>"
 MAX_SOURCE_BYTES = 256 * 1024  # a user's shader file (method or include) may be this long
 LOOP_KEYWORDS = ("for", "while", "do")
+# Macros a method defines for the frame to read (``#ifdef METHOD_NORMAL``: the method's own
+# shading normal, docs/methods.md); every other macro of a method ends with its text.
+METHOD_HOOKS = frozenset({"METHOD_NORMAL"})
 
 # Identifiers a method file may not use: every sampling built-in, every sampler or image
 # type, and the frame's private names.
@@ -286,6 +291,114 @@ def frame_macros() -> frozenset[str]:
     return frozenset(m.group(2) for m in map(_MACRO.match, text.split("\n")) if m)
 
 
+# The frame's files (the fragment stage around a method): every identifier they use is the
+# frame's, and so are their inputs and outputs.
+FRAME_FRAGMENT_FILES = ("frame.frag.glsl", "surface_main.glsl")
+# The interface a method defines for the frame to call (docs/methods.md).
+INTERFACE_NAMES = frozenset({"parallax", "shadow", "methodNormal"})
+# Fragment outputs GLSL itself declares: a method may write none of them.
+_BUILTIN_OUTPUTS = frozenset({"gl_FragDepth", "gl_SampleMask", "gl_FragColor", "gl_FragData"})
+_IDENT = re.compile(r"[A-Za-z_]\w*")
+_STAGE_IO = re.compile(r"^\s*(?:layout\s*\([^)]*\)\s*)?(?:(?:flat|smooth|noperspective)\s+)?"
+                       r"(?:in|out)\s+\w+\s+([A-Za-z_]\w*)\s*;", re.M)
+# A token of GLSL for the declaration scan (identifiers, numbers, punctuation).
+_SCAN_TOKEN = re.compile(r"[A-Za-z_]\w*|\.?\d[\w.]*|\S")
+
+
+_CALL = re.compile(r"\b([A-Za-z_]\w*)\s*\(")
+
+
+@functools.cache
+def frame_identifiers() -> frozenset[str]:
+    """The names the frame's fragment files declare at file scope (functions, globals,
+    uniforms, inputs, outputs) or call (their own functions, GLSL's built-in functions and
+    constructors): a method may call the frame's public functions, but may not declare
+    anything at file scope, or define a macro, by one of these names. (A method's local
+    variables and parameters may take any name: they cannot reach the frame.)"""
+    names: set[str] = set()
+    for rel in FRAME_FRAGMENT_FILES:
+        text = logical_text(_read_builtin(rel))
+        names.update(name for name, _ in _file_scope_declarations(text))
+        names.update(_CALL.findall("\n".join(
+            "" if _DIRECTIVE.match(ln) else ln for ln in text.split("\n"))))
+    return frozenset(names - {"in", "out", "inout", "buffer", "shared"})
+
+
+@functools.cache
+def reserved_names() -> frozenset[str]:
+    """The names a method file may not even mention: the frame's inputs and outputs (its
+    render targets, which carry the fetch counts the grader scores) and GLSL's own fragment
+    outputs. Names starting with ``_pom`` (the frame's counters, samplers and uniforms) are
+    refused by :data:`_FORBIDDEN`."""
+    names = set(_BUILTIN_OUTPUTS)
+    for rel in FRAME_FRAGMENT_FILES:
+        names.update(_STAGE_IO.findall(logical_text(_read_builtin(rel))))
+    return frozenset(names)
+
+
+def _file_scope_declarations(stripped: str):
+    """(name, offset) of each name declared at file scope of a :func:`logical_text`
+    (functions, variables, structs): an identifier after a type or qualifier word, at brace
+    and paren depth 0, followed by ``(``, ``=``, ``;``, ``,``, ``[`` or ``{``.
+    Preprocessor lines are skipped."""
+    text = "\n".join("" if _DIRECTIVE.match(ln) else ln for ln in stripped.split("\n"))
+    braces = parens = 0
+    prev = ""
+    for m in _SCAN_TOKEN.finditer(text):
+        tok = m.group(0)
+        if tok == "{":
+            braces += 1
+        elif tok == "}":
+            braces -= 1
+        elif tok == "(":
+            parens += 1
+        elif tok == ")":
+            parens -= 1
+        if braces == 0 and parens <= 1 and _IDENT.fullmatch(prev) and _IDENT.fullmatch(tok):
+            nxt = _SCAN_TOKEN.match(text, _skip_space(text, m.end()))
+            if nxt and nxt.group(0) in ("(", "=", ";", ",", "[", "{") and (
+                    parens == 0 or tok in ("in", "out")):
+                yield tok, m.start()
+        if braces == 0 and parens == 0 and tok in ("in", "out", "inout", "buffer", "shared"):
+            yield tok, m.start()
+        prev = tok
+
+
+def _skip_space(text: str, pos: int) -> int:
+    while pos < len(text) and text[pos].isspace():
+        pos += 1
+    return pos
+
+
+def check_frame_names(src: SourceFile, stripped: str) -> None:
+    """Refuse a method-side file that could reach the frame by name: one that mentions the
+    frame's outputs or inputs (:func:`reserved_names`), writes a ``layout`` or declares a
+    shader input or output, or declares at file scope a function or variable named like
+    anything of the frame (:func:`frame_identifiers`: its counters, its public functions,
+    the built-in functions it calls after the method), other than the interface itself."""
+    for lineno, line in enumerate(stripped.split("\n"), start=1):
+        if _DIRECTIVE.match(line):
+            continue
+        for word in _IDENT.findall(line):
+            if word in reserved_names():
+                raise refused(f"{src.name}:{lineno}", f"uses `{word}`, an output or input of "
+                              "the frame: a method returns its answer only through parallax() "
+                              "and shadow(), and the frame writes the buffers (docs/methods.md)")
+            if word == "layout":
+                raise refused(f"{src.name}:{lineno}", "a method file may not write `layout`: "
+                              "the frame declares the shader's inputs and outputs")
+    for name, pos in _file_scope_declarations(stripped):
+        where = f"{src.name}:{_line_of(stripped, pos)}"
+        if name in ("in", "out", "inout", "buffer", "shared"):
+            raise refused(where, f"a file-scope `{name}` declaration: a method file may not "
+                                 "declare shader inputs, outputs or buffers (the frame does)")
+        if name in frame_identifiers() and name not in INTERFACE_NAMES:
+            raise refused(where, f"declares `{name}`, a name of the frame (a function, "
+                                 "variable or built-in function the frame uses): a method may "
+                                 "call the frame's functions but may not declare or redefine "
+                                 "them; rename it (docs/methods.md)")
+
+
 def _forbidden_why(word: str) -> str:
     if word.startswith("_pom"):
         return (f"uses `{word}`, a private name of the frame (names starting with _pom are "
@@ -327,6 +440,11 @@ def _check_directive(src: SourceFile, lineno: int, line: str) -> None:
     if m and m.group(2) in frame_macros():
         raise refused(where, f"#{m.group(1)} {m.group(2)}: the frame's macros "
                              f"({', '.join(sorted(frame_macros()))}) may not be redefined")
+    if m and m.group(2) not in METHOD_HOOKS | INTERFACE_NAMES and (
+            m.group(2) in frame_identifiers() or m.group(2) in reserved_names()):
+        raise refused(where, f"#{m.group(1)} {m.group(2)}: `{m.group(2)}` is a name of the "
+                             "frame (its outputs, counters, functions, or a built-in it "
+                             "calls); a method file may not redefine it")
     if m and m.group(1) == "define" and not _balanced(m.group(3)):
         raise refused(where, f"the parentheses of macro {m.group(2)} do not balance: a macro "
                              "may not break the grouping of a loop condition")
@@ -354,6 +472,7 @@ def check_method_text(src: SourceFile, stripped: str) -> None:
                 f"scalar uniforms with a default, like `uniform int steps = 32;` (got "
                 f"`uniform{decl};`)"
             )
+    check_frame_names(src, stripped)
     guard_loops(stripped, src.name)  # refuses a loop it cannot guard
 
 
@@ -529,6 +648,8 @@ class _Composer:
         self.index: dict[str, int] = {}
         self.defines = {k: str(v) for k, v in (defines or {}).items()}
         self.defined: set[str] = set()
+        self.method_lines: list[tuple[str, int, str]] = []  # the method side, in order
+        self.method_macros: list[str] = []  # macros the method side defines, in order
 
     def _id(self, src: SourceFile) -> int:
         if src.name not in self.index:
@@ -589,6 +710,8 @@ class _Composer:
                     child = self._resolve(m.group(1), src, k + 1)
                     child_method_side = method_side
                 out.extend(self.expand(child, (*chain, src.name), child_method_side))
+                if m.group(2):
+                    out.extend(self._end_of_method())
                 out.append(_line_directive(k + 2, sid))
                 continue
             d = _DEFINE.match(line)
@@ -596,8 +719,20 @@ class _Composer:
                 self.defined.add(d.group(2))
                 if d.group(2) in self.defines:
                     line = f"{d.group(1)}{d.group(2)} {self.defines[d.group(2)]}"
+                if method_side:
+                    self.method_macros.append(d.group(2))
+            if method_side:
+                self.method_lines.append((src.name, k + 1, line))
             out.append(line)
         return out
+
+    def _end_of_method(self) -> list[str]:
+        """What follows the method's text in the frame: an ``#undef`` of every macro the
+        method side defined except the frame's documented hooks (:data:`METHOD_HOOKS`), so
+        no macro of a method file reaches the frame's code after it (its outputs, its fetch
+        counters, the built-in functions it calls)."""
+        names = dict.fromkeys(n for n in self.method_macros if n not in METHOD_HOOKS)
+        return [f"#undef {n}" for n in names]
 
 
 def compose(root: SourceFile, method: SourceFile | None = None,
@@ -606,6 +741,11 @@ def compose(root: SourceFile, method: SourceFile | None = None,
     method file; returns the source and the file table for :func:`map_log`."""
     c = _Composer(method, defines)
     lines = c.expand(root, (), method_side=False)
+    if c.method_lines:
+        try:
+            measure_method_side(c.method_lines)
+        except ExpansionTooLarge as exc:
+            raise refused(exc.where, exc.why) from None
     unknown = set(c.defines) - c.defined
     if unknown:
         raise ShaderError(f"unknown #define override(s) {sorted(unknown)}; the files define "

@@ -29,6 +29,7 @@ import moderngl
 import numpy as np
 
 from pom_gl import accel
+from pom_gl.compile_guard import check_in_child
 from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import (
     Composed,
@@ -468,6 +469,9 @@ class Renderer:
         prog = self._programs.get(key)
         if prog is not None:
             return prog
+        user = next((f for c in composed.values() for f in c.files if not f.builtin), None)
+        if user is not None:  # a user's file: first in a child process, under limits
+            check_in_child({stage: c.source for stage, c in composed.items()}, user.name)
         try:
             prog = self.ctx.program(**{stage: c.source for stage, c in composed.items()})
         except moderngl.Error as exc:

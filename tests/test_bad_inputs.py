@@ -808,6 +808,52 @@ def shader_cases() -> list[Cli]:
     ]
 
 
+R6_BOMB = ("#define R1(x) x x x x\n#define R2(x) R1(R1(x))\n#define R3(x) R2(R2(x))\n"
+           "#define R4(x) R3(R3(x))\n#define R5(x) R4(R4(x))\n#define R6(x) R5(R5(x))\n"
+           "vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {\n"
+           "    R{n}(uv.x += 1e-9 * fetchDepth(uv);)\n    return vec3(uv, 0.0);\n}\n"
+           "float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) "
+           "{ return 1.0; }\n")
+TERMS = INTERFACE.replace("return vec3(uv, 0.0);",
+                          "float d = " + "+".join(["uv.x"] * 3000) + "; return vec3(uv, d);")
+
+
+def frame_cases() -> list[Cli]:
+    """Issue 30, items 1 and 2: a method file that reaches for the frame's outputs or
+    built-ins, or hands the compiler a bomb, is refused in one line, through grade and
+    render. The bombs here are issue 30's 773 bytes (four levels: minutes of compiling if
+    every guard regressed, never the machine's memory); its six-level bomb runs only under
+    a memory limit (tests/test_frame_guard.py)."""
+    g = ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"]
+    r = R + ["--method", "{tmp}/m.glsl"]
+    pom = '#include "methods/pom.glsl"\n'
+    return [
+        Cli("grade_cost_cheat", {"m.glsl": pom + "vec4 fakeCost;\n#define out_cost fakeCost\n"},
+            g, ["{tmp}/m.glsl:3", "refused", "out_cost"]),
+        Cli("grade_radiance_cheat",
+            {"m.glsl": pom + "vec4 fakeRad;\n#define out_radiance fakeRad\n"},
+            g, ["{tmp}/m.glsl:3", "refused", "out_radiance"]),
+        Cli("render_writes_frame_output",
+            scene() | {"m.glsl": INTERFACE.replace("return vec3", "out_cost = vec4(1.0); "
+                                                                  "return vec3")},
+            r, ["{tmp}/m.glsl:1", "out_cost", "output or input of the frame"]),
+        Cli("render_hides_builtin_clamp",
+            scene() | {"m.glsl": "float clamp(float x, float a, float b) { return 1.0; }\n"
+                                 + INTERFACE},
+            r, ["{tmp}/m.glsl:1", "`clamp`", "name of the frame"]),
+        Cli("render_macro_fetch", scene() | {"m.glsl": "#define fetchDepth(uv) 0.5\n" + INTERFACE},
+            r, ["{tmp}/m.glsl:1", "#define fetchDepth"]),
+        Cli("render_declares_output", scene() | {"m.glsl": "out vec4 extra;\n" + INTERFACE},
+            r, ["{tmp}/m.glsl:1", "file-scope `out`"]),
+        Cli("grade_macro_bomb", {"m.glsl": R6_BOMB.replace("{n}", "4")}, g,
+            ["{tmp}/m.glsl:8", "refused", "64000 tokens", "MAX_EXPANDED_TOKENS"]),
+        Cli("render_macro_bomb", scene() | {"m.glsl": R6_BOMB.replace("{n}", "4")}, r,
+            ["{tmp}/m.glsl:8", "64000 tokens"]),
+        Cli("render_long_expression", scene() | {"m.glsl": TERMS}, r,
+            ["{tmp}/m.glsl:1", "statement of over 1000 tokens"]),
+    ]
+
+
 # A flat table of cases, one row each: long on purpose (issue 18).
 def cache_and_env_cases() -> list[Cli]:
     """Items 1, 7 and 8: the cache, the variant, the scheduler, results files, memory."""
@@ -1024,6 +1070,7 @@ def tune_cases() -> list[Cli]:
 
 
 CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
+                      *frame_cases(),
                       *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases()]
 
 
