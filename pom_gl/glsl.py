@@ -169,6 +169,18 @@ def _read_builtin(rel: str) -> str:
     return node.read_text(encoding="utf-8")
 
 
+def builtin_name(src: SourceFile) -> str | None:
+    """The name of a built-in file under ``pom_gl/shaders/`` (``"methods/relief.glsl"``),
+    None for a user's file."""
+    if not src.builtin or src.path is None:
+        return None
+    return src.path.relative_to(builtin_path("")).as_posix()
+
+
+# The built-in files that are methods (a whole answer), not the library a method may use
+BUILTIN_METHOD_FOLDERS = ("methods/", "curved/")
+
+
 def builtin_path(rel: str) -> Path:
     """A filesystem path for a built-in shader (for messages and cache keys)."""
     return Path(str(shader_root())) / rel
@@ -477,9 +489,9 @@ def check_method_text(src: SourceFile, stripped: str) -> None:
 
 
 _REQUIRED = {
-    "parallax": (re.compile(r"\bvec3\s+parallax\s*\("),
+    "parallax": (re.compile(r"\b\w+\s+parallax\s*\("),
                  "vec3 parallax(vec2 uv, vec3 viewTS, float depthScale)"),
-    "shadow": (re.compile(r"\bfloat\s+shadow\s*\("),
+    "shadow": (re.compile(r"\b\w+\s+shadow\s*\("),
                "float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale)"),
 }
 
@@ -500,12 +512,52 @@ def defines_side_entry(texts: list[str]) -> bool:
     return any(_SIDE_ENTRY.search(t) for t in texts)
 
 
-def check_interface(method: SourceFile, texts: list[str]) -> None:
-    """Refuse a method whose files do not define both interface functions."""
+# The parameter types the frame calls each interface function with (any one list).
+_SIGNATURES = {
+    "parallax": (("vec2", "vec3", "float"), ("vec2", "vec3", "float", "float")),
+    "shadow": (("vec2", "float", "vec3", "float"),),
+}
+_REQUIRED_RETURN = {"parallax": "vec3", "shadow": "float"}
+_DEFINITION = re.compile(r"\b(\w+)\s+(parallax|shadow)\s*\(([^()]*)\)\s*\{")
+_PARAM_QUALIFIERS = frozenset("in const highp mediump lowp".split())
+
+
+def _param_types(params: str) -> tuple[str, ...]:
+    """``"in vec2 uv, const float d"`` -> ``("vec2", "float")``."""
+    types = []
+    for p in params.split(","):
+        words = [w for w in p.split() if w not in _PARAM_QUALIFIERS]
+        if words and words != ["void"]:
+            types.append(words[0])
+    return tuple(types)
+
+
+def check_interface(method: SourceFile, tree: list[tuple[SourceFile, str]]) -> None:
+    """Refuse a method whose files (``tree``: each with its :func:`logical_text`) do not
+    define both interface functions with the signature the frame calls, before the
+    compiler answers with an error inside the frame's file."""
+    texts = [t for _, t in tree]
     for name, (pattern, signature) in _REQUIRED.items():
         if not any(pattern.search(t) for t in texts):
             raise refused(method.name, f"a method file must define `{signature}` (itself "
                                        f"or in a file it includes); no `{name}` found")
+        found = [(src, text, m) for src, text in tree for m in _DEFINITION.finditer(text)
+                 if m.group(2) == name]
+        if any(m.group(1) == _REQUIRED_RETURN[name] and _param_types(m.group(3))
+               in _SIGNATURES[name] for _, _, m in found):
+            continue
+        if not found:
+            raise refused(method.name, f"`{name}` is declared but never defined (with a body); "
+                                       f"a method file must define `{signature}`")
+        src, text, m = found[0]
+        got = f"{m.group(1)} {name}({', '.join(_param_types(m.group(3)))})"
+        expected = signature if name == "shadow" else f"{signature} (or, for side entry, " \
+            f"{SIDE_ENTRY_SIGNATURE})"
+        raise refused(f"{src.name}:{_line_of(text, m.start())}",
+                      f"`{name}` is defined as `{got}`, but the frame calls `{expected}`: "
+                      "the return type and the parameter types must be these "
+                      "(docs/methods.md)")
+
 
 
 def parse_params(stripped: str, where: str = "method file") -> dict[str, int | float | bool]:
@@ -775,7 +827,7 @@ def method_tree(method: SourceFile) -> list[tuple[SourceFile, str]]:
                 walk(c._resolve(m.group(1), src, k + 1), (*chain, src.name))
 
     walk(method, ())
-    check_interface(method, [t for _, t in seen])
+    check_interface(method, seen)
     return seen
 
 

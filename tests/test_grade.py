@@ -256,3 +256,79 @@ def test_the_default_out_is_a_plain_name_per_file(tmp_path):
     assert odd.parent == Path("results") / "grade"
     assert check_name(odd.name, "x") == odd.name and odd.name.startswith("my_method__v2_-")
     assert grade_mod.default_out("relief") == Path("results") / "grade" / "relief"
+
+
+# -- what a submission includes (issue 31, item 1) ------------------------------------------
+
+
+def test_a_two_line_include_of_a_builtin_is_listed(cache, tmp_path, capsys):
+    # the two-line file of issue 31 scored 100/100 and nothing said what it was
+    path = tmp_path / "mine.glsl"
+    path.write_text('// my method\n#include "methods/relief.glsl"\n')
+    code = cli_main(["grade", str(path), "--json", "--out", str(tmp_path / "g"),
+                     "--cache-dir", str(cache.root)])
+    assert code == 0
+    g = json.loads(capsys.readouterr().out)
+    assert g["includes"] == {"builtin": ["methods/relief.glsl", "march.glsl", "shadow.glsl"],
+                             "own": []}
+    page = (tmp_path / "g" / "index.html").read_text()
+    assert "methods/relief.glsl (a built-in method)" in page
+
+
+def test_a_course_refuses_a_builtin_method_but_not_the_library(cache, tmp_path, capsys):
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "helper.glsl").write_text("float twice(float x) { return 2.0 * x; }\n")
+    copy = tmp_path / "copy.glsl"
+    copy.write_text('#include "lib/helper.glsl"\n#include "methods/pom.glsl"\n')
+    code = cli_main(["grade", str(copy), "--no-builtin-methods", "--out", str(tmp_path / "g"),
+                     "--cache-dir", str(cache.root)])
+    err = capsys.readouterr().err
+    assert code == 1
+    lines = [ln for ln in err.splitlines() if ln.startswith("pom-study: error:")]
+    assert len(lines) == 1 and "methods/pom.glsl" in lines[0] and "--no-builtin-methods" in lines[0]
+    g = json.loads((tmp_path / "g" / "grade.json").read_text())
+    assert g["status"] == "refused" and g["total"] == 0
+    assert g["includes"]["own"] == ["lib/helper.glsl"]
+    # the library may be included: march.glsl's search is a building block, not an answer
+    own = tmp_path / "own.glsl"
+    own.write_text(STARTER.read_text().replace("// ", "// ", 1))
+    assert grade_mod.builtin_methods_refusal(str(own), grade_mod.included_files(str(own))) is None
+    lib = {"builtin": ["march.glsl", "shadow.glsl"], "own": []}
+    assert grade_mod.builtin_methods_refusal("x.glsl", lib) is None
+
+
+# -- the interface's signatures (issue 31, item 4) ------------------------------------------
+
+
+@pytest.mark.parametrize("parallax, fragment", [
+    ("vec3 parallax(vec2 uv, vec3 viewTS) { return vec3(uv, 0.0); }",
+     "`vec3 parallax(vec2, vec3)`"),
+    ("vec2 parallax(vec2 uv, vec3 viewTS, float depthScale) { return uv; }",
+     "`vec2 parallax(vec2, vec3, float)`"),
+    ("vec3 parallax(vec3 uv, vec3 viewTS, float depthScale) { return uv; }",
+     "`vec3 parallax(vec3, vec3, float)`"),
+])
+def test_a_wrong_signature_is_refused_naming_the_students_file(tmp_path, capsys, parallax,
+                                                               fragment):
+    # before: "pom_gl/shaders/frame.frag.glsl:234:9: no matching function for call to
+    # parallax(...); candidates are:" with an empty list, naming the frame's file
+    path = tmp_path / "m.glsl"
+    path.write_text(parallax + "\nfloat shadow(vec2 uv, float depth, vec3 lightTS, "
+                               "float depthScale) { return 1.0; }\n")
+    code = cli_main(["grade", str(path), "--out", str(tmp_path / "g")])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("pom-study: error:")]
+    assert code == 1 and len(lines) == 1, err
+    assert f"{path}:1: method file refused" in lines[0] and fragment in lines[0]
+    assert "vec3 parallax(vec2 uv, vec3 viewTS, float depthScale)" in lines[0]
+    assert "frame.frag.glsl" not in lines[0]
+
+
+def test_a_shadow_with_the_wrong_signature_is_refused(tmp_path):
+    import pom_gl
+
+    path = tmp_path / "m.glsl"
+    path.write_text("vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) { return vec3(uv, 0.0); }\n"
+                    "float shadow(vec2 uv, vec3 lightTS) { return 1.0; }\n")
+    with pytest.raises(pom_gl.MethodRefused, match=r"m\.glsl:2: .*`float shadow\(vec2, vec3\)`"):
+        pom_gl.method_params(path)

@@ -12,6 +12,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="the method: a .glsl file (docs/assignment.md) or a built-in name")
     p.add_argument("--out", default=None,
                    help="folder of the feedback page (default: results/grade/<name> for a built-in, results/grade/<file stem>-<hash of its path> for a file)")
+    p.add_argument("--no-builtin-methods", action="store_true",
+                   help="refuse a file that includes a built-in method (methods/*.glsl), with "
+                        "zero points: for a course, where the submission must be the "
+                        "student's own; the library files (march.glsl, ...) stay allowed")
     p.add_argument("--json", action="store_true",
                    help="print the grade as JSON on stdout instead of the table")
 

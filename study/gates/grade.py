@@ -1247,6 +1247,9 @@ class Grade:
     provenance: dict[str, Any] = field(default_factory=dict)
     page: str | None = None
     seconds: float = 0.0
+    # the files the method includes: built-in ones by name ("methods/relief.glsl"), the
+    # file's own by path relative to its folder
+    includes: dict[str, list[str]] = field(default_factory=dict)
 
     def criterion(self, name: str) -> CriterionResult:
         return next(c for c in self.criteria if c.name == name)
@@ -1373,9 +1376,44 @@ def _suite_messages(views: list[ViewMeasure]) -> list[str]:
     return messages
 
 
-def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -> Grade:
+def included_files(method: str) -> dict[str, list[str]]:
+    """What a method includes (after the method checks): ``builtin``, the built-in files by
+    name (``methods/relief.glsl``, ``march.glsl``), and ``own``, the file's own includes by
+    path relative to its folder. A built-in graded by name lists what it includes."""
+    from pom_gl.glsl import builtin_name, method_tree
+    from pom_gl.methods import load_method
+
+    src = load_method(method)
+    builtin, own = [], []
+    for f, _ in method_tree(src)[1:]:
+        name = builtin_name(f)
+        if name is not None:
+            builtin.append(name)
+        elif f.path is not None and src.root is not None:
+            own.append(f.path.relative_to(src.root).as_posix())
+    return {"builtin": builtin, "own": own}
+
+
+def builtin_methods_refusal(file: str, includes: dict[str, list[str]]) -> str | None:
+    """The message that refuses a file including a built-in method, under
+    ``--no-builtin-methods`` (a course's setting); None where it includes none."""
+    from pom_gl.glsl import BUILTIN_METHOD_FOLDERS
+
+    methods = [n for n in includes.get("builtin", []) if n.startswith(BUILTIN_METHOD_FOLDERS)]
+    if not methods:
+        return None
+    return (f"{file}: method file refused: it includes the built-in method "
+            f"{', '.join(methods)}, and this grade does not allow built-in methods "
+            "(--no-builtin-methods): write the method yourself; the library files "
+            "(march.glsl, shadow.glsl, ...) may still be included")
+
+
+def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None,
+          builtin_methods: bool = True) -> Grade:
     """Grade one method (a built-in name or a .glsl path) on the fixed suite; with
-    ``out_dir``, also write the feedback page, its images and ``grade.json`` there."""
+    ``out_dir``, also write the feedback page, its images and ``grade.json`` there. With
+    ``builtin_methods`` False (a course's ``--no-builtin-methods``), a file that includes a
+    built-in method (``methods/*.glsl``) is refused with zero points."""
     import pom_gl
 
     t0 = time.perf_counter()
@@ -1385,11 +1423,17 @@ def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -
         else method
     try:
         pom_gl.method_info(method)
+        includes = included_files(method)
     except pom_gl.MethodRefused as exc:  # its message says "method file refused" once
         g = _zero_grade(shown, name, "refused", str(exc))
         return _finish(g, out_dir, t0)
     except pom_gl.ShaderError as exc:
         g = _zero_grade(shown, name, "refused", f"Method file cannot be composed: {exc}")
+        return _finish(g, out_dir, t0)
+    refusal = None if builtin_methods else builtin_methods_refusal(shown, includes)
+    if refusal is not None:
+        g = _zero_grade(shown, name, "refused", refusal)
+        g.includes = includes
         return _finish(g, out_dir, t0)
 
     try:
@@ -1401,7 +1445,7 @@ def grade(name_or_path: str | Path, cache: Cache, out_dir: Path | None = None) -
     g = Grade(file=shown, method=name, status="graded",
               total=round(sum(c.points for c in criteria), 1), max_total=MAX_TOTAL,
               criteria=criteria, messages=messages, views=views,
-              defects=[d for c in criteria for d in c.defects])
+              defects=[d for c in criteria for d in c.defects], includes=includes)
     return _finish(g, out_dir, t0, strips)
 
 
@@ -1505,6 +1549,7 @@ def render_html(g: Grade) -> str:
              "<code>docs/assignment.md</code>.</p>"]
     for m in g.messages:
         parts.append(f"<div class='message'>{_e(m)}</div>")
+    parts.append(f"<p>{_e(includes_line(g))}</p>")
     if g.defects:
         parts.append("<p>Defect classes found (<code>docs/assignment.md</code>): "
                      + ", ".join(f"<code>{_e(d)}</code>" for d in g.defects) + "</p>")
@@ -1562,10 +1607,30 @@ def _measured_table(measured: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def includes_line(g: Grade) -> str:
+    """What the graded file included, in one sentence (the page and the text say it)."""
+    from pom_gl.glsl import BUILTIN_METHOD_FOLDERS
+
+    builtin = g.includes.get("builtin", [])
+    own = g.includes.get("own", [])
+    if not builtin and not own:
+        return "Included files: none."
+    parts = []
+    if builtin:
+        parts.append("built-in " + ", ".join(
+            n + (" (a built-in method)" if n.startswith(BUILTIN_METHOD_FOLDERS) else "")
+            for n in builtin))
+    if own:
+        parts.append("its own " + ", ".join(own))
+    return "Included files: " + "; ".join(parts) + "."
+
+
 def format_text(g: Grade) -> str:
     """The grade as a terminal table with the symptoms under it."""
     lines = [f"pom-study grade {g.file}: {g.status}"]
     lines.extend(f"  ! {line}" for m in g.messages for line in m.splitlines())
+    if g.includes:
+        lines.append(f"  {includes_line(g)}")
     width = max(len(c.title) for c in g.criteria)
     for c in g.criteria:
         lines.append(f"  {c.title:<{width}}  {c.points:>5g} / {c.max_points:<3g}  "
@@ -1609,7 +1674,7 @@ def main(args) -> int:
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     out_dir = output_dir(args.out if args.out is not None else default_out(args.file), "--out")
-    g = grade(args.file, cache, out_dir)
+    g = grade(args.file, cache, out_dir, builtin_methods=not args.no_builtin_methods)
     if args.json:
         print(json.dumps(g.to_json(), indent=1))
     else:
