@@ -569,7 +569,8 @@ class Renderer:
         buffers: the buffers dict (row 0 at the top, uncovered pixels 0). stats:
         ``wall_ms`` (render + finish), ``gpu_ms`` (timer query; see
         ``gpu_ms_meaningful``), ``gl_renderer``, ``method``, ``params`` (all, resolved),
-        ``loop_budget_px`` (pixels whose loops hit the iteration budget), ``ray_depth``
+        ``loop_budget_px`` (pixels whose loops hit the iteration budget;
+        ``loop_budget_shadow_px`` of them where it ran out in ``shadow()``), ``ray_depth``
         ((H, W) float32, the returned depth in [0, 1]), ``entry`` (``'volume'`` where the
         sides were drawn, else ``'quad'``).
         """
@@ -609,6 +610,7 @@ class Renderer:
             "uv_offset": options.uv_offset,
             "targets": options.targets,
             "loop_budget_px": int((rts[2][..., 3] > 0.5).sum()),
+            "loop_budget_shadow_px": int((rts[2][..., 3] > 1.5).sum()),
             "ray_depth": rts[3][..., 2].copy(),
             "entry": "volume" if sides else "quad",
         }

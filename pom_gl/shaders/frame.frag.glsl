@@ -32,7 +32,7 @@ flat in vec3 v_side_normal;         // the side's outward normal (+-x or +-y)
 
 layout(location = 0) out vec4 out_uv_t_cov;   // u, v, t, coverage
 layout(location = 1) out vec4 out_normal_vis; // nx, ny, nz, visibility
-layout(location = 2) out vec4 out_radiance;   // R, G, B, loop budget exhausted (0/1)
+layout(location = 2) out vec4 out_radiance;   // R, G, B, loop budget exhausted (0, 1 view, 2 light)
 layout(location = 3) out vec4 out_cost;       // fetches_view, fetches_light, ray depth, 1
 
 uniform sampler2D _pom_height;      // R32F or R16F depth D, LINEAR, CLAMP_TO_EDGE, no mips
@@ -246,6 +246,7 @@ void _pom_shade_and_write(vec2 uv, vec2 uvHit, float d, vec3 n, vec3 lightTS, fl
     float ndotl = dot(n, _pom_light_dir);
     float vis = 1.0;
     float fetchesLight = 0.0;
+    bool viewOverBudget = _pom_ticks > POM_LOOP_BUDGET;  // before shadow() runs its loops
     if (_pom_shadow_mode != 0) {
         if (ndotl <= 0.0 || lightTS.z <= 0.0) {
             vis = 0.0;  // faces away from the light: no march
@@ -260,7 +261,8 @@ void _pom_shade_and_write(vec2 uv, vec2 uvHit, float d, vec3 n, vec3 lightTS, fl
     vec3 radiance = albedo / POM_PI * _pom_irradiance * max(ndotl, 0.0) * vis;
     out_uv_t_cov = vec4(uv, t / _pom_patch_size, 1.0);
     out_normal_vis = vec4(n, vis);
-    out_radiance = vec4(radiance, _pom_ticks > POM_LOOP_BUDGET ? 1.0 : 0.0);
+    // alpha: the loop budget ran out in parallax() (1), in shadow() (2), or not (0)
+    out_radiance = vec4(radiance, viewOverBudget ? 1.0 : (_pom_ticks > POM_LOOP_BUDGET ? 2.0 : 0.0));
     out_cost = vec4(fetchesView, fetchesLight, d, 1.0);
 }
 

@@ -261,6 +261,7 @@ class ViewMeasure:
     nan_px: int = 0
     shadow_nan_px: int = 0
     loop_budget_px: int = 0
+    loop_budget_shadow_px: int = 0   # of those, where the budget ran out in shadow()
     uv_p95: float | None = None
     uv_mean: float | None = None
     no_parallax_p95: float | None = None
@@ -284,6 +285,7 @@ class ViewMeasure:
     fetches_light_mean: float | None = None
     fetches_view_max: float | None = None
     fetches_view_top: float | None = None
+    layers: float | None = None        # the view march's layer count (march_layers)
     layer_texels: float | None = None
     surface_gap: float | None = None
     surface_gap_abs: float | None = None
@@ -335,6 +337,7 @@ def _measure_coverage(vm: ViewMeasure, gt: np.ndarray, cov: np.ndarray, truth_qu
     vm.truth_quad_px = int(truth_quad.sum())
     vm.coverage = float((truth_quad & cov).sum() / max(vm.truth_quad_px, 1))
     vm.loop_budget_px = int(stats.get("loop_budget_px", 0))
+    vm.loop_budget_shadow_px = int(stats.get("loop_budget_shadow_px", 0))
     if probe is not None:
         vm.nan_px = int((probe["coverage"] & ~cov).sum())
         vm.shadow_nan_px = int((probe["coverage"] & cov
@@ -423,7 +426,43 @@ def _measure_cost(vm: ViewMeasure, setting: drive.Setting, bufs: dict[str, np.nd
     el = math.radians(setting.view.elevation)
     if el < math.radians(89.0):
         ray_texels = setting.scene.depth_scale * max(h, w) / math.tan(el)
-        vm.layer_texels = float(ray_texels / max(vm.fetches_view_max - 1.0, 1.0))
+        vm.layer_texels = float(ray_texels / _steps(vm))
+
+
+LAYER_PROBE_DEPTHS = (0.25, 0.75)  # the constant maps march_layers renders the method on
+
+
+def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | None:
+    """The layer count of a method's view march on a view, measured, not guessed from its
+    most fetches (those count the fetches before the loop and in a refinement too: a
+    32-layer march looked like 28 layers).
+
+    The method is rendered from the view on two constant maps, depth 0.25 and 0.75 (one
+    corner texel each at 0 and 1, so that the map's range gives no early exit). A
+    linear march of n layers stops at the first layer at or below the surface, about
+    0.25 n and 0.75 n layers in; what it fetches before its loop and in its refinement is
+    the same on both, so n = 2 x (median fetches at 0.75 - median at 0.25). None where the
+    view covers no pixel on both maps, or where the fetches do not grow with depth (an
+    accelerated method, which jumps over a constant map)."""
+    r = drive.renderer()
+    shape = drive.depth_map(setting.scene, cache).shape
+    gl = drive.gl_inputs(setting)
+    gl["shadows"] = None
+    medians = []
+    for level in LAYER_PROBE_DEPTHS:
+        depth = np.full(shape, level, np.float32)
+        depth[0, 0], depth[-1, -1] = 0.0, 1.0  # the map's range is [0, 1]: no early exit
+        hf = r.heightfield(depth)
+        for kind in r.aux_kinds(method, surface=setting.curved):
+            r.set_aux(hf, kind, drive.aux_map(depth, kind, cache))
+        bufs, _ = setting.scene.surface.render(
+            r, hf, drive.surface_of(setting.scene, cache), method, {}, gl)
+        cov = bufs["coverage"]
+        if not cov.any():
+            return None
+        medians.append(float(np.median(bufs["fetches_view"][cov])))
+    layers = (medians[1] - medians[0]) / (LAYER_PROBE_DEPTHS[1] - LAYER_PROBE_DEPTHS[0])
+    return layers if layers >= 2.0 else None
 
 
 def flat_pixel_score(uv_move: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -497,8 +536,10 @@ def _measure_ray(vm: ViewMeasure, depth: np.ndarray, uv: np.ndarray, returned: n
 
 def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np.ndarray],
                  stats: dict[str, Any], probe: dict[str, np.ndarray] | None,
-                 plain: dict[str, np.ndarray] | None) -> ViewMeasure:
-    """Every number the rubric needs from one render of one view."""
+                 plain: dict[str, np.ndarray] | None, layers: float | None = None
+                 ) -> ViewMeasure:
+    """Every number the rubric needs from one render of one view (``layers``: the view
+    march's measured layer count, :func:`march_layers`)."""
     from pom_gl import reference
 
     scene = setting.scene
@@ -511,7 +552,8 @@ def measure_view(setting: drive.Setting, cache: Cache, truth, bufs: dict[str, np
     m = drive.score(setting, truth, bufs, cache, image=False)
     vm = ViewMeasure(label=setting.label(), scene=scene.name, view=setting.view.name,
                      elevation=setting.view.elevation,
-                     metrics={k: v for k, v in m.items() if k not in ("gpu_ms", "wall_ms")})
+                     metrics={k: v for k, v in m.items() if k not in ("gpu_ms", "wall_ms")},
+                     layers=layers)
     truth_quad = gt & inside
     _measure_coverage(vm, gt, cov, truth_quad, bufs, stats, probe)
     texels = np.array([w, h], np.float64)
@@ -582,9 +624,18 @@ def _gate(c: Criterion, vs: list[ViewMeasure]) -> str | None:
             reasons.append(f"shadow() returned NaN or Inf at {_where(snan)}")
     loops = [(v.label, v.loop_budget_px) for v in vs if v.loop_budget_px]
     if loops:
-        reasons.append(f"a loop did not end at {_where(loops)}; pom_gl stopped it after "
-                       "POM_LOOP_BUDGET = 4096 iterations")
+        reasons.append(f"a loop {_loop_where(vs)} did not end at {_where(loops)}; pom_gl "
+                       "stopped it after POM_LOOP_BUDGET = 4096 iterations")
     return "; ".join(reasons) or None
+
+
+def _loop_where(vs: list[ViewMeasure]) -> str:
+    """Which function's loop ran out of the budget: parallax() (the frame notes it before
+    shadow() runs), shadow(), or both, on different pixels."""
+    light = sum(v.loop_budget_shadow_px for v in vs)
+    view = sum(v.loop_budget_px for v in vs) - light
+    return ("in parallax() and in shadow()" if view and light else
+            "in shadow()" if light else "in parallax()")
 
 
 def score_flat(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
@@ -625,6 +676,7 @@ def score_parallax(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) ->
         "shift_ratio": {v.label: _r(v.shift_ratio) for v in vs},
         "layer_texels": {v.label: _r(v.layer_texels) for v in vs},
         "view_fetches_max": {v.label: _r(v.fetches_view_max, 1) for v in vs},
+        "march_layers": {v.label: _r(v.layers, 1) for v in vs},
         "hit_below_surface": {v.label: _r(v.surface_gap, 4) for v in vs},
         "uv_ahead_of_depth": {v.label: _r(v.ray_gap, 4) for v in vs},
         "coverage": {v.label: _r(v.coverage) for v in vs},
@@ -745,6 +797,13 @@ class Evidence:
     views: list[ViewMeasure]
     scores: dict[str, float]
     params: dict[str, Any]
+    target: str | None = None  # the rubric line a test's sentence will go to
+
+    def target_views(self, vs: list[ViewMeasure]) -> list[ViewMeasure]:
+        """Those of ``vs`` that the target line scores (all of them where none do), so a
+        sentence quotes the numbers of the line it stands under."""
+        names = next((c.views for c in RUBRIC if c.name == self.target), ())
+        return [v for v in vs if v.view in names] or vs
 
     def relief(self, *names: str) -> list[ViewMeasure]:
         return [v for v in self.views if v.scene in RELIEF_SCENES
@@ -775,7 +834,10 @@ class Defect:
 
 
 def _steps(v: ViewMeasure) -> float:
-    """The view march's layer count on a view, from its most fetches (one is the entry)."""
+    """The view march's layer count on a view: measured (:func:`march_layers`) where it
+    could be, else guessed from its most fetches (one is the entry)."""
+    if v.layers is not None:
+        return v.layers
     return max((v.fetches_view_max or 1.0) - 1.0, 1.0)
 
 
@@ -907,7 +969,7 @@ def _t_no_refinement(e: Evidence) -> str | None:
              and v.layer_texels and v.uv_p95 >= LAYER_ERROR * v.layer_texels]
     if not vs or len(below) * 2 <= len(vs):
         return None
-    v = max(below, key=lambda x: x.uv_p95)
+    v = max(e.target_views(below), key=lambda x: x.uv_p95)
     return (f"The hit is not refined between the layers: the returned point lies on the view "
             f"ray but below the surface (hit.z - D(hit.xy) = {v.surface_gap:.3f} median at "
             f"{v.label}, {v.surface_gap * _steps(v):.1f} of a layer of 1/{_steps(v):.0f}), "
@@ -1211,21 +1273,75 @@ def diagnose(views: list[ViewMeasure], results: list[CriterionResult],
                       if by[c].points < by[c].max_points and by[c].zeroed is None), None)
         if where is None:
             continue
+        e.target = where.name
         sentence = d.test(e)
         if sentence is None:
             continue
         found.append(d.name)
         where.symptoms.append(sentence)
         where.defects.append(d.name)
-    named = [r.title for r in results if r.defects]
     for r in results:
         if r.points < r.max_points and r.zeroed is None and not r.symptoms:
-            r.symptoms.append(
-                f"No defect is named on this line; the one named under \"{named[0]}\" "
-                "may account for these points." if named else
-                "No defect the grader knows explains the points lost here; the numbers "
-                "below show where the error is.")
+            r.symptoms.append(_unexplained(r, results, found, views))
     return found
+
+
+def _unexplained(r: CriterionResult, results: list[CriterionResult], found: list[str],
+                 views: list[ViewMeasure]) -> str:
+    """The feedback of a line that lost points no class named on it: a class found on
+    another line that can move this one too (its DEFECTS row lists this line), else what
+    lowers this line's error, with its own numbers."""
+    by_name = {d.name: d for d in DEFECTS}
+    for name in found:
+        if r.name in by_name[name].criteria:
+            holder = next(x for x in results if name in x.defects)
+            return (f"No defect is named on this line; {name}, named under "
+                    f"\"{holder.title}\", also moves it and may account for these points.")
+    vs = [v for v in views if v.label in r.views]
+    advice = ADVICE.get(r.name)
+    tip = advice(vs) if advice else None
+    return ("No defect the grader knows explains the points lost here" +
+            (f": {tip}" if tip else "; the numbers below show where the error is."))
+
+
+def _advice_parallax(vs: list[ViewMeasure]) -> str | None:
+    worst = max((v for v in vs if v.uv_p95 is not None), key=lambda v: v.uv_p95, default=None)
+    if worst is None:
+        return None
+    layer = (f" with {_steps(worst):.0f} layers of {worst.layer_texels:.2f} texels each"
+             if worst.layer_texels is not None else "")
+    return (f"the p95 error is {worst.uv_p95:.2f} texels at {worst.label}{layer}. More "
+            "layers at grazing views, or a refinement between the last sample above the "
+            "surface and the first below (secant or binary), lowers it.")
+
+
+def _advice_shadow(vs: list[ViewMeasure]) -> str | None:
+    shadowed = sum(v.shadowed_px for v in vs)
+    missed = sum(v.shadow_missed_px for v in vs)
+    false_px = sum(v.shadow_false_px for v in vs)
+    if not shadowed or not (missed or false_px):
+        return None
+    if false_px > missed:
+        return (f"{false_px} px are dark where the truth is lit, against {missed} shadowed "
+                "pixels missed: false shadows dominate. A shadow bias (start the light ray "
+                "a little above the surface, or from the refined hit) removes them.")
+    return (f"{missed} of the {shadowed} pixels the truth shows in cast shadow are lit: more "
+            "light-march samples (about one per texel the light ray crosses) find thin "
+            "blockers.")
+
+
+def _advice_depth(vs: list[ViewMeasure]) -> str | None:
+    deep = sum(v.deep_px for v in vs)
+    if not deep:
+        return None
+    return (f"{deep - sum(v.deep_reached for v in vs)} of {deep} deep pixels are not "
+            "reached within 0.05: the march must span depths 0 to 1 and refine its hit.")
+
+
+ADVICE: dict[str, Callable[[list[ViewMeasure]], str | None]] = {
+    "parallax_moderate": _advice_parallax, "parallax_grazing": _advice_parallax,
+    "shadow": _advice_shadow, "depth": _advice_depth,
+}
 
 
 # -- the grade ---------------------------------------------------------------------------
@@ -1351,7 +1467,9 @@ def _measure_suite(method: str, path: Path | None, cache: Cache, images: bool
             plain = None
             if setting.scene.name == FLAT_SCENE:
                 plain, _ = drive.render_pom(setting, "flat", {}, cache)
-            vm = measure_view(setting, cache, truth, bufs, stats, probe, plain)
+            layers = march_layers(setting, method, cache) \
+                if setting.scene.name in RELIEF_SCENES else None
+            vm = measure_view(setting, cache, truth, bufs, stats, probe, plain, layers)
             views.append(vm)
             if images:
                 strips[vm.label] = _images(setting, cache, truth, bufs)
@@ -1370,7 +1488,8 @@ def _suite_messages(views: list[ViewMeasure]) -> list[str]:
         messages.append(f"shadow() returned NaN or Inf at {snan} pixels.")
     loops = sum(v.loop_budget_px for v in views)
     if loops:
-        messages.append(f"A loop did not end at {loops} pixels: pom_gl stopped it after "
+        messages.append(f"A loop {_loop_where(views)} did not end at {loops} pixels: pom_gl "
+                        "stopped it after "
                         "POM_LOOP_BUDGET = 4096 iterations. Every loop must advance toward "
                         "its exit; every criterion measured on such a view scores zero.")
     return messages
@@ -1627,14 +1746,18 @@ def includes_line(g: Grade) -> str:
 
 def format_text(g: Grade) -> str:
     """The grade as a terminal table with the symptoms under it."""
+    if g.status != "graded":  # no table of zeros: what went wrong is all there is to say
+        lines = [f"pom-study grade {g.file}: {g.status}, 0 / {g.max_total:g} points"]
+        lines.extend(f"  ! {line}" for m in g.messages for line in m.splitlines())
+        return "\n".join(lines)
     lines = [f"pom-study grade {g.file}: {g.status}"]
     lines.extend(f"  ! {line}" for m in g.messages for line in m.splitlines())
     if g.includes:
         lines.append(f"  {includes_line(g)}")
     width = max(len(c.title) for c in g.criteria)
     for c in g.criteria:
-        lines.append(f"  {c.title:<{width}}  {c.points:>5g} / {c.max_points:<3g}  "
-                     f"{_headline(c)}")
+        headline = "zero: see above" if c.zeroed else _headline(c)
+        lines.append(f"  {c.title:<{width}}  {c.points:>5g} / {c.max_points:<3g}  {headline}")
     lines.append(f"  {'total':<{width}}  {g.total:>5g} / {g.max_total:<3g}")
     if g.defects:
         lines.append(f"defect classes found (docs/assignment.md): {', '.join(g.defects)}")
