@@ -1023,8 +1023,60 @@ def tune_cases() -> list[Cli]:
     ]
 
 
+def _installed(mp: pytest.MonkeyPatch) -> None:
+    """Run as from an installed wheel: no checkout around the package."""
+    from study.core import cache
+
+    mp.setattr(cache, "in_checkout", lambda: False)
+
+
+def _installed_no_home(mp: pytest.MonkeyPatch) -> None:
+    from study.core import cache
+
+    _installed(mp)
+    mp.setattr(cache, "DEFAULT_ROOT", None)  # chosen again, under the case's environment
+    for k in ("POM_STUDY_CACHE", "XDG_CACHE_HOME"):
+        mp.delenv(k, raising=False)
+
+
+def _mine(path: Path) -> None:
+    path.write_bytes(b"the user's own file\n")
+
+
+def _pom_text() -> str:
+    import pom_gl
+
+    return (Path(pom_gl.__file__).parent / "shaders" / "methods" / "pom.glsl").read_text()
+
+
+def writes_cases() -> list[Cli]:
+    """Issue 30, items 3 and 4: no verb writes over a file it reads or a file it did not
+    write, nor outside the folders the user chose (docs/stability.md)."""
+    mine = ["--cache-dir", "{tmp}/cache"]
+    tune = ["tune", "--cache-dir", "{tmp}/cache"]
+    return [
+        Cli("tune_method_stem_is_dotdot", {"...glsl": _pom_text()},
+            [*tune, "--method", "{tmp}/...glsl"],
+            ["--method {tmp}/...glsl", "stem = '..'", "a plain name"]),
+        Cli("check_update_in_the_installed_package", {},
+            ["check", "--update", "--out", "{tmp}/out", *mine],
+            ["--update would rewrite", "check.json", "inside the installed package",
+             "--baseline FILE"], patch=_installed),
+        Cli("cache_with_an_empty_home", scene(), ["render", S, "--out", "{tmp}/out"],
+            ["no cache folder", "HOME = ''", "--cache-dir"], env={"HOME": ""},
+            patch=_installed_no_home),
+        Cli("cache_with_a_relative_xdg_and_no_home", scene(), ["render", S, "--out", "{tmp}/out"],
+            ["no cache folder", "XDG_CACHE_HOME = 'rel/cache' is not an absolute path"],
+            env={"HOME": "", "XDG_CACHE_HOME": "rel/cache"},
+            patch=lambda mp: (_installed(mp), mp.setattr(
+                "study.core.cache.DEFAULT_ROOT", None), mp.delenv("POM_STUDY_CACHE",
+                                                                   raising=False))),
+    ]
+
+
 CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
-                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases()]
+                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases(),
+                      *writes_cases()]
 
 
 def test_the_whole_table_has_150_cases():

@@ -53,21 +53,35 @@ REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/cache.py -> the ch
 CODE_SOURCES = ("study/core", "pom_gl")
 
 
+def in_checkout() -> bool:
+    """True when pom-study runs from a checkout (its ``pyproject.toml`` beside the
+    package), False from an installed wheel (the package in site-packages)."""
+    return (REPO_ROOT / "pyproject.toml").is_file()
+
+
 def default_root() -> Path:
     """``$POM_STUDY_CACHE`` if set and not blank; else ``.cache/`` in the repository when
     running from a checkout; else (an installed wheel) ``$XDG_CACHE_HOME/pom-study``
-    (``~/.cache/pom-study``)."""
+    where that is an absolute path (the XDG spec: a relative one is invalid and ignored),
+    else ``$HOME/.cache/pom-study`` where HOME is an absolute path. With neither, a
+    :class:`CacheError` asks for ``--cache-dir`` or ``POM_STUDY_CACHE`` (an empty HOME
+    once made the cache ``/.cache/pom-study``)."""
     env = os.environ.get("POM_STUDY_CACHE", "").strip()
     if env:
         return Path(env)
-    if (REPO_ROOT / "pyproject.toml").is_file():
+    if in_checkout():
         return REPO_ROOT / ".cache"
     xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "pom-study"
+    if os.path.isabs(xdg):
+        return Path(xdg) / "pom-study"
+    home = os.environ.get("HOME", "").strip() if "HOME" in os.environ else str(Path.home())
+    if os.path.isabs(home):
+        return Path(home) / ".cache" / "pom-study"
+    raise CacheError(
+        f"no cache folder: XDG_CACHE_HOME = {xdg!r} is not an absolute path and HOME = "
+        f"{home!r} is not an absolute path; give --cache-dir DIR or set "
+        "POM_STUDY_CACHE")
 
-
-# read when a Cache is made without a root (tests may set it)
-DEFAULT_ROOT = default_root()
 
 # the entry format: part of every content key, so entries of another format never collide
 FORMAT = 2
@@ -86,6 +100,18 @@ _ROOT_FILES = re.compile(r"\.\.pom-study-cache\.[a-z0-9_]+\.tmp|variant_probe(\.
 
 class CacheError(RuntimeError):
     """The cache folder cannot be used: not writable, not a folder, not pom-study's, in use."""
+
+
+def _default_root_or_none() -> Path | None:
+    try:
+        return default_root()
+    except CacheError:
+        return None
+
+
+# read when a Cache is made without a root (tests may set it); None where there is no
+# usable default (a Cache without a root then says why)
+DEFAULT_ROOT = _default_root_or_none()
 
 
 @dataclass(frozen=True)
@@ -354,7 +380,8 @@ class Cache:
     """
 
     def __init__(self, root: str | Path | None = None, enabled: bool = True) -> None:
-        self.root = Path(root) if root not in (None, "") else DEFAULT_ROOT
+        self.root = Path(root) if root not in (None, "") else (
+            DEFAULT_ROOT if DEFAULT_ROOT is not None else default_root())
         self.enabled = enabled
         self.hits: Counter[str] = Counter()
         self.misses: Counter[str] = Counter()

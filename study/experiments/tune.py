@@ -872,11 +872,13 @@ def load_settings(folder: Path):
 def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) -> int:
     """``pom-study tune`` (study/cli/tune.py): ``draw(record, settings, path)`` is the
     report's figure (:func:`study.report.sections.tuned.draw_figure`)."""
-    from study.core.paths import output_dir
+    from study.core.paths import check_name, output_dir
     from study.core.scene import load_preset
 
     target = parse_target(args.target)
     base_info(args.method)
+    # the stem names the default folder and a file: a plain name, as every name is
+    check_name(Path(args.method).stem, f"--method {args.method}: its file name's stem")
     out = output_dir(args.out or f"results/tune/{Path(args.method).stem}", "--out")
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     preset = load_preset(args.preset)

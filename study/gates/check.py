@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -600,6 +601,21 @@ def _compare_baseline(baseline_path: Path, measured: Measured, run_line: str, ca
     return 0
 
 
+def refuse_installed_baseline(path: Path) -> None:
+    """``--update`` writes the baseline: refused (ValueError) where that file lies inside
+    the installed package (site-packages), which is no folder the user chose; a checkout
+    updates its own ``study/data/baseline/``."""
+    from study.core.cache import in_checkout
+
+    package = Path(__file__).resolve().parents[1]  # study/gates/check.py -> study/
+    if not in_checkout() and Path(os.path.realpath(path)).is_relative_to(package):
+        raise ValueError(
+            f"--update would rewrite {path}, inside the installed package {package}; "
+            "pom-study writes only under the folders you chose: give --baseline FILE "
+            "outside the package (from a checkout, --update rewrites its "
+            "study/data/baseline/check.json)")
+
+
 def main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     method_files = parse_method_files(args.method_file)
@@ -607,6 +623,8 @@ def main(args) -> int:
     if args.update and method_files:
         raise ValueError("--update with --method-file would write a substitute shader's "
                          "numbers into the baseline; update from the built-in methods only")
+    if args.update:
+        refuse_installed_baseline(baseline_path)
     if args.dry_run:
         print(describe(cache, method_files))
         return 0
