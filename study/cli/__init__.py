@@ -87,8 +87,11 @@ def _is_shader_error(exc: BaseException) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from study.core import paths
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    paths.forget_inputs()  # this command's inputs: none read yet
     return guarded(args.handler, args)
 
 

@@ -248,12 +248,20 @@ os.umask(_UMASK)
 
 
 @contextlib.contextmanager
-def atomic_path(path: Path):
+def atomic_path(path: Path, product: bool = True):
     """Yield a temporary path beside ``path``; rename it into place on success.
 
-    On any error the temporary file is removed and nothing is left at ``path``.
+    On any error the temporary file is removed and nothing is left at ``path``. A
+    ``product`` (anything but the cache's own files and the few files a command exists to
+    rewrite, the check baseline) is first checked by :func:`study.core.paths.check_writable`
+    (not an input of the command, not a file pom-study did not write) and then recorded
+    in its folder's manifest.
     """
+    from study.core import paths
+
     path = Path(path)
+    if product:
+        paths.check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -264,6 +272,8 @@ def atomic_path(path: Path):
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; products are for everyone
         os.replace(tmp, path)
+        if product:
+            paths.record_output(path)
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -274,13 +284,13 @@ def atomic_path(path: Path):
         raise
 
 
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    with atomic_path(path) as tmp:
+def write_bytes_atomic(path: Path, data: bytes, product: bool = True) -> None:
+    with atomic_path(path, product) as tmp:
         tmp.write_bytes(data)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    write_bytes_atomic(path, text.encode())
+def write_text_atomic(path: Path, text: str, product: bool = True) -> None:
+    write_bytes_atomic(path, text.encode(), product)
 
 
 # -- checksums and schema checks ---------------------------------------------------------
@@ -419,7 +429,7 @@ class Cache:
         text = json.dumps({"what": MARKER_WHAT, "format": FORMAT, "version": __version__,
                            "created": datetime.datetime.now(datetime.UTC).isoformat(
                                timespec="seconds")}, indent=1)
-        write_text_atomic(self.marker, text + "\n")
+        write_text_atomic(self.marker, text + "\n", product=False)
 
     def _files(self) -> Iterator[Path]:
         """Every file under the root except the marker, as paths relative to the root."""
@@ -559,7 +569,7 @@ class Cache:
         self._open(create=True)
         buf = io.BytesIO()
         np.savez(buf, **arrays, **{CHECKSUM: np.array(arrays_digest(arrays))})
-        write_bytes_atomic(path, buf.getvalue())
+        write_bytes_atomic(path, buf.getvalue(), product=False)
 
     def arrays(
         self,
@@ -613,7 +623,7 @@ class Cache:
         path = self.path(kind, key, "json")
         self._open(create=True)
         envelope = {"format": FORMAT, "kind": kind, "sha256": json_digest(value), "value": value}
-        write_text_atomic(path, json.dumps(envelope, indent=1, sort_keys=True))
+        write_text_atomic(path, json.dumps(envelope, indent=1, sort_keys=True), product=False)
 
     def json(
         self, kind: str, inputs: Any, sources: Iterable[str | Path], compute: Callable[[], Any],

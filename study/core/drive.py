@@ -431,7 +431,7 @@ def parse_params(pairs: list[str]) -> dict[str, Any]:
 def render_main(args) -> int:
     import pom_gl
     from study.core.cache import Cache
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir, reading
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
@@ -440,8 +440,10 @@ def render_main(args) -> int:
         info = pom_gl.method_info(args.method)
     except pom_gl.ShaderError as exc:  # unknown method, a refused or unreadable file
         raise ValueError(f"--method {args.method}: {exc}") from None
+    reading(*info.sources)  # the method file and its includes are inputs too
     pom_gl.check_params(info, params, "--param")
     out = output_dir(args.out, "--out")
+    check_outputs(out, ["pom.exr", "pom.json", "depth.npy", "pom.png"], "--out")
     try:
         bufs, stats = render_pom(setting, args.method, params, cache)
     except pom_gl.ShaderError as exc:  # a file that does not compile
@@ -475,12 +477,13 @@ def _jsonable(v: Any) -> bool:
 def truth_main(args) -> int:
     from study.core import truth
     from study.core.cache import Cache
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir
     from study.core.variant import active_variant
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
-    output_dir(args.out, "--out")
+    check_outputs(output_dir(args.out, "--out"),
+                  ["truth.exr", "truth.json", "depth.npy", "truth.png"], "--out")
     print(active_variant(cache).line())
     scene = setting.scene
     depth = depth_map(scene, cache)

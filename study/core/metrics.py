@@ -462,7 +462,7 @@ def write_docs(path: str) -> None:
     """Replace the generated block of the Markdown file ``path`` with :func:`docs_table`."""
     text = Path(path).read_text(encoding="utf-8")
     old = docs_block(text, path)
-    write_text_atomic(Path(path), text.replace(old, docs_table(), 1))
+    write_text_atomic(Path(path), text.replace(old, docs_table(), 1), product=False)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,7 @@ pom-study writes only under the folders the user chose (``--results``, ``--repor
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -58,3 +59,116 @@ def output_dir(path: str | Path, option: str) -> Path:
         raise OutputError(f"{option} {p}: cannot create or write it: {existing} is not "
                           f"writable ({os.strerror(errno.EACCES)})")
     return p
+
+
+# -- what a command may replace ----------------------------------------------------------
+#
+# A command never writes over a file it reads (its scene, map, albedo, preset, method file
+# and the files that includes), nor over a file it did not make. Its proof that it made a
+# file is the folder's manifest, ``.pom-study-outputs``: every product written into a
+# folder adds its name there, so a rerun into the same folder replaces its own products
+# and nothing else. The checkout's own generated folders, ``results/`` and ``report/``
+# (DESIGN.md: generated, never edited by hand), are pom-study's as they are.
+
+MANIFEST = ".pom-study-outputs"
+MANIFEST_WHAT = "pom-study outputs"
+
+_INPUTS: dict[str, str] = {}  # resolved path -> the path as the user gave it
+
+
+def reading(*paths: str | Path) -> None:
+    """Note input files of this command: no product may be written over one of them."""
+    for p in paths:
+        _INPUTS.setdefault(os.path.realpath(p), str(p))
+
+
+def forget_inputs() -> None:
+    """A new command starts (the CLI calls this first): no inputs read yet."""
+    _INPUTS.clear()
+
+
+def _manifest_names(folder: Path) -> set[str]:
+    try:
+        import json
+
+        data = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return set()
+    if not isinstance(data, dict) or data.get("what") != MANIFEST_WHAT:
+        return set()
+    return {f for f in data.get("files", []) if isinstance(f, str)}
+
+
+def _generated_folders() -> tuple[Path, ...]:
+    from study.core.cache import REPO_ROOT, in_checkout
+
+    if not in_checkout():
+        return ()
+    return tuple(Path(os.path.realpath(REPO_ROOT / d)) for d in ("results", "report"))
+
+
+def made_here(path: str | Path) -> bool:
+    """True when pom-study wrote ``path``: its folder's manifest lists it, or it lies in
+    the checkout's own ``results/`` or ``report/``."""
+    real = Path(os.path.realpath(path))
+    if real.name in _manifest_names(real.parent):
+        return True
+    return any(real.is_relative_to(g) for g in _generated_folders())
+
+
+def check_writable(path: str | Path, option: str | None = None) -> None:
+    """:class:`OutputError` unless a product may be written at ``path``: it must not be
+    (after symlinks) a file this command reads, and where something is there already,
+    pom-study must have written it (:func:`made_here`)."""
+    path = Path(path)
+    where = f"{option} {path.parent}: " if option else ""
+    real = os.path.realpath(path)
+    if real in _INPUTS:
+        raise OutputError(
+            f"{where}writing {path} would replace {_INPUTS[real]}, a file this command "
+            "reads; choose another output folder")
+    if (path.exists() or path.is_symlink()) and not made_here(path):
+        what = "a folder" if path.is_dir() else "a file pom-study did not write"
+        raise OutputError(
+            f"{where}{path} is {what} (it is not in that folder's {MANIFEST}); pom-study "
+            "replaces only its own products: move it or choose another output folder")
+
+
+def check_outputs(folder: str | Path, names: list[str], option: str) -> None:
+    """Before any work: every product ``folder/name`` may be written
+    (:func:`check_writable`)."""
+    for name in names:
+        check_writable(Path(folder) / name, option)
+
+
+def record_output(path: str | Path) -> None:
+    """Add ``path``'s name to its folder's manifest (under a lock on the folder, written
+    atomically), once the product is in place."""
+    import fcntl
+    import json
+    import tempfile
+
+    path = Path(path)
+    folder = path.parent
+    if path.name == MANIFEST:
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        names = _manifest_names(folder)
+        if path.name in names:
+            return
+        text = json.dumps({"what": MANIFEST_WHAT, "files": sorted(names | {path.name})},
+                          indent=1) + "\n"
+        tmp_fd, tmp = tempfile.mkstemp(prefix=f".{MANIFEST}.", suffix=".tmp", dir=folder)
+        try:
+            with os.fdopen(tmp_fd, "w") as f:
+                f.write(text)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, folder / MANIFEST)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+    finally:
+        os.close(fd)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from study.core.camera import Camera, direction_from_angles
+from study.core.paths import reading
 from study.core.schema import Field, SceneError, check_table, fmt_value
 from study.core.surfaces import Surface, parse_surface
 from study.core.surfaces.patch import Patch
@@ -191,6 +192,7 @@ LIGHT_KEYS = {
 }
 PHOTO_TEXTURES = ("brick", "gravel", "grass")
 def _read_toml(path: Path) -> dict[str, Any]:
+    reading(path)
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -222,6 +224,7 @@ def _resolve_file(path: Path, value: str, where: str) -> Path:
     if not p.is_file():
         what = "is a directory" if p.is_dir() else "is not a regular file"
         raise SceneError(f"{where} = {fmt_value(value)}: {p} {what}, not a file")
+    reading(p)
     return p
 
 

@@ -517,7 +517,7 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     import pandas as pd
 
     import pom_gl
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir
     from study.core.scene import load_preset
     from study.experiments.sweep import resolve_methods
 
@@ -529,6 +529,8 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     out = output_dir(args.out, "--out")
     figures = output_dir(args.figures if args.figures is not None else out / "figures",
                          "--figures")
+    check_outputs(out, ["bench.csv", "ratio.csv", "bench.json", "shadow_fetches.csv",
+                        "photo_ratio.csv"], "--out")
     t0 = time.perf_counter()
     rows = bench_rows(settings, methods, steps, cache, args.repeats,
                       progress=not getattr(args, "quiet", False))

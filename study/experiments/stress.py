@@ -819,9 +819,10 @@ def main(args) -> int:
     for f in families or ():
         if f not in known:
             raise ValueError(f"--families {f}: unknown family; families: {', '.join(known)}")
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir
 
     out_dir = output_dir(args.out, "--out")
+    check_outputs(out_dir, ["stress.csv", "run.json"], "--out")
     t0 = time.perf_counter()
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, seconds = run(quick=args.quick, methods=methods, families=families,

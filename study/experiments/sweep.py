@@ -40,6 +40,7 @@ from study.core.cache import (
     require_numbers,
     write_text_atomic,
 )
+from study.core.paths import made_here
 from study.core.scene import Preset, is_scene_file, load_preset, load_scene
 
 IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
@@ -780,12 +781,16 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
         print(describe_plan(plan, cache))
         return 0
     import pom_gl
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir
 
     out_dir = output_dir(Path(output_dir(args.results, "--results")) / preset.name,
                          "--results")
+    check_outputs(out_dir, [f"{t}.{ext}" for t in ("results", "angles")
+                            for ext in ("parquet", "csv")] + ["floor.csv", "run.json",
+                                                              "log.txt"], "--results")
     if not args.no_report and write_report is not None:
-        output_dir(args.report_dir, "--report-dir")
+        check_outputs(output_dir(args.report_dir, "--report-dir"), ["index.md", "index.html"],
+                      "--report-dir")
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
     df = to_frame(rows)
@@ -797,7 +802,8 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
               "by view angle, beside the flat patch)")
     else:
         for stale in (out_dir / "angles.parquet", out_dir / "angles.csv"):
-            stale.unlink(missing_ok=True)
+            if stale.is_file() and made_here(stale):  # only a table of its own
+                stale.unlink()
     import pandas as pd
 
     floor = pd.DataFrame([f for f in stats.floors if f is not None])

@@ -41,6 +41,7 @@ import numpy as np
 from study import __version__
 from study.core import drive
 from study.core.cache import CODE_SOURCES, BadEntry, Cache, write_text_atomic
+from study.core.paths import check_name, reading
 
 MAX_STEPS = 1024  # the frame's POM_MAX_STEPS: the search's upper end
 TUNE_SOURCES = CODE_SOURCES  # a row is one render scored by the core: the core's code
@@ -280,6 +281,7 @@ def base_info(method: str):
         info = pom_gl.method_info(method)
     except pom_gl.ShaderError as exc:
         raise ValueError(f"--method {method}: {exc}") from None
+    reading(*info.sources)  # no output may replace the method file or what it includes
     if info.main_param is None:
         raise ValueError(f"--method {method}: it has no step count to tune (its header says "
                          "`Main parameter: none`); methods with one: "
@@ -810,6 +812,13 @@ def _git_commit() -> str | None:
 
 # -- outputs -----------------------------------------------------------------------------
 
+def output_names(method: str) -> list[str]:
+    """The files :func:`write_outputs` writes for ``method`` (its stem a plain name)."""
+    stem = check_name(Path(method).stem, f"--method {method}: its file name's stem")
+    return [f"tuned_{stem}.glsl", "parallax_steps.glsl", "settings.csv",
+            "steps_vs_elevation.png", "schedule.json"]
+
+
 def write_outputs(record: dict[str, Any], method: str, target: Target, out: Path,
                   draw: Callable[[dict[str, Any], Any, Path], None] | None = None
                   ) -> list[Path]:
@@ -872,13 +881,12 @@ def load_settings(folder: Path):
 def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) -> int:
     """``pom-study tune`` (study/cli/tune.py): ``draw(record, settings, path)`` is the
     report's figure (:func:`study.report.sections.tuned.draw_figure`)."""
-    from study.core.paths import check_name, output_dir
+    from study.core.paths import check_outputs, output_dir
     from study.core.scene import load_preset
 
     target = parse_target(args.target)
     base_info(args.method)
-    # the stem names the default folder and a file: a plain name, as every name is
-    check_name(Path(args.method).stem, f"--method {args.method}: its file name's stem")
+    names = output_names(args.method)  # the stem names the default folder and a file
     out = output_dir(args.out or f"results/tune/{Path(args.method).stem}", "--out")
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     preset = load_preset(args.preset)
@@ -889,6 +897,7 @@ def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) 
     plan = build_plan(preset, args.scenes, args.held_out_scenes, args.elevations,
                       args.azimuths, args.held_out_elevations, args.held_out_azimuths,
                       second, args.size or (grid.width if grid else None), cache)
+    check_outputs(out, names, "--out")  # its inputs are all read: before any render
     print(f"tune: {Path(args.method).stem} to {target.text()}: {len(plan.fit)} fit settings, "
           f"{len(plan.held_out)} held out")
     record = tune(args.method, target, plan, cache, engines=not args.no_engines)

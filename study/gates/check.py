@@ -476,7 +476,9 @@ def write_baseline(path: Path, rows: dict[str, dict[str, Any]], suite: Suite | N
         sep = "," if i + 1 < len(keys) else ""
         lines.append(f"  {json.dumps(k)}: {json.dumps(dict(sorted(rows[k].items())))}{sep}")
     lines += [" }", "}"]
-    write_text_atomic(Path(path), "\n".join(lines) + "\n")
+    # the one file a command exists to rewrite, the file it read: not a product (the
+    # installed package's copy is refused up front, in main)
+    write_text_atomic(Path(path), "\n".join(lines) + "\n", product=False)
 
 
 # -- images for a person to look at ----------------------------------------------------------

@@ -1605,10 +1605,11 @@ def _headline(c: CriterionResult) -> str:
 
 
 def main(args) -> int:
-    from study.core.paths import output_dir
+    from study.core.paths import check_outputs, output_dir
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     out_dir = output_dir(args.out if args.out is not None else default_out(args.file), "--out")
+    check_outputs(out_dir, ["index.html", "grade.json"], "--out")
     g = grade(args.file, cache, out_dir)
     if args.json:
         print(json.dumps(g.to_json(), indent=1))

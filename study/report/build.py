@@ -81,14 +81,19 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     return md
 
 
+# the report's fixed files (its figures are named after what they show)
+REPORT_FILES = ["index.md", "index.html"]
+
+
 def main(args) -> int:
-    from study.core.paths import check_name, output_dir
+    from study.core.paths import check_name, check_outputs, output_dir
     from study.core.scene import load_preset
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     name = (load_preset(args.preset).name if Path(args.preset).suffix == ".toml"
             else check_name(args.preset, "--preset"))
     results = Path(output_dir(args.results, "--results")) / name
+    check_outputs(output_dir(args.report_dir, "--report-dir"), REPORT_FILES, "--report-dir")
     if not (results / "results.parquet").is_file():
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
                                 f"{args.preset}` first)", str(results / "results.parquet"))
