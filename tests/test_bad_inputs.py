@@ -718,7 +718,7 @@ def output_cases() -> list[Cli]:
             ["--results ''", "expected a folder name"]),
         Cli("report_dir_is_file", f | {"res/p/x": "x"},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/afile"],
-            ["{tmp}/res/p/results.parquet", "no results table"]),
+            ["--report-dir {tmp}/afile", "is a file, not a folder"]),
         Cli("check_out_is_file", f, ["check", "--out", "{tmp}/afile",
                                      "--cache-dir", "{tmp}/cache"],
             ["--out {tmp}/afile", "is a file"]),
