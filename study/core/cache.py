@@ -43,20 +43,12 @@ import numpy as np
 
 from pom_gl.methods import file_stamp, unchanged
 from study import __version__
-
-REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/cache.py -> the checkout
-
+from study.core.paths import REPO_ROOT, check_writable, in_checkout, record_output
 
 # The code every product of the core depends on, as whole folders: a content key hashes
 # every .py and .glsl file under them, so a moved, added or edited file can never leave a
 # stale entry (the price: an edit anywhere in the core recomputes its products).
 CODE_SOURCES = ("study/core", "pom_gl")
-
-
-def in_checkout() -> bool:
-    """True when pom-study runs from a checkout (its ``pyproject.toml`` beside the
-    package), False from an installed wheel (the package in site-packages)."""
-    return (REPO_ROOT / "pyproject.toml").is_file()
 
 
 def default_root() -> Path:
@@ -257,11 +249,9 @@ def atomic_path(path: Path, product: bool = True):
     (not an input of the command, not a file pom-study did not write) and then recorded
     in its folder's manifest.
     """
-    from study.core import paths
-
     path = Path(path)
     if product:
-        paths.check_writable(path)
+        check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -273,7 +263,7 @@ def atomic_path(path: Path, product: bool = True):
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; products are for everyone
         os.replace(tmp, path)
         if product:
-            paths.record_output(path)
+            record_output(path)
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -20,8 +20,15 @@ import os
 import re
 from pathlib import Path
 
+REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/paths.py -> the checkout
 MAX_NAME = 64
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
+
+
+def in_checkout() -> bool:
+    """True when pom-study runs from a checkout (its ``pyproject.toml`` beside the
+    package), False from an installed wheel (the package in site-packages)."""
+    return (REPO_ROOT / "pyproject.toml").is_file()
 
 
 class OutputError(ValueError):
@@ -100,8 +107,6 @@ def _manifest_names(folder: Path) -> set[str]:
 
 
 def _generated_folders() -> tuple[Path, ...]:
-    from study.core.cache import REPO_ROOT, in_checkout
-
     if not in_checkout():
         return ()
     return tuple(Path(os.path.realpath(REPO_ROOT / d)) for d in ("results", "report"))
