@@ -718,7 +718,7 @@ def output_cases() -> list[Cli]:
             ["--results ''", "expected a folder name"]),
         Cli("report_dir_is_file", f | {"res/p/x": "x"},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/afile"],
-            ["{tmp}/res/p/results.parquet", "no results table"]),
+            ["--report-dir {tmp}/afile", "is a file, not a folder"]),
         Cli("check_out_is_file", f, ["check", "--out", "{tmp}/afile",
                                      "--cache-dir", "{tmp}/cache"],
             ["--out {tmp}/afile", "is a file"]),
@@ -1069,9 +1069,105 @@ def tune_cases() -> list[Cli]:
     ]
 
 
+def _installed(mp: pytest.MonkeyPatch) -> None:
+    """Run as from an installed wheel: no checkout around the package."""
+    from study.core import cache
+
+    mp.setattr(cache, "in_checkout", lambda: False)
+
+
+def _installed_no_home(mp: pytest.MonkeyPatch) -> None:
+    from study.core import cache
+
+    _installed(mp)
+    mp.setattr(cache, "DEFAULT_ROOT", None)  # chosen again, under the case's environment
+    for k in ("POM_STUDY_CACHE", "XDG_CACHE_HOME"):
+        mp.delenv(k, raising=False)
+
+
+def _mine(path: Path) -> None:
+    path.write_bytes(b"the user's own file\n")
+
+
+def _pom_text() -> str:
+    import pom_gl
+
+    return (Path(pom_gl.__file__).parent / "shaders" / "methods" / "pom.glsl").read_text()
+
+
+def writes_cases() -> list[Cli]:
+    """Issue 30, items 3 and 4: no verb writes over a file it reads or a file it did not
+    write, nor outside the folders the user chose (docs/stability.md)."""
+    own_map = {"s.toml": scene_with_file("depth.npy"),
+               "depth.npy": lambda p: np.save(p, np.full((4, 4), 0.5, np.float32))}
+    mine = ["--cache-dir", "{tmp}/cache"]
+    tune = ["tune", "--cache-dir", "{tmp}/cache"]
+    return [
+        Cli("render_out_replaces_its_map", own_map, ["render", S, "--out", "{tmp}", *mine],
+            ["--out {tmp}", "writing {tmp}/depth.npy would replace {tmp}/depth.npy",
+             "a file this command reads"]),
+        Cli("truth_out_replaces_its_map", own_map, ["truth", S, "--out", "{tmp}", *mine],
+            ["--out {tmp}", "would replace {tmp}/depth.npy", "a file this command reads"]),
+        Cli("render_out_replaces_its_albedo",
+            scene(extra='[albedo]\nfile = "pom.png"\n') | {
+                "pom.png": lambda p: png8(p, np.full((4, 4), 200))},
+            ["render", S, "--out", "{tmp}", *mine],
+            ["would replace {tmp}/pom.png", "a file this command reads"]),
+        Cli("render_out_replaces_a_user_file", scene() | {"mine/pom.png": _mine},
+            ["render", S, "--out", "{tmp}/mine", *mine],
+            ["--out {tmp}/mine", "{tmp}/mine/pom.png is a file pom-study did not write",
+             ".pom-study-outputs"]),
+        Cli("truth_out_replaces_a_user_file", scene() | {"mine/depth.npy": _mine},
+            ["truth", S, "--out", "{tmp}/mine", *mine],
+            ["{tmp}/mine/depth.npy is a file pom-study did not write"]),
+        Cli("tune_out_replaces_its_method", {"m/parallax_steps.glsl": _pom_text()},
+            [*tune, "--method", "{tmp}/m/parallax_steps.glsl", "--out", "{tmp}/m"],
+            ["--out {tmp}/m", "writing {tmp}/m/parallax_steps.glsl would replace "
+             "{tmp}/m/parallax_steps.glsl", "a file this command reads"]),
+        Cli("tune_out_replaces_a_user_file", {"mine/settings.csv": _mine},
+            [*tune, "--out", "{tmp}/mine"],
+            ["{tmp}/mine/settings.csv is a file pom-study did not write"]),
+        Cli("tune_method_stem_is_dotdot", {"...glsl": _pom_text()},
+            [*tune, "--method", "{tmp}/...glsl"],
+            ["--method {tmp}/...glsl", "stem = '..'", "a plain name"]),
+        Cli("run_results_replace_a_user_file", preset() | {"mine/p/results.csv": _mine},
+            ["run", "--preset", P, "--results", "{tmp}/mine", "--no-report", *mine],
+            ["--results {tmp}/mine/p", "{tmp}/mine/p/results.csv is a file pom-study did not"]),
+        Cli("run_report_replaces_a_user_file", preset() | {"mine/index.md": _mine},
+            RUN_REAL[:5] + ["--report-dir", "{tmp}/mine", *mine],
+            ["--report-dir {tmp}/mine", "{tmp}/mine/index.md is a file pom-study did not"]),
+        Cli("report_replaces_a_user_file", {"mine/index.html": _mine},
+            ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/mine"],
+            ["{tmp}/mine/index.html is a file pom-study did not write"]),
+        Cli("grade_out_replaces_a_user_file", {"mine/grade.json": _mine},
+            ["grade", "relief", "--out", "{tmp}/mine", *mine],
+            ["{tmp}/mine/grade.json is a file pom-study did not write"]),
+        Cli("bench_out_replaces_a_user_file", preset() | {"mine/bench.csv": _mine},
+            ["bench", "--preset", P, "--out", "{tmp}/mine", *mine],
+            ["{tmp}/mine/bench.csv is a file pom-study did not write"]),
+        Cli("stress_out_replaces_a_user_file", {"mine/stress.csv": _mine},
+            ["stress", "--quick", "--out", "{tmp}/mine"],
+            ["{tmp}/mine/stress.csv is a file pom-study did not write"]),
+        Cli("check_update_in_the_installed_package", {},
+            ["check", "--update", "--out", "{tmp}/out", *mine],
+            ["--update would rewrite", "check.json", "inside the installed package",
+             "--baseline FILE"], patch=_installed),
+        Cli("cache_with_an_empty_home", scene(), ["render", S, "--out", "{tmp}/out"],
+            ["no cache folder", "HOME = ''", "--cache-dir"], env={"HOME": ""},
+            patch=_installed_no_home),
+        Cli("cache_with_a_relative_xdg_and_no_home", scene(), ["render", S, "--out", "{tmp}/out"],
+            ["no cache folder", "XDG_CACHE_HOME = 'rel/cache' is not an absolute path"],
+            env={"HOME": "", "XDG_CACHE_HOME": "rel/cache"},
+            patch=lambda mp: (_installed(mp), mp.setattr(
+                "study.core.cache.DEFAULT_ROOT", None), mp.delenv("POM_STUDY_CACHE",
+                                                                   raising=False))),
+    ]
+
+
 CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
                       *frame_cases(),
-                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases()]
+                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases(),
+                      *writes_cases()]
 
 
 def test_the_whole_table_has_150_cases():

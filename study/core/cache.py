@@ -43,9 +43,7 @@ import numpy as np
 
 from pom_gl.methods import file_stamp, unchanged
 from study import __version__
-
-REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/cache.py -> the checkout
-
+from study.core.paths import REPO_ROOT, check_writable, in_checkout, record_output
 
 # The code every product of the core depends on, as whole folders: a content key hashes
 # every .py and .glsl file under them, so a moved, added or edited file can never leave a
@@ -56,18 +54,26 @@ CODE_SOURCES = ("study/core", "pom_gl")
 def default_root() -> Path:
     """``$POM_STUDY_CACHE`` if set and not blank; else ``.cache/`` in the repository when
     running from a checkout; else (an installed wheel) ``$XDG_CACHE_HOME/pom-study``
-    (``~/.cache/pom-study``)."""
+    where that is an absolute path (the XDG spec: a relative one is invalid and ignored),
+    else ``$HOME/.cache/pom-study`` where HOME is an absolute path. With neither, a
+    :class:`CacheError` asks for ``--cache-dir`` or ``POM_STUDY_CACHE`` (an empty HOME
+    once made the cache ``/.cache/pom-study``)."""
     env = os.environ.get("POM_STUDY_CACHE", "").strip()
     if env:
         return Path(env)
-    if (REPO_ROOT / "pyproject.toml").is_file():
+    if in_checkout():
         return REPO_ROOT / ".cache"
     xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "pom-study"
+    if os.path.isabs(xdg):
+        return Path(xdg) / "pom-study"
+    home = os.environ.get("HOME", "").strip() if "HOME" in os.environ else str(Path.home())
+    if os.path.isabs(home):
+        return Path(home) / ".cache" / "pom-study"
+    raise CacheError(
+        f"no cache folder: XDG_CACHE_HOME = {xdg!r} is not an absolute path and HOME = "
+        f"{home!r} is not an absolute path; give --cache-dir DIR or set "
+        "POM_STUDY_CACHE")
 
-
-# read when a Cache is made without a root (tests may set it)
-DEFAULT_ROOT = default_root()
 
 # the entry format: part of every content key, so entries of another format never collide
 FORMAT = 2
@@ -86,6 +92,18 @@ _ROOT_FILES = re.compile(r"\.\.pom-study-cache\.[a-z0-9_]+\.tmp|variant_probe(\.
 
 class CacheError(RuntimeError):
     """The cache folder cannot be used: not writable, not a folder, not pom-study's, in use."""
+
+
+def _default_root_or_none() -> Path | None:
+    try:
+        return default_root()
+    except CacheError:
+        return None
+
+
+# read when a Cache is made without a root (tests may set it); None where there is no
+# usable default (a Cache without a root then says why)
+DEFAULT_ROOT = _default_root_or_none()
 
 
 @dataclass(frozen=True)
@@ -222,12 +240,18 @@ os.umask(_UMASK)
 
 
 @contextlib.contextmanager
-def atomic_path(path: Path):
+def atomic_path(path: Path, product: bool = True):
     """Yield a temporary path beside ``path``; rename it into place on success.
 
-    On any error the temporary file is removed and nothing is left at ``path``.
+    On any error the temporary file is removed and nothing is left at ``path``. A
+    ``product`` (anything but the cache's own files and the few files a command exists to
+    rewrite, the check baseline) is first checked by :func:`study.core.paths.check_writable`
+    (not an input of the command, not a file pom-study did not write) and then recorded
+    in its folder's manifest.
     """
     path = Path(path)
+    if product:
+        check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -238,6 +262,8 @@ def atomic_path(path: Path):
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; products are for everyone
         os.replace(tmp, path)
+        if product:
+            record_output(path)
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -248,13 +274,13 @@ def atomic_path(path: Path):
         raise
 
 
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    with atomic_path(path) as tmp:
+def write_bytes_atomic(path: Path, data: bytes, product: bool = True) -> None:
+    with atomic_path(path, product) as tmp:
         tmp.write_bytes(data)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    write_bytes_atomic(path, text.encode())
+def write_text_atomic(path: Path, text: str, product: bool = True) -> None:
+    write_bytes_atomic(path, text.encode(), product)
 
 
 # -- checksums and schema checks ---------------------------------------------------------
@@ -354,7 +380,8 @@ class Cache:
     """
 
     def __init__(self, root: str | Path | None = None, enabled: bool = True) -> None:
-        self.root = Path(root) if root not in (None, "") else DEFAULT_ROOT
+        self.root = Path(root) if root not in (None, "") else (
+            DEFAULT_ROOT if DEFAULT_ROOT is not None else default_root())
         self.enabled = enabled
         self.hits: Counter[str] = Counter()
         self.misses: Counter[str] = Counter()
@@ -392,7 +419,7 @@ class Cache:
         text = json.dumps({"what": MARKER_WHAT, "format": FORMAT, "version": __version__,
                            "created": datetime.datetime.now(datetime.UTC).isoformat(
                                timespec="seconds")}, indent=1)
-        write_text_atomic(self.marker, text + "\n")
+        write_text_atomic(self.marker, text + "\n", product=False)
 
     def _files(self) -> Iterator[Path]:
         """Every file under the root except the marker, as paths relative to the root."""
@@ -532,7 +559,7 @@ class Cache:
         self._open(create=True)
         buf = io.BytesIO()
         np.savez(buf, **arrays, **{CHECKSUM: np.array(arrays_digest(arrays))})
-        write_bytes_atomic(path, buf.getvalue())
+        write_bytes_atomic(path, buf.getvalue(), product=False)
 
     def arrays(
         self,
@@ -586,7 +613,7 @@ class Cache:
         path = self.path(kind, key, "json")
         self._open(create=True)
         envelope = {"format": FORMAT, "kind": kind, "sha256": json_digest(value), "value": value}
-        write_text_atomic(path, json.dumps(envelope, indent=1, sort_keys=True))
+        write_text_atomic(path, json.dumps(envelope, indent=1, sort_keys=True), product=False)
 
     def json(
         self, kind: str, inputs: Any, sources: Iterable[str | Path], compute: Callable[[], Any],
