@@ -155,8 +155,9 @@ def record_output(path: str | Path) -> None:
 
     path = Path(path)
     folder = path.parent
-    if path.name == MANIFEST:
-        return
+    real = Path(os.path.realpath(folder))
+    if path.name == MANIFEST or any(real.is_relative_to(g) for g in _generated_folders()):
+        return  # the checkout's results/ and report/ are pom-study's whole: no manifest
     fd = os.open(folder, os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
