@@ -332,3 +332,39 @@ def test_a_shadow_with_the_wrong_signature_is_refused(tmp_path):
                     "float shadow(vec2 uv, vec3 lightTS) { return 1.0; }\n")
     with pytest.raises(pom_gl.MethodRefused, match=r"m\.glsl:2: .*`float shadow\(vec2, vec3\)`"):
         pom_gl.method_params(path)
+
+
+# -- the assignment's docs say what the code does (issue 31, item 6) -------------------------
+
+ASSIGNMENT = Path(__file__).parent.parent / "docs" / "assignment.md"
+
+
+def test_the_assignment_names_the_folder_the_grader_writes(tmp_path):
+    doc = ASSIGNMENT.read_text()
+    out = grade_mod.default_out(str(tmp_path / "my_method.glsl"))
+    assert out.parent == Path("results") / "grade"
+    assert out.name.startswith("my_method-") and len(out.name) == len("my_method-") + 8
+    assert "results/grade/my_method-<hash>/index.html" in doc
+    assert "results/grade/<stem>-<hash>/index.html" in doc
+    assert "results/grade/my_method/" not in doc
+    assert grade_mod.default_out("relief") == Path("results/grade/relief")
+
+
+def test_the_assignment_describes_the_flat_score_as_the_page_does():
+    doc = " ".join(ASSIGNMENT.read_text().split())
+    flat = next(c for c in grade_mod.RUBRIC if c.name == "flat")
+    for words in (f"full at {grade_mod.FLAT_UV_TOL} texel", f"zero at {grade_mod.FLAT_UV_ZERO:g}",
+                  f"full at {grade_mod.FLAT_DEPTH_TOL}", f"zero at {grade_mod.FLAT_DEPTH_ZERO}"):
+        assert words in flat.thresholds, words
+    assert "the lower of two log scales" in flat.thresholds and "the lower of two log scales" in doc
+
+
+def test_the_no_march_sentence_counts_the_fetches():
+    # the starter fetches nothing: it must not be told "one height fetch per pixel"
+    views = [grade_mod.ViewMeasure(label="grade_sine/grazing", scene="grade_sine",
+                                   view="grazing", elevation=15, metrics={},
+                                   fetches_view_max=0.0)]
+    e = grade_mod.Evidence(views, {}, {})
+    assert grade_mod._t_no_march(e).startswith("No height fetch per pixel")
+    views[0].fetches_view_max = 1.0
+    assert grade_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")

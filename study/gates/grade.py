@@ -91,8 +91,10 @@ RUBRIC: tuple[Criterion, ...] = (
         "exactly plain texturing (the entry point's UV, depth 0, the same coverage). A method "
         "that moves anything here has a convention wrong (depth read as height, a constant "
         "offset).",
-        f"points in proportion to the pixels unchanged (coverage equal, UV within "
-        f"{FLAT_UV_TOL} texel, depth within {FLAT_DEPTH_TOL}); full at 99.9%",
+        f"per pixel: 0 where the coverage differs from plain texturing's, else the lower "
+        f"of two log scales, the UV's move (full at {FLAT_UV_TOL} texel, zero at "
+        f"{FLAT_UV_ZERO:g}) and the returned depth (full at {FLAT_DEPTH_TOL}, zero at "
+        f"{FLAT_DEPTH_ZERO}); points in proportion to the mean, full from 99.9%",
     ),
     Criterion(
         "parallax_moderate", "Parallax error at a moderate view (45 degrees)", 20,
@@ -1030,7 +1032,10 @@ def _t_no_march(e: Evidence) -> str | None:
     graz = [v for v in e.relief("grazing") if v.fetches_view_max is not None]
     if not graz or max(v.fetches_view_max for v in graz) > 2:
         return None
-    return ("One height fetch per pixel on the view ray: the method does not march, so it "
+    most = max(v.fetches_view_max for v in graz)
+    fetches = ("No height fetch" if most == 0 else
+               f"At most {most:.0f} height fetch{'es' if most > 1 else ''}")
+    return (f"{fetches} per pixel on the view ray: the method does not march, so it "
             "cannot find where the ray meets the surface; occlusion is missed and the error "
             "grows at grazing views.")
 
