@@ -993,6 +993,31 @@ def scene_cases() -> list[Cli]:
     return out
 
 
+def _nested(kind: str, levels: int) -> str:
+    """A TOML line nesting ``levels`` arrays or inline tables (tomllib recurses per level)."""
+    if kind == "arrays":
+        return "x = " + "[" * levels + "]" * levels + "\n"
+    return "x = " + "{a = " * levels + "1" + "}" * levels + "\n"
+
+
+def leftovers_cases() -> list[Cli]:
+    """Issue 30, items 5 and 7: input that once ended in a traceback (TOML nested past
+    Python's recursion limit) or left something behind."""
+    deep = "arrays or tables nested too deeply"
+    return [
+        Cli("scene_arrays_nested_500", {"s.toml": _nested("arrays", 500) + GOOD_SCENE}, R,
+            [S, deep, "at most 32 levels"]),
+        Cli("scene_tables_nested_2000", {"s.toml": _nested("tables", 2000) + GOOD_SCENE}, R,
+            [S, deep, "at most 32 levels"]),
+        Cli("scene_arrays_nested_40", {"s.toml": _nested("arrays", 40) + GOOD_SCENE}, R,
+            [S, deep, "at most 32 levels"]),
+        Cli("preset_arrays_nested_500", preset(extra=_nested("arrays", 500)), DRY,
+            [P, deep, "at most 32 levels"]),
+        Cli("preset_tables_nested_2000", preset(extra=_nested("tables", 2000)), DRY,
+            [P, deep, "at most 32 levels"]),
+    ]
+
+
 def bench_cases() -> list[Cli]:
     """The bench's photographed-map sweep refuses unknown textures and sizes in one line."""
     return [
@@ -1024,7 +1049,8 @@ def tune_cases() -> list[Cli]:
 
 
 CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
-                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases()]
+                      *cache_and_env_cases(), *scene_cases(), *leftovers_cases(), *tune_cases(),
+                      *bench_cases()]
 
 
 def test_the_whole_table_has_150_cases():

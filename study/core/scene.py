@@ -190,6 +190,11 @@ LIGHT_KEYS = {
     "angular_radius": Field("float", 0.0, lo=0.0, hi=45.0),
 }
 PHOTO_TEXTURES = ("brick", "gravel", "grass")
+# Arrays and tables a scene or preset file may nest: the files in study/data/scenes/ go 2
+# deep (views -> a view); tomllib recurses per level and overflows the stack near 300.
+MAX_TOML_DEPTH = 32
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
@@ -197,10 +202,32 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: cannot read ({exc})") from None
+    too_deep = SceneError(f"{path}: arrays or tables nested too deeply: expected at most "
+                          f"{MAX_TOML_DEPTH} levels")
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: malformed TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per level: hundreds of [[[... end here
+        raise too_deep from None
+    if _nesting_depth(data) > MAX_TOML_DEPTH:
+        raise too_deep
+    return data
+
+
+def _nesting_depth(value: Any) -> int:
+    """How many arrays and tables deep ``value`` goes below the document (``x = [[1]]``:
+    2), walked without recursion so no depth can overflow the stack."""
+    deepest = 0
+    stack = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(
+            item, list) else None
+        if children is not None:
+            deepest = max(deepest, depth)
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def _exactly_one(table: dict[str, Any], keys: tuple[str, ...], where: str) -> str:
