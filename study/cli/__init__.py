@@ -8,8 +8,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 import textwrap
+import threading
+from types import FrameType
 
 from study.cli.options import HelpFormatter, Parser
 
@@ -87,26 +90,81 @@ def _is_shader_error(exc: BaseException) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    return guarded(args.handler, args)
+    catch_interrupts()
+    status = guarded(_parse_and_run, argv)
+    if status == INTERRUPTED:  # on the way out: a second Ctrl-C must not tear the exit
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return status
+
+
+def _parse_and_run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)  # imports every verb: a Ctrl-C may land here
+    return args.handler(args)
+
+
+INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
+_interrupt = threading.Event()
+
+
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    """Raise KeyboardInterrupt where Python code of its own runs; while an extension module
+    initializes (an import) or a native call runs Python code of the GL binding, an
+    exception there aborts the process (Dr.Jit: std::terminate; moderngl: a segfault), so
+    it is raised a moment later instead, once the main thread is out of it."""
+    _interrupt.set()
+    if _torn_if_raised(frame):
+        signal.signal(signal.SIGALRM, _on_sigint)
+        signal.siginterrupt(signal.SIGALRM, False)
+        signal.setitimer(signal.ITIMER_REAL, 0.02)
+        return
+    raise KeyboardInterrupt
+
+
+def _torn_if_raised(frame: FrameType | None) -> bool:
+    inner = frame
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return inner is not None and f"{os.sep}moderngl{os.sep}" in inner.f_code.co_filename
+
+
+def catch_interrupts() -> None:
+    """Make Ctrl-C (SIGINT) raise KeyboardInterrupt as Python's own handler does, and
+    remember that it came: an extension module whose import it tears (Mitsuba, Dr.Jit)
+    then raises SystemError, ImportError or NameError instead, which :func:`guarded` reads
+    as the interruption it is. Only from the main thread, and only over Python's handler."""
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        signal.signal(signal.SIGINT, _on_sigint)
+        # restart the system call a Ctrl-C lands in (SA_RESTART): the handler only flags
+        # it, and native code that does not expect EINTR (Mesa compiling a shader) crashed
+        signal.siginterrupt(signal.SIGINT, False)
 
 
 def guarded(fn, *args) -> int:
     """Run ``fn(*args)`` as a command: its return value is the exit status; a user error
-    becomes its one line on stderr and status 1; a bug keeps its traceback (as does every
-    error with POM_STUDY_DEBUG set). The verbs and the developer tools in tools/ share it."""
+    becomes its one line on stderr and status 1; a Ctrl-C, whatever it interrupted, one
+    line and status 130; a bug keeps its traceback (as does every error with
+    POM_STUDY_DEBUG set). The verbs and the developer tools in tools/ share it."""
+    catch_interrupts()
     try:
         return int(fn(*args) or 0)
     except KeyboardInterrupt:
-        print("pom-study: interrupted; cached work is kept, rerun to resume", file=sys.stderr)
-        return 130
+        return _interrupted()
     except Exception as exc:  # noqa: BLE001 - user errors become one line, bugs re-raise
+        if _interrupt.is_set() and not os.environ.get("POM_STUDY_DEBUG"):
+            return _interrupted()  # an import or a call torn by the Ctrl-C
         line = error_line(exc)
         if line is None or os.environ.get("POM_STUDY_DEBUG"):
             raise
         print(line, file=sys.stderr)
         return 1
+
+
+def _interrupted() -> int:
+    print("pom-study: interrupted; cached work is kept, rerun to resume", file=sys.stderr)
+    return INTERRUPTED
 
 
 if __name__ == "__main__":
