@@ -1015,7 +1015,60 @@ def leftovers_cases() -> list[Cli]:
             [P, deep, "at most 32 levels"]),
         Cli("preset_tables_nested_2000", preset(extra=_nested("tables", 2000)), DRY,
             [P, deep, "at most 32 levels"]),
+        # a variant that fails once Mitsuba loads: the truth's --out folder is not made
+        Cli("truth_variant_fails_no_out_folder", scene(), T,
+            ["cuda_ad_rgb", "does not work here"], env={"POM_STUDY_VARIANT": "cuda_ad_rgb"},
+            patch=_fresh_variant),
+        # a full disk: the folders a failed write made are removed again
+        Cli("run_disk_full_no_folders", preset(), RUN_REAL + ["--no-cache"],
+            ["cannot write {tmp}/out/p/", "No space left on device"],
+            patch=lambda mp: mp.setattr(os, "replace", _enospc)),
+        Cli("stress_disk_full_no_folders", {}, ["stress", "--quick", "--families", "maps",
+                                                "--methods", "flat", "--out", "{tmp}/out"],
+            ["cannot write {tmp}/out/", "No space left on device"],
+            patch=lambda mp: mp.setattr(os, "replace", _enospc)),
+        # a read-only cache holding the truth but not every row: refused before any image
+        Cli("run_read_only_cache", preset() | {"pre": _prefilled_cache}, RUN_REAL,
+            ["cannot write to the cache {tmp}/cache", "Permission denied"],
+            patch=_read_only_cache),
+        # a dangling symbolic link as an output folder: refused before any work
+        Cli("run_results_dangling_link", preset() | {"dangling": _dangling},
+            ["run", "--preset", P, "--results", "{tmp}/dangling", "--no-report",
+             "--cache-dir", "{tmp}/cache"],
+            ["--results {tmp}/dangling:", "{tmp}/dangling is a symbolic link",
+             "does not exist"]),
+        Cli("render_out_dangling_link", scene() | {"dangling": _dangling},
+            R[:2] + ["--out", "{tmp}/dangling/sub"],
+            ["--out {tmp}/dangling/sub", "{tmp}/dangling is a symbolic link"]),
     ]
+
+
+def _dangling(path: Path) -> None:
+    path.symlink_to(path.parent / "nowhere")
+
+
+def _prefilled_cache(path: Path) -> None:
+    """Fill {tmp}/cache with a run of steps 2 only (the truth, the maps, one row), its
+    results in ``path``; the case's run then has the step-8 row to compute."""
+    tmp = path.parent
+    (tmp / "p.toml").write_text(PRESET.replace("{tmp}", str(tmp)))
+    assert run_cli(["run", "--preset", str(tmp / "p.toml"), "--steps", "2", "--results",
+                    str(path), "--no-report", "--cache-dir", str(tmp / "cache")]) == 0
+
+
+def _read_only_cache(mp: pytest.MonkeyPatch) -> None:
+    """Writes into the cache folder fail as in a read-only folder (chmod does not bind
+    root, which runs these tests here)."""
+    import tempfile
+
+    real = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, **kwargs):  # noqa: A002 - tempfile's own name
+        if dir is not None and "cache" in Path(dir).parts:
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(dir))
+        return real(*args, dir=dir, **kwargs)
+
+    mp.setattr(tempfile, "mkstemp", mkstemp)
 
 
 def bench_cases() -> list[Cli]:
@@ -1076,6 +1129,7 @@ def build_cli_case(case: Cli, tmp: Path) -> None:
 def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> None:
     build_cli_case(case, tmp_path)
     before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    dirs_before = {p for p in tmp_path.rglob("*") if p.is_dir()}
     monkeypatch.chdir(tmp_path)
     for k, v in case.env.items():
         monkeypatch.setenv(k, v)
@@ -1096,6 +1150,9 @@ def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> Non
     written = {p for p in tmp_path.rglob("*") if p.is_file()} - set(before)
     stray = [p for p in written if p.relative_to(tmp_path).parts[0] not in ("cache", "g")]
     assert not stray, stray  # only the cache (and a grade's page) may hold new files
+    folders = [p for p in tmp_path.rglob("*") if p.is_dir() and p not in dirs_before
+               and p.relative_to(tmp_path).parts[0] not in ("cache", "g")]
+    assert not folders, folders  # nor an empty output folder
 
     monkeypatch.undo()  # the same cache serves a good render afterwards
     (tmp_path / "good.toml").write_text(GOOD_SCENE)

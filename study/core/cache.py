@@ -33,6 +33,7 @@ import math
 import os
 import re
 import tempfile
+import threading
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field, is_dataclass
@@ -229,10 +230,14 @@ def atomic_path(path: Path):
     """
     path = Path(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with _MADE_LOCK:  # no other thread's failed write removes the folders meanwhile
+            _MADE.update(p for p in path.parents if not p.exists())
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                       dir=path.parent)
         os.close(fd)
     except OSError as exc:
+        _remove_empty(path)
         raise CacheError(f"cannot write to {path.parent}: {exc.strerror or exc}") from exc
     try:
         yield Path(tmp)
@@ -241,11 +246,32 @@ def atomic_path(path: Path):
     except OSError as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        _remove_empty(path)
         raise CacheError(f"cannot write {path}: {exc.strerror or exc}") from exc
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        _remove_empty(path)
         raise
+
+
+# Folders this process's writes created: a failed write removes those above it that are
+# empty, innermost first, also where another thread's write made them (the sweep writes
+# strips from several threads), so a full disk leaves no empty output folder behind.
+_MADE: set[Path] = set()
+_MADE_LOCK = threading.Lock()
+
+
+def _remove_empty(path: Path) -> None:
+    with _MADE_LOCK:
+        for folder in path.parents:
+            if folder not in _MADE:
+                continue
+            try:
+                folder.rmdir()
+            except OSError:
+                break  # not empty (or gone): the folders above hold it
+            _MADE.discard(folder)
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
@@ -371,6 +397,21 @@ class Cache:
 
     def has(self, kind: str, key: str, ext: str = "npz") -> bool:
         return self.enabled and self._open(create=False) and self.path(kind, key, ext).exists()
+
+    def require_writable(self) -> None:
+        """Refuse (CacheError) a cache this process cannot write, before any work: a sweep
+        that renders into a read-only cache would fail at its first row, after writing
+        images and before its table. A disabled cache passes."""
+        if not self.enabled:
+            return
+        self._open(create=True)
+        try:
+            fd, probe = tempfile.mkstemp(prefix=f"{MARKER}.", suffix=".tmp", dir=self.root)
+        except OSError as exc:
+            raise CacheError(f"cannot write to the cache {self.root}: "
+                             f"{exc.strerror or exc}") from exc
+        os.close(fd)
+        os.unlink(probe)
 
     # -- the folder --------------------------------------------------------------------
 

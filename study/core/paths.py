@@ -51,6 +51,10 @@ def output_dir(path: str | Path, option: str) -> Path:
         raise OutputError(f"{option} '': expected a folder name (an empty path would write "
                           "into the current folder)")
     p = Path(path)
+    for q in (p, *p.parents):
+        if q.is_symlink() and not q.exists():  # a write there fails, after all the work
+            raise OutputError(f"{option} {p}: {q} is a symbolic link to "
+                              f"{os.readlink(q)}, which does not exist")
     existing = next(q for q in (p, *p.parents, Path(".")) if q.exists() or q == Path("."))
     if not existing.is_dir():
         raise OutputError(f"{option} {p}: {existing} is a file, not a folder")

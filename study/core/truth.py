@@ -653,8 +653,7 @@ def write_truth(
     ``<name>_gi.exr`` + ``.json``. ``options`` are :func:`render_truth`'s keywords
     (``patch_size``, ``refine``, ``max_error``, ``shadow_rays``, ``spp``, ``seed``,
     ``radiance``, ``gi``, ``cache``, ``scene_hash``, ...). Returns the paths written."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)  # made by the first write, so a failed render leaves no folder
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     truth = render_truth(depth, depth_scale, camera, light, albedo, **options)
     paths: dict[str, Path] = {}

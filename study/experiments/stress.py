@@ -722,7 +722,6 @@ def to_frame(rows: list[dict[str, Any]]):
 
 
 def write_table(df, out_dir: Path) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "stress.csv"
     with atomic_path(path) as tmp:
         df.to_csv(tmp, index=False)

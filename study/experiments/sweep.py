@@ -734,8 +734,8 @@ def to_frame(rows: list[dict[str, Any]]):
 
 
 def write_table(df, out_dir: Path, name: str = "results") -> tuple[Path, Path]:
-    """``<out_dir>/<name>.parquet`` and ``.csv``, each written atomically."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    """``<out_dir>/<name>.parquet`` and ``.csv``, each written atomically (the first makes
+    the folder, and a failed one removes the folders it made)."""
     pq, csv = out_dir / f"{name}.parquet", out_dir / f"{name}.csv"
     with atomic_path(pq) as tmp:
         df.to_parquet(tmp, index=False)
@@ -786,6 +786,10 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
                          "--results")
     if not args.no_report and write_report is not None:
         output_dir(args.report_dir, "--report-dir")
+    if any(not cache.has("row", row_key(cache, setting_c, job), "json")
+           for setting, jobs in plan.groups for setting_c in [canonical(setting)]
+           for job in jobs):
+        cache.require_writable()  # rows to store: refuse a read-only cache before any image
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
     df = to_frame(rows)

@@ -824,8 +824,7 @@ def write_outputs(record: dict[str, Any], method: str, target: Target, out: Path
     comment = (f"Tuned by pom-study tune {__version__}: {record['method']} meeting "
                f"{target.text()} on {len(record['settings']['fit'])} settings; form "
                f"{schedule.form}; held-out pass rate {_pct(record['held_out_pass_rate'])}.")
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
+    paths = []  # the first write makes the folder
     p = out / f"tuned_{stem}.glsl"
     write_text_atomic(p, method_file_text(method, schedule, comment))
     paths.append(p)
