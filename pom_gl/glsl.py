@@ -313,6 +313,8 @@ _BUILTIN_OUTPUTS = frozenset({"gl_FragDepth", "gl_SampleMask", "gl_FragColor", "
 _IDENT = re.compile(r"[A-Za-z_]\w*")
 _STAGE_IO = re.compile(r"^\s*(?:layout\s*\([^)]*\)\s*)?(?:(?:flat|smooth|noperspective)\s+)?"
                        r"(?:in|out)\s+\w+\s+([A-Za-z_]\w*)\s*;", re.M)
+# Storage qualifiers a method file may not use at file scope (the frame's inputs, outputs).
+_STORAGE = ("in", "out", "inout", "buffer", "shared")
 # A token of GLSL for the declaration scan (identifiers, numbers, punctuation).
 _SCAN_TOKEN = re.compile(r"[A-Za-z_]\w*|\.?\d[\w.]*|\S")
 
@@ -333,7 +335,7 @@ def frame_identifiers() -> frozenset[str]:
         names.update(name for name, _ in _file_scope_declarations(text))
         names.update(_CALL.findall("\n".join(
             "" if _DIRECTIVE.match(ln) else ln for ln in text.split("\n"))))
-    return frozenset(names - {"in", "out", "inout", "buffer", "shared"})
+    return frozenset(names - set(_STORAGE))
 
 
 @functools.cache
@@ -366,13 +368,13 @@ def _file_scope_declarations(stripped: str):
             parens += 1
         elif tok == ")":
             parens -= 1
-        if braces == 0 and parens <= 1 and _IDENT.fullmatch(prev) and _IDENT.fullmatch(tok):
-            nxt = _SCAN_TOKEN.match(text, _skip_space(text, m.end()))
-            if nxt and nxt.group(0) in ("(", "=", ";", ",", "[", "{") and (
-                    parens == 0 or tok in ("in", "out")):
+        if braces == 0 and parens == 0 and _IDENT.fullmatch(tok):
+            if tok in _STORAGE:  # a storage qualifier at file scope: yielded to be refused
                 yield tok, m.start()
-        if braces == 0 and parens == 0 and tok in ("in", "out", "inout", "buffer", "shared"):
-            yield tok, m.start()
+            elif _IDENT.fullmatch(prev):
+                nxt = _SCAN_TOKEN.match(text, _skip_space(text, m.end()))
+                if nxt and nxt.group(0) in ("(", "=", ";", ",", "[", "{"):
+                    yield tok, m.start()
         prev = tok
 
 
@@ -401,7 +403,7 @@ def check_frame_names(src: SourceFile, stripped: str) -> None:
                               "the frame declares the shader's inputs and outputs")
     for name, pos in _file_scope_declarations(stripped):
         where = f"{src.name}:{_line_of(stripped, pos)}"
-        if name in ("in", "out", "inout", "buffer", "shared"):
+        if name in _STORAGE:
             raise refused(where, f"a file-scope `{name}` declaration: a method file may not "
                                  "declare shader inputs, outputs or buffers (the frame does)")
         if name in frame_identifiers() and name not in INTERFACE_NAMES:
