@@ -163,6 +163,7 @@ def _parse_method(name_or_path: str | Path) -> MethodInfo:
     src = load_method(name_or_path)
     tree = method_tree(src)  # also runs the method checks (MethodRefused)
     params: dict[str, int | float | bool] = {}
+    declared_in: dict[str, str] = {}  # parameter -> the file that declares it
     own: tuple[str, ...] = ()
     for k, (f, stripped) in enumerate(tree):
         p = parse_params(stripped, f.name)
@@ -172,6 +173,7 @@ def _parse_method(name_or_path: str | Path) -> MethodInfo:
             if name in params:
                 raise ShaderError(f"{f.name}: parameter {name!r} declared twice")
             params[name] = value
+            declared_in[name] = f.name
     doc = _header(src.text)
     title = doc.splitlines()[0] if doc else src.path.stem if src.path else ""
     m = re.search(r"^Main parameter:\s*(\w+)", doc, re.M)
@@ -183,6 +185,7 @@ def _parse_method(name_or_path: str | Path) -> MethodInfo:
     frame += (Path(__file__).with_name("accel.py"),)
     sources = tuple(f.path for f, _ in tree if f.path is not None) + frame
     ranges = param_ranges(params, [_header(f.text) for f, _ in tree])
+    _check_defaults(params, ranges, declared_in)
     return MethodInfo(
         name=src.path.stem if is_method_path(name_or_path) else str(name_or_path),
         path=src.path,
@@ -259,6 +262,30 @@ def param_ranges(params: dict[str, int | float | bool], headers: list[str]
     return ranges
 
 
+def _shown(bound: float) -> int | float:
+    return int(bound) if float(bound).is_integer() else bound
+
+
+def _check_defaults(params: dict[str, int | float | bool], ranges: dict[str, tuple[float, float]],
+                    declared_in: dict[str, str]) -> None:
+    """Refuse a default outside its parameter's range, and ``min_steps > max_steps`` by
+    default, as a given value is refused (:func:`check_params`): a row records the default
+    where no value is given, so the default must be what the shader runs."""
+    for name, default in params.items():
+        bounds = ranges.get(name)
+        if bounds is not None and not isinstance(default, bool) and \
+                not bounds[0] <= default <= bounds[1]:
+            raise ParamError(f"{declared_in[name]}: parameter {name!r} has default {default!r}: "
+                             f"expected a default in [{_shown(bounds[0])}, {_shown(bounds[1])}] "
+                             "(the shader clamps it there, so another value would run than "
+                             "the one recorded)")
+    if "min_steps" in params and "max_steps" in params and \
+            params["min_steps"] > params["max_steps"]:
+        raise ParamError(f"{declared_in['min_steps']}: defaults min_steps = "
+                         f"{params['min_steps']} > max_steps = {params['max_steps']}: expected "
+                         "min_steps <= max_steps")
+
+
 class ParamError(ShaderError):
     """A method parameter value is not one the method takes (name, type or range)."""
 
@@ -319,7 +346,7 @@ def check_params(info: MethodInfo, params: dict[str, Any], where: str = "") -> d
         bounds = info.range_of(name)
         v = resolved[name]
         if bounds is not None and not bounds[0] <= v <= bounds[1]:
-            lo, hi = (int(b) if float(b).is_integer() else b for b in bounds)
+            lo, hi = (_shown(b) for b in bounds)
             raise ParamError(f"{prefix}method {info.name!r}: parameter {name!r} = {value!r}: "
                              f"expected a value in [{lo}, {hi}] (the shader clamps it there, "
                              "so another value would run as a different one than recorded)")

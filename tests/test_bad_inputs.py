@@ -695,6 +695,33 @@ def param_cases() -> list[Cli]:
     ]
 
 
+def rows_cases() -> list[Cli]:
+    """Issue 30, items 6 and 8: what a row records is what ran, and one line names the bad
+    option, key or file (the rest of these items: tests/test_rows_truthful.py)."""
+    over = {"m.glsl": "uniform int steps = 99999;\n" + INTERFACE}
+    declared = {"m.glsl": "// Parameters:\n//   bias  2.0  a bias (clamped to [0, 1])\n"
+                          "uniform float bias = 2.0;\n" + INTERFACE}
+    two = 'kind = "preset"\nscenes = [{}]\nmethods = ["pom"]\nsteps = [2]\n'
+    return [
+        Cli("method_default_over_range", scene() | over, R + ["--method", "{tmp}/m.glsl"],
+            ["{tmp}/m.glsl", "'steps' has default 99999", "[1, 1024]"]),
+        Cli("method_default_outside_declared_range", preset() | declared,
+            DRY + ["--methods", "{tmp}/m.glsl"],
+            ["{tmp}/m.glsl", "'bias' has default 2.0", "[0, 1]"]),
+        Cli("scene_patch_size_1e-20", {"s.toml": "patch_size = 1e-20\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 1e-20", "[1e-06, 10000]"]),
+        Cli("scene_patch_size_1e-300", {"s.toml": "patch_size = 1e-300\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 1e-300", "[1e-06, 10000]"]),
+        Cli("preset_same_scene_two_spellings",
+            {"s.toml": GOOD_SCENE, "p.toml": two.format('"s.toml", "./s.toml"')}, DRY,
+            [P, 'scenes[1] = "./s.toml"', 'the same file as scenes[0] = "s.toml"']),
+        Cli("preset_same_scene_through_dotdot",
+            {"s.toml": GOOD_SCENE, "sub/x": "x\n",
+             "p.toml": two.format('"{tmp}/s.toml", "sub/../s.toml"')}, DRY,
+            [P, 'scenes[1] = "sub/../s.toml"', "the same file as scenes[0]"]),
+    ]
+
+
 def output_cases() -> list[Cli]:
     """Item 7 (folders): an output path that is a file, under a file, or empty."""
     f = {"afile": _file}
@@ -1023,8 +1050,9 @@ def tune_cases() -> list[Cli]:
     ]
 
 
-CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
-                      *cache_and_env_cases(), *scene_cases(), *tune_cases(), *bench_cases()]
+CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *rows_cases(), *output_cases(),
+                      *shader_cases(), *cache_and_env_cases(), *scene_cases(), *tune_cases(),
+                      *bench_cases()]
 
 
 def test_the_whole_table_has_150_cases():

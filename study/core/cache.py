@@ -35,7 +35,7 @@ import re
 import tempfile
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +107,7 @@ def _canonical(value: Any) -> Any:
     if isinstance(value, Canonical):
         return value.value
     if is_dataclass(value) and not isinstance(value, type):
-        return {"__dataclass__": type(value).__name__, **_canonical(asdict(value))}
+        return {"__dataclass__": type(value).__name__, **_canonical(_key_fields(value))}
     if isinstance(value, dict):
         return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
     if isinstance(value, (list, tuple)):
@@ -130,6 +130,31 @@ def _canonical(value: Any) -> Any:
     if value is None or isinstance(value, (bool, int, str)):
         return value
     raise TypeError(f"cannot hash a {type(value).__name__} into a cache key: {value!r}")
+
+
+KEY = "key"  # a dataclass field's metadata: how a cache key sees it (KEY_SKIP, or a function)
+KEY_SKIP = "skip"
+
+
+def _key_fields(value: Any) -> Any:
+    """``dataclasses.asdict(value)``, but each field as its metadata's :data:`KEY` says: left
+    out (``KEY_SKIP``: where a scene file lies, which its content key must not depend on) or
+    passed through a function (a file's path reduced to what its bytes' hash does not say)."""
+    if not (is_dataclass(value) and not isinstance(value, type)):
+        if isinstance(value, (list, tuple)):
+            return type(value)(_key_fields(v) for v in value) if isinstance(value, list) \
+                else tuple(_key_fields(v) for v in value)
+        if isinstance(value, dict):
+            return {k: _key_fields(v) for k, v in value.items()}
+        return value
+    out = {}
+    for f in fields(value):
+        how = f.metadata.get(KEY)
+        if how == KEY_SKIP:
+            continue
+        v = getattr(value, f.name)
+        out[f.name] = _key_fields(how(v) if callable(how) else v)
+    return out
 
 
 def hash_inputs(inputs: Any) -> str:

@@ -21,10 +21,17 @@ from typing import Any
 
 import numpy as np
 
+from study.core.cache import KEY, KEY_SKIP
 from study.core.camera import Camera, direction_from_angles
 from study.core.schema import Field, SceneError, check_table, fmt_value
 from study.core.surfaces import Surface, parse_surface
 from study.core.surfaces.patch import Patch
+
+
+def _file_key(path: Path | None) -> str | None:
+    """How a content key sees an input image's path: its suffix (which decoder reads it);
+    its bytes are in ``file_sha256``, and where it lies or how it was spelled is no input."""
+    return None if path is None else path.suffix.lower()
 
 
 @dataclass(frozen=True)
@@ -33,7 +40,7 @@ class HeightfieldSpec:
     photographed texture (scikit-image's ``brick``, ``gravel``, ``grass``)."""
 
     generator: str | None = None
-    file: Path | None = None
+    file: Path | None = field(default=None, metadata={KEY: _file_key})
     texture: str | None = None
     resolution: int = 256
     seed: int = 0
@@ -52,7 +59,7 @@ class AlbedoSpec:
 
     constant: tuple[float, float, float] | None = (0.8, 0.8, 0.8)
     checker: int | None = None
-    file: Path | None = None
+    file: Path | None = field(default=None, metadata={KEY: _file_key})
     texture: str | None = None
     file_sha256: str | None = None  # the file's bytes when loaded: cache keys see an edit
 
@@ -111,8 +118,13 @@ class Exercises:
 
 @dataclass(frozen=True)
 class Scene:
+    """A loaded scene. Its content keys (the cache) see what it says, not where its file
+    lies: ``path`` is left out of them, an image file's path is its suffix and its bytes'
+    sha256, so a scene spelled ``tiny.toml``, ``./tiny.toml`` or by its absolute path makes
+    the same products."""
+
     name: str
-    path: Path
+    path: Path = field(metadata={KEY: KEY_SKIP})
     heightfield: HeightfieldSpec
     depth_scale: float = 0.08
     patch_size: float = 1.0
@@ -148,7 +160,10 @@ SCENE_KEYS = {
     "name": Field("str"),
     "description": Field("str", ""),
     "depth_scale": Field("float", 0.08, lo=0.0, hi=1.0, lo_open=True),
-    "patch_size": Field("float", 1.0, lo=0.0, lo_open=True, hi=1e4),
+    # measured (docs/truth.md): GL covers the pixels the truth does down to 1e-13 at the
+    # closest allowed view (distance 1e-5) and 1e-17 at distance 2; float32 products of the
+    # GL camera underflow below (1e-14: 81% of the pixels lost; 1e-20: all); 1e-6 keeps a margin
+    "patch_size": Field("float", 1.0, lo=1e-6, hi=1e4),
     "invert": Field("bool", False),
 }
 SCENE_TABLES = ("heightfield", "albedo", "exercises", "views", "lights", "surface")
@@ -190,6 +205,8 @@ LIGHT_KEYS = {
     "angular_radius": Field("float", 0.0, lo=0.0, hi=45.0),
 }
 PHOTO_TEXTURES = ("brick", "gravel", "grass")
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text()
@@ -563,11 +580,18 @@ def load_preset(name_or_path: str | Path) -> Preset:
         if top[key]:
             _no_duplicates(top[key], f"{where}: {key}")
     scenes = tuple(_relative_to(path, s) for s in top["scenes"])
-    for s in scenes:
+    files: dict[Path, int] = {}  # resolved scene file -> its index: one spelling each
+    for i, s in enumerate(scenes):
         try:
-            scene_path(s)
+            resolved = scene_path(s).resolve()
         except SceneError as exc:
             raise SceneError(f"{where}: scenes: {exc}") from None
+        if resolved in files:
+            j = files[resolved]
+            raise SceneError(f"{where}: scenes[{i}] = {fmt_value(top['scenes'][i])}: the same "
+                             f"file as scenes[{j}] = {fmt_value(top['scenes'][j])} ({resolved}); "
+                             "expected each scene once (each makes its own rows)")
+        files[resolved] = i
     return Preset(
         name=_safe_name(top["name"], f"{where}: name") if top["name"] is not None else _safe_name(
             path.stem, f"{where}: name (from the file name; set `name = ...`)"),

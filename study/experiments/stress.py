@@ -23,6 +23,10 @@ Every render is checked for (a row's ``problems`` names each failure):
 * ``uncovered_nonzero``: an uncovered pixel that is not 0 in every buffer (docs/conventions.md);
 * ``uv_outside``: a covered pixel whose UV lies outside the patch [0, 1]^2: the method left
   the patch and the frame did not discard it;
+* ``discarded``: an uncovered pixel whose whole footprint (below) lies inside the patch, by
+  ``INSIDE_MARGIN``: any answer on the ray stays on the patch there, so the frame discarded
+  the method's answer because it was NaN, Inf or off the patch (a method that returns NaN
+  everywhere covers nothing, and no check of covered pixels sees it);
 * ``off_ray``: a covered pixel whose UV is not on the ray's footprint, the segment from the
   entry point (depth 0) to where the ray reaches depth 1, ``uv0 - viewTS.xy / viewTS.z *
   depth_scale``, farther than a stated tolerance (every built-in method returns a point of
@@ -74,12 +78,13 @@ AUX_BUDGET_S = 30.0      # seconds an accelerated method's auxiliary map may tak
 AUX_IN_PROCESS = 128 * 128  # maps up to this many texels build their aux maps in-process
 LIGHT = (20.0, 200.0)    # elevation, azimuth of the light of most cases (degrees)
 F16_EPS = 2.0 ** -11     # half-float spacing in [1, 2) / 2: its rounding bound in [0, 1]
+INSIDE_MARGIN = 1e-3     # discarded: the footprint this far (UV) inside the patch's edges
 
 COLUMNS = (
     "family", "case", "map", "map_h", "map_w", "elevation", "azimuth", "depth_scale",
     "uv_offset", "heights", "targets", "patch_size", "width", "height", "method", "steps",
-    "covered_px", "nonfinite_px", "uncovered_nonzero_px", "uv_outside_px", "off_ray_px",
-    "off_ray_max", "footprint_max", "reference", "uv_err_mean", "uv_err_p95", "uv_err_max",
+    "covered_px", "nonfinite_px", "uncovered_nonzero_px", "uv_outside_px", "discarded_px",
+    "off_ray_px", "off_ray_max", "footprint_max", "reference", "uv_err_mean", "uv_err_p95", "uv_err_max",
     "uv_err_common", "coverage_mismatch_px", "drift_p95", "drift_max", "fetches_max",
     "loop_budget_px", "wall_ms", "ok", "problems", "note",
 )
@@ -487,9 +492,20 @@ def _render_problems(row: dict[str, Any]) -> list[str]:
         problems.append(f"uncovered_nonzero: {row['uncovered_nonzero_px']} px")
     if row["uv_outside_px"]:
         problems.append(f"uv_outside: {row['uv_outside_px']} px")
+    if row["discarded_px"]:
+        problems.append(f"discarded: {row['discarded_px']} px whose footprint is inside the "
+                        "patch (the method's answer was NaN, Inf or off the patch)")
     if row["off_ray_px"]:
         problems.append(f"off_ray: {row['off_ray_px']} px, up to {row['off_ray_max']:.3g} texels")
     return problems
+
+
+def _footprint_inside(geo: Geometry) -> np.ndarray:
+    """(H, W) bool: the ray meets the patch and its whole footprint, entry point to depth 1,
+    lies inside the patch by ``INSIDE_MARGIN``: every answer on the ray is on the patch."""
+    lo, hi = INSIDE_MARGIN, 1.0 - INSIDE_MARGIN
+    ends = (geo.uv0, geo.uv0 - geo.delta)
+    return geo.inside & np.all([(e >= lo) & (e <= hi) for e in ends], axis=(0, -1))
 
 
 def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
@@ -504,6 +520,7 @@ def check_render(bufs: dict[str, np.ndarray], stats: dict[str, Any], case: Case,
         "nonfinite_px": int(nonfinite.sum()),
         "uncovered_nonzero_px": int(uncovered_nonzero.sum()),
         "uv_outside_px": int(outside.sum()),
+        "discarded_px": int((_footprint_inside(geo) & ~cov).sum()),
         "off_ray_px": int(off_ray.sum()),
         "off_ray_max": float(dist.max()) if dist.size else 0.0,
         "footprint_max": foot_max,

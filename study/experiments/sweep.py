@@ -289,9 +289,18 @@ def row_key(cache: Cache, setting: drive.Setting | Canonical, job: Job) -> str:
 
 
 def git_commit() -> str | None:
+    """The commit of the checkout this package runs from (``-dirty`` with uncommitted
+    changes), or None where its source is not a checkout's: a wheel installed in a folder
+    of another git repository (a virtual environment inside someone's project) would
+    otherwise record that repository's commit. The package's own file must be tracked."""
+    here = Path(__file__)
     try:
+        tracked = subprocess.run(["git", "ls-files", "--error-unmatch", here.name],
+                                 capture_output=True, text=True, timeout=10, cwd=here.parent)
+        if tracked.returncode != 0:
+            return None
         out = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], capture_output=True,
-                             text=True, timeout=10, cwd=Path(__file__).parent)
+                             text=True, timeout=10, cwd=here.parent)
         if out.returncode != 0:
             return None
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],

@@ -587,6 +587,15 @@ def _gate(c: Criterion, vs: list[ViewMeasure]) -> str | None:
     return "; ".join(reasons) or None
 
 
+def _unmeasured(res: CriterionResult, why: str) -> float:
+    """Zero points for a criterion measured on no pixels, and the line that says why: no
+    pixel is no evidence, so it earns nothing (a method that discards every fragment once
+    got the full shadow and cost points, whose errors over no pixels were 0)."""
+    res.zeroed = f"measured on no pixels: {why}"
+    res.symptoms.append(f"Zero points: {res.zeroed}.")
+    return 0.0
+
+
 def score_flat(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
     """The mean per-pixel flat score (:func:`flat_pixel_score`); full from 0.999."""
     fracs = [v.flat_unchanged if v.flat_unchanged is not None else 0.0 for v in vs]
@@ -647,6 +656,8 @@ def score_depth(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> fl
         "deepest_truth": _r(max(truth)) if truth else None,
         "full_at": DEEP_FULL,
     }
+    if not deep:
+        return _unmeasured(res, "the truth sees no deep pixel in these views")
     return min(1.0, frac / DEEP_FULL)
 
 
@@ -664,6 +675,8 @@ def score_silhouette(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) 
         "zero_at": _r(zero, 4),
         "sil_1miou": {v.label: _r(v.metrics.get("sil_1miou"), 4) for v in vs},
     }
+    if not union:
+        return _unmeasured(res, "neither your method nor the truth covers a pixel of the patch")
     return linear_score(err, SIL_FULL, zero) if zero > SIL_FULL else float(err <= SIL_FULL)
 
 
@@ -671,7 +684,7 @@ def score_shadow(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> f
     shadowed = sum(v.shadowed_px for v in vs)
     missed = sum(v.shadow_missed_px for v in vs)
     false_px = sum(v.shadow_false_px for v in vs)
-    err = (missed + false_px) / shadowed if shadowed else 0.0
+    err = (missed + false_px) / shadowed if shadowed else None
     res.measured = {
         "truth_shadowed_px": {v.label: v.shadowed_px for v in vs},
         "missed_px": {v.label: v.shadow_missed_px for v in vs},
@@ -684,12 +697,15 @@ def score_shadow(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> f
         **{k: {v.label: _r(v.metrics.get(k), 4) for v in vs}
            for k in ("shadow_disagree", "shadow_occl_disagree", "shadow_term_disagree")},
     }
+    if not shadowed:
+        return _unmeasured(res, "no pixel the truth shows in cast shadow is one your method "
+                                "covers, finds within a texel and faces the light at")
     return linear_score(err, SHADOW_FULL, SHADOW_ZERO)
 
 
 def score_cost(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
     per_view = [v.fetches_mean for v in vs if v.fetches_mean is not None]
-    mean = float(np.mean(per_view)) if per_view else 0.0
+    mean = float(np.mean(per_view)) if per_view else None
     res.measured = {
         "fetches_per_px": _r(mean, 2),
         "fetches_per_px_by_view": {v.label: _r(v.fetches_mean, 2) for v in vs},
@@ -697,6 +713,9 @@ def score_cost(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> flo
         "full_at": FETCH_BUDGET,
         "zero_at": FETCH_ZERO,
     }
+    if not per_view:
+        return _unmeasured(res, "your method covers no pixel, so no fetch per covered pixel "
+                                "was counted")
     return linear_score(mean, FETCH_BUDGET, FETCH_ZERO)
 
 

@@ -1,0 +1,169 @@
+"""What a row says is what ran, and what a check or a grade says is what it measured.
+
+Issue 30, item 6 (the cases that are not one bad input): a scene at the bounds of
+``patch_size`` renders to finite rows; the stress test fails a method whose answer is NaN;
+a grade awards nothing for a criterion measured on no pixels; row keys depend on the
+scene's content, not on how its path is spelled; ``git_commit`` is only the package's own
+checkout's. The bad inputs of the same item are rows of ``tests/test_bad_inputs.py``
+(``rows_cases``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tiny_scenes import SINE_16
+
+from study.core import drive
+from study.core.cache import Cache
+from study.core.scene import SCENE_KEYS, load_preset, load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+INTERFACE = ("float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) "
+             "{ return 1.0; }\n")
+
+
+def _scene(tmp: Path, patch_size: float, distance: float) -> Path:
+    path = tmp / f"s_{patch_size:g}_{distance:g}.toml"
+    path.write_text(f"patch_size = {patch_size!r}\n" + SINE_16.replace(
+        "elevation = 45", f"elevation = 45\ndistance = {distance!r}", 1))
+    return path
+
+
+@pytest.mark.parametrize("distance", [2.0, 1e-5])
+def test_the_patch_size_bounds_render_finite_rows(tmp_path: Path, distance: float) -> None:
+    # The allowed range is what float32 GL renders: at 1e-20 (inside the old range) GL
+    # covered nothing and every error was NaN, at 1e-300 the camera failed. At both new
+    # bounds, from the default distance and the closest allowed one, GL covers the pixels
+    # the truth covers and every metric of the row is a finite number.
+    lo, hi = SCENE_KEYS["patch_size"].lo, SCENE_KEYS["patch_size"].hi
+    assert (lo, hi) == (1e-6, 1e4)
+    cache = Cache(tmp_path / "cache")
+    for size in (lo, hi):
+        setting = drive.settings_of(load_scene(_scene(tmp_path, size, distance)))[0]
+        bufs, _ = drive.render_pom(setting, "pom", {"steps": 32}, cache)
+        truth = drive.truth_of(setting, cache)
+        cov, gt = bufs["coverage"], truth.buffers["coverage"]
+        assert gt.sum() >= 64 and (cov != gt).sum() <= 0.02 * gt.sum(), (size, cov.sum())
+        row = drive.score(setting, truth, bufs, cache)
+        for k in ("uv_err_mean", "uv_err_p95", "depth_err_mean", "shadow_mad", "sil_1miou"):
+            assert row[k] is not None and math.isfinite(row[k]), (size, k, row[k])
+        assert row["uv_err_p95"] < 0.05, (size, row["uv_err_p95"])
+
+
+def test_stress_fails_a_method_that_returns_nan(tmp_path: Path) -> None:
+    # A NaN answer is discarded by the frame, so the pixel is uncovered and holds 0: no
+    # check of covered pixels or of buffer values sees it, and the method passed. Where the
+    # ray's whole footprint lies inside the patch any answer on the ray is on the patch, so
+    # a discarded pixel there is a wrong answer: the `discarded` check.
+    from study.experiments import stress
+
+    nan = tmp_path / "nan.glsl"
+    nan.write_text("uniform float zero = 0.0;\n"
+                   "vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) "
+                   "{ return vec3(zero / zero); }\n" + INTERFACE)
+    case = next(c for c in stress.plan(quick=True) if c.family == "steps")
+    maps = stress.MapStore()
+    try:
+        rows = stress.run_case(drive.renderer(), case, maps, [str(nan), "pom"])
+    finally:
+        maps.close()
+    stress.finish_rows(rows)
+    mine = [r for r in rows if r["method"] == str(nan)]
+    theirs = [r for r in rows if r["method"] == "pom"]
+    assert mine and all(not r["ok"] and "discarded:" in r["problems"] for r in mine), mine
+    assert all(r["discarded_px"] > 100 for r in mine)
+    assert theirs and all(r["ok"] and r["discarded_px"] == 0 for r in theirs), theirs
+
+
+def test_a_grade_awards_nothing_for_a_criterion_measured_on_no_pixels(tmp_path: Path) -> None:
+    # A method that discards every fragment (its UV is off the patch) is measured on no
+    # pixel by the shadow and cost criteria: their errors over no pixels were 0, and it got
+    # their 25 points. No pixel is no evidence: 0 points, and a line that says why.
+    from study.gates import grade
+
+    off = tmp_path / "off.glsl"
+    off.write_text("vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) "
+                   "{ return vec3(-1.0, -1.0, 0.0); }\n" + INTERFACE)
+    g = grade.grade(off, Cache(tmp_path / "cache"))
+    assert g.total == 0, [(c.name, c.points) for c in g.criteria]
+    for name in ("shadow", "cost"):
+        c = g.criterion(name)
+        assert c.points == 0 and c.zeroed and "measured on no pixels" in c.zeroed, c
+        assert any("measured on no pixels" in s for s in c.symptoms), c.symptoms
+    assert g.criterion("shadow").measured["wrong_per_shadowed_px"] is None
+    assert g.criterion("cost").measured["fetches_per_px"] is None
+
+
+def _keys(preset: str | Path, cache: Cache) -> list[str]:
+    from study.experiments import sweep
+
+    plan = sweep.build_plan(load_preset(preset))
+    return [sweep.row_key(cache, s, j) for s, js in plan.groups for j in js]
+
+
+def test_row_keys_depend_on_content_not_on_how_a_path_is_spelled(tmp_path: Path,
+                                                                 monkeypatch) -> None:
+    # The same preset and scene, spelled relative, absolute and through `sub/..`, with the
+    # map file spelled `map.npy` and `./map.npy`: one set of keys. The key changes with the
+    # content: another depth scale, or other bytes in the map file.
+    np.save(tmp_path / "map.npy", np.linspace(0, 1, 64, dtype=np.float32).reshape(8, 8))
+    (tmp_path / "sub").mkdir()
+    scene = SINE_16.replace('generator = "sine"\nresolution = 16', 'file = "map.npy"')
+    (tmp_path / "tiny.toml").write_text(scene)
+    preset = 'kind = "preset"\nscenes = ["{}"]\nmethods = ["pom"]\nsteps = [2]\nname = "p"\n'
+    (tmp_path / "p.toml").write_text(preset.format("tiny.toml"))
+    (tmp_path / "sub" / "p.toml").write_text(preset.format("../tiny.toml"))
+    cache = Cache(tmp_path / "cache")
+    monkeypatch.chdir(tmp_path)
+    keys = _keys("p.toml", cache)
+    assert len(keys) == 2
+    assert _keys(tmp_path / "p.toml", cache) == keys
+    assert _keys("sub/../p.toml", cache) == keys
+    assert _keys("sub/p.toml", cache) == keys
+    (tmp_path / "tiny.toml").write_text(scene.replace('"map.npy"', '"./map.npy"'))
+    assert _keys("p.toml", cache) == keys
+    (tmp_path / "tiny.toml").write_text(scene.replace("depth_scale = 0.08", "depth_scale = 0.07"))
+    assert set(_keys("p.toml", cache)).isdisjoint(keys)
+    (tmp_path / "tiny.toml").write_text(scene)
+    np.save(tmp_path / "map.npy", np.linspace(0, 0.5, 64, dtype=np.float32).reshape(8, 8))
+    assert set(_keys("p.toml", cache)).isdisjoint(keys)
+
+
+def test_git_commit_is_only_the_packages_own_checkouts(tmp_path: Path) -> None:
+    # A copy of the package inside another git repository (a wheel in a virtual
+    # environment, ignored by that repository) records no commit; it once recorded the
+    # other repository's. The package run from its own checkout records that commit.
+    from study.experiments.sweep import git_commit
+
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.fail("these tests run from a git checkout with git installed")
+    head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=REPO,
+                          capture_output=True, text=True, check=True).stdout.strip()
+    assert (git_commit() or "").startswith(head)
+    host = tmp_path / "host"
+    site = host / "venv" / "site-packages"
+    site.mkdir(parents=True)
+    git = ["git", "-c", "user.email=t@example.com", "-c", "user.name=t"]
+    subprocess.run([*git, "init", "-q"], cwd=host, check=True)
+    (host / ".gitignore").write_text("venv/\n")
+    subprocess.run([*git, "add", ".gitignore"], cwd=host, check=True)
+    subprocess.run([*git, "commit", "-qm", "host"], cwd=host, check=True)
+    for pkg in ("study", "pom_gl"):
+        shutil.copytree(REPO / pkg, site / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    out = subprocess.run(
+        [sys.executable, "-c", "from study.experiments.sweep import git_commit, __file__ as f;"
+                               "print(f); print(git_commit())"],
+        cwd=tmp_path, capture_output=True, text=True, check=True,
+        env={**os.environ, "PYTHONPATH": str(site)})
+    where, commit = out.stdout.split()
+    assert where.startswith(str(site)), where
+    assert commit == "None", out.stdout
+
