@@ -702,6 +702,7 @@ def rows_cases() -> list[Cli]:
     declared = {"m.glsl": "// Parameters:\n//   bias  2.0  a bias (clamped to [0, 1])\n"
                           "uniform float bias = 2.0;\n" + INTERFACE}
     two = 'kind = "preset"\nscenes = [{}]\nmethods = ["pom"]\nsteps = [2]\n'
+    tune = ["tune", "--out", "{tmp}/o", "--cache-dir", "{tmp}/cache"]
     return [
         Cli("method_default_over_range", scene() | over, R + ["--method", "{tmp}/m.glsl"],
             ["{tmp}/m.glsl", "'steps' has default 99999", "[1, 1024]"]),
@@ -719,6 +720,28 @@ def rows_cases() -> list[Cli]:
             {"s.toml": GOOD_SCENE, "sub/x": "x\n",
              "p.toml": two.format('"{tmp}/s.toml", "sub/../s.toml"')}, DRY,
             [P, 'scenes[1] = "sub/../s.toml"', "the same file as scenes[0]"]),
+        Cli("tune_out_empty", {}, ["tune", "--out", "", "--cache-dir", "{tmp}/cache"],
+            ["--out ''", "expected a folder name"]),
+        Cli("tune_held_out_azimuth_inf", {}, [*tune, "--held-out-azimuths", "inf"],
+            ["argument --held-out-azimuths", "inf", "an azimuth in [-360, 360]"]),
+        Cli("tune_azimuth_nan", {}, [*tune, "--azimuths", "nan"],
+            ["argument --azimuths", "nan", "an azimuth in [-360, 360]"]),
+        Cli("render_empty_scene", {}, ["render", "", "--out", "{tmp}/out"],
+            ["argument scene", "''", "a scene name", "not an empty name"]),
+        Cli("truth_empty_scene", {}, ["truth", "", "--out", "{tmp}/out"],
+            ["argument scene", "''", "not an empty name"]),
+        Cli("run_empty_preset", {}, ["run", "--preset", "", "--dry-run"],
+            ["argument --preset", "''", "a preset name", "not an empty name"]),
+        Cli("tune_empty_preset", {}, [*tune, "--preset", ""],
+            ["argument --preset", "''", "not an empty name"]),
+        Cli("bench_empty_preset", {}, ["bench", "--preset", "", "--out", "{tmp}/out"],
+            ["argument --preset", "''", "not an empty name"]),
+        Cli("grade_empty_file", {}, ["grade", "", "--out", "{tmp}/g"],
+            ["argument file", "''", "a method name or a method file"]),
+        Cli("render_empty_view", scene(), R + ["--view", ""],
+            ["argument --view", "''", "a view name"]),
+        Cli("preset_empty_scene", {"p.toml": two.format('""')}, DRY,
+            [P, "scenes[0]", "''", "not an empty name"]),
     ]
 
 

@@ -167,3 +167,62 @@ def test_git_commit_is_only_the_packages_own_checkouts(tmp_path: Path) -> None:
     assert where.startswith(str(site)), where
     assert commit == "None", out.stdout
 
+
+# -- item 8: smaller -------------------------------------------------------------------------
+
+
+def test_a_scene_and_a_preset_with_a_utf8_bom_load(tmp_path: Path) -> None:
+    # Some editors write a byte-order mark first; tomllib called such a file malformed.
+    bom = b"\xef\xbb\xbf"
+    (tmp_path / "plain.toml").write_text(SINE_16)
+    (tmp_path / "bom.toml").write_bytes(bom + SINE_16.encode())
+    plain, marked = load_scene(tmp_path / "plain.toml"), load_scene(tmp_path / "bom.toml")
+    assert marked.views == plain.views and marked.heightfield == plain.heightfield
+    (tmp_path / "p.toml").write_bytes(bom + b'kind = "preset"\nscenes = ["bom.toml"]\n'
+                                      b'methods = ["pom"]\n')
+    assert load_preset(tmp_path / "p.toml").scenes == (str(tmp_path / "bom.toml"),)
+
+
+TUNE = ["--preset", "tiny.toml", "--target", "max=0.25", "--held-out-scenes", "--elevations",
+        "30", "--azimuths", "20", "--held-out-elevations", "27", "--held-out-azimuths", "25",
+        "--second-resolution", "0", "--size", "32", "--no-engines"]
+
+
+def test_tune_tunes_a_method_that_includes_a_file_of_its_folder(tmp_path: Path, capsys,
+                                                                monkeypatch) -> None:
+    # tune renders a rewritten copy of the method from a temporary folder: an include of
+    # the method's own folder was looked up there ("no file /tmp/pom-study-tune-.../
+    # helper.glsl"), and the errors named the copy. The copy now has the included files
+    # beside it, and a compile error names the user's file and its line.
+    from test_tune import _files
+
+    from study.cli import main
+
+    _files(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    steep = (REPO / "pom_gl/shaders/methods/steep.glsl").read_text()
+    mine = steep.replace('#include "shadow.glsl"\n', '#include "shadow.glsl"\n'
+                         '#include "lib/helper.glsl"\n').replace(
+        "return rayPoint(uv, delta, r.dBelow);", "return helperPoint(uv, delta, r.dBelow);")
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "helper.glsl").write_text(
+        "vec3 helperPoint(vec2 uv, vec2 delta, float d) { return rayPoint(uv, delta, d); }\n")
+    (tmp_path / "mine.glsl").write_text(mine)
+    cache = ["--cache-dir", str(tmp_path / "cache")]
+    assert main(["tune", "--method", str(tmp_path / "mine.glsl"), *TUNE, *cache,
+                 "--out", str(tmp_path / "out")]) == 0, capsys.readouterr().err
+    assert (tmp_path / "out" / "schedule.json").is_file()
+    capsys.readouterr()
+
+    line = next(i for i, ln in enumerate(mine.splitlines(), 1) if "helperPoint(" in ln)
+    (tmp_path / "broken.glsl").write_text(mine.replace("r.dBelow);", "r.dBelow) + ;"))
+    assert main(["tune", "--method", str(tmp_path / "broken.glsl"), *TUNE, *cache,
+                 "--out", str(tmp_path / "out2")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("pom-study: error:") == 1, err
+    assert f"{tmp_path / 'broken.glsl'}:{line}:" in err and "pom-study-tune" not in err, err
+    (tmp_path / "lib" / "helper.glsl").write_text("vec3 helperPoint( {\n")
+    assert main(["tune", "--method", str(tmp_path / "mine.glsl"), *TUNE, *cache,
+                 "--out", str(tmp_path / "out3")]) == 1
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'lib' / 'helper.glsl'}:1" in err and "pom-study-tune" not in err, err

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from study.cli.options import elevation, int_in, positive_float
+from study.cli.options import METHOD, PRESET, SCENE, elevation, int_in, positive_float
 
 HELP = ("run time against error: fetches, frame time and error per method and "
         "step count on a preset's scenes; renders/s at 512^2, truth s/view, the study's "
@@ -14,11 +14,12 @@ HELP = ("run time against error: fetches, frame time and error per method and "
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default="quick", help="preset whose scenes are benchmarked")
-    p.add_argument("--scenes", nargs="+", default=None,
+    p.add_argument("--preset", default="quick", type=PRESET,
+                   help="preset whose scenes are benchmarked")
+    p.add_argument("--scenes", nargs="+", default=None, type=SCENE,
                    help="restrict to these scenes of the preset, or run scene files "
                         "(FILE.toml) with the preset's settings")
-    p.add_argument("--methods", nargs="+", default=None,
+    p.add_argument("--methods", nargs="+", default=None, type=METHOD,
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
                    help="step counts (default: the preset's)")
@@ -74,7 +75,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "issue 19), or skipped; --no-study-timing skips it too")
     p.add_argument("--full-sample", type=int_in(1), default=2,
                    help="settings per scene the full-preset estimate runs")
-    p.add_argument("--study-preset", default=None,
+    p.add_argument("--study-preset", default=None, type=PRESET,
                    help="preset timed cold and warm (default: --preset)")
     p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
     p.add_argument("--figures", default=None,

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+from study.cli.options import METHOD
+
 HELP = ("grade a parallax method (a .glsl file or a built-in name) against the "
         "truth on a fixed suite: points per criterion, total, HTML feedback")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", help="the method: a .glsl file (docs/assignment.md) or a built-in name")
+    p.add_argument("file", type=METHOD,
+                   help="the method: a .glsl file (docs/assignment.md) or a built-in name")
     p.add_argument("--out", default=None,
                    help="folder of the feedback page (default: results/grade/<name> for a built-in, results/grade/<file stem>-<hash of its path> for a file)")
     p.add_argument("--json", action="store_true",

@@ -59,3 +59,35 @@ def elevation(text: str) -> float:
     if value > 90:
         raise argparse.ArgumentTypeError(f"{text}: expected an elevation in (0, 90] degrees")
     return value
+
+
+def azimuth(text: str) -> float:
+    """An argparse type: a view azimuth in degrees, a finite number in [-360, 360] (a scene's
+    ``azimuth``; study.core.scene.VIEW_KEYS)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number") from None
+    if not -360.0 <= value <= 360.0:  # NaN and Inf too
+        raise argparse.ArgumentTypeError(f"{text}: expected an azimuth in [-360, 360] degrees")
+    return value
+
+
+def named(what: str) -> Callable[[str], str]:
+    """An argparse type: a name or path that is not empty (an empty path is the current
+    folder, which once read as ``.: cannot read``); ``what`` says what is expected."""
+
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {what}, not an empty name")
+        return text
+
+    parse.__name__ = "name"
+    return parse
+
+
+SCENE = named("a scene name (study/data/scenes/) or a scene file (FILE.toml)")
+PRESET = named("a preset name (study/data/scenes/) or a preset file (FILE.toml)")
+METHOD = named("a method name or a method file (FILE.glsl)")
+VIEW = named("a view name of the scene")
+LIGHT = named("a light name of the scene")

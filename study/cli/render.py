@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import argparse
 
+from study.cli.options import LIGHT, METHOD, SCENE, VIEW
+
 HELP = ("render one view of a scene with one parallax method (pom_gl)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", help="scene name in study/data/scenes/ or a path")
-    p.add_argument("--view", default=None, help="view name (default: the scene's first)")
-    p.add_argument("--light", default=None, help="light name (default: the scene's first)")
-    p.add_argument("--method", default="pom", help="method name, or a path to a .glsl file")
+    p.add_argument("scene", type=SCENE, help="scene name in study/data/scenes/ or a path")
+    p.add_argument("--view", default=None, type=VIEW, help="view name (default: the scene's first)")
+    p.add_argument("--light", default=None, type=LIGHT,
+                   help="light name (default: the scene's first)")
+    p.add_argument("--method", default="pom", type=METHOD,
+                   help="method name, or a path to a .glsl file")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a method parameter (repeatable)")
     p.add_argument("--out", required=True, help="output folder")

@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import argparse
 
-from study.cli.options import int_in
+from study.cli.options import METHOD, PRESET, SCENE, int_in
 
 HELP = ("sweep scenes x views x lights x methods x steps; write table and report")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default="quick", help="preset name in study/data/scenes/ or a path")
-    p.add_argument("--scenes", nargs="+", default=None,
+    p.add_argument("--preset", default="quick", type=PRESET,
+                   help="preset name in study/data/scenes/ or a path")
+    p.add_argument("--scenes", nargs="+", default=None, type=SCENE,
                    help="restrict to these scenes of the preset, or run scene files "
                         "(FILE.toml) with the preset's settings")
-    p.add_argument("--methods", nargs="+", default=None, help="restrict to these methods")
+    p.add_argument("--methods", nargs="+", default=None, type=METHOD,
+                   help="restrict to these methods")
     p.add_argument("--steps", nargs="+", type=int_in(1), default=None,
                    help="override the step counts")
     p.add_argument("--results", default="results", help="results root; writes <root>/<preset>/")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from study.cli.options import positive_float
+from study.cli.options import METHOD, positive_float
 
 HELP = ("numerical stress test: every method at grazing views (to 0.5 deg), "
         "depth scales 0.001..0.5, steps 1..4096, maps 1x1..4096^2 (8/16-bit, float, "
@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a subset of the cases (under a minute; the test suite runs it)")
     p.add_argument("--out", default="results/stress", help="where stress.csv and run.json go")
-    p.add_argument("--methods", nargs="+", default=None,
+    p.add_argument("--methods", nargs="+", default=None, type=METHOD,
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--families", nargs="+", default=None,
                    help="only these case families: angles depth steps maps uv_offset precision")

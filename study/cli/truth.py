@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import argparse
 
-from study.cli.options import int_in
+from study.cli.options import LIGHT, SCENE, VIEW, int_in
 
 HELP = ("ray trace the ground-truth buffers of one view (Mitsuba)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", help="scene name in study/data/scenes/ or a path")
-    p.add_argument("--view", default=None, help="view name (default: the scene's first)")
-    p.add_argument("--light", default=None, help="light name (default: the scene's first)")
+    p.add_argument("scene", type=SCENE, help="scene name in study/data/scenes/ or a path")
+    p.add_argument("--view", default=None, type=VIEW, help="view name (default: the scene's first)")
+    p.add_argument("--light", default=None, type=LIGHT,
+                   help="light name (default: the scene's first)")
     p.add_argument("--spp", type=int_in(1, 4096), default=16,
                    help="samples per pixel of the shaded image")
     p.add_argument("--mesh-refine", type=int, choices=(1, 2, 4), default=2,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from study.cli.options import elevation, int_in
+from study.cli.options import METHOD, PRESET, SCENE, azimuth, elevation, int_in
 
 HELP = ("fit the cheapest step schedule of a method that meets an error target on every "
         "tuning setting (a table per elevation, the classic lerp, steps per texel crossed), "
@@ -15,28 +15,28 @@ HELP = ("fit the cheapest step schedule of a method that meets an error target o
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", default="pom",
+    p.add_argument("--method", default="pom", type=METHOD,
                    help="the method (a built-in name or a .glsl file) whose main parameter "
                         "(its step count) is tuned")
     p.add_argument("--target", default="p95=0.5",
                    help="the error target, KEY=LIMIT[,KEY=LIMIT]: p95, p99, max, mean (UV "
                         "error in texels), sil (silhouette 1 - IoU)")
-    p.add_argument("--preset", default="quick",
+    p.add_argument("--preset", default="quick", type=PRESET,
                    help="the preset whose scenes and settings (map and image size, truth "
                         "samples) are tuned on")
-    p.add_argument("--scenes", nargs="+", default=None,
+    p.add_argument("--scenes", nargs="+", default=None, type=SCENE,
                    help="tune on these scenes of the preset, or scene files (FILE.toml) "
                         "with the preset's settings")
-    p.add_argument("--held-out-scenes", nargs="*", default=["fbm", "stairs"],
+    p.add_argument("--held-out-scenes", nargs="*", default=["fbm", "stairs"], type=SCENE,
                    help="scenes (names or files) checked but never fitted on")
     p.add_argument("--elevations", nargs="+", type=elevation,
                    default=[90.0, 70.0, 50.0, 35.0, 25.0, 15.0],
                    help="view elevations (deg) fitted on")
-    p.add_argument("--azimuths", nargs="+", type=float, default=[30.0, 120.0],
+    p.add_argument("--azimuths", nargs="+", type=azimuth, default=[30.0, 120.0],
                    help="view azimuths (deg) fitted on")
     p.add_argument("--held-out-elevations", nargs="+", type=elevation,
                    default=[80.0, 60.0, 42.0, 30.0, 20.0], help="held-out view elevations")
-    p.add_argument("--held-out-azimuths", nargs="+", type=float, default=[75.0],
+    p.add_argument("--held-out-azimuths", nargs="+", type=azimuth, default=[75.0],
                    help="held-out view azimuths")
     p.add_argument("--second-resolution", type=int_in(0, 8192), default=None,
                    help="the map resolution of the held-out resolution check, 0 = none "

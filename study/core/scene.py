@@ -208,8 +208,10 @@ PHOTO_TEXTURES = ("brick", "gravel", "grass")
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
+    """A scene or preset file's table. UTF-8, with or without the byte-order mark some
+    editors write first (TOML itself has none: tomllib called it malformed)."""
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise SceneError(f"{path}: no such scene file") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -409,6 +411,9 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
 
 def scene_path(name_or_path: str | Path) -> Path:
     """A scene file by path, or by name in ``study/data/scenes/``."""
+    if not str(name_or_path).strip():  # Path("") is the current folder: ".: cannot read"
+        raise SceneError(f"{str(name_or_path)!r}: expected a scene name (study/data/scenes/) "
+                         "or a scene file (FILE.toml), not an empty name")
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         return p
@@ -585,7 +590,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
         try:
             resolved = scene_path(s).resolve()
         except SceneError as exc:
-            raise SceneError(f"{where}: scenes: {exc}") from None
+            raise SceneError(f"{where}: scenes[{i}]: {exc}") from None
         if resolved in files:
             j = files[resolved]
             raise SceneError(f"{where}: scenes[{i}] = {fmt_value(top['scenes'][i])}: the same "

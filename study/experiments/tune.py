@@ -295,6 +295,13 @@ def method_file_text(method: str, schedule: Schedule, comment: str = "") -> str:
     """A method file: ``method`` (a built-in name or a .glsl path) with its main parameter
     taken per pixel from ``schedule``'s ``parallaxSteps`` (a value > 0 of that parameter
     still fixes it, as in the base method). The rest of the base method is its own text."""
+    return _tuned_text(method, schedule, comment)[0]
+
+
+def _tuned_text(method: str, schedule: Schedule, comment: str = "") -> tuple[str, int, int]:
+    """(:func:`method_file_text`, the line of the tuned text where the base's body starts,
+    the base's line there): the body keeps its lines, so a line of the body in the tuned text
+    is a line of the base file (a compile error names the base's file and line)."""
     info = base_info(method)
     main = info.main_param
     text = info.path.read_text()
@@ -344,7 +351,7 @@ def method_file_text(method: str, schedule: Schedule, comment: str = "") -> str:
         "1.0 / heightTexelSize());\n"
         f"    return tunedBaseParallax(uv, viewTS, depthScale{entry[1]});\n"
         "}\n")
-    return header + body + wrapper
+    return header + body + wrapper, header.count("\n") + 1, n_head + 1
 
 
 def _lit(v: Any) -> str:
@@ -458,6 +465,34 @@ def build_plan(preset, scenes: list[str] | None, held_out_scenes: list[str] | No
 
 # -- renders -----------------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class _Origin:
+    """Where a tuned copy comes from: the base file, the copy's line where the base's body
+    starts and the base's line there, and the base's own included files (relative paths)."""
+
+    base: Path
+    line: int
+    base_line: int
+    includes: tuple[str, ...]
+
+
+def _own_includes(info) -> dict[str, str]:
+    """The files of a user's method's own folder that it includes (relative path -> text);
+    none for a built-in, whose includes are the library's."""
+    from pom_gl.glsl import shader_root
+
+    base = info.path
+    if base is None or base.resolve().is_relative_to(shader_root().resolve()):
+        return {}
+    folder = base.parent
+    out = {}
+    for p in info.sources:
+        if p != base and p.is_relative_to(folder) and p.suffix == ".glsl" and \
+                not p.resolve().is_relative_to(shader_root().resolve()):
+            out[str(p.relative_to(folder))] = p.read_text()
+    return out
+
+
 class Renders:
     """Renders of method files on tune settings, each scored against the setting's truth
     and cached (kind ``tune``) under the setting, the file's text and the parameters.
@@ -470,29 +505,76 @@ class Renders:
         self.rendered = 0
         self.cached = 0
         self._files: dict[str, Path] = {}
+        self._origins: dict[Path, _Origin] = {}
 
     def file(self, name: str, text: str) -> Path:
         """``text`` as a method file ``name.glsl`` (content-addressed in the run's folder)."""
-        sha = hashlib.sha256(text.encode()).hexdigest()
+        return self._place(name, text, {})
+
+    def method(self, method: str, schedule: Schedule, comment: str = "") -> Path:
+        """``method`` with ``schedule`` (:func:`method_file_text`) as a file of the run's
+        folder, beside copies of the files of the base's own folder that it includes, so its
+        ``#include`` lines find what they find beside the base; a compile error or refusal in
+        the copy names the base's file and line (:meth:`row`)."""
+        text, line, base_line = _tuned_text(method, schedule, comment)
+        info = base_info(method)
+        own = _own_includes(info)
+        path = self._place(f"tuned_{Path(method).stem}", text, own)
+        self._origins[path] = _Origin(info.path, line, base_line, tuple(own))
+        return path
+
+    def _place(self, name: str, text: str, own: dict[str, str]) -> Path:
+        sha = hashlib.sha256(json.dumps([text, own], sort_keys=True).encode()).hexdigest()
         if sha not in self._files:
             path = self.folder / sha[:16] / f"{name}.glsl"
+            for rel, included in own.items():
+                (path.parent / rel).parent.mkdir(parents=True, exist_ok=True)
+                (path.parent / rel).write_text(included)
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
             self._files[sha] = path
         return self._files[sha]
 
+    def _named_as_the_base(self, path: Path, message: str) -> str:
+        """``message`` (about the copy ``path``) with the copy's files named as the base's:
+        a line of the base's body by the base's line, another by the copy's line."""
+        origin = self._origins.get(path)
+        if origin is None:
+            return message
+        base = origin.base
+        for rel in origin.includes:
+            message = message.replace(str(path.parent / rel), str(base.parent / rel))
+
+        def line(m: re.Match) -> str:
+            n = int(m.group(1))
+            if n >= origin.line:
+                return f"{base}:{n - origin.line + origin.base_line}"
+            return f"{base} (tune's header of its copy, line {n})"
+
+        message = re.sub(re.escape(str(path)) + r":(\d+)", line, message)
+        return message.replace(str(path), f"{base} (tune's copy)")
+
     def row(self, ts: TuneSetting, path: Path, params: dict[str, Any] | None = None
             ) -> dict[str, Any]:
         """The metrics (:data:`ROW_KEYS`) of the method file ``path`` on ``ts``."""
+        import pom_gl
+
         params = dict(params or {})
         inputs = {"setting": ts.setting, "method_text": path.read_text(), "params": params}
+        origin = self._origins.get(path)
+        if origin is not None and origin.includes:  # the base's own included files too
+            inputs["includes"] = {rel: (path.parent / rel).read_text()
+                                  for rel in origin.includes}
         key = self.cache.key("tune", inputs, TUNE_SOURCES)
         row = self.cache.load_json("tune", key, validate=_check_row)
         if row is not None:
             self.cached += 1
             return row
         truth = drive.truth_of(ts.setting, self.cache)
-        bufs, _ = drive.render_pom(ts.setting, str(path), params, self.cache)
+        try:
+            bufs, _ = drive.render_pom(ts.setting, str(path), params, self.cache)
+        except pom_gl.ShaderError as exc:
+            raise pom_gl.ShaderError(self._named_as_the_base(path, str(exc))) from None
         m = drive.score(ts.setting, truth, bufs, self.cache, image=False)
         row = {k: (None if m.get(k) is None or not math.isfinite(float(m[k]))
                    else float(m[k])) for k in ROW_KEYS}
@@ -656,7 +738,7 @@ HELD_OUT = ("views", "scenes", "resolution")
 def evaluate(renders: Renders, name: str, schedule: Schedule, method: str,
              settings: list[TuneSetting], target: Target, comment: str = "") -> Evaluated:
     """``schedule`` rendered as a method file on every setting."""
-    path = renders.file(f"tuned_{Path(method).stem}", method_file_text(method, schedule, comment))
+    path = renders.method(method, schedule, comment)
     rows = []
     for ts in settings:
         r = renders.row(ts, path)
@@ -755,8 +837,7 @@ def tune(method: str, target: Target, plan: Plan, cache: Cache, engines: bool = 
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="pom-study-tune-") as tmp:
         renders = Renders(cache, Path(tmp))
-        fixed = renders.file(f"tuned_{Path(method).stem}",
-                             method_file_text(method, Schedule("fixed", steps=(1,))))
+        fixed = renders.method(method, Schedule("fixed", steps=(1,)))
         needs, unreachable, per_setting = _fewest_per_setting(renders, plan, fixed, main,
                                                               target)
         log(f"tune: fewest steps found on {len(needs)} of {len(plan.fit)} fit settings "
@@ -877,7 +958,8 @@ def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) 
 
     target = parse_target(args.target)
     base_info(args.method)
-    out = output_dir(args.out or f"results/tune/{Path(args.method).stem}", "--out")
+    out = output_dir(f"results/tune/{Path(args.method).stem}" if args.out is None else args.out,
+                     "--out")  # an empty --out is refused there, not taken for the default
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     preset = load_preset(args.preset)
     grid = preset.view_grid
