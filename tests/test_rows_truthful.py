@@ -183,6 +183,26 @@ def test_a_scene_and_a_preset_with_a_utf8_bom_load(tmp_path: Path) -> None:
     assert load_preset(tmp_path / "p.toml").scenes == (str(tmp_path / "bom.toml"),)
 
 
+@pytest.mark.parametrize("argv", [["cache", "info"], ["run", "--dry-run", "--preset", "quick"],
+                                  ["run", "--help"]], ids=lambda a: "_".join(a[:2]))
+def test_a_closed_stdout_ends_quietly(tmp_path: Path, argv: list[str]) -> None:
+    # `pom-study cache info | head -1`: the reader goes away, the next write fails with
+    # EPIPE. That ended in "pom-study: error: [Errno 32] Broken pipe" and status 1. The
+    # read end is closed before the command starts, so its first write fails, every time.
+    Cache(tmp_path / "cache").save_arrays("heightfield", "ab" * 16, {"a": np.ones(3)})
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run([sys.executable, "-m", "study.cli", *argv, "--cache-dir",
+                               str(tmp_path / "cache")], stdout=write, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path, timeout=120,
+                              env={**os.environ, "PYTHONPATH": str(REPO)})
+    finally:
+        os.close(write)
+    assert done.stderr == "", done.stderr
+    assert done.returncode in (0, 141), done.returncode
+
+
 TUNE = ["--preset", "tiny.toml", "--target", "max=0.25", "--held-out-scenes", "--elevations",
         "30", "--azimuths", "20", "--held-out-elevations", "27", "--held-out-azimuths", "25",
         "--second-resolution", "0", "--size", "32", "--no-engines"]

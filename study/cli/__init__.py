@@ -86,22 +86,67 @@ def _is_shader_error(exc: BaseException) -> bool:
     return pom_gl is not None and isinstance(exc, pom_gl.ShaderError)
 
 
+EXIT_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a writer whose reader went away
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, or an argument error: its text may meet a closed pipe
+        code = done.code if isinstance(done.code, int) else 0 if done.code is None else 2
+        return _flushed(code)
     return guarded(args.handler, args)
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader has gone (``pom-study cache info | head -1``):
+    poll reports an error on the pipe's write end then."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poll.poll(0))
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _silence_stdout() -> int:
+    """Point stdout at /dev/null (what is left in its buffer cannot reach a closed pipe, and
+    the interpreter's last flush would print a traceback); the exit status of a closed pipe."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+    return EXIT_PIPE
+
+
+def _flushed(code: int) -> int:
+    """``code``, once stdout is flushed; a reader that went away ends the command quietly."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return _silence_stdout()
+    return code
 
 
 def guarded(fn, *args) -> int:
     """Run ``fn(*args)`` as a command: its return value is the exit status; a user error
     becomes its one line on stderr and status 1; a bug keeps its traceback (as does every
-    error with POM_STUDY_DEBUG set). The verbs and the developer tools in tools/ share it."""
+    error with POM_STUDY_DEBUG set). A closed stdout (``| head -1``) ends it quietly with
+    status 141, as a shell reports SIGPIPE. The verbs and the developer tools in tools/ share
+    it."""
     try:
-        return int(fn(*args) or 0)
+        return _flushed(int(fn(*args) or 0))
     except KeyboardInterrupt:
         print("pom-study: interrupted; cached work is kept, rerun to resume", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - user errors become one line, bugs re-raise
+        if isinstance(exc, BrokenPipeError) and _stdout_closed():
+            return _silence_stdout()  # its reader stopped reading: not an error of ours
         line = error_line(exc)
         if line is None or os.environ.get("POM_STUDY_DEBUG"):
             raise
