@@ -69,6 +69,13 @@ def truncated_png(path: Path) -> None:
         f.truncate(120)
 
 
+def truncated_exr(path: Path) -> None:
+    """A 64 x 64 EXR cut after its first chunks: OpenEXR prints its own lines reading it."""
+    exr(path, np.random.default_rng(0).random((64, 64)))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
 def with_nan(path: Path) -> None:
     a = np.full((4, 4), 0.5, np.float32)
     a[1, 2] = np.nan
@@ -742,6 +749,9 @@ def rows_cases() -> list[Cli]:
             ["argument --view", "''", "a view name"]),
         Cli("preset_empty_scene", {"p.toml": two.format('""')}, DRY,
             [P, "scenes[0]", "''", "not an empty name"]),
+        Cli("scene_truncated_exr",
+            {"t.exr": truncated_exr, "s.toml": scene_with_file("t.exr")}, R,
+            [S, "{tmp}/t.exr", "not a readable EXR", "corrupt"]),
     ]
 
 

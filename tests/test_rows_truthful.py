@@ -171,6 +171,30 @@ def test_git_commit_is_only_the_packages_own_checkouts(tmp_path: Path) -> None:
 # -- item 8: smaller -------------------------------------------------------------------------
 
 
+def test_a_truncated_exr_is_one_line_and_openexr_prints_nothing(tmp_path: Path, capfd) -> None:
+    # OpenEXR writes its own warnings to the process's stdout and stderr (file descriptors,
+    # past Python's sys.stdout): a truncated map printed two OpenEXR lines beside the
+    # pom-study error, which said only "file has 0 parts". Now the error holds the reason.
+    from test_bad_inputs import truncated_exr
+
+    from study.core.heightfield import HeightfieldError, load_image
+
+    path = tmp_path / "t.exr"
+    truncated_exr(path)
+    capfd.readouterr()
+    with pytest.raises(HeightfieldError) as err:
+        load_image(path)
+    out, errs = capfd.readouterr()
+    assert (out, errs) == ("", ""), (out, errs)
+    assert str(path) in str(err.value) and "corrupt" in str(err.value), err.value
+    # a whole EXR still loads, and prints nothing either
+    from test_bad_inputs import exr
+
+    exr(path, np.full((4, 4), 0.25, np.float32))
+    assert np.allclose(load_image(path), 0.25)
+    assert capfd.readouterr() == ("", "")
+
+
 def test_a_scene_and_a_preset_with_a_utf8_bom_load(tmp_path: Path) -> None:
     # Some editors write a byte-order mark first; tomllib called such a file malformed.
     bom = b"\xef\xbb\xbf"

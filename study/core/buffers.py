@@ -101,13 +101,13 @@ def save(path: str | Path, buffers: dict[str, np.ndarray], meta: dict[str, Any])
 
 def load(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read an EXR written by :func:`save` and its sidecar."""
-    import OpenEXR
+    from study.core.heightfield import open_exr
 
     path = Path(path).with_suffix(".exr")
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such buffers file")
     try:
-        chans = OpenEXR.File(str(path), separate_channels=True).channels()
+        chans = open_exr(path, separate_channels=True).channels()
     except Exception as exc:  # noqa: BLE001
         raise BufferError(f"{path}: not a readable EXR ({exc})") from exc
     buffers: dict[str, np.ndarray] = {}

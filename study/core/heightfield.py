@@ -61,9 +61,14 @@ key they come from.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import io
 import math
-from collections.abc import Callable, Mapping
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -721,15 +726,60 @@ def _read_raster(path: Path) -> np.ndarray:
     return pixels
 
 
-def _read_exr_channels(path: Path) -> dict[str, np.ndarray]:
-    """{name: (H, W) pixels} of an EXR, top row first, after a header-only size check."""
+@contextlib.contextmanager
+def _output_kept() -> Iterator[Callable[[], str]]:
+    """Catch what C code writes to file descriptors 1 and 2 meanwhile (OpenEXR prints its
+    own warnings there, to stdout and to stderr: lines no pom-study error would explain);
+    yields a function that returns it, so that one pom-study line says what went wrong."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    said = io.StringIO()  # the bindings print through Python's sys.stdout, the library to fds
+
+    def text() -> str:
+        kept.seek(0)
+        return said.getvalue() + kept.read().decode(errors="replace")
+
+    with tempfile.TemporaryFile() as kept, contextlib.redirect_stdout(said), \
+            contextlib.redirect_stderr(said):
+        for fd in saved:
+            os.dup2(kept.fileno(), fd)
+        try:
+            yield text
+        finally:
+            for fd, copy in saved.items():
+                os.dup2(copy, fd)
+                os.close(copy)
+
+
+def open_exr(path: Path, **options: Any):
+    """``OpenEXR.File(path, **options)`` with OpenEXR's own output held back: on a
+    failure they become the message of the :class:`ValueError` raised (a truncated file:
+    "... found corrupt leader ..."), on success they are passed on to stderr. Callers name
+    the file and what it was for."""
     import OpenEXR
 
+    with _output_kept() as said:
+        try:
+            f = OpenEXR.File(str(path), **options)
+            if not options.get("header_only"):
+                f.channels()  # the pixels are read here: a truncated file fails here
+        except Exception as exc:  # noqa: BLE001 - any decoder failure is a bad file
+            text = " ".join(said().replace("Warning: ", "").split()) or str(exc)
+            raise ValueError(text) from exc
+        printed = said()
+    if printed:
+        sys.stderr.write(printed)
+    return f
+
+
+def _read_exr_channels(path: Path) -> dict[str, np.ndarray]:
+    """{name: (H, W) pixels} of an EXR, top row first, after a header-only size check."""
     try:
-        header = OpenEXR.File(str(path), header_only=True).header()
+        header = open_exr(path, header_only=True).header()
         (xmin, ymin), (xmax, ymax) = header["dataWindow"]
         _check_size(path, int(xmax - xmin + 1), int(ymax - ymin + 1))
-        channels = OpenEXR.File(str(path), separate_channels=True).channels()
+        channels = open_exr(path, separate_channels=True).channels()
         return {name: np.asarray(ch.pixels) for name, ch in channels.items()}
     except HeightfieldError:
         raise
