@@ -298,10 +298,11 @@ def method_file_text(method: str, schedule: Schedule, comment: str = "") -> str:
     return _tuned_text(method, schedule, comment)[0]
 
 
-def _tuned_text(method: str, schedule: Schedule, comment: str = "") -> tuple[str, int, int]:
-    """(:func:`method_file_text`, the line of the tuned text where the base's body starts,
-    the base's line there): the body keeps its lines, so a line of the body in the tuned text
-    is a line of the base file (a compile error names the base's file and line)."""
+def _tuned_text(method: str, schedule: Schedule, comment: str = ""
+                ) -> tuple[str, int, int, int]:
+    """(:func:`method_file_text`, the lines of the tuned text where the base's body starts
+    and ends, the base's line at its start): the body keeps its lines, so a line of the body
+    in the tuned text is a line of the base file (a compile error names the base's line)."""
     info = base_info(method)
     main = info.main_param
     text = info.path.read_text()
@@ -351,7 +352,8 @@ def _tuned_text(method: str, schedule: Schedule, comment: str = "") -> tuple[str
         "1.0 / heightTexelSize());\n"
         f"    return tunedBaseParallax(uv, viewTS, depthScale{entry[1]});\n"
         "}\n")
-    return header + body + wrapper, header.count("\n") + 1, n_head + 1
+    start = header.count("\n") + 1
+    return header + body + wrapper, start, start + body.count("\n") - 1, n_head + 1
 
 
 def _lit(v: Any) -> str:
@@ -467,11 +469,13 @@ def build_plan(preset, scenes: list[str] | None, held_out_scenes: list[str] | No
 
 @dataclass(frozen=True)
 class _Origin:
-    """Where a tuned copy comes from: the base file, the copy's line where the base's body
-    starts and the base's line there, and the base's own included files (relative paths)."""
+    """Where a tuned copy comes from: the base file, the copy's lines where the base's body
+    starts and ends and the base's line at its start, and the base's own included files
+    (relative paths)."""
 
     base: Path
     line: int
+    last_line: int
     base_line: int
     includes: tuple[str, ...]
 
@@ -516,11 +520,11 @@ class Renders:
         folder, beside copies of the files of the base's own folder that it includes, so its
         ``#include`` lines find what they find beside the base; a compile error or refusal in
         the copy names the base's file and line (:meth:`row`)."""
-        text, line, base_line = _tuned_text(method, schedule, comment)
+        text, line, last_line, base_line = _tuned_text(method, schedule, comment)
         info = base_info(method)
         own = _own_includes(info)
         path = self._place(f"tuned_{Path(method).stem}", text, own)
-        self._origins[path] = _Origin(info.path, line, base_line, tuple(own))
+        self._origins[path] = _Origin(info.path, line, last_line, base_line, tuple(own))
         return path
 
     def _place(self, name: str, text: str, own: dict[str, str]) -> Path:
@@ -547,9 +551,9 @@ class Renders:
 
         def line(m: re.Match) -> str:
             n = int(m.group(1))
-            if n >= origin.line:
+            if origin.line <= n <= origin.last_line:
                 return f"{base}:{n - origin.line + origin.base_line}"
-            return f"{base} (tune's header of its copy, line {n})"
+            return f"{base} (tune's own lines of its copy, line {n})"
 
         message = re.sub(re.escape(str(path)) + r":(\d+)", line, message)
         return message.replace(str(path), f"{base} (tune's copy)")
