@@ -69,6 +69,13 @@ def truncated_png(path: Path) -> None:
         f.truncate(120)
 
 
+def truncated_exr(path: Path) -> None:
+    """A 64 x 64 EXR cut after its first chunks: OpenEXR prints its own lines reading it."""
+    exr(path, np.random.default_rng(0).random((64, 64)))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
 def with_nan(path: Path) -> None:
     a = np.full((4, 4), 0.5, np.float32)
     a[1, 2] = np.nan
@@ -695,6 +702,59 @@ def param_cases() -> list[Cli]:
     ]
 
 
+def rows_cases() -> list[Cli]:
+    """Issue 30, items 6 and 8: what a row records is what ran, and one line names the bad
+    option, key or file (the rest of these items: tests/test_rows_truthful.py)."""
+    over = {"m.glsl": "uniform int steps = 99999;\n" + INTERFACE}
+    declared = {"m.glsl": "// Parameters:\n//   bias  2.0  a bias (clamped to [0, 1])\n"
+                          "uniform float bias = 2.0;\n" + INTERFACE}
+    two = 'kind = "preset"\nscenes = [{}]\nmethods = ["pom"]\nsteps = [2]\n'
+    tune = ["tune", "--out", "{tmp}/o", "--cache-dir", "{tmp}/cache"]
+    return [
+        Cli("method_default_over_range", scene() | over, R + ["--method", "{tmp}/m.glsl"],
+            ["{tmp}/m.glsl", "'steps' has default 99999", "[1, 1024]"]),
+        Cli("method_default_outside_declared_range", preset() | declared,
+            DRY + ["--methods", "{tmp}/m.glsl"],
+            ["{tmp}/m.glsl", "'bias' has default 2.0", "[0, 1]"]),
+        Cli("scene_patch_size_1e-20", {"s.toml": "patch_size = 1e-20\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 1e-20", "[1e-06, 10000]"]),
+        Cli("scene_patch_size_1e-300", {"s.toml": "patch_size = 1e-300\n" + GOOD_SCENE}, R,
+            [S, "patch_size = 1e-300", "[1e-06, 10000]"]),
+        Cli("preset_same_scene_two_spellings",
+            {"s.toml": GOOD_SCENE, "p.toml": two.format('"s.toml", "./s.toml"')}, DRY,
+            [P, 'scenes[1] = "./s.toml"', 'the same file as scenes[0] = "s.toml"']),
+        Cli("preset_same_scene_through_dotdot",
+            {"s.toml": GOOD_SCENE, "sub/x": "x\n",
+             "p.toml": two.format('"{tmp}/s.toml", "sub/../s.toml"')}, DRY,
+            [P, 'scenes[1] = "sub/../s.toml"', "the same file as scenes[0]"]),
+        Cli("tune_out_empty", {}, ["tune", "--out", "", "--cache-dir", "{tmp}/cache"],
+            ["--out ''", "expected a folder name"]),
+        Cli("tune_held_out_azimuth_inf", {}, [*tune, "--held-out-azimuths", "inf"],
+            ["argument --held-out-azimuths", "inf", "an azimuth in [-360, 360]"]),
+        Cli("tune_azimuth_nan", {}, [*tune, "--azimuths", "nan"],
+            ["argument --azimuths", "nan", "an azimuth in [-360, 360]"]),
+        Cli("render_empty_scene", {}, ["render", "", "--out", "{tmp}/out"],
+            ["argument scene", "''", "a scene name", "not an empty name"]),
+        Cli("truth_empty_scene", {}, ["truth", "", "--out", "{tmp}/out"],
+            ["argument scene", "''", "not an empty name"]),
+        Cli("run_empty_preset", {}, ["run", "--preset", "", "--dry-run"],
+            ["argument --preset", "''", "a preset name", "not an empty name"]),
+        Cli("tune_empty_preset", {}, [*tune, "--preset", ""],
+            ["argument --preset", "''", "not an empty name"]),
+        Cli("bench_empty_preset", {}, ["bench", "--preset", "", "--out", "{tmp}/out"],
+            ["argument --preset", "''", "not an empty name"]),
+        Cli("grade_empty_file", {}, ["grade", "", "--out", "{tmp}/g"],
+            ["argument file", "''", "a method name or a method file"]),
+        Cli("render_empty_view", scene(), R + ["--view", ""],
+            ["argument --view", "''", "a view name"]),
+        Cli("preset_empty_scene", {"p.toml": two.format('""')}, DRY,
+            [P, "scenes[0]", "''", "not an empty name"]),
+        Cli("scene_truncated_exr",
+            {"t.exr": truncated_exr, "s.toml": scene_with_file("t.exr")}, R,
+            [S, "{tmp}/t.exr", "not a readable EXR", "corrupt"]),
+    ]
+
+
 def output_cases() -> list[Cli]:
     """Item 7 (folders): an output path that is a file, under a file, or empty."""
     f = {"afile": _file}
@@ -1242,10 +1302,9 @@ def writes_cases() -> list[Cli]:
     ]
 
 
-CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *output_cases(), *shader_cases(),
-                      *frame_cases(),
-                      *cache_and_env_cases(), *scene_cases(), *leftovers_cases(), *tune_cases(),
-                      *bench_cases(), *writes_cases()]
+CLI_BAD: list[Cli] = [*name_cases(), *param_cases(), *rows_cases(), *output_cases(),
+                      *shader_cases(), *frame_cases(), *cache_and_env_cases(), *scene_cases(),
+                      *leftovers_cases(), *tune_cases(), *bench_cases(), *writes_cases()]
 
 
 def test_the_whole_table_has_150_cases():
