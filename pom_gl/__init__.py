@@ -19,6 +19,11 @@ Public API::
         light_dir=None, irradiance=0.0, light_angular_radius=0.0 (degrees),
         shadows=None | "hard" | "soft", method_file=None, precision="f32" | "f16",
         lod_distance=None)
+    # the typed form, what the study calls: objects built once, then drawn
+    frame = pom_gl.FrameRequest.of(view, proj, eye, width, height, depth_scale, patch_size)
+    light = pom_gl.LightRequest.of(light_dir, irradiance, angular_radius, "hard")
+    buffers, stats = r.draw(hf, frame, light, "pom", {"steps": 32},
+                            pom_gl.RenderOptions(), pom_gl.QuadGeometry(volume=False))
     buffers, stats = r.render_mesh(vertices (N, 3), faces (M, 3), uv (N, 2),
                                    normals (N, 3), view, proj, eye, width, height)
 
@@ -52,10 +57,26 @@ from pom_gl.methods import (
     method_params,
     pom_max_steps,
 )
-from pom_gl.renderer import Heightfield, Renderer, bake_normal_map
+from pom_gl.renderer import (
+    FrameRequest,
+    Geometry,
+    Heightfield,
+    LightRequest,
+    QuadGeometry,
+    Renderer,
+    RenderOptions,
+    SurfaceGeometry,
+    bake_normal_map,
+)
 
 __all__ = [
+    "FrameRequest",
+    "Geometry",
     "Heightfield",
+    "LightRequest",
+    "QuadGeometry",
+    "RenderOptions",
+    "SurfaceGeometry",
     "MethodInfo",
     "MethodRefused",
     "ParamError",

@@ -307,6 +307,66 @@ class RenderOptions:
         return cls(precision, lod_distance, uv_offset, targets)
 
 
+@dataclass(frozen=True)
+class QuadGeometry:
+    """The patch: its top quad; with ``volume``, the height volume's four sides too, where
+    a ray entering through a side starts its search at the entry depth (docs/methods.md,
+    Side entry; only for a method that supports side entry, else the top quad alone)."""
+
+    volume: bool = False
+
+
+@dataclass(frozen=True)
+class SurfaceGeometry:
+    """A curved base mesh (docs/curved.md), per vertex (N rows): ``vertices`` (N, 3) world,
+    ``uv`` (N, 2), ``normals`` and ``tangents`` (N, 3) unit (the bitangent is ``N x T``),
+    ``uv_scale`` (N, 2) world length of one UV unit along T and B, ``curvature`` (N, 2)
+    normal curvature along T and B (1 / world units, convex > 0); ``faces`` (M, 3);
+    ``depth_unit``: world depth of unit depth per ``depth_scale``; ``uv_max``: the
+    surface's UV range is ``[0, uv_max]``. Build it with :meth:`of`, which checks it."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray
+    normals: np.ndarray
+    tangents: np.ndarray
+    uv_scale: np.ndarray
+    curvature: np.ndarray
+    depth_unit: float
+    uv_max: tuple[float, float] = (1.0, 1.0)
+
+    @classmethod
+    def of(cls, vertices, faces, uv, normals, tangents, uv_scale, depth_unit: float,
+           uv_max: tuple[float, float] = (1.0, 1.0), curvature=None) -> SurfaceGeometry:
+        """Checked: float32 arrays of matching (N, k) shapes, finite; faces (M, 3) inside
+        the vertex array; depth_unit finite and > 0; curvature None is 0."""
+        n = np.asarray(vertices).shape[0]
+        if curvature is None:
+            curvature = np.zeros((n, 2), dtype=np.float32)
+        named = {"vertices": (vertices, 3), "normals": (normals, 3), "tangents": (tangents, 3),
+                 "uv": (uv, 2), "uv_scale": (uv_scale, 2), "curvature": (curvature, 2)}
+        arrays = {}
+        for name, (a, w) in named.items():
+            a = np.ascontiguousarray(a, dtype=np.float32)
+            if a.shape != (n, w):
+                raise ValueError(f"{name} must be ({n}, {w}), got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} hold NaN or Inf")
+            arrays[name] = a
+        faces = np.ascontiguousarray(faces, dtype=np.uint32)
+        if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 1:
+            raise ValueError(f"faces must be (M, 3), got {faces.shape}")
+        if int(faces.max()) >= n:
+            raise ValueError("faces index past the vertex array")
+        if not (depth_unit > 0.0 and math.isfinite(depth_unit)):
+            raise ValueError(f"depth_unit must be finite and > 0, got {depth_unit}")
+        return cls(faces=faces, depth_unit=float(depth_unit),
+                   uv_max=(float(uv_max[0]), float(uv_max[1])), **arrays)
+
+
+Geometry = QuadGeometry | SurfaceGeometry
+
+
 def _buffers_of(rts: list[np.ndarray], patch_size: float) -> dict[str, np.ndarray]:
     """The buffers record from the four render targets (docs/conventions.md)."""
     rt0, rt1, rt2, rt3 = rts
@@ -519,8 +579,8 @@ class Renderer:
 
     # -- the patch pass -------------------------------------------------------------------
 
-    # Over 60 lines by its keyword signature and docstring (the public API every caller
-    # uses); the body is 30 lines of typed steps.
+    # Over 60 lines by its keyword signature and docstring (the public keyword API of tests
+    # and users); the body is four lines: the typed requests, then draw().
     def render(
         self,
         hf: Heightfield,
@@ -544,7 +604,6 @@ class Renderer:
         uv_offset: tuple[float, float] | None = None,
         targets: str = "f32",
         volume: bool = False,
-        _surface: _SurfaceMesh | None = None,
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Draw the patch quad with a parallax method; return (buffers, stats).
 
@@ -574,21 +633,31 @@ class Renderer:
         ((H, W) float32, the returned depth in [0, 1]), ``entry`` (``'volume'`` where the
         sides were drawn, else ``'quad'``).
         """
-        if method_file is not None:
-            method = Path(method_file)
-        frame = FrameRequest.of(view, proj, eye, width, height, depth_scale, patch_size)
-        light = LightRequest.of(light_dir, irradiance, light_angular_radius, shadows)
-        options = RenderOptions.of(precision, lod_distance, uv_offset, targets)
+        return self.draw(hf, *self._requests(
+            view, proj, eye, width, height, depth_scale, patch_size=patch_size, method=method,
+            params=params, light_dir=light_dir, irradiance=irradiance,
+            light_angular_radius=light_angular_radius, shadows=shadows,
+            method_file=method_file, precision=precision, lod_distance=lod_distance,
+            uv_offset=uv_offset, targets=targets), geometry=QuadGeometry(volume))
+
+    def draw(self, hf: Heightfield, frame: FrameRequest, light: LightRequest,
+             method: str | Path = "pom", params: dict[str, Any] | None = None,
+             options: RenderOptions | None = None, geometry: Geometry | None = None
+             ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Draw ``geometry`` (the patch's :class:`QuadGeometry`, the default, or a curved
+        :class:`SurfaceGeometry`) with a parallax method: the typed entry every caller of
+        the study uses; :meth:`render` and :meth:`render_surface` are its keyword forms,
+        whose docstrings say what each field means. Returns (buffers, stats)."""
+        options = options if options is not None else RenderOptions()
+        geometry = geometry if geometry is not None else QuadGeometry()
+        surface = self._resident(geometry) if isinstance(geometry, SurfaceGeometry) else None
         info = method_info(method)
         resolved = resolve_params(info, params)
-        if volume and _surface is not None:
-            raise ValueError("volume=True draws the patch's height volume; a curved surface "
-                             "has no volume mode (docs/curved.md)")
-        prog = self._method_program(method, surface=_surface is not None)
-        self._set_uniforms(prog, hf, frame, light, options, resolved, _surface)
-        self._bind_textures(prog, hf, frame, options, _surface)
-        draw, temporary = self._draw_call(prog, frame, _surface)
-        sides = volume and info.side_entry
+        prog = self._method_program(method, surface=surface is not None)
+        self._set_uniforms(prog, hf, frame, light, options, resolved, surface)
+        self._bind_textures(prog, hf, frame, options, surface)
+        draw, temporary = self._draw_call(prog, frame, surface)
+        sides = surface is None and geometry.volume and info.side_entry
         if sides:
             side_prog = self._method_program(method, side=True)
             self._set_uniforms(side_prog, hf, frame, light, options, resolved, None)
@@ -741,41 +810,22 @@ class Renderer:
 
     # -- the curved-surface pass (docs/curved.md) -----------------------------------------
 
-    def _surface_mesh(self, vertices, faces, uv, normals, tangents, uv_scale, curvature,
-                      depth_unit: float, uv_max: tuple[float, float]) -> _SurfaceMesh:
-        n = np.asarray(vertices).shape[0]
-        if curvature is None:
-            curvature = np.zeros((n, 2), dtype=np.float32)
-        arrays = [np.ascontiguousarray(a, dtype=np.float32)
-                  for a in (vertices, normals, tangents, uv, uv_scale, curvature)]
-        faces = np.ascontiguousarray(faces, dtype=np.uint32)
-        widths = (3, 3, 3, 2, 2, 2)
-        for name, a, w in zip(("vertices", "normals", "tangents", "uv", "uv_scale",
-                               "curvature"), arrays, widths, strict=True):
-            if a.shape != (n, w):
-                raise ValueError(f"{name} must be ({n}, {w}), got {a.shape}")
-            if not np.isfinite(a).all():
-                raise ValueError(f"{name} hold NaN or Inf")
-        if faces.ndim != 2 or faces.shape[1] != 3 or faces.shape[0] < 1:
-            raise ValueError(f"faces must be (M, 3), got {faces.shape}")
-        if int(faces.max()) >= n:
-            raise ValueError("faces index past the vertex array")
-        if not (depth_unit > 0.0 and math.isfinite(depth_unit)):
-            raise ValueError(f"depth_unit must be finite and > 0, got {depth_unit}")
-        uv_max = (float(uv_max[0]), float(uv_max[1]))
-        key = _hash_arrays(*arrays, faces) + repr((float(depth_unit), uv_max))
+    def _resident(self, g: SurfaceGeometry) -> _SurfaceMesh:
+        """The GPU copy of a curved base mesh: uploaded once, one surface kept resident."""
+        arrays = [g.vertices, g.normals, g.tangents, g.uv, g.uv_scale, g.curvature]
+        key = _hash_arrays(*arrays, g.faces) + repr((g.depth_unit, g.uv_max))
         if self._surface is not None and self._surface.key == key:
             return self._surface
         if self._surface is not None:  # keep one surface resident
             self._surface.release()
         names = ("in_position", "in_normal", "in_tangent", "in_uv", "in_uv_scale",
                  "in_curvature")
-        bufs = [(self.ctx.buffer(a.tobytes()), f"{w}f", name)
-                for a, w, name in zip(arrays, widths, names, strict=True)]
+        bufs = [(self.ctx.buffer(a.tobytes()), f"{a.shape[1]}f", name)
+                for a, name in zip(arrays, names, strict=True)]
         self._surface = _SurfaceMesh(key=key, buffers=bufs,
-                                     ibo=self.ctx.buffer(faces.tobytes()),
-                                     faces=int(faces.shape[0]), depth_unit=float(depth_unit),
-                                     uv_max=uv_max)
+                                     ibo=self.ctx.buffer(g.faces.tobytes()),
+                                     faces=int(g.faces.shape[0]), depth_unit=g.depth_unit,
+                                     uv_max=g.uv_max)
         return self._surface
 
     def render_surface(
@@ -815,12 +865,25 @@ class Renderer:
         (method, params, light, shadows, precision, ...); ``patch_size`` there only scales
         the stored ``t`` for f16 targets (default 1, world units).
         """
-        if "_surface" in options:
-            raise TypeError("render_surface() got an unexpected keyword argument '_surface'")
-        surf = self._surface_mesh(vertices, faces, uv, normals, tangents, uv_scale,
-                                  curvature, float(depth_unit), uv_max)
-        return self.render(hf, view, proj, eye, width, height, depth_scale=depth_scale,
-                           _surface=surf, **options)
+        if options.pop("volume", False):
+            raise ValueError("volume=True draws the patch's height volume; a curved surface "
+                             "has no volume mode (docs/curved.md)")
+        return self.draw(hf, *self._requests(view, proj, eye, width, height, depth_scale, **options),
+                         geometry=SurfaceGeometry.of(vertices, faces, uv, normals, tangents,
+                                                     uv_scale, depth_unit, uv_max, curvature))
+
+    @staticmethod
+    def _requests(view, proj, eye, width, height, depth_scale, *, patch_size: float = 1.0,
+                  method: str | Path = "pom", params: dict[str, Any] | None = None,
+                  light_dir=None, irradiance: float = 0.0, light_angular_radius: float = 0.0,
+                  shadows: str | None = None, method_file: str | Path | None = None,
+                  precision: str = "f32", lod_distance: float | None = None,
+                  uv_offset: tuple[float, float] | None = None, targets: str = "f32"):
+        """The positional arguments of :meth:`draw` from :meth:`render`'s keywords."""
+        return (FrameRequest.of(view, proj, eye, width, height, depth_scale, patch_size),
+                LightRequest.of(light_dir, irradiance, light_angular_radius, shadows),
+                Path(method_file) if method_file is not None else method, params,
+                RenderOptions.of(precision, lod_distance, uv_offset, targets))
 
     # -- the mesh pass (GL displacement reference) ----------------------------------------
 

@@ -135,3 +135,35 @@ def test_the_rule_catches_an_upward_import(tmp_path: Path):
     [(mod, names, _)] = imports(fake)
     assert [layer(t) for t in targets(mod, names)] == [LAYERS.index("report")]
     assert layer("study.core.cache") < LAYERS.index("report")
+
+
+# -- typed seams (docs/architecture.md, Seams) ----------------------------------------------
+
+KEYWORD_ENTRIES = ("render", "render_surface")  # pom_gl.Renderer's keyword forms
+
+
+def keyword_renders(path: Path) -> list[int]:
+    """Lines of ``x.render(...)`` / ``x.render_surface(...)`` calls, Renderer's keyword
+    forms (Mitsuba's ``mi.render`` aside): the study builds the typed requests and calls
+    ``Renderer.draw``."""
+    lines = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr in KEYWORD_ENTRIES
+                and not (isinstance(node.func.value, ast.Name) and node.func.value.id == "mi")):
+            lines.append(node.lineno)
+    return lines
+
+
+def test_the_study_draws_with_typed_requests():
+    found = [f"{p.relative_to(ROOT)}:{line}" for p in STUDY.values()
+             for line in keyword_renders(p)]
+    assert not found, f"keyword calls of Renderer.render from study/ (use drive.requests and " \
+                      f"Renderer.draw): {found}"
+
+
+def test_the_keyword_render_rule_can_fail(tmp_path: Path):
+    fake = tmp_path / "x.py"
+    fake.write_text("def f(r, hf, mi, scene):\n    mi.render(scene)\n"
+                    "    return r.render(hf, depth_scale=0.1)\n")
+    assert keyword_renders(fake) == [3]

@@ -134,6 +134,7 @@ def flat_patch_by_view_angle(
     pixels both cover), ``sil_false_px``, ``sil_hole_px`` (the patch's own edges).
     ``cache`` (a :class:`study.core.cache.Cache`) stores the patch's truths.
     """
+    from pom_gl import FrameRequest, LightRequest
     from study.core.scene import View
     from study.core.truth import render_truth
 
@@ -143,9 +144,9 @@ def flat_patch_by_view_angle(
         view = View(f"angle{angle:g}", elevation=90.0 - float(angle), azimuth=azimuth,
                     distance=distance, fov=fov, width=size, height=size)
         cam = view.camera(patch_size)
-        pom, _ = renderer.render(hf, *cam.patch_matrices(depth_scale, patch_size),
-                                 np.asarray(cam.eye), size, size, depth_scale=depth_scale,
-                                 patch_size=patch_size, method=method, params=params)
+        frame = FrameRequest.of(*cam.patch_matrices(depth_scale, patch_size),
+                                np.asarray(cam.eye), size, size, depth_scale, patch_size)
+        pom, _ = renderer.draw(hf, frame, LightRequest.of(None), method, params)
         truth = render_truth(depth, depth_scale, cam, patch_size=patch_size,
                              radiance=False, cache=cache).buffers
         m = metrics.compute(truth, pom, depth.shape, depth_scale, patch_size,

@@ -284,25 +284,23 @@ def renderer():
     return _RENDERER
 
 
-def gl_inputs(setting: Setting) -> dict[str, Any]:
-    """Matrices and light of a setting, in the form pom_gl takes."""
+def requests(setting: Setting):
+    """The one place a setting becomes what pom_gl draws: (:class:`pom_gl.FrameRequest`,
+    :class:`pom_gl.LightRequest`), the camera's matrices through the surface's, the light
+    and its shadow mode where the scene exercises shadows."""
+    from pom_gl import FrameRequest, LightRequest
+
     cam = setting.camera
     scene = setting.scene
     view, proj, s = scene.surface.gl_matrices(cam, scene.depth_scale, scene.patch_size)
+    frame = FrameRequest.of(view, proj, np.asarray(cam.eye), cam.width, cam.height,
+                            scene.depth_scale, s)
     light = setting.light
-    return {
-        "view": view,
-        "proj": proj,
-        "eye": np.asarray(cam.eye),
-        "width": cam.width,
-        "height": cam.height,
-        "depth_scale": setting.scene.depth_scale,
-        "patch_size": s,
-        "light_dir": None if light is None else light.direction(),
-        "irradiance": 0.0 if light is None else light.irradiance,
-        "light_angular_radius": 0.0 if light is None else light.angular_radius,
-        "shadows": None if not setting.shadows else ("soft" if light.angular_radius > 0 else "hard"),
-    }
+    if light is None:
+        return frame, LightRequest.of(None)
+    shadows = None if not setting.shadows else ("soft" if light.angular_radius > 0 else "hard")
+    return frame, LightRequest.of(light.direction(), light.irradiance, light.angular_radius,
+                                  shadows)
 
 
 AUX_SOURCES = CODE_SOURCES
@@ -353,10 +351,9 @@ def render_pom(
     for kind in r.aux_kinds(method, surface=setting.curved):
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
-    gl = gl_inputs(setting)
-    if volume:
-        gl["volume"] = True
-    return scene.surface.render(r, hf, surface_of(scene, cache), method, params, gl)
+    frame, light = requests(setting)
+    geometry = scene.surface.geometry(surface_of(scene, cache), volume)
+    return r.draw(hf, frame, light, method, params, geometry=geometry)
 
 
 def metric_options(setting: Setting, image: bool | None = None):
@@ -555,10 +552,10 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
         depth = depth_map(scene, cache)
         mesh = mesh_mod.build_mesh(depth, scene.depth_scale, scene.patch_size,
                                    refine=setting.mesh_refine, cache=cache)
-        g = gl_inputs(setting)
+        frame, _ = requests(setting)
         bufs, _ = renderer().render_mesh(
-            mesh.vertices, mesh.faces, mesh.uv, mesh.normals, g["view"], g["proj"], g["eye"],
-            g["width"], g["height"],
+            mesh.vertices, mesh.faces, mesh.uv, mesh.normals, frame.view, frame.proj,
+            frame.eye, frame.width, frame.height,
         )
         both = bufs["coverage"] & t.buffers["coverage"]
         err = metrics.uv_error_texels(bufs["uv"][both], t.buffers["uv"][both], depth.shape)

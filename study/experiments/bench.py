@@ -677,9 +677,9 @@ def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, n
 
     h, w = depth.shape
     ds = setting.scene.depth_scale
-    gl = drive.gl_inputs(setting)
-    uv0, view_ts, inside = ref.entry_points(gl["view"], gl["proj"], gl["eye"], gl["width"],
-                                            gl["height"], setting.scene.patch_size)
+    f, _ = drive.requests(setting)
+    uv0, view_ts, inside = ref.entry_points(f.view, f.proj, f.eye, f.width, f.height,
+                                            setting.scene.patch_size)
     idx = np.nonzero(inside)
     foot = ds / math.tan(math.radians(max(setting.view.elevation, 0.1))) * max(h, w)
     hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds,
@@ -844,6 +844,8 @@ def cone_convergence(preset, cache: Cache, texture: str = "gravel", resolution: 
     setting = replace(setting, scene=replace(setting.scene, depth_scale=float(depth_scale)))
     depth = drive.depth_map(setting.scene, cache)
     exact = exact_hits(setting, depth)
+    frame, light = drive.requests(setting)
+    geometry = setting.scene.surface.geometry(drive.surface_of(setting.scene, cache))
     runs = [("quadtree", None)] + [("relaxed_cone", v) for v in CONE_VARIANTS]
     rows = []
     for method, variant in runs:
@@ -853,9 +855,7 @@ def cone_convergence(preset, cache: Cache, texture: str = "gravel", resolution: 
             r.set_aux(hf, kind, drive.aux_map(depth, kind, cache) if variant is None
                       else _cone_variant(variant, depth))
         for n in steps:
-            bufs, _ = setting.scene.surface.render(r, hf, drive.surface_of(setting.scene, cache),
-                                                   method, {"steps": int(n)},
-                                                   drive.gl_inputs(setting))
+            bufs, _ = r.draw(hf, frame, light, method, {"steps": int(n)}, geometry=geometry)
             err = _errors_to_exact(bufs, exact, depth.shape)
             rows.append({"method": method, "cone_map": variant, "steps": int(n),
                          "texture": texture, "resolution": int(resolution),

@@ -584,6 +584,7 @@ def run_case(renderer, case: Case, maps: MapStore, methods: list[str],
              aux: AuxMaps | None = None) -> list[dict[str, Any]]:
     """Every method of a case: rows with the per-render checks and the common-pixel error
     used by the growth check."""
+    import pom_gl
     from study.core.camera import direction_from_angles
 
     depth = maps(case.map)
@@ -593,10 +594,13 @@ def run_case(renderer, case: Case, maps: MapStore, methods: list[str],
     geo = geometry(case, args)
     exact = exact_reference(sampled, case, geo)
     twin = case.twin()
-    light = dict(light_dir=direction_from_angles(case.light_elevation, LIGHT[1]),
-                 irradiance=3.0, shadows=case.shadows,
-                 light_angular_radius=1.0 if case.shadows == "soft" else 0.0)
+    frame = pom_gl.FrameRequest.of(args["view"], args["proj"], args["eye"], args["width"],
+                                   args["height"], case.depth_scale, case.patch_size)
+    light = pom_gl.LightRequest.of(direction_from_angles(case.light_elevation, LIGHT[1]), 3.0,
+                                   1.0 if case.shadows == "soft" else 0.0, case.shadows)
     offset = (case.uv_offset, case.uv_offset) if case.uv_offset else None
+    options = pom_gl.RenderOptions.of(case.heights, uv_offset=offset, targets=case.targets)
+    untranslated = pom_gl.RenderOptions.of(case.heights)  # the twin: float32, no offset
     base = {
         "family": case.family, "case": case.name, "map": case.map, "map_h": depth.shape[0],
         "map_w": depth.shape[1], "elevation": case.elevation, "azimuth": case.azimuth,
@@ -614,14 +618,11 @@ def run_case(renderer, case: Case, maps: MapStore, methods: list[str],
                          "note": skip} for steps, _ in jobs_of(method, case.steps))
             continue
         for steps, params in jobs_of(method, case.steps):
-            common = dict(depth_scale=case.depth_scale, patch_size=case.patch_size,
-                          method=method, params=params, precision=case.heights, **light,
-                          **args)
-            bufs, stats = renderer.render(hf, **common, uv_offset=offset, targets=case.targets)
+            bufs, stats = renderer.draw(hf, frame, light, method, params, options)
             row = {**base, "method": method, "steps": steps,
                    **check_render(bufs, stats, case, geo, depth.shape, exact)}
             if twin is not None:
-                tb, _ = renderer.render(hf, **common)
+                tb, _ = renderer.draw(hf, frame, light, method, params, untranslated)
                 row["drift_p95"], row["drift_max"], problem = _drift(bufs, tb, case,
                                                                      depth.shape)
                 if problem:

@@ -91,7 +91,7 @@ RUBRIC: tuple[Criterion, ...] = (
         "exactly plain texturing (the entry point's UV, depth 0, the same coverage). A method "
         "that moves anything here has a convention wrong (depth read as height, a constant "
         "offset).",
-        f"per pixel: 0 where the coverage differs from plain texturing's, else the lower "
+        f"per pixel: 0 where the coverage differs from that of plain texturing, else the lower "
         f"of two log scales, the UV's move (full at {FLAT_UV_TOL} texel, zero at "
         f"{FLAT_UV_ZERO:g}) and the returned depth (full at {FLAT_DEPTH_TOL}, zero at "
         f"{FLAT_DEPTH_ZERO}); points in proportion to the mean, full from 99.9%",
@@ -309,9 +309,9 @@ def _entry(setting: drive.Setting) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     depth_scale; 0 outside the patch) and whether it enters the patch from above."""
     from pom_gl import reference
 
-    g = drive.gl_inputs(setting)
-    uv0, view_ts, inside = reference.entry_points(g["view"], g["proj"], g["eye"], g["width"],
-                                                  g["height"], setting.scene.patch_size)
+    f, _ = drive.requests(setting)
+    uv0, view_ts, inside = reference.entry_points(f.view, f.proj, f.eye, f.width, f.height,
+                                                  setting.scene.patch_size)
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = view_ts[..., :2] / view_ts[..., 2:3] * setting.scene.depth_scale
     delta = np.where(inside[..., None], delta, 0.0)
@@ -446,10 +446,13 @@ def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | N
     the same on both, so n = 2 x (median fetches at 0.75 - median at 0.25). None where the
     view covers no pixel on both maps, or where the fetches do not grow with depth (an
     accelerated method, which jumps over a constant map)."""
+    import pom_gl
+
     r = drive.renderer()
     shape = drive.depth_map(setting.scene, cache).shape
-    gl = drive.gl_inputs(setting)
-    gl["shadows"] = None
+    frame, _ = drive.requests(setting)
+    no_light = pom_gl.LightRequest.of(None)
+    geometry = setting.scene.surface.geometry(drive.surface_of(setting.scene, cache))
     medians = []
     for level in LAYER_PROBE_DEPTHS:
         depth = np.full(shape, level, np.float32)
@@ -457,8 +460,7 @@ def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | N
         hf = r.heightfield(depth)
         for kind in r.aux_kinds(method, surface=setting.curved):
             r.set_aux(hf, kind, drive.aux_map(depth, kind, cache))
-        bufs, _ = setting.scene.surface.render(
-            r, hf, drive.surface_of(setting.scene, cache), method, {}, gl)
+        bufs, _ = r.draw(hf, frame, no_light, method, {}, geometry=geometry)
         cov = bufs["coverage"]
         if not cov.any():
             return None

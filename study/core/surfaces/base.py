@@ -50,7 +50,7 @@ class Surface(ABC):
 
     ``keys``: the ``[surface]`` keys it takes besides ``kind`` (a key two kinds share must
     be the same :class:`study.core.schema.Field`); ``curved``: drawn by
-    ``Renderer.render_surface`` from a :class:`Tessellation` (else by ``Renderer.render``,
+    ``Renderer.draw`` with a ``SurfaceGeometry`` from a :class:`Tessellation` (else with a ``QuadGeometry``,
     whose truth mesh :mod:`study.core.mesh` builds); ``tiling``: ``(tile_u, tile_v)``.
     """
 
@@ -107,10 +107,10 @@ class Surface(ABC):
         (:class:`study.core.camera.Camera`)."""
 
     @abstractmethod
-    def render(self, renderer: Any, hf: Any, tess: Tessellation | None, method: Any,
-               params: dict[str, Any], gl: dict[str, Any]) -> tuple[dict, dict]:
-        """Draw with ``renderer`` (:class:`pom_gl.Renderer`) through this surface's entry:
-        (buffers, stats). ``gl``: the matrices, light and size of the setting."""
+    def geometry(self, tess: Tessellation | None, volume: bool = False) -> Any:
+        """What pom_gl draws for this surface (a :data:`pom_gl.Geometry`): the patch's
+        quad (``volume``: with the height volume's sides) or the curved base mesh
+        ``tess``; ValueError for a volume of a surface that has none."""
 
 
 def known_kinds() -> tuple[str, ...]:
@@ -215,7 +215,7 @@ def grid_faces(n_a: int, n_b: int, drop_south: bool, drop_north: bool) -> np.nda
 @dataclass(frozen=True)
 class Parametric(Surface):
     """A closed parametric surface over ``(a, b)`` (module docstring), u periodic: drawn by
-    ``Renderer.render_surface``, its truth the tessellation displaced by pymeshlab.
+    ``Renderer.draw`` (a ``SurfaceGeometry``), its truth the tessellation displaced by pymeshlab.
 
     ``radius`` (world units); ``segments = (n_a, n_b)`` quads along u and v (None: two
     quads per texel, ``(2 tile_u W, 2 tile_v H)`` for a W x H map, so that a vertex lies on
@@ -276,12 +276,15 @@ class Parametric(Surface):
         near, far = camera.near_far((0.0, 0.0, 0.0), 0.5 * self.view_size(patch_size))
         return camera.view_matrix(), camera.projection_matrix(near, far), 1.0
 
-    def render(self, renderer: Any, hf: Any, tess: Tessellation | None, method: Any,
-               params: dict[str, Any], gl: dict[str, Any]) -> tuple[dict, dict]:
-        return renderer.render_surface(
-            hf, tess.vertices, tess.faces, tess.uv, tess.normals, tess.tangents,
-            tess.texel_scale, depth_unit=tess.depth_unit, uv_max=tess.tiling,
-            curvature=tess.curvature, method=method, params=params, **gl)
+    def geometry(self, tess: Tessellation | None, volume: bool = False) -> Any:
+        from pom_gl import SurfaceGeometry
+
+        if volume:
+            raise ValueError(f"a {self.kind} has no volume mode: the volume's sides are the "
+                             "patch's (docs/curved.md)")
+        return SurfaceGeometry.of(tess.vertices, tess.faces, tess.uv, tess.normals,
+                                  tess.tangents, tess.texel_scale, tess.depth_unit,
+                                  tess.tiling, tess.curvature)
 
     @abstractmethod
     def grid(self, aa: np.ndarray, bb: np.ndarray, cp: np.ndarray, sp: np.ndarray,
@@ -352,7 +355,7 @@ def make_surface(
     ``2 pi R * tile_v / tile_u``, square texels of a square map); ignored otherwise."""
     cls = surface_class(kind)
     if not issubclass(cls, Parametric):
-        raise ValueError(f"kind must be a curved one, got {kind!r} (drawn by Renderer.render)")
+        raise ValueError(f"kind must be a curved one, got {kind!r} (the patch is drawn as a QuadGeometry)")
     names = {f.name for f in dataclasses.fields(cls)}
     extra = {"height": height} if "height" in names else {}
     return cls(radius=radius, segments=tuple(segments), tiling=tuple(tiling), **extra).mesh(

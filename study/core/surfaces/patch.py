@@ -1,7 +1,7 @@
 """The flat patch (the default surface): the square ``[-S/2, S/2]^2`` in the z = 0 plane,
 ``S`` the scene's ``patch_size``, the tangent frame the world's (+x, +y, +z).
 
-pom_gl draws it as one quad (``Renderer.render``, with the patch matrices that put the
+pom_gl draws it as one quad (``Renderer.draw`` with a ``QuadGeometry``, with the patch matrices that put the
 volume's depth in the camera's clip range); its truth mesh is the depth map's own, built at
 the truth's ``mesh_refine`` by :mod:`study.core.mesh`, so it has no :class:`Tessellation`.
 Its ``[surface]`` table takes no key but ``kind``: its size is the scene's ``patch_size``.
@@ -51,9 +51,10 @@ class Patch(Surface):
         view, proj = camera.patch_matrices(depth_scale, patch_size)
         return view, proj, patch_size
 
-    def render(self, renderer: Any, hf: Any, tess: Tessellation | None, method: Any,
-               params: dict[str, Any], gl: dict[str, Any]) -> tuple[dict, dict]:
-        return renderer.render(hf, method=method, params=params, **gl)
+    def geometry(self, tess: Tessellation | None, volume: bool = False) -> Any:
+        from pom_gl import QuadGeometry
+
+        return QuadGeometry(volume=volume)
 
 
 __all__ = ["Patch"]
