@@ -12,6 +12,7 @@ from study.cli import main as cli_main
 from study.core.cache import Cache
 from study.core.paths import check_name
 from study.gates import grade as grade_mod
+from study.gates.grade import defects as defects_mod
 
 FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
 DEFECTS = Path(__file__).parent / "defects"
@@ -365,6 +366,6 @@ def test_the_no_march_sentence_counts_the_fetches():
                                    view="grazing", elevation=15, metrics={},
                                    fetches_view_max=0.0)]
     e = grade_mod.Evidence(views, {}, {})
-    assert grade_mod._t_no_march(e).startswith("No height fetch per pixel")
+    assert defects_mod._t_no_march(e).startswith("No height fetch per pixel")
     views[0].fetches_view_max = 1.0
-    assert grade_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")
+    assert defects_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")
