@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 from pathlib import Path
 
@@ -195,7 +196,8 @@ def test_feedback_page_shows_images_numbers_thresholds_and_symptoms(cache, tmp_p
     assert "total" in text and "pinned at its minimum" in text and str(out / "index.html") in text
     page = (out / "index.html").read_text()
     for c in grade_mod.RUBRIC:
-        assert c.title in page and c.thresholds.replace("<", "&lt;").replace(">", "&gt;") in page
+        # the page escapes text with html.escape: an apostrophe is &#x27;, not just < and >
+        assert html.escape(c.title) in page and html.escape(c.thresholds) in page
     assert "pinned at its minimum" in page and "uv_err_p95_texels" in page
     images = sorted(p.name for p in (out / "images").glob("*.png"))
     assert "grade_bricks__grazing_view.png" in images
