@@ -3,12 +3,16 @@
 Every import in every module is read from its syntax tree, lazy ones inside functions
 included: a module may import its own layer or a lower one, never a higher one; the module
 graph has no cycle; no module reaches a private (``_name``) of another; ``pom_gl`` never
-imports ``study``. A new module lands in a layer by the folder it is in.
+imports ``study``. A new module lands in a layer by the folder it is in. The grader's package
+imports its own modules in one stated order. No function in ``study`` or ``pom_gl`` is over
+60 lines (its AST span, docstring included) unless a comment at its definition says why.
 """
 
 from __future__ import annotations
 
 import ast
+import re
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -135,3 +139,107 @@ def test_the_rule_catches_an_upward_import(tmp_path: Path):
     [(mod, names, _)] = imports(fake)
     assert [layer(t) for t in targets(mod, names)] == [LAYERS.index("report")]
     assert layer("study.core.cache") < LAYERS.index("report")
+
+
+# study/gates/grade/: its modules, each importing only those before it (docs/architecture.md);
+# the package's __init__ (the face) comes after them all
+GRADE = "study.gates.grade"
+GRADE_ORDER = ("rubric", "measure", "score", "defects", "probe", "page", "suite")
+
+
+def test_the_grade_package_is_in_the_gates_layer_and_imports_in_its_order():
+    inside = {m for m in STUDY if m.startswith(GRADE + ".")}
+    assert inside == {f"{GRADE}.{n}" for n in GRADE_ORDER}, \
+        "a new module of the grade package takes its place in GRADE_ORDER"
+    assert {layer(m) for m in (*inside, GRADE)} == {LAYERS.index("gates")}
+    rank = {f"{GRADE}.{n}": i for i, n in enumerate(GRADE_ORDER)} | {GRADE: len(GRADE_ORDER)}
+    g = graph()
+    back = [f"{m} imports {t}" for m in rank for t in sorted(g[m])
+            if t in rank and rank[t] >= rank[m]]
+    assert not back, "\n".join(back)
+
+
+MAX_FUNCTION_LINES = 60
+OVER_MARK = re.compile(r"#.*\bover 60 lines\b", re.IGNORECASE)
+# The functions that were over 60 lines with no comment saying why when this test came
+# (issue 28), by file and qualified name. The list only shrinks: a new long function needs a
+# "# Over 60 lines ..." comment at its definition (or to be split), and one listed here that is
+# split or marked leaves the list (test_the_list_of_long_functions_is_not_stale).
+LONG_UNMARKED = frozenset({
+    "pom_gl/accel.py::_cone_map_gl",
+    "pom_gl/reference.py::linear_search",
+    "study/cli/bench.py::add_arguments",
+    "study/experiments/bench.py::print_summary",
+    "study/experiments/bench.py::run_bench",
+    "study/experiments/sweep.py::main",
+    "study/experiments/sweep.py::run_group",
+    "study/report/sections/tuned.py::write",
+})
+
+
+def functions(path: Path) -> list[tuple[str, int, int, bool]]:
+    """(qualified name, line, lines, marked) of every function in the file, methods and
+    nested ones included. Lines: from the ``def`` to its last line (decorators not counted,
+    the docstring counted). Marked: an ``over 60 lines`` comment in the comment block right
+    above the definition (above its decorators) or on its signature's lines."""
+    text = path.read_text()
+    lines = text.splitlines()
+    out = []
+
+    def marked(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+        above = min([node.lineno, *(d.lineno for d in node.decorator_list)]) - 2
+        while above >= 0 and lines[above].lstrip().startswith("#"):
+            if OVER_MARK.search(lines[above]):
+                return True
+            above -= 1
+        signature = lines[node.lineno - 1:max(node.body[0].lineno - 1, node.lineno)]
+        return any(OVER_MARK.search(line) for line in signature)
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                name = prefix + child.name
+                out.append((name, child.lineno, child.end_lineno - child.lineno + 1,
+                            marked(child)))
+                visit(child, name + ".")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, prefix + child.name + ".")
+            else:
+                visit(child, prefix)
+
+    visit(ast.parse(text), "")
+    return out
+
+
+def long_unmarked() -> dict[str, str]:
+    """``file::name`` -> ``file:line: name (n lines)`` of every function of study/ and pom_gl/
+    over MAX_FUNCTION_LINES without the comment."""
+    found = {}
+    for p in [*STUDY.values(), *modules("pom_gl").values()]:
+        rel = p.relative_to(ROOT).as_posix()
+        for name, line, n, ok in functions(p):
+            if n > MAX_FUNCTION_LINES and not ok:
+                found[f"{rel}::{name}"] = f"{rel}:{line}: {name} ({n} lines)"
+    return found
+
+
+def test_no_function_is_over_60_lines_without_a_comment_saying_why():
+    new = sorted(v for k, v in long_unmarked().items() if k not in LONG_UNMARKED)
+    assert not new, ("over 60 lines with no '# Over 60 lines ...' comment at the definition "
+                     "saying why (or split it):\n" + "\n".join(new))
+
+
+def test_the_list_of_long_functions_is_not_stale():
+    gone = sorted(LONG_UNMARKED - set(long_unmarked()))
+    assert not gone, ("now 60 lines or fewer, marked, renamed or removed: take them out of "
+                      "LONG_UNMARKED:\n" + "\n".join(gone))
+
+
+def test_the_length_rule_can_fail(tmp_path: Path):
+    body = "".join(f"    x{i} = {i}\n" for i in range(60))  # with its def: 61 lines
+    fake = tmp_path / "long.py"
+    fake.write_text("class C:\n    def long(self):\n" + textwrap.indent(body, "    ")
+                    + "\n# Over 60 lines: on purpose, to show the mark\n@staticmethod\n"
+                    + "def marked():\n" + body + "\ndef short():\n    pass\n")
+    got = {name: (n, ok) for name, _, n, ok in functions(fake)}
+    assert got == {"C.long": (61, False), "marked": (61, True), "short": (2, False)}, got
