@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import json
 from pathlib import Path
 
@@ -12,6 +13,7 @@ from study.cli import main as cli_main
 from study.core.cache import Cache
 from study.core.paths import check_name
 from study.gates import grade as grade_mod
+from study.gates.grade import defects as defects_mod
 
 FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
 DEFECTS = Path(__file__).parent / "defects"
@@ -194,7 +196,8 @@ def test_feedback_page_shows_images_numbers_thresholds_and_symptoms(cache, tmp_p
     assert "total" in text and "pinned at its minimum" in text and str(out / "index.html") in text
     page = (out / "index.html").read_text()
     for c in grade_mod.RUBRIC:
-        assert c.title in page and c.thresholds.replace("<", "&lt;").replace(">", "&gt;") in page
+        # the page escapes text with html.escape: an apostrophe is &#x27;, not just < and >
+        assert html.escape(c.title) in page and html.escape(c.thresholds) in page
     assert "pinned at its minimum" in page and "uv_err_p95_texels" in page
     images = sorted(p.name for p in (out / "images").glob("*.png"))
     assert "grade_bricks__grazing_view.png" in images
@@ -365,6 +368,6 @@ def test_the_no_march_sentence_counts_the_fetches():
                                    view="grazing", elevation=15, metrics={},
                                    fetches_view_max=0.0)]
     e = grade_mod.Evidence(views, {}, {})
-    assert grade_mod._t_no_march(e).startswith("No height fetch per pixel")
+    assert defects_mod._t_no_march(e).startswith("No height fetch per pixel")
     views[0].fetches_view_max = 1.0
-    assert grade_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")
+    assert defects_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")
