@@ -56,6 +56,7 @@ from pom_gl.methods import (
     method_info,
     method_params,
     pom_max_steps,
+    step_params,
 )
 from pom_gl.renderer import (
     FrameRequest,
@@ -92,5 +93,6 @@ __all__ = [
     "method_info",
     "method_params",
     "pom_max_steps",
+    "step_params",
     "timer_queries_meaningful",
 ]

@@ -24,7 +24,7 @@ import statistics
 import numpy as np
 
 from pom_gl.context import gl_renderer, timer_queries_meaningful
-from pom_gl.methods import list_methods, method_info
+from pom_gl.methods import list_methods, method_info, step_params
 from pom_gl.renderer import Renderer
 
 ORDER = ["flat", "bump", "normal_map", "parallax", "offset_limiting", "steep", "pom",
@@ -82,7 +82,7 @@ def run(size: int = 512, steps: tuple[int, ...] = (8, 32, 128), repeats: int = 5
     for m in methods:
         info = method_info(m)
         configs = [(None, {})] if info.main_param is None else [
-            (n, {info.main_param: n, **({"shadow_steps": n} if shadows else {})}) for n in steps]
+            (n, step_params(info, n, shadow_steps=bool(shadows))) for n in steps]
         for n, params in configs:
             def once(m=m, params=params):
                 return r.render(hf, view, proj, eye, size, size, depth_scale=0.08,

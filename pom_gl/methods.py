@@ -317,6 +317,21 @@ def coerce_param(method: str, name: str, default: Any, value: Any) -> int | floa
     return f
 
 
+def step_params(method: str | Path | MethodInfo, steps: int, shadow_steps: bool = False
+                ) -> dict[str, int]:
+    """The one recipe from a step count to a method's parameters: ``{main_param: steps}``,
+    with ``shadow_steps = steps`` too where ``shadow_steps`` is asked for and the method
+    declares it (the light march as fine as the view march, as every sweep of the study
+    runs it). ``{}`` for a method with no main step parameter."""
+    info = method if isinstance(method, MethodInfo) else method_info(method)
+    if info.main_param is None:
+        return {}
+    params = {info.main_param: int(steps)}
+    if shadow_steps and "shadow_steps" in info.params:
+        params["shadow_steps"] = int(steps)
+    return params
+
+
 def resolve_params(info: MethodInfo, params: dict[str, Any] | None,
                    where: str = "") -> dict[str, Any]:
     """Every parameter of ``info``, ``params`` overriding its defaults: each name known,

@@ -781,3 +781,14 @@ def test_mesh_reference_agrees_with_pom_and_sees_no_underside(renderer):
     below = view_args(-30, size=32)
     under, _ = renderer.render_mesh(verts, faces, uv, normals, **below)
     assert not under["coverage"].any()
+
+
+def test_one_recipe_turns_a_step_count_into_parameters():
+    # every sweep of the study (run, check, stress, bench, the report's step strips) calls it
+    assert pom_gl.step_params("pom", 32) == {"steps": 32}
+    assert pom_gl.step_params("pom", 32, shadow_steps=True) == {"steps": 32, "shadow_steps": 32}
+    assert pom_gl.step_params("flat", 32, shadow_steps=True) == {}
+    info = pom_gl.method_info("quadtree")
+    got = pom_gl.step_params(info, 8, shadow_steps=True)
+    assert got[info.main_param] == 8
+    assert ("shadow_steps" in got) == ("shadow_steps" in info.params)

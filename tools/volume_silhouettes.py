@@ -39,9 +39,8 @@ def runs(specs: list[str]) -> list[tuple[str, str, dict]]:
     out = []
     for spec in specs:
         name, _, steps = spec.partition(":")
-        info = pom_gl.method_info(name)
         if steps:
-            out.append((f"{name} {int(steps)}", name, {info.main_param: int(steps)}))
+            out.append((f"{name} {int(steps)}", name, pom_gl.step_params(name, int(steps))))
         else:
             out.append((f"{name} default", name, {}))
     return out

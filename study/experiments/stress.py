@@ -571,13 +571,7 @@ def jobs_of(method: str, steps: tuple[int, ...]) -> list[tuple[int | None, dict[
     info = pom_gl.method_info(method)
     if info.main_param is None:
         return [(None, {})]
-    out = []
-    for n in steps:
-        params: dict[str, Any] = {info.main_param: int(n)}
-        if "shadow_steps" in info.params:
-            params["shadow_steps"] = int(n)
-        out.append((int(n), params))
-    return out
+    return [(int(n), pom_gl.step_params(info, n, shadow_steps=True)) for n in steps]
 
 
 def run_case(renderer, case: Case, maps: MapStore, methods: list[str],

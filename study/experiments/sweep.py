@@ -124,9 +124,7 @@ def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_s
         return [Job(method, (), None, name)]
     jobs = []
     for n in steps:
-        params = {info.main_param: int(n)}
-        if sweep_shadow_steps and "shadow_steps" in info.params:
-            params["shadow_steps"] = int(n)
+        params = pom_gl.step_params(info, n, sweep_shadow_steps)
         jobs.append(Job(method, tuple(sorted(params.items())), int(n), f"{name} {n}"))
     default = info.params[info.main_param]
     if adaptive and default not in steps:

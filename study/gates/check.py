@@ -159,19 +159,24 @@ def parse_method_files(pairs: list[str] | None) -> dict[str, Path]:
     return out
 
 
-def _jobs(m: SuiteMethod, curved: bool) -> list[tuple[str, dict[str, Any], bool]]:
-    """(label, params, volume) of one suite method: each step count, then its default, then
-    (on a patch) its last step count in the volume mode."""
+def _jobs(m: SuiteMethod, setting: drive.Setting) -> list[tuple[str, dict[str, Any], bool]]:
+    """(label, params, volume) of one suite method on a setting: each step count (with the
+    light march as fine where the setting has shadows, as in the sweep), then its default,
+    then (on a patch) its last step count in the volume mode."""
     import pom_gl
 
     info = pom_gl.method_info(m.name)
     if info.main_param is None or not m.steps:
         return [(m.name, {}, False)]
-    jobs = [(f"{m.name} {n}", {info.main_param: n}, False) for n in m.steps]
+
+    def params(n: int) -> dict[str, Any]:
+        return pom_gl.step_params(info, n, shadow_steps=setting.shadows)
+
+    jobs = [(f"{m.name} {n}", params(n), False) for n in m.steps]
     if m.default:
         jobs.append((f"{m.name} default", {}, False))
-    if m.volume and not curved:
-        jobs.append((f"{m.name} {m.steps[-1]} volume", {info.main_param: m.steps[-1]}, True))
+    if m.volume and not setting.curved:
+        jobs.append((f"{m.name} {m.steps[-1]} volume", params(m.steps[-1]), True))
     return jobs
 
 
@@ -196,10 +201,7 @@ def suite_renders(suite: Suite | None = None, method_files: dict[str, Path] | No
         for setting in drive.settings_of(scene, suite.truth_spp, suite.shadow_rays,
                                          suite.mesh_refine):
             for m in suite.methods:
-                for label, params, volume in _jobs(m, setting.curved):
-                    if setting.shadows and params and "shadow_steps" in pom_gl.method_params(m.name):
-                        # as in the sweep: the light march takes as many steps as the view
-                        params = {**params, "shadow_steps": next(iter(params.values()))}
+                for label, params, volume in _jobs(m, setting):
                     method: str = m.name
                     if m.name in method_files:
                         method = str(method_files[m.name])

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from pom_gl import step_params
 from study.core.cache import Cache
 from study.report.document import Doc, Report, scene_inputs, step_methods
 from study.report.style import cached_figure, savefig
@@ -89,9 +90,7 @@ def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
     fig, axes = plt.subplots(len(steps), 3, figsize=(8.4, 2.9 * len(steps)), squeeze=False)
     exposure = buffers_exposure(truth.buffers)  # one exposure for the whole strip
     for r, n in enumerate(steps):
-        params = {"steps": n}
-        if setting.shadows:
-            params["shadow_steps"] = n
+        params = step_params(case.method, n, shadow_steps=setting.shadows)
         bufs, _ = drive.render_pom(setting, case.method, params, cache)
         errs = metrics.error_images(truth.buffers, bufs, depth_shape)
         for c, (img, title) in enumerate((
