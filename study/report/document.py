@@ -182,10 +182,15 @@ def read_table(path: Path, read):
                          "rerun `pom-study run` to rewrite it") from None
 
 
+def ordered(methods, order=STEP_METHOD_ORDER) -> list[str]:
+    """``methods`` (each once) in the report's ``order``, then every other one sorted: an
+    order list ranks methods, it never drops one."""
+    present = list(dict.fromkeys(methods))
+    return [m for m in order if m in present] + sorted(m for m in present if m not in order)
+
+
 def step_methods(df) -> list[str]:
-    present = sorted(df.loc[df["steps"].notna(), "method"].unique())
-    return [m for m in STEP_METHOD_ORDER if m in present] + [
-        m for m in present if m not in STEP_METHOD_ORDER]
+    return ordered(df.loc[df["steps"].notna(), "method"].unique())
 
 
 def baseline_methods(df) -> list[str]:

@@ -9,7 +9,15 @@ from typing import Any
 
 import numpy as np
 
-from study.report.document import BASELINES, STEP_METHOD_ORDER, Doc, Report, fmt, read_table
+from study.report.document import (
+    BASELINES,
+    STEP_METHOD_ORDER,
+    Doc,
+    Report,
+    fmt,
+    ordered,
+    read_table,
+)
 from study.report.style import EPS, cached_figure, figure_legend, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
@@ -81,9 +89,8 @@ def curved_best(angles):
 
 
 def _curved_order(methods) -> list[str]:
-    order = [*BASELINES, *STEP_METHOD_ORDER, "relaxed_cone", "quadtree", "pom_curved"]
-    present = list(dict.fromkeys(methods))
-    return [m for m in order if m in present] + sorted(m for m in present if m not in order)
+    return ordered(methods, (*BASELINES, *STEP_METHOD_ORDER, "relaxed_cone", "quadtree",
+                             "pom_curved"))
 
 
 def _angle_curves(g, value: str):

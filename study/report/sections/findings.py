@@ -11,7 +11,6 @@ import numpy as np
 
 from study.core.cache import Cache
 from study.report.document import (
-    STEP_METHOD_ORDER,
     Doc,
     Report,
     adaptive_rows,
@@ -179,7 +178,7 @@ def shadow_breakdown(df) -> str | None:
     if sub.empty:
         return None
     parts = []
-    for m in [m for m in STEP_METHOD_ORDER if m in set(sub["method"])]:
+    for m in step_methods(sub):
         rows = sub[sub["method"] == m]
         top = rows[rows["steps"] == rows["steps"].max()]
         parts.append(f"{m} at {int(top['steps'].iloc[0])} steps "
