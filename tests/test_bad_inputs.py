@@ -3,8 +3,9 @@
 One table, :data:`BAD`: each case writes its input into a fresh folder, names the
 exception the library raises and the fragments its message must hold (the file, the key,
 the value, what is allowed), and the command line that feeds the same input to
-``pom-study``, which must exit 1 with ``pom-study: error: ...`` on stderr (no traceback)
-and write nothing: no output folder, no cache entry that does not load, no stray file.
+``pom-study``, which must exit 1 (2 for an option's value wrong in itself) with
+``pom-study: error: ...`` on stderr (no traceback) and write nothing: no output folder, no
+cache entry that does not load, no stray file.
 :data:`GOOD` lists the edge inputs that are valid (a constant map, a non-square map, a 1 x 1
 map). The last test kills a real ``pom-study run`` with SIGKILL mid-sweep and checks that
 the next run resumes to the same table.
@@ -88,7 +89,8 @@ class Bad:
     ``files``: name -> writer(path) or text, written into the case's folder; ``load``: the
     library call (gets the folder) that must raise ``exc`` with every fragment of
     ``fragments`` (``{tmp}`` is replaced by the folder); ``cli``: the pom-study arguments
-    (``{tmp}`` replaced) that must exit 1 naming the same fragments.
+    (``{tmp}`` replaced) that must exit ``code`` naming the same fragments (1; 2 where the
+    bad value is an option's, wrong in itself).
     """
 
     id: str
@@ -98,6 +100,7 @@ class Bad:
     fragments: list[str]
     cli: list[str] = field(default_factory=list)
     patch: Callable[[pytest.MonkeyPatch], None] | None = None
+    code: int = 1
 
 
 def _scene(tmp: Path):
@@ -252,16 +255,16 @@ BAD: list[Bad] = [
     # -- the command line's own options ----------------------------------------------------
     Bad("unknown_method", {"s.toml": GOOD_SCENE},
         lambda tmp: __import__("pom_gl").method_params("nope"), RuntimeError,
-        ["unknown method 'nope'"], RENDER + ["--method", "nope"]),
+        ["unknown method 'nope'"], RENDER + ["--method", "nope"], code=2),
     Bad("unknown_param", {"s.toml": GOOD_SCENE}, lambda tmp: None, type(None),
-        ["no parameter 'stepz'"], RENDER + ["--param", "stepz=3"]),
+        ["no parameter 'stepz'"], RENDER + ["--param", "stepz=3"], code=2),
     Bad("param_not_a_number", {"s.toml": GOOD_SCENE},
         lambda tmp: __import__("study.core.drive", fromlist=["parse_params"]).parse_params(
             ["steps=many"]), ValueError, ["--param 'steps=many'", "not a number"],
-        RENDER + ["--param", "steps=many"]),
+        RENDER + ["--param", "steps=many"], code=2),
     Bad("run_zero_steps_option", {"s.toml": GOOD_SCENE, "p.toml": lambda p: p.write_text(
         preset_text(p.parent, ""))}, lambda tmp: None, type(None),
-        ["argument --steps: 0", "expected an integer >= 1"], RUN + ["--steps", "0"]),
+        ["argument --steps: 0", "expected an integer >= 1"], RUN + ["--steps", "0"], code=2),
     Bad("unknown_view", {"s.toml": GOOD_SCENE}, lambda tmp: None, type(None),
         [S, "no view named 'top'", "views: v"], RENDER + ["--view", "top"]),
     # -- the cache: a folder that cannot be written ----------------------------------------
@@ -373,7 +376,7 @@ def test_bad_input_through_the_cli(case: Bad, tmp_path: Path, monkeypatch, capsy
         case.patch(monkeypatch)
     code = run_cli(fill(case.cli, tmp_path))
     captured = capsys.readouterr()
-    assert code in (1, 2), captured.err
+    assert code == case.code, captured.err
     assert captured.err.startswith("pom-study: error: "), captured.err
     assert "Traceback" not in captured.err
     for frag in fill(case.fragments, tmp_path):
@@ -532,7 +535,9 @@ PRESET = 'kind = "preset"\nscenes = ["{tmp}/s.toml"]\nmethods = ["pom"]\nsteps =
 class Cli:
     """One bad command line: ``files`` written into the case's folder (text with ``{tmp}``
     filled, or a writer), ``args`` (``{tmp}`` filled), the ``fragments`` the error line must
-    hold, environment variables to set, and an optional monkeypatch."""
+    hold, environment variables to set, an optional monkeypatch, and the exit status where
+    it is settled (``code``: 2 for a command-line value wrong in itself, 1 for an error of a
+    file, the disk or the environment; docs/stability.md)."""
 
     id: str
     files: dict[str, str | Callable[[Path], None]]
@@ -540,6 +545,7 @@ class Cli:
     fragments: list[str]
     env: dict[str, str] = field(default_factory=dict)
     patch: Callable[[pytest.MonkeyPatch], None] | None = None
+    code: int | None = None
 
 
 def scene(old: str = "", new: str = "", extra: str = "") -> dict[str, str]:
@@ -630,68 +636,69 @@ def param_cases() -> list[Cli]:
 
     return [
         Cli("param_steps_over_cap", scene(), render("steps=4000"),
-            ["--param", "'steps' = 4000", "[0, 1024]"]),
+            ["--param", "'steps' = 4000", "[0, 1024]"], code=2),
         Cli("param_steps_negative", scene(), render("steps=-1"),
-            ["--param", "'steps' = -1", "[0, 1024]"]),
+            ["--param", "'steps' = -1", "[0, 1024]"], code=2),
         Cli("param_steps_3e9", scene(), render("steps=3e9"),
-            ["--param", "'steps' = 3000000000.0", "a GL int"]),
+            ["--param", "'steps' = 3000000000.0", "a GL int"], code=2),
         Cli("param_steps_fraction", scene(), render("steps=1.5"),
-            ["--param", "'steps' = 1.5", "an integer"]),
+            ["--param", "'steps' = 1.5", "an integer"], code=2),
         Cli("param_steps_bool", scene(), render("steps=true"),
-            ["--param", "'steps' = True", "an integer"]),
-        Cli("param_steps_nan", scene(), render("steps=NaN"), ["--param", "'steps' = nan"]),
+            ["--param", "'steps' = True", "an integer"], code=2),
+        Cli("param_steps_nan", scene(), render("steps=NaN"), ["--param", "'steps' = nan"], code=2),
         Cli("param_bias_negative", scene(), render("shadow_bias=-0.1"),
-            ["'shadow_bias' = -0.1", "[0, 1]"]),
+            ["'shadow_bias' = -0.1", "[0, 1]"], code=2),
         Cli("param_bias_infinite", scene(), render("shadow_bias=Infinity"),
-            ["'shadow_bias' = inf", "a finite number"]),
+            ["'shadow_bias' = inf", "a finite number"], code=2),
         Cli("param_min_over_max", scene(), render("min_steps=40", "max_steps=10"),
-            ["min_steps = 40 > max_steps = 10"]),
+            ["min_steps = 40 > max_steps = 10"], code=2),
         Cli("param_bias_over_one", scene(), render("shadow_bias=1.5"),
-            ["'shadow_bias' = 1.5", "[0, 1]"]),
+            ["'shadow_bias' = 1.5", "[0, 1]"], code=2),
         Cli("param_shadow_tolerance_negative", scene(),
             render("shadow_tolerance=-1", method="quadtree"),
-            ["'quadtree'", "'shadow_tolerance' = -1", "[0, 1]"]),
+            ["'quadtree'", "'shadow_tolerance' = -1", "[0, 1]"], code=2),
         Cli("param_exact_shadow_two", scene(), render("exact_shadow=2", method="quadtree"),
-            ["'exact_shadow' = 2", "[0, 1]"]),
+            ["'exact_shadow' = 2", "[0, 1]"], code=2),
         Cli("param_soft_rays_zero", scene(), render("soft_rays=0", method="quadtree"),
-            ["'soft_rays' = 0", "[1, 64]"]),
+            ["'soft_rays' = 0", "[1, 64]"], code=2),
         Cli("param_soft_rays_over", scene(), render("soft_rays=65", method="quadtree"),
-            ["'soft_rays' = 65", "[1, 64]"]),
+            ["'soft_rays' = 65", "[1, 64]"], code=2),
         Cli("param_soft_mode_two", scene(), render("soft_mode=2", method="quadtree"),
-            ["'soft_mode' = 2", "[0, 1]"]),
+            ["'soft_mode' = 2", "[0, 1]"], code=2),
         Cli("param_shadow_steps_zero", scene(), render("shadow_steps=0"),
-            ["'shadow_steps' = 0", "[1, 1024]"]),
+            ["'shadow_steps' = 0", "[1, 1024]"], code=2),
         Cli("param_binary_steps_over", scene(), render("binary_steps=33", method="relief"),
-            ["'relief'", "'binary_steps' = 33", "[0, 32]"]),
+            ["'relief'", "'binary_steps' = 33", "[0, 32]"], code=2),
         Cli("param_refine_steps_negative", scene(),
             render("refine_steps=-1", method="relaxed_cone"),
-            ["'relaxed_cone'", "'refine_steps' = -1", "[0, 32]"]),
+            ["'relaxed_cone'", "'refine_steps' = -1", "[0, 32]"], code=2),
         Cli("param_unknown_for_method", scene(), render("binary_steps=3", method="steep"),
-            ["'steep' has no parameter 'binary_steps'"]),
-        Cli("param_empty_value", scene(), render("steps="), ["--param 'steps='", "not a number"]),
-        Cli("param_no_equals", scene(), render("steps"), ["--param 'steps'", "NAME=VALUE"]),
-        Cli("param_empty_name", scene(), render("=3"), ["has no parameter ''"]),
+            ["'steep' has no parameter 'binary_steps'"], code=2),
+        Cli("param_empty_value", scene(), render("steps="), ["--param 'steps='", "not a number"],
+            code=2),
+        Cli("param_no_equals", scene(), render("steps"), ["--param 'steps'", "NAME=VALUE"], code=2),
+        Cli("param_empty_name", scene(), render("=3"), ["has no parameter ''"], code=2),
         Cli("run_steps_over_cap", preset(), DRY + ["--steps", "1024", "5000"],
-            ["--steps", "'steps' = 5000", "[0, 1024]"]),
+            ["--steps", "'steps' = 5000", "[0, 1024]"], code=2),
         Cli("run_steps_not_integer", preset(), DRY + ["--steps", "8.5"],
-            ["argument --steps", "'8.5'", "an integer"]),
+            ["argument --steps", "'8.5'", "an integer"], code=2),
         Cli("preset_steps_over_cap", preset("[2, 8]", "[8, 2000]"), DRY,
-            [P, "steps", "'steps' = 2000", "[0, 1024]"]),
+            [P, "steps", "'steps' = 2000", "[0, 1024]"], code=1),
         Cli("preset_steps_huge", preset("[2, 8]", "[8, 3000000000]"), DRY,
-            [P, "'steps' = 3000000000", "a GL int"]),
+            [P, "'steps' = 3000000000", "a GL int"], code=1),
         Cli("run_workers_negative", preset(), DRY + ["--workers", "-1"],
-            ["argument --workers", "-1", "an integer >= 0"]),
+            ["argument --workers", "-1", "an integer >= 0"], code=2),
         Cli("bench_repeats_zero", preset(), ["bench", "--preset", P, "--repeats", "0"],
-            ["argument --repeats", "0", "an integer >= 1"]),
+            ["argument --repeats", "0", "an integer >= 1"], code=2),
         Cli("bench_size_zero", preset(), ["bench", "--preset", P, "--size", "0"],
-            ["argument --size", "0", "[1, 8192]"]),
+            ["argument --size", "0", "[1, 8192]"], code=2),
         Cli("bench_threshold_negative", preset(), ["bench", "--preset", P, "--threshold", "-1"],
-            ["argument --threshold", "a finite number > 0"]),
+            ["argument --threshold", "a finite number > 0"], code=2),
         Cli("bench_elevation_over_90", preset(), ["bench", "--preset", P, "--elevations", "95"],
-            ["argument --elevations", "95", "(0, 90]"]),
-        Cli("truth_spp_zero", scene(), T + ["--spp", "0"], ["argument --spp", "[1, 4096]"]),
+            ["argument --elevations", "95", "(0, 90]"], code=2),
+        Cli("truth_spp_zero", scene(), T + ["--spp", "0"], ["argument --spp", "[1, 4096]"], code=2),
         Cli("stress_aux_budget_zero", {}, ["stress", "--aux-budget", "0"],
-            ["argument --aux-budget", "a finite number > 0"]),
+            ["argument --aux-budget", "a finite number > 0"], code=2),
     ]
 
 
@@ -700,38 +707,38 @@ def output_cases() -> list[Cli]:
     f = {"afile": _file}
     return [
         Cli("render_out_is_file", scene() | f, R[:2] + ["--out", "{tmp}/afile"],
-            ["--out {tmp}/afile", "is a file, not a folder"]),
+            ["--out {tmp}/afile", "is a file, not a folder"], code=1),
         Cli("render_out_under_file", scene() | f, R[:2] + ["--out", "{tmp}/afile/sub"],
-            ["--out {tmp}/afile/sub", "{tmp}/afile is a file"]),
+            ["--out {tmp}/afile/sub", "{tmp}/afile is a file"], code=1),
         Cli("render_out_empty", scene(), R[:2] + ["--out", ""],
-            ["--out ''", "expected a folder name"]),
+            ["--out ''", "expected a folder name"], code=2),
         Cli("truth_out_is_file", scene() | f, T[:2] + ["--out", "{tmp}/afile"],
-            ["--out {tmp}/afile", "is a file, not a folder"]),
-        Cli("truth_out_empty", scene(), T[:2] + ["--out", ""], ["--out ''"]),
+            ["--out {tmp}/afile", "is a file, not a folder"], code=1),
+        Cli("truth_out_empty", scene(), T[:2] + ["--out", ""], ["--out ''"], code=2),
         Cli("run_results_is_file", preset() | f,
             ["run", "--preset", P, "--results", "{tmp}/afile", "--cache-dir", "{tmp}/cache"],
-            ["--results {tmp}/afile", "{tmp}/afile is a file"]),
+            ["--results {tmp}/afile", "{tmp}/afile is a file"], code=1),
         Cli("run_report_dir_is_file", preset() | f,
             ["run", "--preset", P, "--results", "{tmp}/out", "--report-dir", "{tmp}/afile",
-             "--cache-dir", "{tmp}/cache"], ["--report-dir {tmp}/afile", "is a file"]),
+             "--cache-dir", "{tmp}/cache"], ["--report-dir {tmp}/afile", "is a file"], code=1),
         Cli("run_results_empty", preset(), ["run", "--preset", P, "--results", ""],
-            ["--results ''", "expected a folder name"]),
+            ["--results ''", "expected a folder name"], code=2),
         Cli("report_dir_is_file", f | {"res/p/x": "x"},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/afile"],
-            ["--report-dir {tmp}/afile", "is a file, not a folder"]),
+            ["--report-dir {tmp}/afile", "is a file, not a folder"], code=1),
         Cli("check_out_is_file", f, ["check", "--out", "{tmp}/afile",
                                      "--cache-dir", "{tmp}/cache"],
-            ["--out {tmp}/afile", "is a file"]),
+            ["--out {tmp}/afile", "is a file"], code=1),
         Cli("grade_out_is_file", f, ["grade", "relief", "--out", "{tmp}/afile",
                                      "--cache-dir", "{tmp}/cache"],
-            ["--out {tmp}/afile", "is a file"]),
+            ["--out {tmp}/afile", "is a file"], code=1),
         Cli("bench_out_is_file", preset() | f, ["bench", "--preset", P, "--out", "{tmp}/afile"],
-            ["--out {tmp}/afile", "is a file"]),
+            ["--out {tmp}/afile", "is a file"], code=1),
         Cli("bench_figures_is_file", preset() | f,
             ["bench", "--preset", P, "--out", "{tmp}/out", "--figures", "{tmp}/afile"],
-            ["--figures {tmp}/afile", "is a file"]),
+            ["--figures {tmp}/afile", "is a file"], code=1),
         Cli("stress_out_is_file", f, ["stress", "--quick", "--out", "{tmp}/afile"],
-            ["--out {tmp}/afile", "is a file"]),
+            ["--out {tmp}/afile", "is a file"], code=1),
     ]
 
 
@@ -741,53 +748,55 @@ def shader_cases() -> list[Cli]:
     bad = {"bad.glsl": SYNTAX_ERROR, "samp.glsl": SAMPLER}
     return [
         Cli("render_syntax_error", scene() | bad, R + ["--method", "{tmp}/bad.glsl"],
-            ["{tmp}/bad.glsl:1:", "syntax error"]),
+            ["{tmp}/bad.glsl:1:", "syntax error"], code=1),
         Cli("render_sampler", scene() | bad, R + ["--method", "{tmp}/samp.glsl"],
-            ["{tmp}/samp.glsl:1", "sampler2D"]),
+            ["{tmp}/samp.glsl:1", "sampler2D"], code=1),
         Cli("render_missing_method_file", scene(), R + ["--method", "{tmp}/none.glsl"],
-            ["{tmp}/none.glsl", "does not exist"]),
+            ["{tmp}/none.glsl", "does not exist"], code=1),
         Cli("run_syntax_error", preset() | bad, RUN_REAL + ["--methods", "{tmp}/bad.glsl"],
-            ["{tmp}/bad.glsl:1:", "syntax error"]),
+            ["{tmp}/bad.glsl:1:", "syntax error"], code=1),
         Cli("run_sampler", preset() | bad, DRY + ["--methods", "{tmp}/samp.glsl"],
-            ["{tmp}/samp.glsl:1", "sampler2D"]),
+            ["{tmp}/samp.glsl:1", "sampler2D"], code=1),
         Cli("run_unknown_method", preset(), DRY + ["--methods", "pomm"],
-            ["unknown method 'pomm'", "did you mean 'pom'"]),
+            ["unknown method 'pomm'", "did you mean 'pom'"], code=2),
         Cli("stress_syntax_error", bad, ["stress", "--quick", "--families", "steps", "--methods",
                                          "{tmp}/bad.glsl", "--out", "{tmp}/out"],
-            ["{tmp}/bad.glsl:1:", "syntax error"]),
+            ["{tmp}/bad.glsl:1:", "syntax error"], code=1),
         Cli("stress_sampler", bad, ["stress", "--quick", "--methods", "{tmp}/samp.glsl",
-                                    "--out", "{tmp}/out"], ["{tmp}/samp.glsl:1", "sampler2D"]),
+                                    "--out", "{tmp}/out"], ["{tmp}/samp.glsl:1", "sampler2D"],
+            code=1),
         Cli("stress_unknown_family", {}, ["stress", "--families", "nope", "--out", "{tmp}/out"],
-            ["--families nope", "unknown family"]),
+            ["--families nope", "unknown family"], code=2),
         Cli("check_syntax_error", bad, ["check", "--method-file", "pom={tmp}/bad.glsl",
                                         "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/bad.glsl:1:", "syntax error"]),
+            ["{tmp}/bad.glsl:1:", "syntax error"], code=1),
         Cli("check_sampler", bad, ["check", "--method-file", "pom={tmp}/samp.glsl",
                                    "--out", "{tmp}/out", "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/samp.glsl:1", "sampler2D"]),
+            ["{tmp}/samp.glsl:1", "sampler2D"], code=1),
         Cli("check_method_file_no_name", bad, ["check", "--method-file", "{tmp}/bad.glsl"],
-            ["--method-file", "NAME=PATH"]),
+            ["--method-file", "NAME=PATH"], code=2),
         Cli("check_method_file_not_in_suite", bad,
-            ["check", "--method-file", "nosuch={tmp}/samp.glsl"], ["--method-file", "nosuch"]),
+            ["check", "--method-file", "nosuch={tmp}/samp.glsl"], ["--method-file", "nosuch"],
+            code=2),
         Cli("grade_syntax_error", bad, ["grade", "{tmp}/bad.glsl", "--out", "{tmp}/g",
                                         "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/bad.glsl", "does not compile", "syntax error"]),
+            ["{tmp}/bad.glsl", "does not compile", "syntax error"], code=1),
         Cli("grade_sampler", bad, ["grade", "{tmp}/samp.glsl", "--out", "{tmp}/g",
                                    "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/samp.glsl", "refused", "sampler2D"]),
+            ["{tmp}/samp.glsl", "refused", "sampler2D"], code=1),
         Cli("grade_texture_prefix", {"m.glsl": "float textureScale = 1.0;\n" + INTERFACE},
             ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/m.glsl:1", "refused", "textureScale"]),
+            ["{tmp}/m.glsl:1", "refused", "textureScale"], code=1),
         Cli("grade_missing_file", {}, ["grade", "{tmp}/none.glsl", "--out", "{tmp}/g"],
-            ["{tmp}/none.glsl", "no such method file"]),
+            ["{tmp}/none.glsl", "no such method file"], code=1),
         Cli("grade_missing_plain_name", {}, ["grade", "nosuchmethod", "--out", "{tmp}/g"],
-            ["nosuchmethod"]),
+            ["nosuchmethod"], code=1),
         Cli("grade_include_absolute", {"m.glsl": '#include "/etc/hostname"\n' + INTERFACE},
             ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/m.glsl:1", "refused", "/etc/hostname"]),
+            ["{tmp}/m.glsl:1", "refused", "/etc/hostname"], code=1),
         Cli("grade_include_dotdot", {"m.glsl": '#include "../../../etc/hostname"\n' + INTERFACE},
             ["grade", "{tmp}/m.glsl", "--out", "{tmp}/g", "--cache-dir", "{tmp}/cache"],
-            ["{tmp}/m.glsl:1", "refused", "../../../etc/hostname"]),
+            ["{tmp}/m.glsl:1", "refused", "../../../etc/hostname"], code=1),
         Cli("render_include_absolute", scene() | {"m.glsl": '#include "/etc/passwd"\n' + INTERFACE},
             R + ["--method", "{tmp}/m.glsl"], ["{tmp}/m.glsl:1", "/etc/passwd"]),
         Cli("render_macro_loop", scene() | {"m.glsl": "#define LOOP for\n" + INTERFACE},
@@ -860,35 +869,35 @@ def cache_and_env_cases() -> list[Cli]:
     big_view = scene("width = 16\nheight = 16", "width = 8192\nheight = 8192")
     return [
         Cli("cache_clear_decoy", {"decoy": _decoy}, ["cache", "clear", "--cache-dir", "{tmp}/decoy"],
-            ["{tmp}/decoy", "not a pom-study cache"]),
+            ["{tmp}/decoy", "not a pom-study cache"], code=1),
         Cli("cache_clear_on_file", {"afile": _file}, ["cache", "clear", "--cache-dir", "{tmp}/afile"],
             ["{tmp}/afile", "is a file"]),
         Cli("cache_info_on_file", {"afile": _file}, ["cache", "info", "--cache-dir", "{tmp}/afile"],
             ["{tmp}/afile", "is a file"]),
         Cli("render_into_foreign_folder", scene() | {"mine/notes.txt": "mine\n"},
             R[:4] + ["--cache-dir", "{tmp}/mine"], ["{tmp}/mine", "not a pom-study cache"]),
-        Cli("cache_unknown_action", {}, ["cache", "frob"], ["argument action", "'frob'"]),
+        Cli("cache_unknown_action", {}, ["cache", "frob"], ["argument action", "'frob'"], code=2),
         Cli("variant_cuda_without_cuda", scene(), T, ["cuda_ad_rgb", "does not work here",
                                                       "POM_STUDY_VARIANT"],
-            env={"POM_STUDY_VARIANT": "cuda_ad_rgb"}, patch=_fresh_variant),
+            env={"POM_STUDY_VARIANT": "cuda_ad_rgb"}, patch=_fresh_variant, code=1),
         Cli("variant_unknown", scene(), T, ["POM_STUDY_VARIANT='optix'", "expected one of"],
-            env={"POM_STUDY_VARIANT": "optix"}, patch=_fresh_variant),
+            env={"POM_STUDY_VARIANT": "optix"}, patch=_fresh_variant, code=1),
         Cli("scheduler_refused", preset(), RUN_REAL + ["--scheduler", "tcp://127.0.0.1:1"],
-            ["--scheduler tcp://127.0.0.1:1", "cannot connect", "refused"]),
+            ["--scheduler tcp://127.0.0.1:1", "cannot connect", "refused"], code=1),
         Cli("scheduler_not_an_address", preset(), RUN_REAL + ["--scheduler", "nowhere"],
-            ["--scheduler nowhere", "tcp://host:port"]),
+            ["--scheduler nowhere", "tcp://host:port"], code=2),
         Cli("report_corrupt_parquet", {"res": lambda p: _corrupt_results(p.parent)},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/out"],
-            ["{tmp}/res/p/results.parquet", "cannot read it"]),
+            ["{tmp}/res/p/results.parquet", "cannot read it"], code=1),
         Cli("report_foreign_parquet", {"res": lambda p: _foreign_results(p.parent)},
             ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/out"],
-            ["{tmp}/res/p/results.parquet", "not a pom-study results table"]),
+            ["{tmp}/res/p/results.parquet", "not a pom-study results table"], code=1),
         Cli("report_no_results", {}, ["report", "--preset", "p", "--results", "{tmp}/res",
                                       "--report-dir", "{tmp}/out"],
-            ["{tmp}/res/p/results.parquet", "no results table"]),
+            ["{tmp}/res/p/results.parquet", "no results table"], code=1),
         Cli("report_preset_escapes", {}, ["report", "--preset", "../../x", "--results",
                                           "{tmp}/res", "--report-dir", "{tmp}/out"],
-            ["--preset = '../../x'", "a plain name"]),
+            ["--preset = '../../x'", "a plain name"], code=2),
         Cli("render_view_too_big_for_memory", big_view, R,
             [S, "a 8192 x 8192 view", "needs about", "GiB available"], patch=_low_memory),
         Cli("truth_view_too_big_for_memory", big_view, T,
@@ -906,18 +915,18 @@ def cache_and_env_cases() -> list[Cli]:
         Cli("truth_exr_disk_full", scene(), T + ["--no-cache"],
             ["cannot write {tmp}/out/", "No space left on device"],
             patch=lambda mp: mp.setattr(os, "replace", _enospc)),
-        Cli("unknown_verb", {}, ["frobnicate"], ["invalid choice: 'frobnicate'"]),
-        Cli("render_without_out", scene(), ["render", S], ["--out", "required"]),
+        Cli("unknown_verb", {}, ["frobnicate"], ["invalid choice: 'frobnicate'"], code=2),
+        Cli("render_without_out", scene(), ["render", S], ["--out", "required"], code=2),
         Cli("render_unknown_scene", {}, ["render", "no_such_scene", "--out", "{tmp}/out"],
-            ["no scene named 'no_such_scene'"]),
+            ["no scene named 'no_such_scene'"], code=1),
         Cli("run_unknown_preset", {}, ["run", "--preset", "no_such_preset", "--dry-run"],
-            ["no scene named 'no_such_preset'"]),
+            ["no scene named 'no_such_preset'"], code=1),
         Cli("run_scene_file_as_preset", {"s.toml": GOOD_SCENE},
-            ["run", "--preset", S, "--dry-run"], [S, "not a preset"]),
+            ["run", "--preset", S, "--dry-run"], [S, "not a preset"], code=1),
         Cli("render_preset_as_scene", preset(), ["render", P, "--out", "{tmp}/out"],
-            [P, "is a preset, not a scene"]),
+            [P, "is a preset, not a scene"], code=1),
         Cli("render_unknown_light", scene(), R + ["--light", "moon"],
-            [S, "no light named 'moon'"]),
+            [S, "no light named 'moon'"], code=1),
     ]
 
 
@@ -954,7 +963,9 @@ def scene_cases() -> list[Cli]:
         ("generator_param_unknown", "resolution = 16",
          "resolution = 16\n[heightfield.params]\nfrequenzy = 2", ["frequenzy"]),
     ]
-    out = [Cli(f"scene_{k}", scene(old, new), R, [S, *frags]) for k, old, new, frags in rep]
+    # a scene or preset file's content: exit 1, as every error that is not the command line's
+    out = [Cli(f"scene_{k}", scene(old, new), R, [S, *frags], code=1)
+           for k, old, new, frags in rep]
     extra = [
         ("albedo_two_sources", '[albedo]\nconstant = [1, 1, 1]\nchecker = 4\n',
          ["albedo", "exactly one of"]),
@@ -987,7 +998,8 @@ def scene_cases() -> list[Cli]:
         ("surface_sphere_height", '[surface]\nkind = "sphere"\nheight = 2\n',
          ["surface.height = 2", "only a cylinder"]),
     ]
-    out += [Cli(f"scene_{k}", scene(extra=text), R, [S, *frags]) for k, text, frags in extra]
+    out += [Cli(f"scene_{k}", scene(extra=text), R, [S, *frags], code=1)
+            for k, text, frags in extra]
     out += [
         Cli("scene_no_lights_with_shadows", {"s.toml": GOOD_SCENE.split("[[lights]]")[0]
                                              + "[exercises]\nshadows = true\n"},
@@ -1012,7 +1024,8 @@ def scene_cases() -> list[Cli]:
         ("steps_float", "[2, 8]", "[2, 8.5]", ["steps[1] = 8.5", "an integer"]),
         ("kind_missing", 'kind = "preset"\n', "", ["not a preset"]),
     ]
-    out += [Cli(f"preset_{k}", preset(old, new), DRY, [P, *frags]) for k, old, new, frags in prep]
+    out += [Cli(f"preset_{k}", preset(old, new), DRY, [P, *frags], code=1)
+            for k, old, new, frags in prep]
     pextra = [
         ("elevations_duplicate", "[view_grid]\nelevations = [45, 30, 45]\n",
          ["view_grid.elevations[2] = 45.0", "duplicate"]),
@@ -1035,7 +1048,8 @@ def scene_cases() -> list[Cli]:
         ("volume_methods_string", 'volume_methods = "pom"\n',
          ["volume_methods", "expected a non-empty list of strings"]),
     ]
-    out += [Cli(f"preset_{k}", preset(extra=text), DRY, [P, *frags]) for k, text, frags in pextra]
+    out += [Cli(f"preset_{k}", preset(extra=text), DRY, [P, *frags], code=1)
+            for k, text, frags in pextra]
     return out
 
 
@@ -1121,10 +1135,10 @@ def bench_cases() -> list[Cli]:
     """The bench's photographed-map sweep refuses unknown textures and sizes in one line."""
     return [
         Cli("bench_photo_texture_unknown", {}, ["bench", "--photo-textures", "marble"],
-            ["--photo-textures", "invalid choice: 'marble'"]),
+            ["--photo-textures", "invalid choice: 'marble'"], code=2),
         Cli("bench_photo_resolution_zero", {}, ["bench", "--photo-resolutions", "0"],
-            ["--photo-resolutions", "0"]),
-        Cli("bench_photo_size_zero", {}, ["bench", "--photo-size", "0"], ["--photo-size"]),
+            ["--photo-resolutions", "0"], code=2),
+        Cli("bench_photo_size_zero", {}, ["bench", "--photo-size", "0"], ["--photo-size"], code=2),
     ]
 
 
@@ -1133,17 +1147,17 @@ def tune_cases() -> list[Cli]:
     tune = ["tune", "--out", "{tmp}/o", "--cache-dir", "{tmp}/cache"]
     return [
         Cli("tune_unknown_target_key", {}, [*tune, "--target", "p96=0.5"],
-            ["--target", "unknown key 'p96'", "p95"]),
+            ["--target", "unknown key 'p96'", "p95"], code=2),
         Cli("tune_negative_limit", {}, [*tune, "--target", "p95=-1"],
-            ["--target", "expected a finite number"]),
+            ["--target", "expected a finite number"], code=2),
         Cli("tune_nan_limit", {}, [*tune, "--target", "p95=nan"],
-            ["--target", "expected a finite number"]),
-        Cli("tune_not_key_value", {}, [*tune, "--target", "p95"], ["not KEY=LIMIT"]),
-        Cli("tune_target_twice", {}, [*tune, "--target", "p95=0.5,p95=1"], ["given twice"]),
+            ["--target", "expected a finite number"], code=2),
+        Cli("tune_not_key_value", {}, [*tune, "--target", "p95"], ["not KEY=LIMIT"], code=2),
+        Cli("tune_target_twice", {}, [*tune, "--target", "p95=0.5,p95=1"], ["given twice"], code=2),
         Cli("tune_unknown_method", {}, [*tune, "--method", "nosuch"],
-            ["--method nosuch", "unknown method"]),
+            ["--method nosuch", "unknown method"], code=2),
         Cli("tune_no_step_count", {}, [*tune, "--method", "flat"],
-            ["--method flat", "no step count to tune"]),
+            ["--method flat", "no step count to tune"], code=2),
     ]
 
 
@@ -1207,7 +1221,7 @@ def writes_cases() -> list[Cli]:
             ["{tmp}/mine/settings.csv is a file pom-study did not write"]),
         Cli("tune_method_stem_is_dotdot", {"...glsl": _pom_text()},
             [*tune, "--method", "{tmp}/...glsl"],
-            ["--method {tmp}/...glsl", "stem = '..'", "a plain name"]),
+            ["--method {tmp}/...glsl", "stem = '..'", "a plain name"], code=2),
         Cli("run_results_replace_a_user_file", preset() | {"mine/p/results.csv": _mine},
             ["run", "--preset", P, "--results", "{tmp}/mine", "--no-report", *mine],
             ["--results {tmp}/mine/p", "{tmp}/mine/p/results.csv is a file pom-study did not"]),
@@ -1229,7 +1243,7 @@ def writes_cases() -> list[Cli]:
         Cli("check_update_in_the_installed_package", {},
             ["check", "--update", "--out", "{tmp}/out", *mine],
             ["--update would rewrite", "check.json", "inside the installed package",
-             "--baseline FILE"], patch=_installed),
+             "--baseline FILE"], patch=_installed, code=1),
         Cli("cache_with_an_empty_home", scene(), ["render", S, "--out", "{tmp}/out"],
             ["no cache folder", "HOME = ''", "--cache-dir"], env={"HOME": ""},
             patch=_installed_no_home),
@@ -1280,6 +1294,7 @@ def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> Non
     code = run_cli(fill(case.args, tmp_path))
     err = capsys.readouterr().err
     assert code != 0, err
+    assert case.code is None or code == case.code, (code, err)
     assert "Traceback" not in err, err
     lines = [ln for ln in err.splitlines() if "pom-study: error:" in ln]
     assert len(lines) == 1 and err.rstrip("\n").splitlines()[-1].startswith(
@@ -1302,6 +1317,157 @@ def test_bad_command_line(case: Cli, tmp_path: Path, monkeypatch, capsys) -> Non
                     "--cache-dir", str(tmp_path / "cache")])
     assert code == 0, capsys.readouterr().err
     assert (tmp_path / "good" / "pom.exr").is_file()
+
+
+# -- one exit status per kind of error, in every verb (docs/stability.md) ---------------------
+
+BAD_TOML = {"bad.toml": "depth_scale = = 1\n"}
+SAMP = {"samp.glsl": SAMPLER}
+TUNE = ["tune", "--out", "{tmp}/o", "--cache-dir", "{tmp}/cache"]
+BENCH = ["bench", "--preset", P, "--out", "{tmp}/o", "--cache-dir", "{tmp}/cache"]
+
+
+def same_value_error_cases() -> list[Cli]:
+    """The same kind of command-line value wrong in itself, through every verb that takes
+    it: exit 2, checked by argparse or after parsing alike. The id's first word is the
+    kind."""
+    over = ["'steps' = 5000", "1024]"]
+    unknown = ["unknown method 'nope'"]
+    empty = ["''", "expected a folder name"]
+    return [
+        # a step count out of range: over the cap (checked after parsing), 0 (by argparse)
+        Cli("steps_over_cap_run", preset(), DRY + ["--steps", "8", "5000"], ["--steps", *over]),
+        Cli("steps_over_cap_render", scene(), R + ["--param", "steps=5000"],
+            ["--param", *over]),
+        Cli("steps_zero_run", preset(), DRY + ["--steps", "0"], ["argument --steps", ">= 1"]),
+        Cli("steps_zero_bench", preset(), [*BENCH, "--steps", "0"], ["argument --steps"]),
+        Cli("steps_zero_render", scene(), R + ["--param", "steps=-1"], ["'steps' = -1"]),
+        # a name outside its allowed set
+        Cli("choice_stress_family", {}, ["stress", "--families", "nope", "--out", "{tmp}/o"],
+            ["--families nope", "unknown family"]),
+        Cli("choice_bench_photo_texture", preset(), [*BENCH, "--photo-textures", "nope"],
+            ["--photo-textures", "invalid choice"]),
+        Cli("choice_truth_mesh_refine", scene(), T + ["--mesh-refine", "3"],
+            ["--mesh-refine", "invalid choice"]),
+        Cli("choice_tune_target_key", {}, [*TUNE, "--target", "p96=1"], ["unknown key 'p96'"]),
+        Cli("choice_check_method_file_name", SAMP,
+            ["check", "--method-file", "nope={tmp}/samp.glsl", "--out", "{tmp}/o"],
+            ["--method-file nope", "not a method of the check suite"]),
+        Cli("choice_cache_action", {}, ["cache", "frob"], ["argument action", "'frob'"]),
+        Cli("choice_run_scheduler_address", preset(), RUN_REAL + ["--scheduler", "nowhere"],
+            ["--scheduler nowhere", "tcp://host:port"]),
+        # an unknown method or parameter name
+        Cli("method_render", scene(), R + ["--method", "nope"], ["--method nope", *unknown]),
+        Cli("method_run", preset(), DRY + ["--methods", "nope"], ["--methods nope", *unknown]),
+        Cli("method_bench", preset(), [*BENCH, "--methods", "nope"], ["--methods", *unknown]),
+        Cli("method_stress", {}, ["stress", "--methods", "nope", "--out", "{tmp}/o"],
+            ["--methods nope", *unknown]),
+        Cli("method_tune", {}, [*TUNE, "--method", "nope"], ["--method nope", *unknown]),
+        Cli("method_tune_no_steps", {}, [*TUNE, "--method", "flat"], ["no step count"]),
+        Cli("method_render_param", scene(), R + ["--param", "nope=1"], ["no parameter 'nope'"]),
+        # an empty output path
+        Cli("empty_render_out", scene(), ["render", S, "--out", ""], ["--out", *empty]),
+        Cli("empty_truth_out", scene(), ["truth", S, "--out", ""], ["--out", *empty]),
+        Cli("empty_run_results", preset(), RUN_REAL[:3] + ["--results", ""],
+            ["--results", *empty]),
+        Cli("empty_run_report_dir", preset(), RUN_REAL + ["--report-dir", ""],
+            ["--report-dir", *empty]),
+        Cli("empty_report_report_dir", {}, ["report", "--results", "{tmp}/r", "--report-dir", ""],
+            ["--report-dir", *empty]),
+        Cli("empty_bench_out", preset(), [*BENCH, "--out", ""], ["--out", *empty]),
+        Cli("empty_bench_figures", preset(), [*BENCH, "--figures", ""], ["--figures", *empty]),
+        Cli("empty_stress_out", {}, ["stress", "--out", ""], ["--out", *empty]),
+        Cli("empty_grade_out", {}, ["grade", "relief", "--out", ""], ["--out", *empty]),
+        Cli("empty_check_out", {}, ["check", "--out", ""], ["--out", *empty]),
+    ]
+
+
+def file_error_cases() -> list[Cli]:
+    """An error of a file's content, through every verb that reads such a file: exit 1. A
+    malformed scene TOML, a method file refused (it reads a sampler), a corrupt table."""
+    bad = ["{tmp}/bad.toml", "malformed TOML"]
+    refused = ["{tmp}/samp.glsl:1", "sampler2D"]
+    return [
+        Cli("toml_render", BAD_TOML, ["render", "{tmp}/bad.toml", "--out", "{tmp}/o"], bad),
+        Cli("toml_truth", BAD_TOML, ["truth", "{tmp}/bad.toml", "--out", "{tmp}/o"], bad),
+        Cli("toml_run", preset() | BAD_TOML, DRY + ["--scenes", "{tmp}/bad.toml"], bad),
+        Cli("toml_run_preset", BAD_TOML, ["run", "--preset", "{tmp}/bad.toml", "--dry-run"],
+            bad),
+        Cli("toml_bench", preset() | BAD_TOML, [*BENCH, "--scenes", "{tmp}/bad.toml"], bad),
+        Cli("toml_tune", BAD_TOML, [*TUNE, "--scenes", "{tmp}/bad.toml"], bad),
+        Cli("refused_render", scene() | SAMP, R + ["--method", "{tmp}/samp.glsl"], refused),
+        Cli("refused_run", preset() | SAMP, DRY + ["--methods", "{tmp}/samp.glsl"], refused),
+        Cli("refused_stress", SAMP, ["stress", "--quick", "--families", "steps", "--methods",
+                                     "{tmp}/samp.glsl", "--out", "{tmp}/o"], refused),
+        Cli("refused_tune", SAMP, [*TUNE, "--method", "{tmp}/samp.glsl"], refused),
+        Cli("refused_grade", SAMP, ["grade", "{tmp}/samp.glsl", "--out", "{tmp}/g",
+                                    "--cache-dir", "{tmp}/cache"], ["refused", *refused]),
+        Cli("corrupt_report", {"res": lambda p: _corrupt_results(p.parent)},
+            ["report", "--preset", "p", "--results", "{tmp}/res", "--report-dir", "{tmp}/o"],
+            ["{tmp}/res/p/results.parquet", "cannot read it"]),
+    ]
+
+
+SAME_VALUE_ERRORS = same_value_error_cases()
+FILE_ERRORS = file_error_cases()
+
+
+def run_case(case: Cli, tmp_path: Path, monkeypatch, capsys) -> tuple[int, list[str], str]:
+    """(exit status, its `pom-study: error:` lines, stderr) of ``case``, run in its folder
+    with its own cache."""
+    build_cli_case(case, tmp_path)
+    monkeypatch.chdir(tmp_path)
+    own = [] if "--cache-dir" in case.args else ["--cache-dir", "{tmp}/cache"]
+    code = run_cli(fill([*case.args, *own], tmp_path))
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "pom-study: error:" in ln]
+    assert "Traceback" not in err, err
+    for frag in fill(case.fragments, tmp_path):
+        assert lines and frag in lines[0], f"{frag!r} not in {err!r}"
+    return code, lines, err
+
+
+def test_the_exit_tables_cover_every_verb_that_takes_the_value():
+    kinds: dict[str, set[str]] = {}
+    for c in SAME_VALUE_ERRORS + FILE_ERRORS:
+        kinds.setdefault(c.id.split("_")[0], set()).add(c.args[0])
+    assert kinds["steps"] >= {"run", "render", "bench"}
+    assert kinds["method"] >= {"render", "run", "bench", "stress", "tune"}
+    assert kinds["empty"] >= {"render", "truth", "run", "report", "bench", "stress",
+                              "grade", "check"}
+    assert kinds["toml"] >= {"render", "truth", "run", "bench", "tune"}
+    assert kinds["refused"] >= {"render", "run", "stress", "tune", "grade"}
+    ids = [c.id for c in SAME_VALUE_ERRORS + FILE_ERRORS]
+    assert len(set(ids)) == len(ids)
+
+
+@pytest.mark.parametrize("case", SAME_VALUE_ERRORS, ids=[c.id for c in SAME_VALUE_ERRORS])
+def test_a_value_wrong_in_itself_exits_2_in_every_verb(case: Cli, tmp_path: Path,
+                                                       monkeypatch, capsys) -> None:
+    # argparse's own errors exit 2; the same kind of error checked after parsing must too
+    code, lines, err = run_case(case, tmp_path, monkeypatch, capsys)
+    assert code == 2 and len(lines) == 1, (code, err)
+    assert not (tmp_path / "o").exists()  # refused before any work
+
+
+@pytest.mark.parametrize("case", FILE_ERRORS, ids=[c.id for c in FILE_ERRORS])
+def test_an_error_of_a_file_exits_1_in_every_verb(case: Cli, tmp_path: Path,
+                                                  monkeypatch, capsys) -> None:
+    code, lines, err = run_case(case, tmp_path, monkeypatch, capsys)
+    assert code == 1 and len(lines) == 1, (code, err)
+
+
+def test_guarded_exits_2_for_a_usage_error_and_1_for_any_other(capsys) -> None:
+    from study.cli import guarded
+    from study.core.errors import UsageError
+
+    def fails(exc: Exception):
+        raise exc
+
+    assert guarded(fails, UsageError("--x 3: expected 1 or 2")) == 2
+    assert guarded(fails, ValueError("f.toml: bad")) == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "pom-study: error: --x 3: expected 1 or 2", "pom-study: error: f.toml: bad"]
 
 
 def test_a_view_that_sees_nothing_still_gets_its_report(tmp_path: Path, capsys) -> None:

@@ -124,9 +124,10 @@ def test_missing_baseline_and_bad_options_are_clear_errors(tmp_path, capsys):
     assert run("--baseline", str(tmp_path / "none.json"), "--cache-dir", str(tmp_path)) == 1
     assert "check --update" in capsys.readouterr().err
     shader = Path(__file__).parent / "defects" / "pinned_steps.glsl"
-    assert run("--update", "--method-file", f"pom={shader}", "--cache-dir", str(tmp_path)) == 1
+    # options wrong in themselves exit 2 (docs/stability.md); a file that is not there, 1
+    assert run("--update", "--method-file", f"pom={shader}", "--cache-dir", str(tmp_path)) == 2
     assert "--update with --method-file" in capsys.readouterr().err
-    assert run("--method-file", f"nosuch={shader}", "--cache-dir", str(tmp_path)) == 1
+    assert run("--method-file", f"nosuch={shader}", "--cache-dir", str(tmp_path)) == 2
     assert "not a method of the check suite" in capsys.readouterr().err
     assert run("--method-file", "pom=nope.glsl", "--cache-dir", str(tmp_path)) == 1
     assert "does not exist" in capsys.readouterr().err

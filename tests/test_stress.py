@@ -163,7 +163,7 @@ def test_stress_exit_status_says_failure(tmp_path, capsys):
 
 def test_stress_bad_options_are_clear(tmp_path, capsys):
     assert cli_main(["stress", "--quick", "--families", "angels", "--out",
-                     str(tmp_path / "s")]) == 1
+                     str(tmp_path / "s")]) == 2  # a name outside the set: as argparse's
     err = capsys.readouterr().err
     assert "--families angels" in err and "angles" in err and "Traceback" not in err
     assert not (tmp_path / "s").exists()

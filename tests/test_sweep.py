@@ -161,7 +161,7 @@ def test_dry_run_prints_plan_without_rendering(tiny, tmp_path, capsys):
 
 
 def test_unknown_method_is_named(tiny, tmp_path, capsys):
-    assert run_cli(tiny, tmp_path, "--methods", "pomm", "--dry-run") == 1
+    assert run_cli(tiny, tmp_path, "--methods", "pomm", "--dry-run") == 2  # an option's value
     assert "unknown method 'pomm'" in capsys.readouterr().err
 
 

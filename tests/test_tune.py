@@ -141,7 +141,7 @@ def test_bad_input_is_one_line(tmp_path, capsys, args, fragments):
     out = tmp_path / "out"
     rc = main(["tune", "--cache-dir", str(tmp_path / "cache"), "--out", str(out), *args])
     err = capsys.readouterr().err
-    assert rc == 1
+    assert rc == 2  # each a command-line value wrong in itself (docs/stability.md)
     assert err.count("\n") == 1 and err.startswith("pom-study: error:"), err
     for f in fragments:
         assert f in err, (f, err)

@@ -105,6 +105,7 @@ def _parse_and_run(argv: list[str] | None) -> int:
     return args.handler(args)
 
 
+USAGE = 2  # a command-line value wrong in itself, as argparse exits for its own errors
 INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 _interrupt = threading.Event()
 
@@ -147,7 +148,8 @@ def catch_interrupts() -> None:
 
 def guarded(fn, *args) -> int:
     """Run ``fn(*args)`` as a command: its return value is the exit status; a user error
-    becomes its one line on stderr and status 1; a Ctrl-C, whatever it interrupted, one
+    becomes its one line on stderr and status 1, or 2 for a command-line value wrong in
+    itself (:class:`study.core.errors.UsageError`, as argparse's own errors); a Ctrl-C, whatever it interrupted, one
     line and status 130; a bug keeps its traceback (as does every error with
     POM_STUDY_DEBUG set). The verbs and the developer tools in tools/ share it."""
     catch_interrupts()
@@ -161,8 +163,10 @@ def guarded(fn, *args) -> int:
         line = error_line(exc)
         if line is None or os.environ.get("POM_STUDY_DEBUG"):
             raise
+        from study.core.errors import UsageError
+
         print(line, file=sys.stderr)
-        return 1
+        return USAGE if isinstance(exc, UsageError) else 1
 
 
 def _interrupted() -> int:

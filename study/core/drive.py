@@ -27,6 +27,7 @@ from study.core.cache import (
     write_bytes_atomic,
 )
 from study.core.camera import Camera
+from study.core.errors import UsageError, as_usage
 from study.core.scene import Light, Scene, View
 
 HEIGHTFIELD_SOURCES = CODE_SOURCES
@@ -415,17 +416,32 @@ def _write_depth(out: Path, depth: np.ndarray) -> None:
 
 
 def parse_params(pairs: list[str]) -> dict[str, Any]:
-    """``["steps=32", "shadow_bias=0.01"]`` -> ``{"steps": 32, "shadow_bias": 0.01}``."""
+    """``["steps=32", "shadow_bias=0.01"]`` -> ``{"steps": 32, "shadow_bias": 0.01}``; a
+    pair that is not NAME=VALUE is a :class:`UsageError`."""
     out: dict[str, Any] = {}
     for pair in pairs:
         if "=" not in pair:
-            raise ValueError(f"--param {pair!r}: expected NAME=VALUE")
+            raise UsageError(f"--param {pair!r}: expected NAME=VALUE")
         name, value = pair.split("=", 1)
         try:
             out[name.strip()] = json.loads(value)
         except ValueError:
-            raise ValueError(f"--param {pair!r}: {value!r} is not a number or true/false") from None
+            raise UsageError(f"--param {pair!r}: {value!r} is not a number or true/false") from None
     return out
+
+
+def method_option(method: str, option: str = "--method"):
+    """:func:`pom_gl.method_info` of a method given as ``option``: an unknown built-in name is
+    a :class:`UsageError` (exit 2); a method file that is missing, refused or unreadable
+    stays a ValueError (exit 1), naming the option either way."""
+    import pom_gl
+    from pom_gl.methods import is_method_path
+
+    try:
+        return pom_gl.method_info(method)
+    except pom_gl.ShaderError as exc:
+        kind = ValueError if is_method_path(method) else UsageError
+        raise kind(f"{option} {method}: {exc}") from None
 
 
 def render_main(args) -> int:
@@ -436,12 +452,10 @@ def render_main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     setting = _setting_from_args(args)
     params = parse_params(args.param)
-    try:
-        info = pom_gl.method_info(args.method)
-    except pom_gl.ShaderError as exc:  # unknown method, a refused or unreadable file
-        raise ValueError(f"--method {args.method}: {exc}") from None
+    info = method_option(args.method)
     reading(*info.sources)  # the method file and its includes are inputs too
-    pom_gl.check_params(info, params, "--param")
+    with as_usage(pom_gl.ParamError):  # a name the method lacks, a value out of its range
+        pom_gl.check_params(info, params, "--param")
     out = output_dir(args.out, "--out")
     check_outputs(out, ["pom.exr", "pom.json", "depth.npy", "pom.png"], "--out")
     try:

@@ -20,6 +20,8 @@ import os
 import re
 from pathlib import Path
 
+from study.core.errors import UsageError
+
 REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/paths.py -> the checkout
 MAX_NAME = 64
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
@@ -52,12 +54,13 @@ def check_name(value: str, where: str) -> str:
 
 def output_dir(path: str | Path, option: str) -> Path:
     """``path`` (given as ``option``) if pom-study can write a folder there, else one clear
-    :class:`OutputError`: empty, a file (or under one), a folder that cannot be written.
-    Nothing is created: the writers make the folder when they write into it, so a run
-    refused later leaves no empty folders behind."""
+    :class:`OutputError`: a file (or under one), a folder that cannot be written; an empty
+    path is wrong in itself, a :class:`~study.core.errors.UsageError` (exit 2). Nothing is
+    created: the writers make the folder when they write into it, so a run refused later
+    leaves no empty folders behind."""
     if str(path).strip() == "":
-        raise OutputError(f"{option} '': expected a folder name (an empty path would write "
-                          "into the current folder)")
+        raise UsageError(f"{option} '': expected a folder name (an empty path would write "
+                         "into the current folder)")
     p = Path(path)
     for q in (p, *p.parents):
         if q.is_symlink() and not q.exists():  # a write there fails, after all the work

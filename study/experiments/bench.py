@@ -523,7 +523,8 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
 
     preset = load_preset(args.preset)
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    methods = resolve_methods(args.methods or ["all"])
+    methods = (resolve_methods(args.methods, "--methods") if args.methods
+               else resolve_methods(["all"]))
     steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
     settings = bench_settings(preset, args.scenes, args.size, args.elevations)
     out = output_dir(args.out, "--out")

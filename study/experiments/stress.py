@@ -812,12 +812,14 @@ def main(args) -> int:
     if args.methods:
         from study.experiments.sweep import resolve_methods
 
-        methods = resolve_methods(args.methods)
+        methods = resolve_methods(args.methods, "--methods")
     families = list(args.families) if args.families else None
     known = sorted({c.family for c in plan(False)})
     for f in families or ():
         if f not in known:
-            raise ValueError(f"--families {f}: unknown family; families: {', '.join(known)}")
+            from study.core.errors import UsageError
+
+            raise UsageError(f"--families {f}: unknown family; families: {', '.join(known)}")
     from study.core.paths import check_outputs, output_dir
 
     out_dir = output_dir(args.out, "--out")

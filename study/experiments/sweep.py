@@ -40,6 +40,7 @@ from study.core.cache import (
     require_numbers,
     write_text_atomic,
 )
+from study.core.errors import UsageError, as_usage
 from study.core.paths import made_here
 from study.core.scene import Preset, is_scene_file, load_preset, load_scene
 
@@ -87,7 +88,10 @@ class Plan:
         return sum(len(jobs) for _, jobs in self.groups)
 
 
-def resolve_methods(requested: tuple[str, ...] | list[str]) -> list[str]:
+def resolve_methods(requested: tuple[str, ...] | list[str], option: str | None = None
+                    ) -> list[str]:
+    """Method names (``all`` expanded) and .glsl paths, in order, each once. An unknown name
+    is a ValueError; given as ``option`` (``--methods``), a :class:`UsageError` naming it."""
     import pom_gl
 
     known = pom_gl.list_methods()
@@ -107,8 +111,9 @@ def resolve_methods(requested: tuple[str, ...] | list[str]) -> list[str]:
 
             near = difflib.get_close_matches(m, known, n=1)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
-            raise ValueError(f"unknown method '{m}'{hint}; methods: "
-                             f"{', '.join([*known, CURVED_METHOD])}")
+            kind, where = (UsageError, f"{option} {m}: ") if option else (ValueError, "")
+            raise kind(f"{where}unknown method '{m}'{hint}; methods: "
+                       f"{', '.join([*known, CURVED_METHOD])}")
     return out
 
 
@@ -193,13 +198,15 @@ def select_scenes(preset: Preset, scenes: list[str] | None = None,
 def build_plan(preset: Preset, scenes: list[str] | None = None,
                methods: list[str] | None = None, steps: list[int] | None = None) -> Plan:
     chosen = select_scenes(preset, scenes, curved=True)
-    method_names = resolve_methods(methods or list(preset.methods))
+    method_names = (resolve_methods(methods, "--methods") if methods
+                    else resolve_methods(list(preset.methods)))
     step_list = tuple(sorted(set(steps))) if steps else preset.steps
-    if any(n < 1 for n in step_list):
-        raise ValueError(f"--steps {list(step_list)}: step counts must be >= 1")
     curved_names, curved_steps = _curved_methods(preset, methods, steps, method_names, step_list)
     patch_names = [m for m in method_names if Path(m).stem != CURVED_METHOD]
     vol_names = volume_methods(preset, patch_names)
+    if steps:  # every method of the sweep runs them
+        check_step_option(list(dict.fromkeys([*method_names, *curved_names, *vol_names])),
+                          step_list, "--steps")
     vol_steps = tuple(sorted(set(steps))) if steps else (preset.volume_steps or step_list)
     plan = Plan(preset)
     checked: set[tuple] = set()
@@ -220,6 +227,24 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
                     _check_job(job, "--steps" if steps else f"{preset.path}: steps")
             plan.groups.append((setting, jobs))
     return plan
+
+
+def check_step_option(methods: list[str], steps: tuple[int, ...] | list[int],
+                      option: str) -> None:
+    """Step counts given as ``option`` that a method of ``methods`` does not take (under 1,
+    past POM_MAX_STEPS) are a :class:`UsageError`, before any work; a method without a
+    step count takes any. The methods' files are read (a refused one: its own error)."""
+    import pom_gl
+
+    if any(n < 1 for n in steps):
+        raise UsageError(f"{option} {list(steps)}: step counts must be >= 1")
+    for m in methods:
+        info = pom_gl.method_info(m)
+        if info.main_param is None:
+            continue
+        for n in steps:
+            with as_usage(pom_gl.ParamError):
+                pom_gl.check_params(info, {info.main_param: n}, option)
 
 
 def _check_job(job: Job, where: str) -> None:
@@ -655,13 +680,25 @@ def _reachable(address: str) -> None:
     """Fail at once where nothing listens at a ``tcp://host:port`` address (Dask itself
     retries until its timeout)."""
     import socket
+
+    with socket.create_connection(scheduler_address(address), timeout=SCHEDULER_TIMEOUT_S):
+        pass
+
+
+def scheduler_address(address: str) -> tuple[str, int]:
+    """(host, port) of a ``tcp://host:port`` address (``host:port`` too); anything else is
+    a :class:`UsageError` naming ``--scheduler``, before any work."""
     from urllib.parse import urlsplit
 
-    parts = urlsplit(address if "://" in address else f"tcp://{address}")
-    if parts.scheme != "tcp" or not parts.hostname or parts.port is None:
-        raise ValueError(f"expected tcp://host:port, got {address!r}")
-    with socket.create_connection((parts.hostname, parts.port), timeout=SCHEDULER_TIMEOUT_S):
-        pass
+    try:
+        parts = urlsplit(address if "://" in address else f"tcp://{address}")
+        host, port, scheme = parts.hostname, parts.port, parts.scheme
+    except ValueError:  # a port that is not a number or out of range, a stray bracket
+        host = port = scheme = None
+    if scheme != "tcp" or not host or port is None:
+        raise UsageError(f"--scheduler {address}: expected the address of a running Dask "
+                         f"scheduler, tcp://host:port, got {address!r}")
+    return host, port
 
 
 def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commit: str | None,
@@ -772,6 +809,8 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
     from study.core.variant import active_variant
 
     t_start = time.perf_counter()
+    if args.scheduler is not None:
+        scheduler_address(args.scheduler)
     preset = load_preset(args.preset)
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     plan = build_plan(preset, args.scenes, args.methods, args.steps)

@@ -41,7 +41,8 @@ import numpy as np
 from study import __version__
 from study.core import drive
 from study.core.cache import CODE_SOURCES, BadEntry, Cache, write_text_atomic
-from study.core.paths import check_name, reading
+from study.core.errors import UsageError, as_usage
+from study.core.paths import OutputError, check_name, reading
 
 MAX_STEPS = 1024  # the frame's POM_MAX_STEPS: the search's upper end
 TUNE_SOURCES = CODE_SOURCES  # a row is one render scored by the core: the core's code
@@ -84,25 +85,26 @@ class Target:
 
 def parse_target(text: str) -> Target:
     """``"p95=0.5"`` or ``"p95=0.5,sil=0.1"`` (keys: :data:`TARGET_KEYS`; a limit a finite
-    number > 0) -> :class:`Target`; anything else is one ValueError naming the part."""
+    number > 0) -> :class:`Target`; anything else is one :class:`UsageError` naming the
+    part."""
     terms: list[tuple[str, float]] = []
     known = ", ".join(f"{k}= ({v})" for k, v in TARGET_KEYS.items())
     for part in [p.strip() for p in str(text).split(",")]:
         if "=" not in part:
-            raise ValueError(f"--target {text!r}: {part!r} is not KEY=LIMIT; keys: {known}")
+            raise UsageError(f"--target {text!r}: {part!r} is not KEY=LIMIT; keys: {known}")
         key, value = (s.strip() for s in part.split("=", 1))
         if key not in TARGET_KEYS:
-            raise ValueError(f"--target {text!r}: unknown key {key!r}; keys: {known} "
+            raise UsageError(f"--target {text!r}: unknown key {key!r}; keys: {known} "
                              "(shadow targets are not tuned: the view steps do not move them)")
         try:
             limit = float(value)
         except ValueError:
             limit = float("nan")
         if not (math.isfinite(limit) and limit > 0):
-            raise ValueError(f"--target {text!r}: {key}={value!r}: expected a finite number "
+            raise UsageError(f"--target {text!r}: {key}={value!r}: expected a finite number "
                              "> 0 (texels; a fraction for sil)")
         if any(c == TARGET_KEYS[key] for c, _ in terms):
-            raise ValueError(f"--target {text!r}: {key} given twice")
+            raise UsageError(f"--target {text!r}: {key} given twice")
         terms.append((TARGET_KEYS[key], limit))
     return Target(tuple(terms))
 
@@ -274,22 +276,22 @@ ENGINES: tuple[Engine, ...] = (
 
 def base_info(method: str):
     """The base method's :class:`pom_gl.MethodInfo`, refusing one without a step count (one
-    line: an unknown name lists the methods)."""
+    line: an unknown name lists the methods). A built-in name that is unknown or has no step
+    count is a :class:`UsageError`; a method file without one, its content's error."""
     import pom_gl
+    from pom_gl.methods import is_method_path
 
-    try:
-        info = pom_gl.method_info(method)
-    except pom_gl.ShaderError as exc:
-        raise ValueError(f"--method {method}: {exc}") from None
+    info = drive.method_option(method)
     reading(*info.sources)  # no output may replace the method file or what it includes
+    kind = ValueError if is_method_path(method) else UsageError
     if info.main_param is None:
-        raise ValueError(f"--method {method}: it has no step count to tune (its header says "
-                         "`Main parameter: none`); methods with one: "
-                         + ", ".join(m for m in pom_gl.list_methods()
-                                     if pom_gl.method_info(m).main_param))
+        raise kind(f"--method {method}: it has no step count to tune (its header says "
+                   "`Main parameter: none`); methods with one: "
+                   + ", ".join(m for m in pom_gl.list_methods()
+                               if pom_gl.method_info(m).main_param))
     if not isinstance(info.params[info.main_param], int):
-        raise ValueError(f"--method {method}: its main parameter {info.main_param!r} is not "
-                         "an integer step count")
+        raise kind(f"--method {method}: its main parameter {info.main_param!r} is not "
+                   "an integer step count")
     return info
 
 
@@ -814,7 +816,8 @@ def _git_commit() -> str | None:
 
 def output_names(method: str) -> list[str]:
     """The files :func:`write_outputs` writes for ``method`` (its stem a plain name)."""
-    stem = check_name(Path(method).stem, f"--method {method}: its file name's stem")
+    with as_usage(OutputError):  # the path as typed: its stem names the outputs
+        stem = check_name(Path(method).stem, f"--method {method}: its file name's stem")
     return [f"tuned_{stem}.glsl", "parallax_steps.glsl", "settings.csv",
             "steps_vs_elevation.png", "schedule.json"]
 

@@ -44,6 +44,7 @@ from study.core.cache import (
     require_numbers,
     write_text_atomic,
 )
+from study.core.errors import UsageError
 from study.core.scene import SCENES_DIR, data_dir, load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
@@ -151,12 +152,21 @@ def parse_method_files(pairs: list[str] | None) -> dict[str, Path]:
     for pair in pairs or []:
         name, sep, path = pair.partition("=")
         if not sep or not name.strip() or not path.strip():
-            raise ValueError(f"--method-file {pair!r}: expected NAME=PATH.glsl")
+            raise UsageError(f"--method-file {pair!r}: expected NAME=PATH.glsl")
         p = Path(path.strip()).expanduser()
         if not p.is_file():
             raise FileNotFoundError(f"--method-file {pair!r}: {p} does not exist")
         out[name.strip()] = p.resolve()
     return out
+
+
+def check_method_files(method_files: dict[str, Path], suite: Suite) -> None:
+    """A :class:`UsageError` where a ``--method-file`` NAME is no method of ``suite``."""
+    names = [m.name for m in suite.methods]
+    unknown = sorted(set(method_files) - set(names))
+    if unknown:
+        raise UsageError(f"--method-file {', '.join(unknown)}: not a method of the check "
+                         f"suite ({', '.join(names)})")
 
 
 def _jobs(m: SuiteMethod, curved: bool) -> list[tuple[str, dict[str, Any], bool]]:
@@ -184,11 +194,7 @@ def suite_renders(suite: Suite | None = None, method_files: dict[str, Path] | No
 
     suite = suite or default_suite()
     method_files = dict(method_files or {})
-    names = [m.name for m in suite.methods]
-    unknown = sorted(set(method_files) - set(names))
-    if unknown:
-        raise ValueError(f"--method-file {', '.join(unknown)}: not a method of the check "
-                         f"suite ({', '.join(names)})")
+    check_method_files(method_files, suite)
     notes = notes if notes is not None else []
     renders: list[Render] = []
     for scene_name in suite.scenes:
@@ -621,9 +627,10 @@ def refuse_installed_baseline(path: Path) -> None:
 def main(args) -> int:
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     method_files = parse_method_files(args.method_file)
+    check_method_files(method_files, default_suite())  # before any render
     baseline_path = Path(args.baseline) if args.baseline else DEFAULT_BASELINE
     if args.update and method_files:
-        raise ValueError("--update with --method-file would write a substitute shader's "
+        raise UsageError("--update with --method-file would write a substitute shader's "
                          "numbers into the baseline; update from the built-in methods only")
     if args.update:
         refuse_installed_baseline(baseline_path)

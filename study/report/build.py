@@ -86,12 +86,16 @@ REPORT_FILES = ["index.md", "index.html"]
 
 
 def main(args) -> int:
-    from study.core.paths import check_name, check_outputs, output_dir
+    from study.core.errors import as_usage
+    from study.core.paths import OutputError, check_name, check_outputs, output_dir
     from study.core.scene import load_preset
 
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    name = (load_preset(args.preset).name if Path(args.preset).suffix == ".toml"
-            else check_name(args.preset, "--preset"))
+    if Path(args.preset).suffix == ".toml":
+        name = load_preset(args.preset).name
+    else:
+        with as_usage(OutputError):  # a name as typed that would leave --results
+            name = check_name(args.preset, "--preset")
     results = Path(output_dir(args.results, "--results")) / name
     check_outputs(output_dir(args.report_dir, "--report-dir"), REPORT_FILES, "--report-dir")
     if not (results / "results.parquet").is_file():
