@@ -519,13 +519,17 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     import pom_gl
     from study.core.paths import check_outputs, output_dir
     from study.core.scene import load_preset
-    from study.experiments.sweep import resolve_methods
+    from study.experiments.sweep import check_step_option, resolve_methods
 
     preset = load_preset(args.preset)
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     methods = (resolve_methods(args.methods, "--methods") if args.methods
                else resolve_methods(["all"]))
     steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
+    if args.steps:  # past POM_MAX_STEPS: refused before the bench, as `run` does
+        check_step_option(methods, steps, "--steps")
+    if getattr(args, "photo_resolutions", None):
+        check_step_option(list(PHOTO_METHODS), args.photo_steps, "--photo-steps")
     settings = bench_settings(preset, args.scenes, args.size, args.elevations)
     out = output_dir(args.out, "--out")
     figures = output_dir(args.figures if args.figures is not None else out / "figures",
