@@ -1380,6 +1380,8 @@ def same_value_error_cases() -> list[Cli]:
         Cli("empty_bench_out", preset(), [*BENCH, "--out", ""], ["--out", *empty]),
         Cli("empty_bench_figures", preset(), [*BENCH, "--figures", ""], ["--figures", *empty]),
         Cli("empty_stress_out", {}, ["stress", "--out", ""], ["--out", *empty]),
+        Cli("empty_tune_out", {}, ["tune", "--out", "", "--cache-dir", "{tmp}/cache"],
+            ["--out", *empty]),
         Cli("empty_grade_out", {}, ["grade", "relief", "--out", ""], ["--out", *empty]),
         Cli("empty_check_out", {}, ["check", "--out", ""], ["--out", *empty]),
     ]
@@ -1436,7 +1438,7 @@ def test_the_exit_tables_cover_every_verb_that_takes_the_value():
         kinds.setdefault(c.id.split("_")[0], set()).add(c.args[0])
     assert kinds["steps"] >= {"run", "render", "bench"}
     assert kinds["method"] >= {"render", "run", "bench", "stress", "tune"}
-    assert kinds["empty"] >= {"render", "truth", "run", "report", "bench", "stress",
+    assert kinds["empty"] >= {"render", "truth", "run", "report", "bench", "stress", "tune",
                               "grade", "check"}
     assert kinds["toml"] >= {"render", "truth", "run", "bench", "tune"}
     assert kinds["refused"] >= {"render", "run", "stress", "tune", "grade"}

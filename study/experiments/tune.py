@@ -889,7 +889,8 @@ def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) 
     target = parse_target(args.target)
     base_info(args.method)
     names = output_names(args.method)  # the stem names the default folder and a file
-    out = output_dir(args.out or f"results/tune/{Path(args.method).stem}", "--out")
+    out = output_dir(f"results/tune/{Path(args.method).stem}" if args.out is None else args.out,
+                     "--out")  # an empty --out is refused there, not taken for the default
     cache = Cache(args.cache_dir, enabled=not args.no_cache)
     preset = load_preset(args.preset)
     grid = preset.view_grid
