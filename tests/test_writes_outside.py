@@ -140,3 +140,39 @@ def test_the_dependencies_caches_follow_their_variables(tmp_path) -> None:
     assert run.returncode == 0, run.stderr
     assert list(home.iterdir()) == []
     assert any((tmp_path / "mpl").iterdir())
+
+
+def test_a_product_is_listed_before_it_is_renamed_into_place(tmp_path, monkeypatch) -> None:
+    # a run killed between the rename and the manifest once left a product it could not
+    # prove it wrote, and the resumed run refused it (test_a_run_killed_mid_sweep_... failed
+    # about one run in two): the name is now listed first
+    out = tmp_path / "out"
+    real_replace = os.replace
+    seen = []
+
+    def replace(src, dst):  # os.replace: the product's rename and the manifest's own
+        if Path(dst).name == "a.txt":
+            seen.append(Path(dst).name in paths._manifest_names(Path(dst).parent))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(cache_mod.os, "replace", replace)
+    write_text_atomic(out / "a.txt", "one\n")
+    assert seen == [True]
+    write_text_atomic(out / "a.txt", "two\n")  # a rerun replaces its own product
+    assert (out / "a.txt").read_text() == "two\n"
+
+
+def test_a_failed_write_takes_its_manifest_entry_back(tmp_path, monkeypatch) -> None:
+    out = tmp_path / "out"
+
+    real_replace = os.replace
+
+    def full_disk(src, dst):
+        if Path(dst).name == "a.txt":
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(cache_mod.os, "replace", full_disk)
+    with pytest.raises(CacheError, match="No space left"):
+        write_text_atomic(out / "a.txt", "one\n")
+    assert not out.exists()  # no file, no manifest, no folder it made

@@ -44,7 +44,13 @@ import numpy as np
 
 from pom_gl.methods import file_stamp, unchanged
 from study import __version__
-from study.core.paths import REPO_ROOT, check_writable, in_checkout, record_output
+from study.core.paths import (
+    REPO_ROOT,
+    check_writable,
+    forget_output,
+    in_checkout,
+    record_output,
+)
 
 # The code every product of the core depends on, as whole folders: a content key hashes
 # every .py and .glsl file under them, so a moved, added or edited file can never leave a
@@ -288,22 +294,30 @@ def atomic_path(path: Path, product: bool = True):
     except OSError as exc:
         _remove_empty(path)
         raise CacheError(f"cannot write to {path.parent}: {exc.strerror or exc}") from exc
+    listed = False  # this write added its name to the folder's manifest
     try:
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; products are for everyone
+        if product:  # listed first: a kill before the rename leaves no unprovable product
+            listed = record_output(path)
         os.replace(tmp, path)
-        if product:
-            record_output(path)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        _remove_empty(path)
+        _undo_write(tmp, path, listed)
         raise CacheError(f"cannot write {path}: {exc.strerror or exc}") from exc
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        _remove_empty(path)
+        _undo_write(tmp, path, listed)
         raise
+
+
+def _undo_write(tmp: str, path: Path, listed: bool) -> None:
+    """After a failed write: no temporary file, no manifest entry this write added for a
+    file that is not there, no empty folder it made."""
+    with contextlib.suppress(OSError):
+        os.unlink(tmp)
+    if listed and not path.exists():
+        with contextlib.suppress(OSError):
+            forget_output(path)
+    _remove_empty(path)
 
 
 # Folders this process's writes created: a failed write removes those above it that are

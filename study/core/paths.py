@@ -153,26 +153,42 @@ def check_outputs(folder: str | Path, names: list[str], option: str) -> None:
         check_writable(Path(folder) / name, option)
 
 
-def record_output(path: str | Path) -> None:
+def record_output(path: str | Path) -> bool:
     """Add ``path``'s name to its folder's manifest (under a lock on the folder, written
-    atomically), once the product is in place."""
+    atomically) before the product is renamed into place, so that no kill between the two
+    leaves a product pom-study cannot prove it wrote (a name listed for a file not there
+    yet is harmless). True when this call added the name (:func:`forget_output` takes it
+    back where the write then fails)."""
+    return _update_manifest(Path(path), add=True)
+
+
+def forget_output(path: str | Path) -> None:
+    """Take ``path``'s name out of its folder's manifest (a write that failed after
+    :func:`record_output` added it); an empty manifest is removed."""
+    _update_manifest(Path(path), add=False)
+
+
+def _update_manifest(path: Path, add: bool) -> bool:
     import fcntl
     import json
     import tempfile
 
-    path = Path(path)
     folder = path.parent
     real = Path(os.path.realpath(folder))
     if path.name == MANIFEST or any(real.is_relative_to(g) for g in _generated_folders()):
-        return  # the checkout's results/ and report/ are pom-study's whole: no manifest
+        return False  # the checkout's results/ and report/ are pom-study's whole: no manifest
     fd = os.open(folder, os.O_RDONLY)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         names = _manifest_names(folder)
-        if path.name in names:
-            return
-        text = json.dumps({"what": MANIFEST_WHAT, "files": sorted(names | {path.name})},
-                          indent=1) + "\n"
+        if (path.name in names) == add:
+            return False
+        names = names | {path.name} if add else names - {path.name}
+        if not names:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(folder / MANIFEST)
+            return True
+        text = json.dumps({"what": MANIFEST_WHAT, "files": sorted(names)}, indent=1) + "\n"
         tmp_fd, tmp = tempfile.mkstemp(prefix=f".{MANIFEST}.", suffix=".tmp", dir=folder)
         try:
             with os.fdopen(tmp_fd, "w") as f:
@@ -183,5 +199,6 @@ def record_output(path: str | Path) -> None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
             raise
+        return True
     finally:
         os.close(fd)
