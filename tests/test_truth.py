@@ -587,3 +587,32 @@ def test_scalar_variant_gives_the_same_geometry_buffers(tmp_path):
     np.testing.assert_allclose(s["normal"], v["normal"], atol=1e-6)
     # radiance: different random streams, same image up to sampling noise
     assert abs(float(s["radiance"].mean() - v["radiance"].mean())) < 0.02
+
+
+def test_the_truth_verb_writes_what_the_sweep_computes(tmp_path):
+    # one product, one recipe (issue 28, item 3): `pom-study truth` is drive.truth_of's
+    # truth, from the same cache entry, written out; it once had its own albedo rule, always
+    # passed the light and turned radiance on
+    from tiny_scenes import SINE_16
+
+    from study.cli import main as cli_main
+    from study.core import drive
+    from study.core.scene import load_scene
+
+    (tmp_path / "s.toml").write_text(SINE_16)
+    cache = Cache(tmp_path / "cache")
+    assert cli_main(["truth", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"),
+                     "--cache-dir", str(cache.root), "--spp", "4"]) == 0
+    written, _ = buffers_mod.load(tmp_path / "out" / "truth.exr")
+    scene = load_scene(tmp_path / "s.toml")
+    setting = drive.Setting(scene, scene.views[0], scene.lights[0] if scene.lights else None,
+                            truth_spp=4, mesh_refine=2)
+    entries = sorted((cache.root / "truth").rglob("*.npz"))
+    assert len(entries) == 1
+    truth = drive.truth_of(setting, cache)
+    assert sorted((cache.root / "truth").rglob("*.npz")) == entries  # the verb's entry
+    assert set(written) == set(truth.buffers)
+    for name, arr in truth.buffers.items():
+        assert np.array_equal(written[name], arr), name
+    depth = np.load(tmp_path / "out" / "depth.npy")
+    assert np.array_equal(depth, drive.depth_map(scene, cache))

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from study.core.cache import atomic_path, write_text_atomic
+from study.core.cache import atomic_path, write_bytes_atomic, write_text_atomic
 
 # buffer name -> EXR channel names, in the documented order
 CHANNELS: dict[str, tuple[str, ...]] = {
@@ -75,6 +75,18 @@ def clean(buffers: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         mask = cov if a.ndim == 2 else cov[..., None]
         out[name] = np.where(mask, a, np.float32(0.0)).astype(np.float32)
     return out
+
+
+def save_depth(folder: str | Path, depth: np.ndarray) -> Path:
+    """``folder/depth.npy``: the exact float32 depth array a render sampled (docs/
+    conventions.md: every command that writes buffers to ``--out`` writes it), atomic."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(depth, np.float32))
+    path = Path(folder) / "depth.npy"
+    write_bytes_atomic(path, buf.getvalue())
+    return path
 
 
 def save(path: str | Path, buffers: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:

@@ -24,7 +24,6 @@ from study.core.cache import (
     require_array,
     require_keys,
     require_numbers,
-    write_bytes_atomic,
 )
 from study.core.camera import Camera
 from study.core.errors import UsageError, as_usage
@@ -404,14 +403,6 @@ def _setting_from_args(args) -> Setting:
                    mesh_refine=getattr(args, "mesh_refine", 1))
 
 
-def _write_depth(out: Path, depth: np.ndarray) -> None:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, np.ascontiguousarray(depth, np.float32))
-    write_bytes_atomic(out / "depth.npy", buf.getvalue())
-
-
 def parse_params(pairs: list[str]) -> dict[str, Any]:
     """``["steps=32", "shadow_bias=0.01"]`` -> ``{"steps": 32, "shadow_bias": 0.01}``; a
     pair that is not NAME=VALUE is a :class:`UsageError`."""
@@ -470,7 +461,7 @@ def render_main(args) -> int:
         **{k: v for k, v in stats.items() if _jsonable(v)},
     }
     path = buffers_mod.save(out / "pom.exr", bufs, meta)
-    _write_depth(out, depth_map(setting.scene, cache))
+    buffers_mod.save_depth(out, depth_map(setting.scene, cache))
     png = buffers_mod.save_png(out / "pom.png", buffers_mod.picture(bufs))
     print(f"{setting.label()}: {stats.get('method')} {json.dumps(stats.get('params', {}))}")
     print(f"wrote {path}, {path.with_suffix('.json')}, {out / 'depth.npy'}, {png}")
@@ -496,17 +487,8 @@ def truth_main(args) -> int:
     check_outputs(output_dir(args.out, "--out"),
                   ["truth.exr", "truth.json", "depth.npy", "truth.png"], "--out")
     print(active_variant(cache).line())
-    scene = setting.scene
-    depth = depth_map(scene, cache)
-    check_memory(setting, depth.shape, truth=True)
-    albedo = albedo_map(scene, depth.shape[0], cache) if scene.exercises.image_metrics else (
-        0.8, 0.8, 0.8)
-    depth_unit, mesh = truth_geometry(scene, cache)
-    paths = truth.write_truth(
-        args.out, depth, scene.depth_scale, setting.camera, setting.light, albedo,
-        patch_size=depth_unit, mesh=mesh, spp=args.spp, cache=cache,
-        refine=setting.mesh_refine, scene_hash=hash_inputs(scene)[:16],
-    )
+    # the sweep's recipe (truth_of): the same buffers, from the same cache entry
+    paths = truth.save_truth(args.out, truth_of(setting, cache), depth_map(setting.scene, cache))
     for p in paths.values():
         print(f"wrote {p}")
     return 0

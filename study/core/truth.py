@@ -653,18 +653,20 @@ def write_truth(
     ``<name>_gi.exr`` + ``.json``. ``options`` are :func:`render_truth`'s keywords
     (``patch_size``, ``refine``, ``max_error``, ``shadow_rays``, ``spp``, ``seed``,
     ``radiance``, ``gi``, ``cache``, ``scene_hash``, ...). Returns the paths written."""
-    out = Path(out_dir)  # made by the first write, so a failed render leaves no folder
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     truth = render_truth(depth, depth_scale, camera, light, albedo, **options)
+    return save_truth(out_dir, truth, depth, name)
+
+
+def save_truth(out_dir: str | Path, truth: Truth, depth: np.ndarray, name: str = "truth"
+               ) -> dict[str, Path]:
+    """Write a truth's files in ``out_dir`` (what :func:`write_truth` lists): the buffers
+    and sidecar, ``depth.npy``, the preview and, where traced, the GI image."""
+    out = Path(out_dir)  # made by the first write, so a failed render leaves no folder
     paths: dict[str, Path] = {}
     paths["buffers"] = buffers_mod.save(out / f"{name}.exr", truth.buffers, truth.meta)
     paths["sidecar"] = paths["buffers"].with_suffix(".json")
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, depth)
-    write_bytes_atomic(out / "depth.npy", buf.getvalue())
-    paths["depth"] = out / "depth.npy"
+    paths["depth"] = buffers_mod.save_depth(out, depth)
     write_png(out / f"{name}.png", preview_image(truth.buffers))
     paths["preview"] = out / f"{name}.png"
     if truth.radiance_gi is not None:
