@@ -226,8 +226,6 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0,
     passes of ``shaders/cone_map.comp.glsl`` at ``seed_strides`` (decreasing, each a
     multiple of the next), then at every texel, each seeded with the exits the one before
     found (the seeds change the time, not the map: tests/test_cone_map.py)."""
-    import moderngl
-
     from pom_gl.context import get_context
     from pom_gl.glsl import load_builtin
 
@@ -236,7 +234,6 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0,
     prog = ctx.compute_shader(load_builtin("cone_map.comp.glsl").text)
     diffs = np.ascontiguousarray(np.stack(_one_sided_differences(d), axis=-1), np.float32)
     levels = exit_pyramid(d, slope)
-    p = levels[0][0].shape[0]
     made = []
     try:
         depth_tex = ctx.texture((w, h), 1, data=np.ascontiguousarray(d).tobytes(), dtype="f4")
@@ -244,15 +241,7 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0,
         out_tex = ctx.texture((w, h), 1, dtype="f4")
         arg_tex = ctx.texture((w, h), 1, dtype="i4")
         made = [depth_tex, diff_tex, out_tex, arg_tex]
-        pyramids = []
-        for which in (0, 1):  # depths, reaches
-            tex = ctx.texture((p, p), 4, data=levels[0][which].tobytes(), dtype="f4")
-            made.append(tex)
-            tex.build_mipmaps(0, len(levels) - 1)
-            for k, lv in enumerate(levels[1:], start=1):
-                tex.write(np.ascontiguousarray(lv[which]).tobytes(), level=k)
-            tex.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
-            pyramids.append(tex)
+        pyramids = _exit_pyramid_textures(ctx, levels, made)
         depth_tex.bind_to_image(0, read=True, write=False)
         diff_tex.bind_to_image(1, read=True, write=False)
         out_tex.bind_to_image(2, read=False, write=True)
@@ -264,25 +253,50 @@ def _cone_map_gl(d: np.ndarray, max_ratio: float, slope: float = 1.0,
         prog["levels"] = len(levels)
         prog["maxRatio"] = float(max_ratio)
         prog["slope"] = float(slope)
-        seed_stride = 0
-        for stride in (*seed_strides, 1):
-            prog["stride"] = stride
-            prog["seedStride"] = seed_stride
-            gw, gh = -(-w // stride), -(-h // stride)  # this pass's texels
-            for y0 in range(0, gh, CONE_TILE):
-                for x0 in range(0, gw, CONE_TILE):
-                    prog["origin"] = (x0, y0)
-                    prog.run(math.ceil(min(CONE_TILE, gw - x0) / 8),
-                             math.ceil(min(CONE_TILE, gh - y0) / 8))
-                    ctx.finish()
-            ctx.memory_barrier()  # the next pass reads this one's exits (argImg)
-            seed_stride = stride
+        _run_cone_passes(ctx, prog, w, h, seed_strides)
         out = np.frombuffer(out_tex.read(), np.float32).reshape(h, w).copy()
     finally:
         for t in made:
             t.release()
         prog.release()
     return out
+
+
+def _exit_pyramid_textures(ctx, levels, made: list) -> list:
+    """The exit pyramid's two mip-mapped RGBA32F textures (depths, reaches), one level per
+    pyramid level, nearest filtering; each is appended to ``made`` (to be released)."""
+    import moderngl
+
+    p = levels[0][0].shape[0]
+    pyramids = []
+    for which in (0, 1):  # depths, reaches
+        tex = ctx.texture((p, p), 4, data=levels[0][which].tobytes(), dtype="f4")
+        made.append(tex)
+        tex.build_mipmaps(0, len(levels) - 1)
+        for k, lv in enumerate(levels[1:], start=1):
+            tex.write(np.ascontiguousarray(lv[which]).tobytes(), level=k)
+        tex.filter = (moderngl.NEAREST_MIPMAP_NEAREST, moderngl.NEAREST)
+        pyramids.append(tex)
+    return pyramids
+
+
+def _run_cone_passes(ctx, prog, w: int, h: int, seed_strides: tuple[int, ...]) -> None:
+    """The coarse-to-fine passes of the cone walk: every ``stride``-th texel at each seed
+    stride, then every texel, each pass seeded with the exits the one before found; tiles of
+    CONE_TILE texels, one dispatch each (keeps each dispatch short)."""
+    seed_stride = 0
+    for stride in (*seed_strides, 1):
+        prog["stride"] = stride
+        prog["seedStride"] = seed_stride
+        gw, gh = -(-w // stride), -(-h // stride)  # this pass's texels
+        for y0 in range(0, gh, CONE_TILE):
+            for x0 in range(0, gw, CONE_TILE):
+                prog["origin"] = (x0, y0)
+                prog.run(math.ceil(min(CONE_TILE, gw - x0) / 8),
+                         math.ceil(min(CONE_TILE, gh - y0) / 8))
+                ctx.finish()
+        ctx.memory_barrier()  # the next pass reads this one's exits (argImg)
+        seed_stride = stride
 
 
 def relaxed_cone_map_reference(depth: np.ndarray, max_ratio: float = 1.0, slope: float = 1.0

@@ -154,15 +154,7 @@ def linear_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int,
     if not start_at_min:
         dmin = F32(0)
     if dmax <= dmin and start_at_min:  # constant map: the bracket is known
-        i = int(min(max(np.ceil(dmin * fn), 0), n))
-        if i > 0 and dmin <= F32(i - 1) / fn:
-            i -= 1
-        if i < n and not dmin <= F32(i) / fn:
-            i += 1
-        full = np.full(p, dmin, F32)
-        return {"d_above": np.full(p, F32(i - 1) / fn if i > 0 else F32(0), F32),
-                "h_above": full, "d_below": np.full(p, F32(i) / fn, F32),
-                "h_below": full.copy(), "fetches": np.zeros(p, dtype=np.int64)}
+        return _constant_bracket(dmin, n, p)
     i0 = max(0, int(np.floor(dmin * fn)) - 1) if dmin > 0 else 0
     d0 = F32(i0) / fn
     h = sample_depth(depth, uv0 if i0 == 0 else uv0 - delta * d0)
@@ -193,6 +185,21 @@ def linear_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int,
         h_prev[midx] = hi[~hit]
     return {"d_above": d_above, "h_above": h_above, "d_below": d_below,
             "h_below": h_below, "fetches": fetches}
+
+
+def _constant_bracket(dmin: np.float32, n: int, p: int) -> dict:
+    """:func:`linear_search` on a constant map of depth ``dmin``, as the shader's early exit
+    answers it without a fetch: the first layer i / n at or below it, for ``p`` rays."""
+    fn = F32(n)
+    i = int(min(max(np.ceil(dmin * fn), 0), n))
+    if i > 0 and dmin <= F32(i - 1) / fn:
+        i -= 1
+    if i < n and not dmin <= F32(i) / fn:
+        i += 1
+    full = np.full(p, dmin, F32)
+    return {"d_above": np.full(p, F32(i - 1) / fn if i > 0 else F32(0), F32),
+            "h_above": full, "d_below": np.full(p, F32(i) / fn, F32),
+            "h_below": full.copy(), "fetches": np.zeros(p, dtype=np.int64)}
 
 
 def _side_search(depth: np.ndarray, uv0: np.ndarray, delta: np.ndarray, n: int,

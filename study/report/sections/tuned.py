@@ -74,7 +74,6 @@ def _num(v: float | None) -> str:
 def write(doc: Doc, report: Report) -> None:
     """Tuned schedules of pom, relief and quadtree (node budget) for this preset at p95 <= 0.5
     texel, from ``<results root>/tune/<method>/``; a note for those not tuned."""
-    from study.core.cache import write_bytes_atomic
     from study.experiments import tune
 
     root = Path(report.results_dir).parent / "tune"
@@ -97,6 +96,14 @@ def write(doc: Doc, report: Report) -> None:
              f"--method M --out {root}/M`)." if missing else ""))
     if not found:
         return
+    _schedules_table(doc, found)
+    for m, rec in found.items():
+        if rec["engines"]:
+            _engines_against_tuned(doc, report, m, rec, root, preset)
+
+
+def _schedules_table(doc: Doc, found: dict[str, dict]) -> None:
+    """One row per tuned method: its form, schedule, fit and held-out results."""
     rows = []
     for m, rec in found.items():
         f = rec["forms"]
@@ -109,36 +116,40 @@ def write(doc: Doc, report: Report) -> None:
                      len(rec["unreachable"])])
     doc.table(["method", "tuned", "form", "schedule", "fit met", "held-out pass",
                "held-out fetches", "fit mean fetches per form", "unreachable"], rows)
-    for m, rec in found.items():
-        if not rec["engines"]:
-            continue
-        chosen = rec["forms"][rec["form"]]
-        erows = [["tuned (" + rec["form"] + ")", rec["describe"],
-                  _pct(chosen["held_out"]["pass_rate"]), _num(chosen["held_out"]["mean_fetches"]),
-                  ", ".join(f"{x:g}" for x in chosen.get("missed_elevations", [])) or "none"]]
-        for e in rec["engines"]:
-            erows.append([e["engine"], e["schedule"], _pct(e["held_out"]["pass_rate"]),
-                          _num(e["held_out"]["mean_fetches"]),
-                          ", ".join(f"{x:g}" for x in e["missed_elevations"]) or "none"])
-        passing = [e for e in rec["engines"] if e["held_out"]["pass_rate"] is not None
-                   and e["held_out"]["pass_rate"] >= 0.95]
-        cheaper = [e["engine"] for e in passing
-                   if e["held_out"]["mean_fetches"] < chosen["held_out"]["mean_fetches"]]
-        doc.p(f"**{m}: engine defaults against the tuned schedule** (the same method, only the "
-              "step schedule differs; pass rate and mean fetches per pixel on the held-out "
-              "settings; elevations where a schedule misses the target on any setting). "
-              + (f"Cheaper than the tuned one and passing >= 95%: {', '.join(cheaper)}: the "
-                 "tuned schedule meets the target on every tuning setting, and pays for its "
-                 "worst case there." if cheaper else
-                 "Every engine schedule that passes >= 95% of the held-out settings spends "
-                 "more fetches than the tuned one." if passing else
-                 "No engine schedule passes >= 95% of the held-out settings."))
-        doc.table(["schedule", "steps", "held-out pass", "held-out fetches",
-                   "misses at (deg)"], erows)
-        fig_src = root / m / "steps_vs_elevation.png"
-        if fig_src.is_file():
-            dest = report.figures / f"tuned_{m}.png"
-            write_bytes_atomic(dest, fig_src.read_bytes())
-            doc.figure(report.rel(dest), f"{m}: steps and measured fetches against view "
-                       "elevation, tuned and engine schedules",
-                       f"pom-study tune --preset {preset} --method {m} --out {root / m}")
+
+
+def _engines_against_tuned(doc: Doc, report: Report, m: str, rec: dict, root: Path,
+                           preset: str) -> None:
+    """The engines' step schedules of one method against its tuned one, with the figure."""
+    from study.core.cache import write_bytes_atomic
+
+    chosen = rec["forms"][rec["form"]]
+    erows = [["tuned (" + rec["form"] + ")", rec["describe"],
+              _pct(chosen["held_out"]["pass_rate"]), _num(chosen["held_out"]["mean_fetches"]),
+              ", ".join(f"{x:g}" for x in chosen.get("missed_elevations", [])) or "none"]]
+    for e in rec["engines"]:
+        erows.append([e["engine"], e["schedule"], _pct(e["held_out"]["pass_rate"]),
+                      _num(e["held_out"]["mean_fetches"]),
+                      ", ".join(f"{x:g}" for x in e["missed_elevations"]) or "none"])
+    passing = [e for e in rec["engines"] if e["held_out"]["pass_rate"] is not None
+               and e["held_out"]["pass_rate"] >= 0.95]
+    cheaper = [e["engine"] for e in passing
+               if e["held_out"]["mean_fetches"] < chosen["held_out"]["mean_fetches"]]
+    doc.p(f"**{m}: engine defaults against the tuned schedule** (the same method, only the "
+          "step schedule differs; pass rate and mean fetches per pixel on the held-out "
+          "settings; elevations where a schedule misses the target on any setting). "
+          + (f"Cheaper than the tuned one and passing >= 95%: {', '.join(cheaper)}: the "
+             "tuned schedule meets the target on every tuning setting, and pays for its "
+             "worst case there." if cheaper else
+             "Every engine schedule that passes >= 95% of the held-out settings spends "
+             "more fetches than the tuned one." if passing else
+             "No engine schedule passes >= 95% of the held-out settings."))
+    doc.table(["schedule", "steps", "held-out pass", "held-out fetches",
+               "misses at (deg)"], erows)
+    fig_src = root / m / "steps_vs_elevation.png"
+    if fig_src.is_file():
+        dest = report.figures / f"tuned_{m}.png"
+        write_bytes_atomic(dest, fig_src.read_bytes())
+        doc.figure(report.rel(dest), f"{m}: steps and measured fetches against view "
+                   "elevation, tuned and engine schedules",
+                   f"pom-study tune --preset {preset} --method {m} --out {root / m}")
