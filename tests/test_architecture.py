@@ -275,3 +275,100 @@ def test_the_length_rule_can_fail(tmp_path: Path):
                     + "def marked():\n" + body + "\ndef short():\n    pass\n")
     got = {name: (n, ok) for name, _, n, ok in functions(fake)}
     assert got == {"C.long": (61, False), "marked": (61, True), "short": (2, False)}, got
+
+
+# -- the command line's namespace stops at cli/ (STYLE.md: parameters are consumed once) ------
+
+# Module entries of their own (``python -m study.core.metrics --docs``, ``python -m
+# study.core.truth --bench``): developer tools that parse their own argv inside their main, not
+# verbs of pom-study; their namespace reaches no other function.
+ARGPARSE_MAINS = frozenset({"study/core/metrics.py", "study/core/truth.py"})
+# The functions below cli/ that still read an argparse namespace (issue 28, item 2), by file and
+# qualified name. The list only shrinks: a verb's request moves them out.
+NAMESPACE_READERS = frozenset({
+    "study/experiments/bench.py::main",
+    "study/experiments/bench.py::run_bench",
+    "study/experiments/bench.py::_shadow_table",
+    "study/experiments/bench.py::_photo_table",
+    "study/experiments/bench.py::ratio_rows",
+    "study/experiments/bench.py::photo_ratio_rows",
+    "study/experiments/stress.py::main",
+    "study/experiments/sweep.py::main",
+    "study/experiments/sweep.py::_run_info",
+    "study/experiments/tune.py::main",
+    "study/gates/check.py::main",
+    "study/gates/grade/suite.py::main",
+    "study/report/build.py::main",
+})
+
+
+def namespace_reads(path: Path) -> dict[str, str]:
+    """``file::name`` -> ``file:line: ...`` of every ``argparse`` import, and of every
+    function with a parameter named ``args`` that reads it as a namespace (``args.X``,
+    ``getattr(args, ...)``, ``vars(args)``): the verb's cli module turns argparse into a typed
+    request, and what is below it takes the request."""
+    rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else path.name
+    tree = ast.parse(path.read_text())
+    found = {}
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Import) and any(a.name == "argparse" for a in node.names)) \
+                or (isinstance(node, ast.ImportFrom) and node.module == "argparse"):
+            found[f"{rel}::import argparse"] = f"{rel}:{node.lineno}: imports argparse"
+
+    def is_args(node: ast.AST) -> bool:
+        return isinstance(node, ast.Name) and node.id == "args"
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                name = prefix + child.name
+                a = child.args
+                if "args" in {p.arg for p in (*a.posonlyargs, *a.args, *a.kwonlyargs)}:
+                    reads = [n.lineno for n in ast.walk(child)
+                             if (isinstance(n, ast.Attribute) and is_args(n.value)) or (
+                                 isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+                                 and n.func.id in ("getattr", "hasattr", "vars")
+                                 and n.args and is_args(n.args[0]))]
+                    if reads:
+                        found[f"{rel}::{name}"] = (f"{rel}:{min(reads)}: {name} reads its "
+                                                   "parameter args as a namespace")
+                visit(child, name + ".")
+            elif isinstance(child, ast.ClassDef):
+                visit(child, prefix + child.name + ".")
+            else:
+                visit(child, prefix)
+
+    visit(tree, "")
+    return found
+
+
+def namespace_readers() -> dict[str, str]:
+    found = {}
+    for m, p in STUDY.items():
+        rel = p.relative_to(ROOT).as_posix()
+        if m.startswith("study.cli") or rel in ARGPARSE_MAINS:
+            continue
+        found |= namespace_reads(p)
+    return found
+
+
+def test_no_argparse_namespace_below_cli():
+    new = sorted(v for k, v in namespace_readers().items() if k not in NAMESPACE_READERS)
+    assert not new, ("the argparse namespace reaches below study/cli/ (its verb's module builds "
+                     "a typed request, and the layer below takes that):\n" + "\n".join(new))
+
+
+def test_the_list_of_namespace_readers_is_not_stale():
+    gone = sorted(NAMESPACE_READERS - set(namespace_readers()))
+    assert not gone, ("no longer read a namespace: take them out of NAMESPACE_READERS:\n"
+                      + "\n".join(gone))
+
+
+def test_the_namespace_rule_can_fail(tmp_path: Path):
+    fake = tmp_path / "x.py"
+    fake.write_text("import argparse\n\n\ndef main(args):\n    return args.out\n\n\n"
+                    "class C:\n    def go(self, args):\n        return getattr(args, 'n', 1)\n\n\n"
+                    "def fine(request, args=()):\n    return request.out, len(args)\n\n\n"
+                    "def also_fine(case, args: dict):\n    return args['view']\n")
+    assert sorted(namespace_reads(fake)) == ["x.py::C.go", "x.py::import argparse",
+                                             "x.py::main"]

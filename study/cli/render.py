@@ -24,4 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.core import drive
 
-    return drive.render_main(args)
+    return drive.render_main(drive.RenderRequest(
+        scene=args.scene, view=args.view, light=args.light, method=args.method,
+        params=tuple(args.param), out=args.out, cache_dir=args.cache_dir,
+        no_cache=args.no_cache))

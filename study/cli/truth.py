@@ -24,4 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.core import drive
 
-    return drive.truth_main(args)
+    return drive.truth_main(drive.TruthRequest(
+        scene=args.scene, view=args.view, light=args.light, spp=args.spp,
+        mesh_refine=args.mesh_refine, out=args.out, cache_dir=args.cache_dir,
+        no_cache=args.no_cache))

@@ -392,15 +392,47 @@ def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
 # -- the verbs ---------------------------------------------------------------------------
 
 
-def _setting_from_args(args) -> Setting:
+@dataclass(frozen=True)
+class RenderRequest:
+    """What ``pom-study render`` draws (study/cli/render.py fills every field): ``scene`` a
+    scene name or file, ``view``/``light`` names (None: the scene's first), ``method`` a
+    name or a .glsl file, ``params`` its NAME=VALUE pairs as typed, ``out`` the folder;
+    ``cache_dir`` (None: the default) and ``no_cache`` the cache's."""
+
+    scene: str
+    view: str | None
+    light: str | None
+    method: str
+    params: tuple[str, ...]
+    out: str
+    cache_dir: str | None
+    no_cache: bool
+
+
+@dataclass(frozen=True)
+class TruthRequest:
+    """What ``pom-study truth`` traces (study/cli/truth.py fills every field): the scene,
+    view and light as for :class:`RenderRequest`, ``spp`` samples per pixel, ``mesh_refine``
+    sub-cells per texel cell of the truth mesh, ``out`` the folder, and the cache's."""
+
+    scene: str
+    view: str | None
+    light: str | None
+    spp: int
+    mesh_refine: int
+    out: str
+    cache_dir: str | None
+    no_cache: bool
+
+
+def _setting_of(scene_ref: str, view: str | None, light: str | None, **truth: int) -> Setting:
+    """The :class:`Setting` of a scene (name or file) and its view and light names (None:
+    the first); ``truth``: the Setting's truth options (``truth_spp``, ``mesh_refine``)."""
     from study.core.scene import load_scene
 
-    scene = load_scene(args.scene)
-    view = pick(scene.views, args.view, "view", scene)
-    light = pick(scene.lights, args.light, "light", scene)
-    spp = getattr(args, "spp", 16)
-    return Setting(scene, view, light, truth_spp=spp,
-                   mesh_refine=getattr(args, "mesh_refine", 1))
+    scene = load_scene(scene_ref)
+    return Setting(scene, pick(scene.views, view, "view", scene),
+                   pick(scene.lights, light, "light", scene), **truth)
 
 
 def parse_params(pairs: list[str]) -> dict[str, Any]:
@@ -432,24 +464,26 @@ def method_option(method: str, option: str = "--method"):
         raise kind(f"{option} {method}: {exc}") from None
 
 
-def render_main(args) -> int:
+def render_main(request: RenderRequest) -> int:
+    """``pom-study render``: the POM buffers of one view, written to ``request.out``."""
     import pom_gl
     from study.core.cache import Cache
     from study.core.paths import check_outputs, output_dir, reading
 
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    setting = _setting_from_args(args)
-    params = parse_params(args.param)
-    info = method_option(args.method)
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    # the render reads no truth: the Setting's truth options stay its own (as before)
+    setting = _setting_of(request.scene, request.view, request.light)
+    params = parse_params(list(request.params))
+    info = method_option(request.method)
     reading(*info.sources)  # the method file and its includes are inputs too
     with as_usage(pom_gl.ParamError):  # a name the method lacks, a value out of its range
         pom_gl.check_params(info, params, "--param")
-    out = output_dir(args.out, "--out")
+    out = output_dir(request.out, "--out")
     check_outputs(out, ["pom.exr", "pom.json", "depth.npy", "pom.png"], "--out")
     try:
-        bufs, stats = render_pom(setting, args.method, params, cache)
+        bufs, stats = render_pom(setting, request.method, params, cache)
     except pom_gl.ShaderError as exc:  # a file that does not compile
-        raise ValueError(f"--method {args.method}: {exc}") from None
+        raise ValueError(f"--method {request.method}: {exc}") from None
     meta = {
         "camera": setting.camera.to_json(),
         "light": None if setting.light is None else setting.light.to_json(),
@@ -476,19 +510,21 @@ def _jsonable(v: Any) -> bool:
         return False
 
 
-def truth_main(args) -> int:
+def truth_main(request: TruthRequest) -> int:
+    """``pom-study truth``: the sweep's truth of one view, written to ``request.out``."""
     from study.core import truth
     from study.core.cache import Cache
     from study.core.paths import check_outputs, output_dir
     from study.core.variant import active_variant
 
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    setting = _setting_from_args(args)
-    check_outputs(output_dir(args.out, "--out"),
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    setting = _setting_of(request.scene, request.view, request.light,
+                          truth_spp=request.spp, mesh_refine=request.mesh_refine)
+    check_outputs(output_dir(request.out, "--out"),
                   ["truth.exr", "truth.json", "depth.npy", "truth.png"], "--out")
     print(active_variant(cache).line())
     # the sweep's recipe (truth_of): the same buffers, from the same cache entry
-    paths = truth.save_truth(args.out, truth_of(setting, cache), depth_map(setting.scene, cache))
+    paths = truth.save_truth(request.out, truth_of(setting, cache), depth_map(setting.scene, cache))
     for p in paths.values():
         print(f"wrote {p}")
     return 0
