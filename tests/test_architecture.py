@@ -296,9 +296,6 @@ NAMESPACE_READERS = frozenset({
     "study/experiments/sweep.py::main",
     "study/experiments/sweep.py::_run_info",
     "study/experiments/tune.py::main",
-    "study/gates/check.py::main",
-    "study/gates/grade/suite.py::main",
-    "study/report/build.py::main",
 })
 
 

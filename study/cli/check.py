@@ -24,4 +24,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.gates import check
 
-    return check.main(args)
+    return check.main(check.CheckRequest(
+        baseline=args.baseline, update=args.update, method_files=tuple(args.method_file),
+        out=args.out, dry_run=args.dry_run, cache_dir=args.cache_dir, no_cache=args.no_cache))

@@ -26,4 +26,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.gates import grade
 
-    return grade.main(args)
+    return grade.main(grade.GradeRequest(
+        file=args.file, out=args.out, no_builtin_methods=args.no_builtin_methods,
+        json=args.json, cache_dir=args.cache_dir, no_cache=args.no_cache))

@@ -16,4 +16,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.report import build
 
-    return build.main(args)
+    return build.main(build.ReportRequest(
+        preset=args.preset, results=args.results, report_dir=args.report_dir,
+        cache_dir=args.cache_dir, no_cache=args.no_cache))

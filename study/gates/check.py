@@ -626,23 +626,41 @@ def refuse_installed_baseline(path: Path) -> None:
             "study/data/baseline/check.json)")
 
 
-def main(args) -> int:
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    method_files = parse_method_files(args.method_file)
+@dataclass(frozen=True)
+class CheckRequest:
+    """What ``pom-study check`` does (study/cli/check.py fills every field): ``baseline`` the
+    baseline file (None: :data:`DEFAULT_BASELINE`), ``update`` rewrite it, ``method_files``
+    the NAME=PATH substitutes as typed, ``out`` where failing renders' strips go,
+    ``dry_run`` list the suite only; ``cache_dir`` (None: the default) and ``no_cache``."""
+
+    baseline: str | None
+    update: bool
+    method_files: tuple[str, ...]
+    out: str
+    dry_run: bool
+    cache_dir: str | None
+    no_cache: bool
+
+
+def main(request: CheckRequest) -> int:
+    """``pom-study check``: the gate's verdict (0 pass, 1 a regression), or the baseline
+    rewritten (``update``), or the plan (``dry_run``)."""
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    method_files = parse_method_files(list(request.method_files))
     check_method_files(method_files, default_suite())  # before any render
-    baseline_path = Path(args.baseline) if args.baseline else DEFAULT_BASELINE
-    if args.update and method_files:
+    baseline_path = Path(request.baseline) if request.baseline else DEFAULT_BASELINE
+    if request.update and method_files:
         raise UsageError("--update with --method-file would write a substitute shader's "
                          "numbers into the baseline; update from the built-in methods only")
-    if args.update:
+    if request.update:
         refuse_installed_baseline(baseline_path)
-    if args.dry_run:
+    if request.dry_run:
         print(describe(cache, method_files))
         return 0
     from study.core.paths import output_dir
     from study.core.variant import active_variant
 
-    output_dir(args.out, "--out")
+    output_dir(request.out, "--out")
     active_variant(cache)  # the first call decides; its probe is kept in this cache
     t0 = time.perf_counter()
     measured = measure(cache, default_suite(), method_files, progress=sys.stderr.isatty())
@@ -650,8 +668,8 @@ def main(args) -> int:
         print(f"note: {note}")
     run_line = (f"{len(measured.rows)} renders ({measured.rendered} rendered, "
                 f"{measured.cached} from cache) in {measured.seconds:.1f} s")
-    if args.update:
-        return _update_baseline(baseline_path, measured, run_line, Path(args.out))
-    return _compare_baseline(baseline_path, measured, run_line, cache, Path(args.out),
+    if request.update:
+        return _update_baseline(baseline_path, measured, run_line, Path(request.out))
+    return _compare_baseline(baseline_path, measured, run_line, cache, Path(request.out),
                              method_files, t0)
 

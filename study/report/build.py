@@ -9,6 +9,7 @@ section or figure is one module there plus one entry here (docs/architecture.md)
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from study.core.cache import Cache, write_text_atomic
@@ -85,22 +86,36 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
 REPORT_FILES = ["index.md", "index.html"]
 
 
-def main(args) -> int:
+@dataclass(frozen=True)
+class ReportRequest:
+    """What ``pom-study report`` writes (study/cli/report.py fills every field): the report of
+    ``<results>/<preset's name>/`` into ``report_dir``; ``preset`` a name or a preset file;
+    ``cache_dir`` (None: the default) and ``no_cache`` the cache's."""
+
+    preset: str
+    results: str
+    report_dir: str
+    cache_dir: str | None
+    no_cache: bool
+
+
+def main(request: ReportRequest) -> int:
+    """``pom-study report``: :func:`write_report` of a run's results table."""
     from study.core.errors import as_usage
     from study.core.paths import OutputError, check_name, check_outputs, output_dir
     from study.core.scene import load_preset
 
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    if Path(args.preset).suffix == ".toml":
-        name = load_preset(args.preset).name
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    if Path(request.preset).suffix == ".toml":
+        name = load_preset(request.preset).name
     else:
         with as_usage(OutputError):  # a name as typed that would leave --results
-            name = check_name(args.preset, "--preset")
-    results = Path(output_dir(args.results, "--results")) / name
-    check_outputs(output_dir(args.report_dir, "--report-dir"), REPORT_FILES, "--report-dir")
+            name = check_name(request.preset, "--preset")
+    results = Path(output_dir(request.results, "--results")) / name
+    check_outputs(output_dir(request.report_dir, "--report-dir"), REPORT_FILES, "--report-dir")
     if not (results / "results.parquet").is_file():
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
-                                f"{args.preset}` first)", str(results / "results.parquet"))
-    write_report(results, output_dir(args.report_dir, "--report-dir"), cache=cache,
-                 preset_name=args.preset if Path(args.preset).suffix == ".toml" else None)
+                                f"{request.preset}` first)", str(results / "results.parquet"))
+    write_report(results, output_dir(request.report_dir, "--report-dir"), cache=cache,
+                 preset_name=request.preset if Path(request.preset).suffix == ".toml" else None)
     return 0

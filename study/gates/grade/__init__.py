@@ -107,6 +107,7 @@ from study.gates.grade.score import (
 from study.gates.grade.suite import (
     SUITE_DIR,
     TRUTH_OPTIONS,
+    GradeRequest,
     builtin_methods_refusal,
     grade,
     included_files,
@@ -119,7 +120,7 @@ from study.gates.grade.suite import (
 __all__ = ["ADVICE", "COARSE_LAYER", "CSS", "Criterion", "CriterionResult", "DEEP_DEPTH",
            "DEEP_FULL", "DEEP_TOL", "DEFECTS", "Defect", "Evidence", "FETCH_BUDGET", "FETCH_ZERO",
            "FLAT_DEPTH_TOL", "FLAT_DEPTH_ZERO", "FLAT_SCENE", "FLAT_UV_TOL", "FLAT_UV_ZERO",
-           "Grade", "LAYER_ERROR", "LAYER_PROBE_DEPTHS", "MAX_TOTAL", "MIN_COVERAGE",
+           "Grade", "GradeRequest", "LAYER_ERROR", "LAYER_PROBE_DEPTHS", "MAX_TOTAL", "MIN_COVERAGE",
            "PROBE_TEMPLATE", "RELIEF_SCENES", "RUBRIC", "SCORERS", "SHADOW_FULL", "SHADOW_ZERO",
            "SIL_FULL", "STALE_TOL", "SUITE_DIR", "TRUTH_OPTIONS", "UV_FULL_P95", "ViewMeasure",
            "builtin_methods_refusal", "default_out", "diagnose", "error_line", "flat_pixel_score",

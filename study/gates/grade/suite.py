@@ -8,6 +8,7 @@ import json
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -241,14 +242,31 @@ def _finish(g: Grade, out_dir: Path | None, t0: float,
     return g
 
 
-def main(args) -> int:
+@dataclass(frozen=True)
+class GradeRequest:
+    """What ``pom-study grade`` grades (study/cli/grade.py fills every field): ``file`` a
+    .glsl file or a built-in name, ``out`` the page's folder (None: :func:`default_out`),
+    ``no_builtin_methods`` refuse a file that includes one, ``json`` print JSON instead of
+    the table; ``cache_dir`` (None: the default) and ``no_cache``."""
+
+    file: str
+    out: str | None
+    no_builtin_methods: bool
+    json: bool
+    cache_dir: str | None
+    no_cache: bool
+
+
+def main(request: GradeRequest) -> int:
+    """``pom-study grade``: the grade printed and its page written; exit 1 where the method
+    was refused or failed (its zero grade is written too)."""
     from study.core.paths import check_outputs, output_dir
 
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    out_dir = output_dir(args.out if args.out is not None else default_out(args.file), "--out")
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    out_dir = output_dir(request.out if request.out is not None else default_out(request.file), "--out")
     check_outputs(out_dir, ["index.html", "grade.json"], "--out")
-    g = grade(args.file, cache, out_dir, builtin_methods=not args.no_builtin_methods)
-    if args.json:
+    g = grade(request.file, cache, out_dir, builtin_methods=not request.no_builtin_methods)
+    if request.json:
         print(json.dumps(g.to_json(), indent=1))
     else:
         print(format_text(g))
