@@ -22,7 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="methods (names or .glsl paths; default: every built-in method)")
     p.add_argument("--families", nargs="+", default=None,
                    help="only these case families: angles depth steps maps uv_offset precision")
-    p.add_argument("--aux-budget", type=positive_float, default=30.0,
+    from study.experiments.stress import AUX_BUDGET_S
+
+    p.add_argument("--aux-budget", type=positive_float, default=AUX_BUDGET_S,
                    help="seconds an accelerated method's auxiliary map may take to build; "
                         "past it the method is skipped on that map (a row says so)")
     p.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
@@ -31,4 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from study.experiments import stress
 
-    return stress.main(args)
+    return stress.main(stress.StressRequest(
+        quick=args.quick, methods=None if args.methods is None else tuple(args.methods),
+        families=None if args.families is None else tuple(args.families), out=args.out,
+        aux_budget=args.aux_budget, no_progress=args.no_progress))

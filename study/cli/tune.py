@@ -53,4 +53,12 @@ def run(args: argparse.Namespace) -> int:
     from study.experiments import tune
     from study.report.sections import tuned
 
-    return tune.main(args, draw=tuned.draw_figure)
+    request = tune.TuneRequest(
+        method=args.method, target=args.target, preset=args.preset,
+        scenes=None if args.scenes is None else tuple(args.scenes),
+        held_out_scenes=tuple(args.held_out_scenes), elevations=tuple(args.elevations),
+        azimuths=tuple(args.azimuths), held_out_elevations=tuple(args.held_out_elevations),
+        held_out_azimuths=tuple(args.held_out_azimuths),
+        second_resolution=args.second_resolution, size=args.size, no_engines=args.no_engines,
+        out=args.out, cache_dir=args.cache_dir, no_cache=args.no_cache)
+    return tune.main(request, draw=tuned.draw_figure)

@@ -815,17 +815,34 @@ def summary_lines(df) -> list[str]:
 # -- the verb -------------------------------------------------------------------------------
 
 
-def main(args) -> int:
+@dataclass(frozen=True)
+class StressRequest:
+    """What ``pom-study stress`` runs (study/cli/stress.py fills every field): ``quick`` the
+    subset of :func:`plan`, ``methods`` names or .glsl files (None: every built-in),
+    ``families`` (None: all), ``out`` the folder, ``aux_budget`` seconds an auxiliary map may
+    take to build (the cli's default is :data:`AUX_BUDGET_S`), ``no_progress``."""
+
+    quick: bool
+    methods: tuple[str, ...] | None
+    families: tuple[str, ...] | None
+    out: str
+    aux_budget: float
+    no_progress: bool
+
+
+def main(request: StressRequest) -> int:
+    """``pom-study stress``: stress.csv and run.json; exit :data:`EXIT_FAILED` where a case
+    fails its checks."""
     import pom_gl
     from study import __version__
     from study.experiments.sweep import git_commit
 
     methods = None
-    if args.methods:
+    if request.methods:
         from study.experiments.sweep import resolve_methods
 
-        methods = resolve_methods(args.methods, "--methods")
-    families = list(args.families) if args.families else None
+        methods = resolve_methods(list(request.methods), "--methods")
+    families = list(request.families) if request.families else None
     known = sorted({c.family for c in plan(False)})
     for f in families or ():
         if f not in known:
@@ -834,19 +851,19 @@ def main(args) -> int:
             raise UsageError(f"--families {f}: unknown family; families: {', '.join(known)}")
     from study.core.paths import check_outputs, output_dir
 
-    out_dir = output_dir(args.out, "--out")
+    out_dir = output_dir(request.out, "--out")
     check_outputs(out_dir, ["stress.csv", "run.json"], "--out")
     t0 = time.perf_counter()
     print(f"GL renderer: {pom_gl.gl_renderer()}")
-    rows, seconds = run(quick=args.quick, methods=methods, families=families,
-                        progress=not args.no_progress, aux_budget_s=args.aux_budget)
+    rows, seconds = run(quick=request.quick, methods=methods, families=families,
+                        progress=not request.no_progress, aux_budget_s=request.aux_budget)
     df = to_frame(rows)
     path = write_table(df, out_dir)
     elapsed = time.perf_counter() - t0
     lines = summary_lines(df)
     info = {
         "command": " ".join(["pom-study", *sys.argv[1:]]),
-        "quick": bool(args.quick),
+        "quick": bool(request.quick),
         "methods": sorted(df["method"].unique().tolist()),
         "families": sorted(df["family"].unique().tolist()),
         "renders": len(df),
@@ -860,7 +877,7 @@ def main(args) -> int:
         "gl_renderer": pom_gl.gl_renderer(),
         "git_commit": git_commit(),
         "package_version": __version__,
-        "case_list": [asdict(c) | {"name": c.name} for c in plan(args.quick)
+        "case_list": [asdict(c) | {"name": c.name} for c in plan(request.quick)
                       if not families or c.family in families],
     }
     write_text_atomic(out_dir / "run.json", json.dumps(info, indent=1, default=str))

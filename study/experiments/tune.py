@@ -965,31 +965,60 @@ def load_settings(folder: Path):
     return pd.read_csv(p) if p.is_file() else None
 
 
-def main(args, draw: Callable[[dict[str, Any], Any, Path], None] | None = None) -> int:
+@dataclass(frozen=True)
+class TuneRequest:
+    """What ``pom-study tune`` fits (study/cli/tune.py fills every field): ``method`` a
+    built-in name or a .glsl file, ``target`` as typed (KEY=LIMIT[,KEY=LIMIT],
+    :func:`parse_target`), the ``preset`` and its ``scenes`` (None: all), the held-out
+    scenes, the fit and held-out view grids (degrees), ``second_resolution`` (None: twice
+    the preset's map, 0: none), ``size`` (None: the preset's), ``no_engines``, ``out``
+    (None: results/tune/<method>), ``cache_dir`` (None: the default) and ``no_cache``."""
+
+    method: str
+    target: str
+    preset: str
+    scenes: tuple[str, ...] | None
+    held_out_scenes: tuple[str, ...]
+    elevations: tuple[float, ...]
+    azimuths: tuple[float, ...]
+    held_out_elevations: tuple[float, ...]
+    held_out_azimuths: tuple[float, ...]
+    second_resolution: int | None
+    size: int | None
+    no_engines: bool
+    out: str | None
+    cache_dir: str | None
+    no_cache: bool
+
+
+def main(request: TuneRequest, draw: Callable[[dict[str, Any], Any, Path], None] | None = None
+         ) -> int:
     """``pom-study tune`` (study/cli/tune.py): ``draw(record, settings, path)`` is the
     report's figure (:func:`study.report.sections.tuned.draw_figure`)."""
     from study.core.paths import check_outputs, output_dir
     from study.core.scene import load_preset
 
-    target = parse_target(args.target)
-    base_info(args.method)
-    names = output_names(args.method)  # the stem names the default folder and a file
-    out = output_dir(f"results/tune/{Path(args.method).stem}" if args.out is None else args.out,
+    target = parse_target(request.target)
+    base_info(request.method)
+    names = output_names(request.method)  # the stem names the default folder and a file
+    out = output_dir(f"results/tune/{Path(request.method).stem}" if request.out is None else request.out,
                      "--out")  # an empty --out is refused there, not taken for the default
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    preset = load_preset(args.preset)
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    preset = load_preset(request.preset)
     grid = preset.view_grid
     res = preset.heightfield_resolution
-    second = args.second_resolution if args.second_resolution is not None else (
+    second = request.second_resolution if request.second_resolution is not None else (
         2 * res if res else 0)
-    plan = build_plan(preset, args.scenes, args.held_out_scenes, args.elevations,
-                      args.azimuths, args.held_out_elevations, args.held_out_azimuths,
-                      second, args.size or (grid.width if grid else None), cache)
+    r = request
+    plan = build_plan(preset, None if r.scenes is None else list(r.scenes),
+                      list(r.held_out_scenes), list(r.elevations), list(r.azimuths),
+                      list(r.held_out_elevations), list(r.held_out_azimuths),
+                      second, r.size or (grid.width if grid else None), cache)
     check_outputs(out, names, "--out")  # its inputs are all read: before any render
-    print(f"tune: {Path(args.method).stem} to {target.text()}: {len(plan.fit)} fit settings, "
+    print(f"tune: {Path(request.method).stem} to {target.text()}: {len(plan.fit)} fit settings, "
           f"{len(plan.held_out)} held out")
-    record = tune(args.method, target, plan, cache, engines=not args.no_engines)
-    paths = write_outputs(record, args.method, target, out, draw)
+    record = tune(request.method, target, plan, cache, engines=not request.no_engines)
+    paths = write_outputs(record, request.method, target, out, draw)
     print(f"tune: cheapest: {record['form']} ({record['describe']}); held-out pass rate "
           f"{_pct(record['held_out_pass_rate'])}, mean fetches "
           f"{_fmt(record['held_out_mean_fetches'])}")
