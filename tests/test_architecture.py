@@ -292,8 +292,6 @@ NAMESPACE_READERS = frozenset({
     "study/experiments/bench.py::_photo_table",
     "study/experiments/bench.py::ratio_rows",
     "study/experiments/bench.py::photo_ratio_rows",
-    "study/experiments/sweep.py::main",
-    "study/experiments/sweep.py::_run_info",
 })
 
 

@@ -34,4 +34,12 @@ def run(args: argparse.Namespace) -> int:
     from study.experiments import sweep
     from study.report import build
 
-    return sweep.main(args, write_report=build.write_report)
+    def listed(items: list | None) -> tuple | None:
+        return None if items is None else tuple(items)
+
+    request = sweep.RunRequest(
+        cache_dir=args.cache_dir, no_cache=args.no_cache, preset=args.preset,
+        scenes=listed(args.scenes), methods=listed(args.methods), steps=listed(args.steps),
+        results=args.results, report_dir=args.report_dir, no_report=args.no_report,
+        dry_run=args.dry_run, workers=args.workers, scheduler=args.scheduler)
+    return sweep.main(request, write_report=build.write_report)

@@ -19,7 +19,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -808,41 +808,69 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
     return "\n".join(lines)
 
 
-def main(args, write_report: Callable[..., Any] | None = None) -> int:
+@dataclass(frozen=True)
+class RunRequest:
+    """What ``pom-study run`` sweeps (study/cli/run.py fills every field): ``cache_dir``
+    (None: the default) and ``no_cache``; the ``preset`` (a name or a file) and its
+    ``scenes``, ``methods`` and ``steps`` (None: the preset's); ``results`` the root of
+    ``<results>/<preset>/``, ``report_dir``, ``no_report``, ``dry_run`` (the plan only),
+    ``workers`` (0: in this process) and ``scheduler`` (a Dask address, or None). run.json
+    records its fields as the run's options."""
+
+    cache_dir: str | None
+    no_cache: bool
+    preset: str
+    scenes: tuple[str, ...] | None
+    methods: tuple[str, ...] | None
+    steps: tuple[int, ...] | None
+    results: str
+    report_dir: str
+    no_report: bool
+    dry_run: bool
+    workers: int
+    scheduler: str | None
+
+
+def _listed(items: tuple | None) -> list | None:
+    return None if items is None else list(items)
+
+
+def main(request: RunRequest, write_report: Callable[..., Any] | None = None) -> int:
     """The run verb: plan, sweep, tables, run record. ``write_report(results_dir,
     report_dir, cache=, preset_name=, run_info=)`` writes the report at the end (the CLI
     passes :func:`study.report.build.write_report`: an experiment writes tables and
-    never imports the report); None or ``--no-report``: no report."""
+    never imports the report); None or ``no_report``: no report."""
     from study.core.variant import active_variant
 
     t_start = time.perf_counter()
-    if args.scheduler is not None:
-        scheduler_address(args.scheduler)
-    preset = load_preset(args.preset)
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    plan = build_plan(preset, args.scenes, args.methods, args.steps)
+    if request.scheduler is not None:
+        scheduler_address(request.scheduler)
+    preset = load_preset(request.preset)
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    plan = build_plan(preset, _listed(request.scenes), _listed(request.methods),
+                      _listed(request.steps))
     choice = active_variant(cache)
     print(choice.line())
-    if args.dry_run:
+    if request.dry_run:
         print(describe_plan(plan, cache))
         return 0
     import pom_gl
     from study.core.paths import check_outputs, output_dir
 
-    out_dir = output_dir(Path(output_dir(args.results, "--results")) / preset.name,
+    out_dir = output_dir(Path(output_dir(request.results, "--results")) / preset.name,
                          "--results")
     check_outputs(out_dir, [f"{t}.{ext}" for t in ("results", "angles")
                             for ext in ("parquet", "csv")] + ["floor.csv", "run.json",
                                                               "log.txt"], "--results")
-    if not args.no_report and write_report is not None:
-        check_outputs(output_dir(args.report_dir, "--report-dir"), ["index.md", "index.html"],
+    if not request.no_report and write_report is not None:
+        check_outputs(output_dir(request.report_dir, "--report-dir"), ["index.md", "index.html"],
                       "--report-dir")
     if any(not cache.has("row", row_key(cache, setting_c, job), "json")
            for setting, jobs in plan.groups for setting_c in [canonical(setting)]
            for job in jobs):
         cache.require_writable()  # rows to store: refuse a read-only cache before any image
     print(f"GL renderer: {pom_gl.gl_renderer()}")
-    rows, stats = run_plan(plan, cache, out_dir, workers=args.workers, scheduler=args.scheduler)
+    rows, stats = run_plan(plan, cache, out_dir, workers=request.workers, scheduler=request.scheduler)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)
     angles = to_angle_frame(rows)
@@ -868,13 +896,13 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
                f"truths computed: {stats.truths}; {cache.summary()}")
     print(summary)
     print(f"wrote {pq} and {csv} ({len(df)} rows)")
-    if not args.no_report and write_report is not None:
+    if not request.no_report and write_report is not None:
         t0 = time.perf_counter()
-        write_report(out_dir, Path(args.report_dir), cache=cache,
+        write_report(out_dir, Path(request.report_dir), cache=cache,
                      preset_name=str(preset.path), run_info=_run_info(
-                         args, preset, choice, stats, t_start, plan))
+                         request, preset, choice, stats, t_start, plan))
         stats.add("report", time.perf_counter() - t0)
-    info = _run_info(args, preset, choice, stats, t_start, plan)
+    info = _run_info(request, preset, choice, stats, t_start, plan)
     write_text_atomic(out_dir / "run.json", json.dumps(info, indent=1, default=str))
     write_text_atomic(out_dir / "log.txt", "\n".join([
         choice.line(), summary, f"total {info['seconds_total']:.1f} s", ""]))
@@ -882,7 +910,7 @@ def main(args, write_report: Callable[..., Any] | None = None) -> int:
     return 0
 
 
-def _run_info(args, preset: Preset, choice, stats: RunStats, t_start: float, plan: Plan
+def _run_info(request: RunRequest, preset: Preset, choice, stats: RunStats, t_start: float, plan: Plan
               ) -> dict[str, Any]:
     import pom_gl
 
@@ -890,7 +918,7 @@ def _run_info(args, preset: Preset, choice, stats: RunStats, t_start: float, pla
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study run",
         "preset": preset.name,
         "preset_path": str(preset.path),
-        "options": {k: v for k, v in vars(args).items() if k != "handler"},
+        "options": {"verb": "run", **asdict(request)},
         "mitsuba_variant": choice.name,
         "variant_reason": choice.reason,
         "gl_renderer": pom_gl.gl_renderer(),
