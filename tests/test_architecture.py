@@ -281,18 +281,8 @@ def test_the_length_rule_can_fail(tmp_path: Path):
 
 # Module entries of their own (``python -m study.core.metrics --docs``, ``python -m
 # study.core.truth --bench``): developer tools that parse their own argv inside their main, not
-# verbs of pom-study; their namespace reaches no other function.
+# verbs of pom-study; their namespace reaches no other function. The list only shrinks.
 ARGPARSE_MAINS = frozenset({"study/core/metrics.py", "study/core/truth.py"})
-# The functions below cli/ that still read an argparse namespace (issue 28, item 2), by file and
-# qualified name. The list only shrinks: a verb's request moves them out.
-NAMESPACE_READERS = frozenset({
-    "study/experiments/bench.py::main",
-    "study/experiments/bench.py::run_bench",
-    "study/experiments/bench.py::_shadow_table",
-    "study/experiments/bench.py::_photo_table",
-    "study/experiments/bench.py::ratio_rows",
-    "study/experiments/bench.py::photo_ratio_rows",
-})
 
 
 def namespace_reads(path: Path) -> dict[str, str]:
@@ -346,15 +336,16 @@ def namespace_readers() -> dict[str, str]:
 
 
 def test_no_argparse_namespace_below_cli():
-    new = sorted(v for k, v in namespace_readers().items() if k not in NAMESPACE_READERS)
-    assert not new, ("the argparse namespace reaches below study/cli/ (its verb's module builds "
-                     "a typed request, and the layer below takes that):\n" + "\n".join(new))
+    found = sorted(namespace_readers().values())
+    assert not found, ("the argparse namespace reaches below study/cli/ (its verb's module "
+                       "builds a typed request, and the layer below takes that):\n"
+                       + "\n".join(found))
 
 
-def test_the_list_of_namespace_readers_is_not_stale():
-    gone = sorted(NAMESPACE_READERS - set(namespace_readers()))
-    assert not gone, ("no longer read a namespace: take them out of NAMESPACE_READERS:\n"
-                      + "\n".join(gone))
+def test_the_list_of_argparse_mains_is_not_stale():
+    gone = sorted(f for f in ARGPARSE_MAINS
+                  if f"{f}::import argparse" not in namespace_reads(ROOT / f))
+    assert not gone, "no longer import argparse: take them out of ARGPARSE_MAINS: " + str(gone)
 
 
 def test_the_namespace_rule_can_fail(tmp_path: Path):

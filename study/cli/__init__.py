@@ -1,5 +1,6 @@
 """``pom-study``: the command line. One verb per job, one module per verb
-(``study/cli/<verb>.py``: its ``HELP``, ``add_arguments(parser)`` and ``run(args)``);
+(``study/cli/<verb>.py``: its ``HELP``, ``add_arguments(parser)`` and ``run(args)``, which
+turns the namespace into the verb's typed request and calls the layer that defines it);
 every option shows its default. The CLI is the top layer: it composes the others (it hands
 the report's writer to the sweep and the bench, which never import the report)."""
 

@@ -88,4 +88,22 @@ def run(args: argparse.Namespace) -> int:
     from study.experiments import bench
     from study.report import bench_figures
 
-    return bench.main(args, draw=bench_figures.draw)
+    def listed(items: list | None) -> tuple | None:
+        return None if items is None else tuple(items)
+
+    request = bench.BenchRequest(
+        preset=args.preset, scenes=listed(args.scenes), methods=listed(args.methods),
+        steps=listed(args.steps), elevations=listed(args.elevations), size=args.size,
+        repeats=args.repeats, threshold=args.threshold,
+        ratio_resolutions=tuple(args.ratio_resolutions),
+        ratio_elevations=tuple(args.ratio_elevations),
+        photo_resolutions=tuple(args.photo_resolutions),
+        photo_textures=tuple(args.photo_textures), photo_steps=tuple(args.photo_steps),
+        photo_size=args.photo_size, photo_repeats=args.photo_repeats,
+        cone_time_resolutions=tuple(args.cone_time_resolutions),
+        shadow_elevations=tuple(args.shadow_elevations), rate_size=args.rate_size,
+        no_cone_convergence=args.no_cone_convergence, no_study_timing=args.no_study_timing,
+        full_preset=args.full_preset, full_sample=args.full_sample,
+        study_preset=args.study_preset, out=args.out, figures=args.figures, quiet=args.quiet,
+        cache_dir=args.cache_dir, no_cache=args.no_cache)
+    return bench.main(request, draw=bench_figures.draw)

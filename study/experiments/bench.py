@@ -34,7 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -511,7 +511,52 @@ def _scene_estimate(seconds: list[float], settings: int) -> float:
     return seconds[0] + (settings - 1) * statistics.mean(seconds[1:] or seconds)
 
 
-def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
+@dataclass(frozen=True)
+class BenchRequest:
+    """What ``pom-study bench`` measures (study/cli/bench.py fills every field; its help says
+    what each is, and its defaults are this module's constants where the bench has one):
+    the preset and its scenes, methods, steps and elevations (None: the preset's, every
+    built-in method), the image ``size`` and ``repeats``, the fetch-ratio ``threshold``
+    (p95 UV error, texels), the fetch-ratio and photographed-map sweeps, the cone map's
+    build times, the shadow fetches, the render rate (``rate_size`` 0: skipped), the cone
+    convergence table, the study's timing (``full_preset``: estimate, run or none),
+    ``out``, ``figures`` (None: <out>/figures), ``quiet``, ``cache_dir`` and ``no_cache``."""
+
+    preset: str
+    scenes: tuple[str, ...] | None
+    methods: tuple[str, ...] | None
+    steps: tuple[int, ...] | None
+    elevations: tuple[float, ...] | None
+    size: int
+    repeats: int
+    threshold: float
+    ratio_resolutions: tuple[int, ...]
+    ratio_elevations: tuple[float, ...]
+    photo_resolutions: tuple[int, ...]
+    photo_textures: tuple[str, ...]
+    photo_steps: tuple[int, ...]
+    photo_size: int
+    photo_repeats: int
+    cone_time_resolutions: tuple[int, ...]
+    shadow_elevations: tuple[float, ...]
+    rate_size: int
+    no_cone_convergence: bool
+    no_study_timing: bool
+    full_preset: str
+    full_sample: int
+    study_preset: str | None
+    out: str
+    figures: str | None
+    quiet: bool
+    cache_dir: str | None
+    no_cache: bool
+
+
+def _listed(items: tuple | None) -> list | None:
+    return None if items is None else list(items)
+
+
+def run_bench(request: BenchRequest, draw: Callable[[Any, list, Path], list[Path]] | None = None
               ) -> dict[str, Any]:
     """Everything ``pom-study bench`` does; returns the summary written to bench.json."""
     import pandas as pd
@@ -521,63 +566,64 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     from study.core.scene import load_preset
     from study.experiments.sweep import check_step_option, resolve_methods
 
-    preset = load_preset(args.preset)
-    cache = Cache(args.cache_dir, enabled=not args.no_cache)
-    methods = (resolve_methods(args.methods, "--methods") if args.methods
+    preset = load_preset(request.preset)
+    cache = Cache(request.cache_dir, enabled=not request.no_cache)
+    methods = (resolve_methods(list(request.methods), "--methods") if request.methods
                else resolve_methods(["all"]))
-    steps = tuple(sorted(set(args.steps))) if args.steps else preset.steps
-    if args.steps:  # past POM_MAX_STEPS: refused before the bench, as `run` does
+    steps = tuple(sorted(set(request.steps))) if request.steps else preset.steps
+    if request.steps:  # past POM_MAX_STEPS: refused before the bench, as `run` does
         check_step_option(methods, steps, "--steps")
-    if getattr(args, "photo_resolutions", None):
-        check_step_option(list(PHOTO_METHODS), args.photo_steps, "--photo-steps")
-    settings = bench_settings(preset, args.scenes, args.size, args.elevations)
-    out = output_dir(args.out, "--out")
-    figures = output_dir(args.figures if args.figures is not None else out / "figures",
+    if request.photo_resolutions:
+        check_step_option(list(PHOTO_METHODS), list(request.photo_steps), "--photo-steps")
+    settings = bench_settings(preset, _listed(request.scenes), request.size,
+                              _listed(request.elevations))
+    out = output_dir(request.out, "--out")
+    figures = output_dir(request.figures if request.figures is not None else out / "figures",
                          "--figures")
     check_outputs(out, ["bench.csv", "ratio.csv", "bench.json", "shadow_fetches.csv",
                         "photo_ratio.csv"], "--out")
     t0 = time.perf_counter()
-    rows = bench_rows(settings, methods, steps, cache, args.repeats,
-                      progress=not getattr(args, "quiet", False))
+    rows = bench_rows(settings, methods, steps, cache, request.repeats,
+                      progress=not request.quiet)
     bench_s = time.perf_counter() - t0
     df = to_frame(rows)
     with atomic_path(out / "bench.csv") as tmp:  # atomic_path makes the folder
         df.to_csv(tmp, index=False)
     ratio_df = None
-    if args.ratio_resolutions:
-        ratio_df = to_frame(ratio_rows(preset, args, methods, steps, cache))
+    if request.ratio_resolutions:
+        ratio_df = to_frame(ratio_rows(preset, request, methods, steps, cache))
         with atomic_path(out / "ratio.csv") as tmp:
             ratio_df.to_csv(tmp, index=False)
     both = df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True)
-    ratios = fetch_ratios(both, args.threshold)
+    ratios = fetch_ratios(both, request.threshold)
     figs = draw(df, ratios, figures) if draw is not None else []
     rates = []
-    if args.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
+    if request.rate_size > 0:  # on the setting nearest 45 deg: neither head-on nor grazing
         middle = min(settings, key=lambda s: abs(s.view.elevation - 45.0))
-        rates = render_rates(middle, methods, cache, args.rate_size, args.repeats)
-    shadow_fetches = _shadow_table(preset, args, cache, out)
-    photo = _photo_table(preset, args, cache, out)
+        rates = render_rates(middle, methods, cache, request.rate_size, request.repeats)
+    shadow_fetches = _shadow_table(preset, request, cache, out)
+    photo = _photo_table(preset, request, cache, out)
     summary: dict[str, Any] = {
         "command": " ".join(["pom-study", *sys.argv[1:]]) if sys.argv else "pom-study bench",
-        "preset": preset.name, "size": args.size, "repeats": args.repeats,
+        "preset": preset.name, "size": request.size, "repeats": request.repeats,
         "methods": methods, "steps": list(steps), "settings": [s.label() for s in settings],
         "gl_renderer": pom_gl.gl_renderer(),
         "timer_queries_meaningful": pom_gl.timer_queries_meaningful(),
         "bench_seconds": round(bench_s, 2),
-        "threshold": args.threshold,
-        "ratio_resolutions": list(args.ratio_resolutions or []),
-        "ratio_elevations": list(args.ratio_elevations or []),
+        "threshold": request.threshold,
+        "ratio_resolutions": list(request.ratio_resolutions),
+        "ratio_elevations": list(request.ratio_elevations),
         "fetch_ratios": ratios,
-        "scene_costs": scene_costs(both, args.threshold),
+        "scene_costs": scene_costs(both, request.threshold),
         "frame_time_ratios": frame_time_ratios(df),
         "render_rates": rates,
         "truth_times": truth_times(settings, cache),
         "shadow_fetches": shadow_fetches,
-        "study_timing": [] if args.no_study_timing else study_timing(args.study_preset
-                                                                     or args.preset),
-        "full_preset": (None if args.no_study_timing or args.full_preset == "none" else
-                        full_preset_time(run=args.full_preset == "run",
-                                         per_scene=args.full_sample)),
+        "study_timing": [] if request.no_study_timing else study_timing(request.study_preset
+                                                                     or request.preset),
+        "full_preset": (None if request.no_study_timing or request.full_preset == "none" else
+                        full_preset_time(run=request.full_preset == "run",
+                                         per_scene=request.full_sample)),
         "figures": [str(p) for p in figs],
         **photo,
     }
@@ -585,52 +631,53 @@ def run_bench(args, draw: Callable[[Any, list, Path], list[Path]] | None = None
     return summary
 
 
-def _shadow_table(preset, args, cache: Cache, out: Path) -> list[dict[str, Any]]:
+def _shadow_table(preset, request: BenchRequest, cache: Cache, out: Path) -> list[dict[str, Any]]:
     """:func:`shadow_fetch_rows` at ``--shadow-elevations`` (none: skipped), also written
     to ``<out>/shadow_fetches.csv``."""
     import pandas as pd
 
-    if not args.shadow_elevations:
+    if not request.shadow_elevations:
         return []
-    rows = shadow_fetch_rows(preset, args.scenes, args.shadow_elevations, cache)
+    rows = shadow_fetch_rows(preset, _listed(request.scenes), list(request.shadow_elevations),
+                             cache)
     with atomic_path(out / "shadow_fetches.csv") as tmp:
         pd.DataFrame(rows).to_csv(tmp, index=False)
     return rows
 
 
-def _photo_table(preset, args, cache: Cache, out: Path) -> dict[str, Any]:
+def _photo_table(preset, request: BenchRequest, cache: Cache, out: Path) -> dict[str, Any]:
     """The summary's photographed-map entries: :func:`photo_ratio_rows` (also written to
     ``<out>/photo_ratio.csv``) and their ratios per criterion, and :func:`cone_map_times`
     at ``--cone-time-resolutions``; each skipped where its option lists nothing."""
-    out_: dict[str, Any] = {"photo_textures": list(getattr(args, "photo_textures", []) or []),
-                            "photo_resolutions": list(getattr(args, "photo_resolutions", [])
-                                                      or []),
+    out_: dict[str, Any] = {"photo_textures": list(request.photo_textures),
+                            "photo_resolutions": list(request.photo_resolutions),
                             "photo_fetch_ratios": [], "cone_map_times": []}
     if out_["photo_resolutions"] and out_["photo_textures"]:
-        df = to_frame(photo_ratio_rows(preset, args, cache))
+        df = to_frame(photo_ratio_rows(preset, request, cache))
         with atomic_path(out / "photo_ratio.csv") as tmp:
             df.to_csv(tmp, index=False)
         out_["photo_fetch_ratios"] = photo_fetch_ratios(df)
-    if getattr(args, "cone_time_resolutions", None):
-        out_["cone_map_times"] = cone_map_times(tuple(args.cone_time_resolutions))
-    out_["cone_convergence"] = ([] if getattr(args, "no_cone_convergence", True)
+    if request.cone_time_resolutions:
+        out_["cone_map_times"] = cone_map_times(tuple(request.cone_time_resolutions))
+    out_["cone_convergence"] = ([] if request.no_cone_convergence
                                 else cone_convergence(preset, cache))
     return out_
 
 
-def ratio_rows(preset, args, methods: list[str], steps: tuple[int, ...], cache: Cache
+def ratio_rows(preset, request: BenchRequest, methods: list[str], steps: tuple[int, ...], cache: Cache
                ) -> list[dict[str, Any]]:
     """The fetch-ratio sweep: POM and the accelerated methods among ``methods`` at every
     step count, at each of ``--ratio-resolutions`` and ``--ratio-elevations``
     (:func:`ratio_settings`)."""
     rows = []
-    for res in sorted(set(args.ratio_resolutions)):
+    for res in sorted(set(request.ratio_resolutions)):
         chosen = [m for m in (BASELINE, *FAST_METHODS) if m in methods]
         if len(chosen) < 2 or BASELINE not in chosen:
             continue
-        settings = ratio_settings(preset, args.scenes, args.size, args.ratio_elevations, res)
-        rows += bench_rows(settings, chosen, steps, cache, args.repeats,
-                           progress=not getattr(args, "quiet", False))
+        settings = ratio_settings(preset, _listed(request.scenes), request.size,
+                                  list(request.ratio_elevations), res)
+        rows += bench_rows(settings, chosen, steps, cache, request.repeats,
+                           progress=not request.quiet)
     return rows
 
 
@@ -758,16 +805,16 @@ def photo_rows(settings: list[drive.Setting], steps: tuple[int, ...], cache: Cac
     return rows
 
 
-def photo_ratio_rows(preset, args, cache: Cache) -> list[dict[str, Any]]:
+def photo_ratio_rows(preset, request: BenchRequest, cache: Cache) -> list[dict[str, Any]]:
     """The fetch-ratio sweep on the photographed maps: POM, quadtree and relaxed_cone at
     every ``--photo-steps`` on :func:`photo_settings` at each ``--photo-resolutions``,
     ``--photo-size`` px, error against the exact hit (:func:`photo_rows`)."""
     rows = []
-    for res in sorted(set(args.photo_resolutions)):
-        settings = photo_settings(preset, tuple(args.photo_textures), res,
-                                  tuple(args.ratio_elevations), args.photo_size)
-        rows += photo_rows(settings, tuple(args.photo_steps), cache, args.photo_repeats,
-                           progress=not getattr(args, "quiet", False))
+    for res in sorted(set(request.photo_resolutions)):
+        settings = photo_settings(preset, tuple(request.photo_textures), res,
+                                  tuple(request.ratio_elevations), request.photo_size)
+        rows += photo_rows(settings, tuple(request.photo_steps), cache, request.photo_repeats,
+                           progress=not request.quiet)
     return rows
 
 
@@ -1005,10 +1052,11 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
           + ", ".join(summary["figures"]))
 
 
-def main(args, draw: Callable[[Any, list, Path], list[Path]] | None = None) -> int:
+def main(request: BenchRequest, draw: Callable[[Any, list, Path], list[Path]] | None = None
+         ) -> int:
     """The bench verb. ``draw(bench_df, fetch_ratios, folder)`` draws its figures (the CLI
     passes the report's :func:`study.report.bench_figures.draw`: an experiment writes
     tables and never imports the report)."""
-    summary = run_bench(args, draw)
-    print_summary(summary, Path(args.out))
+    summary = run_bench(request, draw)
+    print_summary(summary, Path(request.out))
     return 0
