@@ -502,7 +502,11 @@ def test_a_run_killed_mid_sweep_resumes_to_the_same_table(tmp_path: Path) -> Non
     proc.wait(30)
     killed_rows = len(_rows(cache))
     assert 3 <= killed_rows < total
-    assert _check_consistent(cache, results) <= 1
+    # hidden temporaries only, at most two (a product's and its folder manifest's) for each
+    # thread that writes: the GL thread and the sweep's scoring threads
+    from study.experiments.sweep import SCORE_THREADS
+
+    assert _check_consistent(cache, results) <= 2 * (1 + SCORE_THREADS)
     assert not (results / "tiny_kill" / "results.csv").exists()  # written at the end only
 
     resumed = _run(preset, cache, results)
