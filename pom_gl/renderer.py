@@ -579,8 +579,8 @@ class Renderer:
 
     # -- the patch pass -------------------------------------------------------------------
 
-    # Over 60 lines by its keyword signature and docstring (the public keyword API of tests
-    # and users); the body is four lines: the typed requests, then draw().
+    # The keyword form of draw() (the public API of tests and users): its body builds the
+    # typed requests and draws.
     def render(
         self,
         hf: Heightfield,

@@ -198,7 +198,6 @@ OVER_MARK = re.compile(r"#.*\bover 60 lines\b", re.IGNORECASE)
 # "# Over 60 lines ..." comment at its definition (or to be split), and one listed here that is
 # split or marked leaves the list (test_the_list_of_long_functions_is_not_stale).
 LONG_UNMARKED = frozenset({
-    "study/cli/bench.py::add_arguments",
     "study/experiments/bench.py::print_summary",
     "study/experiments/bench.py::run_bench",
     "study/experiments/sweep.py::main",

@@ -29,6 +29,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int_in(1), default=5, help="timed frames per render (median)")
     p.add_argument("--threshold", type=positive_float, default=0.5,
                    help="p95 UV error (texels) of the fetch-ratio comparison")
+    _add_sweep_arguments(p)
+    _add_study_timing_arguments(p)
+    p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
+    p.add_argument("--figures", default=None,
+                   help="where bench_*.png go (default: <out>/figures; the report draws its "
+                        "own from bench.csv)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
+    """The bench's own sweeps: fetch ratios (synthetic and photographed maps), the cone
+    map's build time, the exact shadow's light fetches, renders per second, the relaxed
+    cone's convergence table."""
     from study.experiments import bench as bench_defaults
 
     p.add_argument("--ratio-resolutions", nargs="*", type=int_in(1, 8192),
@@ -67,6 +80,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip relaxed_cone's convergence table (gravel 256^2, 15 deg: its "
                         "cone map and the variants that remove each cause, against the "
                         "exact hit)")
+
+
+def _add_study_timing_arguments(p: argparse.ArgumentParser) -> None:
+    """How the study itself is timed: cold and warm, and the full preset."""
     p.add_argument("--no-study-timing", action="store_true",
                    help="skip timing `pom-study run` cold and warm")
     p.add_argument("--full-preset", choices=("estimate", "run", "none"), default="estimate",
@@ -77,11 +94,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="settings per scene the full-preset estimate runs")
     p.add_argument("--study-preset", default=None, type=PRESET,
                    help="preset timed cold and warm (default: --preset)")
-    p.add_argument("--out", default="results/bench", help="where bench.csv and bench.json go")
-    p.add_argument("--figures", default=None,
-                   help="where bench_*.png go (default: <out>/figures; the report draws its "
-                        "own from bench.csv)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
