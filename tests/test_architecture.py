@@ -273,7 +273,7 @@ def test_the_length_rule_can_fail(tmp_path: Path):
     assert got == {"C.long": (61, False), "marked": (61, True), "short": (2, False)}, got
 
 
-# -- the command line's namespace stops at cli/ (STYLE.md: parameters are consumed once) ------
+# -- the command line's namespace stops at cli/ (parameters are consumed once) ---------------
 
 # Module entries of their own (``python -m study.core.metrics --docs``, ``python -m
 # study.core.truth --bench``): developer tools that parse their own argv inside their main, not
