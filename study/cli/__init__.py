@@ -94,9 +94,11 @@ EXIT_PIPE = 141  # 128 + SIGPIPE: what a shell reports for a writer whose reader
 
 
 def main(argv: list[str] | None = None) -> int:
-    catch_interrupts()
-    status = guarded(_parse_and_run, argv)
-    if status == INTERRUPTED:  # on the way out: a second Ctrl-C must not tear the exit
+    status = guarded(_parse_and_run, argv)  # it catches Ctrl-C from here on
+    if status == INTERRUPTED or argv is None:
+        # the command is over (argv None: this is the process's own entry, the script or
+        # python -m): a Ctrl-C now must not tear the exit. Python leaves an ignored signal
+        # ignored while it finalizes, where a default one killed a finished run (-2)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return status
 
@@ -212,6 +214,18 @@ def guarded(fn, *args) -> int:
 
         print(line, file=sys.stderr)
         return USAGE if isinstance(exc, UsageError) else 1
+    finally:
+        _disarm_deferred_interrupt()
+
+
+def _disarm_deferred_interrupt() -> None:
+    """No deferred Ctrl-C (:func:`_on_sigint`'s timer) outlives the command: at exit Python
+    puts SIGALRM back to its default action, and a timer firing then killed a process that
+    had finished (status -14; about one run in three of tests/test_interrupts.py). Ignored
+    first, so a timer firing now does nothing, then stopped."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        signal.setitimer(signal.ITIMER_REAL, 0)
 
 
 def _interrupted() -> int:
