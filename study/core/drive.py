@@ -346,13 +346,21 @@ def render_pom(
     depth = depth_map(scene, cache)
     check_memory(setting, depth.shape, truth=False)
     albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
+    frame, light = requests(setting)
+    geometry = scene.surface.geometry(surface_of(scene, cache), volume)
+    return draw_on(setting, depth, method, params, cache, frame, light, geometry, albedo)
+
+
+def draw_on(setting: Setting, depth: np.ndarray, method: str | Path, params: dict[str, Any],
+            cache: Cache, frame, light, geometry, albedo: np.ndarray | None = None):
+    """Draw ``method`` on the map ``depth`` (the setting's own or another, like the grader's
+    constant maps) with the renderer of the process, the auxiliary maps the method reads
+    (min-depth pyramid, cone map) from the cache, set once per map: (buffers, stats)."""
     r = renderer()
     hf = r.heightfield(depth, albedo)
     for kind in r.aux_kinds(method, surface=setting.curved):
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
-    frame, light = requests(setting)
-    geometry = scene.surface.geometry(surface_of(scene, cache), volume)
     return r.draw(hf, frame, light, method, params, geometry=geometry)
 
 

@@ -113,19 +113,21 @@ def _manifest_names(folder: Path) -> set[str]:
     return {f for f in data.get("files", []) if isinstance(f, str)}
 
 
-def _generated_folders() -> tuple[Path, ...]:
+def _in_generated_folder(path: str | Path) -> bool:
+    """Whether ``path`` (after symlinks) lies in the checkout's own ``results/`` or
+    ``report/``: pom-study's whole, with no manifest. Never from an installed wheel."""
     if not in_checkout():
-        return ()
-    return tuple(Path(os.path.realpath(REPO_ROOT / d)) for d in ("results", "report"))
+        return False
+    real = Path(os.path.realpath(path))
+    return any(real.is_relative_to(os.path.realpath(REPO_ROOT / d))
+               for d in ("results", "report"))
 
 
 def made_here(path: str | Path) -> bool:
     """True when pom-study wrote ``path``: its folder's manifest lists it, or it lies in
     the checkout's own ``results/`` or ``report/``."""
     real = Path(os.path.realpath(path))
-    if real.name in _manifest_names(real.parent):
-        return True
-    return any(real.is_relative_to(g) for g in _generated_folders())
+    return real.name in _manifest_names(real.parent) or _in_generated_folder(real)
 
 
 def check_writable(path: str | Path, option: str | None = None) -> None:
@@ -174,8 +176,7 @@ def _update_manifest(path: Path, add: bool) -> bool:
     import tempfile
 
     folder = path.parent
-    real = Path(os.path.realpath(folder))
-    if path.name == MANIFEST or any(real.is_relative_to(g) for g in _generated_folders()):
+    if path.name == MANIFEST or _in_generated_folder(folder):
         return False  # the checkout's results/ and report/ are pom-study's whole: no manifest
     fd = os.open(folder, os.O_RDONLY)
     try:

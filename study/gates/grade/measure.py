@@ -221,7 +221,6 @@ def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | N
     accelerated method, which jumps over a constant map)."""
     import pom_gl
 
-    r = drive.renderer()
     shape = drive.depth_map(setting.scene, cache).shape
     frame, _ = drive.requests(setting)
     no_light = pom_gl.LightRequest.of(None)
@@ -230,10 +229,7 @@ def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | N
     for level in LAYER_PROBE_DEPTHS:
         depth = np.full(shape, level, np.float32)
         depth[0, 0], depth[-1, -1] = 0.0, 1.0  # the map's range is [0, 1]: no early exit
-        hf = r.heightfield(depth)
-        for kind in r.aux_kinds(method, surface=setting.curved):
-            r.set_aux(hf, kind, drive.aux_map(depth, kind, cache))
-        bufs, _ = r.draw(hf, frame, no_light, method, {}, geometry=geometry)
+        bufs, _ = drive.draw_on(setting, depth, method, {}, cache, frame, no_light, geometry)
         cov = bufs["coverage"]
         if not cov.any():
             return None
