@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from study.experiments import bench
-from study.report.style import EPS, savefig
 from study.report.style import colors as method_colors
+from study.report.style import log_y, savefig
 
 
 def draw(df, ratios: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -57,14 +57,14 @@ def fig_bench_error_vs_cost(df, out: Path, cost: str = "wall_ms") -> Path:
         stepped = [(x, y, s) for x, y, s in zip(xs, ys, ss, strict=True) if s is not None]
         stepped.sort(key=lambda p: p[2])
         if stepped:  # tab10 repeats after 10 methods: dash the second round
-            ax.plot([p[0] for p in stepped], [max(p[1], EPS) for p in stepped],
+            ax.plot([p[0] for p in stepped], [p[1] for p in stepped],
                     "o-" if i < 10 else "o--", ms=3, color=colors[m], label=m)
         for x, y, s in zip(xs, ys, ss, strict=True):
             if s is None:
-                ax.plot([x], [max(y, EPS)], "*" if stepped else "s", ms=9 if stepped else 6,
+                ax.plot([x], [y], "*" if stepped else "s", ms=9 if stepped else 6,
                         color=colors[m], label=None if stepped else m)
     ax.set_xscale("log")
-    ax.set_yscale("log")
+    log_y(ax)
     ax.axhline(0.5, color="0.6", lw=0.8, ls="--")
     ax.set_xlabel({"wall_ms": "frame time, ms (median, render + finish)",
                    "fetches_view_mean": "view-ray fetches per covered pixel"}.get(cost, cost))
@@ -115,7 +115,7 @@ def fig_fetch_ratio(ratios: list[dict[str, Any]], out: Path) -> Path:
     ax.axhline(bench.GOAL_RATIO, color="0.5", lw=0.8, ls="--")
     ax.axvline(bench.GOAL_ELEVATION, color="0.5", lw=0.8, ls="--")
     ax.axhline(1.0, color="0.7", lw=0.6)
-    ax.set_yscale("log")
+    log_y(ax)
     ax.set_ylim(0.05, 4.0)
     ax.set_xlabel("view elevation, degrees (90 = straight down)")
     ax.set_ylabel("mean view fetches / POM's, at equal accuracy")

@@ -1,6 +1,6 @@
 """The report's figure style, one home for every figure of pom-study (the report's sections
-and the bench's figures): method colors, the error floor a log axis draws at, saving a
-figure atomically, a legend only where there are curves."""
+and the bench's figures): method colors, zeros on a log axis, saving a figure atomically, a
+legend only where there are curves."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ import numpy as np
 
 from study.core.cache import CODE_SOURCES, BadEntry, Cache, atomic_path, write_bytes_atomic
 
-# Errors below this are drawn at it and count as equal on the Pareto frontier: a thousandth
-# of a texel is below what the references resolve (see the reference floor section).
+# Errors below this count as equal on the Pareto frontier (study.report.document): a
+# thousandth of a texel is below what the references resolve (the reference floor section).
+# Figures draw every value as it is (see zeros_on_log_axis).
 EPS = 1e-3
 
 
@@ -50,10 +51,71 @@ def savefig(fig, path: Path) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     for ax in fig.axes:
+        zeros_on_log_axis(ax)
         no_empty_log_axis(ax)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     plt.close(fig)
+
+
+def _log_axis_data(ax) -> tuple[list, list]:
+    """The lines and scatter collections of ``ax`` (what its y data is made of)."""
+    return list(ax.get_lines()), [c for c in ax.collections if hasattr(c, "get_offsets")]
+
+
+def _y_values(ax) -> np.ndarray:
+    """Every finite y value drawn on ``ax`` (lines and scatter points)."""
+    lines, collections = _log_axis_data(ax)
+    ys = [np.asarray(line.get_ydata(), dtype=float).ravel() for line in lines]
+    ys += [np.asarray(c.get_offsets(), dtype=float).reshape(-1, 2)[:, 1] for c in collections]
+    data = np.concatenate(ys) if ys else np.zeros(0)
+    return data[np.isfinite(data)]
+
+
+def log_y(ax) -> None:
+    """Make ``ax``'s y axis logarithmic once its curves are drawn, where that can show them:
+    a panel with no positive value stays linear (its zeros are drawn at 0), one whose values
+    are all equal gets a decade around them (matplotlib would warn and guess)."""
+    values = _y_values(ax)
+    positive = values[values > 0]
+    if not positive.size:
+        return
+    ax.set_yscale("log")
+    if positive.min() == positive.max() and not np.any(values == 0):
+        ax.set_ylim(positive.min() / 3.0, positive.max() * 3.0)
+
+
+def zeros_on_log_axis(ax) -> None:
+    """On a log y axis, draw an exact zero where a reader can see it: a decade below the
+    smallest positive value of the panel, on a dotted line labelled "0". Every positive
+    value is drawn as it is, so the axis spans what is plotted (no clipping floor); a panel
+    without a zero is left alone."""
+    if ax.get_yscale() != "log":
+        return
+    lines, collections = _log_axis_data(ax)
+    finite = _y_values(ax)
+    positive = finite[finite > 0]
+    if not positive.size or not np.any(finite == 0):
+        return
+    zero = 10.0 ** (np.floor(np.log10(positive.min())) - 1)
+    for line in lines:
+        y = np.asarray(line.get_ydata(), dtype=float)
+        if np.any(y == 0):
+            line.set_ydata(np.where(y == 0, zero, y))
+    for c in collections:
+        offsets = np.asarray(c.get_offsets(), dtype=float).reshape(-1, 2)
+        if np.any(offsets[:, 1] == 0):
+            offsets[:, 1] = np.where(offsets[:, 1] == 0, zero, offsets[:, 1])
+            c.set_offsets(offsets)
+    for text in ax.texts:
+        xy = getattr(text, "xy", None)
+        if xy is not None and xy[1] == 0:
+            text.xy = (xy[0], zero)
+    ax.axhline(zero, color="0.5", ls=":", lw=0.8, zorder=0)
+    ax.annotate("0", (1, zero), xycoords=("axes fraction", "data"), xytext=(-2, 1),
+                textcoords="offset points", ha="right", va="bottom", fontsize=7, color="0.3")
+    ax.relim()
+    ax.autoscale_view(scalex=False)
 
 
 def no_empty_log_axis(ax) -> None:
@@ -83,7 +145,7 @@ def no_empty_log_axis(ax) -> None:
 def elevation_axes(ax, ylabel: str) -> None:
     """An error-against-elevation panel's axes: log error, the view elevation from
     straight down (90, left) to grazing (right), a grid."""
-    ax.set_yscale("log")
+    log_y(ax)
     ax.set_xlabel("view elevation (deg; 90 = straight down)")
     ax.set_ylabel(ylabel)
     ax.invert_xaxis()
@@ -96,12 +158,15 @@ def legend_if_any(ax) -> None:
         ax.legend(fontsize=7)
 
 
-def figure_legend(fig, ax, max_columns: int, top: float) -> None:
-    """One legend for a grid of plots, centered above it (at ``top`` in figure units), from
-    the curves of ``ax``, at most ``max_columns`` entries a row."""
+def figure_legend(fig, ax, max_columns: int, gap_in: float = 0.35) -> None:
+    """One legend for a grid of plots, centered just above its top row (``gap_in`` inches
+    above the axes, room for their titles), from the curves of ``ax``, at most
+    ``max_columns`` entries a row. Placed from the axes' own positions, so a tall grid has no
+    empty band between the legend and the plots."""
     handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), max_columns),
-               bbox_to_anchor=(0.5, top))
+    top = max(a.get_position().y1 for a in fig.axes)
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), max_columns),
+               bbox_to_anchor=(0.5, top + gap_in / fig.get_figheight()))
 
 
 # The code a figure's pixels depend on: the report package (the figure functions, this

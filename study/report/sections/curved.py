@@ -18,7 +18,7 @@ from study.report.document import (
     ordered,
     read_table,
 )
-from study.report.style import EPS, cached_figure, figure_legend, legend_if_any, savefig
+from study.report.style import cached_figure, figure_legend, legend_if_any, log_y, savefig
 from study.report.style import colors as method_colors
 
 
@@ -128,14 +128,14 @@ def fig_curved_silhouette_vs_angle(angles, out: Path) -> Path:
                     ax.plot(x, np.maximum(y, 0.5), "o-" if m != "pom_curved" else "s-",
                             ms=3, lw=2.0 if m == "pom_curved" else 1.0, color=colors[m],
                             label=m)
-            ax.set_yscale("log")
+            log_y(ax)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3, which="both")
             if r == 0:
                 ax.set_title(kind)
             else:
                 ax.set_xlabel("angle between view and surface normal (deg)")
-    figure_legend(fig, axes[0][0], 8, 1.05)
+    figure_legend(fig, axes[0][0], 8)
     path = out / "curved_silhouette_vs_angle.png"
     savefig(fig, path)
     return path
@@ -159,12 +159,12 @@ def fig_curved_parallax_vs_angle(angles, out: Path) -> Path:
             if not len(g):
                 continue
             x, y = _angle_curves(g, "uv_err_mean")
-            ax.plot(x, np.maximum(y, EPS), "s-" if m == "pom_curved" else "o-", ms=3,
+            ax.plot(x, y, "s-" if m == "pom_curved" else "o-", ms=3,
                     lw=2.0 if m == "pom_curved" else 1.0, color=colors[m], label=m)
             if m != "pom_curved":
                 xf, yf = _angle_curves(g, "flat_uv_err_mean")
-                ax.plot(xf, np.maximum(yf, EPS), "--", lw=0.8, color=colors[m])
-        ax.set_yscale("log")
+                ax.plot(xf, yf, "--", lw=0.8, color=colors[m])
+        log_y(ax)
         ax.set_title(f"{kind} (dashed: the flat patch)")
         ax.set_xlabel("angle between view and surface normal (deg)")
         ax.set_ylabel("mean UV error (texels)")

@@ -6,8 +6,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
-
 from study.core.metrics import LABELS
 from study.report.document import (
     ERROR_METRICS,
@@ -20,11 +18,11 @@ from study.report.document import (
     step_methods,
 )
 from study.report.style import (
-    EPS,
     cached_figure,
     elevation_axes,
     figure_legend,
     legend_if_any,
+    log_y,
     savefig,
 )
 from study.report.style import colors as method_colors
@@ -79,18 +77,18 @@ def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
             for m in methods:
                 g = sub[(sub["method"] == m) & sub["steps"].notna()].groupby("steps")[metric].mean()
                 if g.notna().any():
-                    ax.plot(g.index.astype(float), np.maximum(g.values, EPS), "o-", ms=3,
+                    ax.plot(g.index.astype(float), g.values, "o-", ms=3,
                             color=colors[m], label=m)
             for m in base:
                 v = sub[sub["method"] == m][metric].mean()
                 if not math.isnan(v):
-                    ax.axhline(max(v, EPS), color=colors[m], ls="--", lw=1, label=m)
+                    ax.axhline(v, color=colors[m], ls="--", lw=1, label=m)
             band = _floor_band(floor, el) if metric == "shadow_disagree" else None
             if band is not None:
-                ax.axhspan(max(band[0], EPS), max(band[1], EPS * 1.2), color="0.85", zorder=0,
+                ax.axhspan(band[0], max(band[1], band[0] * 1.2), color="0.85", zorder=0,
                            label="shadow floor")
             ax.set_xscale("log", base=2)
-            ax.set_yscale("log")
+            log_y(ax)
             if r == 0:
                 ax.set_title(f"elevation {el:g} deg")
             if c == 0:
@@ -98,7 +96,7 @@ def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
             if r == len(metrics) - 1:
                 ax.set_xlabel("steps")
             ax.grid(alpha=0.3, which="both")
-    figure_legend(fig, axes[0][0], 10, 1.04)
+    figure_legend(fig, axes[0][0], 10)
     path = out / "error_vs_steps.png"
     savefig(fig, path)
     return path
@@ -128,15 +126,15 @@ def fig_error_vs_cost(df, out: Path) -> Path:
             mp = [p for p in pts if p[2].split(" ")[0] == m]
             if mp:
                 ax.scatter([max(p[0], 0.5 if cost == "fetches_mean" else 1e-3) for p in mp],
-                           [max(p[1], EPS) for p in mp], s=18, color=colors[m], label=m)
+                           [p[1] for p in mp], s=18, color=colors[m], label=m)
         front = pareto_front([p for p in pts if p[0] > 0] if cost == "fetches_mean" else pts)
-        ax.step([p[0] for p in front], [max(p[1], EPS) for p in front], where="post",
+        ax.step([p[0] for p in front], [p[1] for p in front], where="post",
                 color="k", lw=1.2, label="Pareto frontier")
         for p in front:
-            ax.annotate(p[2], (p[0], max(p[1], EPS)), fontsize=6, xytext=(3, 3),
+            ax.annotate(p[2], (p[0], p[1]), fontsize=6, xytext=(3, 3),
                         textcoords="offset points")
         ax.set_xscale("log")
-        ax.set_yscale("log")
+        log_y(ax)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ERROR_METRICS["uv_err_p95"])
         ax.grid(alpha=0.3, which="both")
@@ -160,16 +158,16 @@ def fig_error_vs_elevation(df, out: Path, steps: int = 16) -> Path:
         for m in methods:
             g = df[(df["method"] == m) & (df["steps"] == steps)].groupby("elevation")[metric].mean()
             if g.notna().any():
-                ax.plot(g.index, np.maximum(g.values, EPS), "o-", ms=3, color=colors[m],
+                ax.plot(g.index, g.values, "o-", ms=3, color=colors[m],
                         label=f"{m} {steps}")
         for m in base:
             g = df[df["method"] == m].groupby("elevation")[metric].mean()
             if g.notna().any():
-                ax.plot(g.index, np.maximum(g.values, EPS), "--", color=colors[m], label=m)
+                ax.plot(g.index, g.values, "--", color=colors[m], label=m)
         ad = adaptive_rows(df)
         for m in sorted(ad["method"].unique()):
             g = ad[ad["method"] == m].groupby("elevation")[metric].mean()
-            ax.plot(g.index, np.maximum(g.values, EPS), "s:", ms=4, color=colors[m],
+            ax.plot(g.index, g.values, "s:", ms=4, color=colors[m],
                     label=f"{m} default")
         elevation_axes(ax, ERROR_METRICS[metric])
     legend_if_any(axes[0][0])

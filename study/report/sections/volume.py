@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from study.report.document import Doc, Report, fmt
-from study.report.style import EPS, cached_figure, elevation_axes, legend_if_any, savefig
+from study.report.style import cached_figure, elevation_axes, legend_if_any, savefig
 from study.report.style import colors as method_colors
 
 KEYS = ["scene", "view", "light", "method", "params"]
@@ -123,7 +123,7 @@ def fig_volume_silhouettes(shown, labels: list[str], out: Path) -> Path:
             for entry, ls in (("quad", "--"), ("volume", "-")):
                 v = g[f"{metric}_{entry}"].mean()
                 if v.notna().any():
-                    ax.plot(v.index, np.maximum(v.values.astype(float), EPS), ls, marker="o",
+                    ax.plot(v.index, v.values.astype(float), ls, marker="o",
                             ms=3, color=colors[label], label=f"{label} ({entry})")
         elevation_axes(ax, name)
     legend_if_any(axes[0][0])
