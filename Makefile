@@ -5,6 +5,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PRESET ?= quick
+# `make study PDF=1` also prints the report as report/index.pdf (headless Chromium)
+PDF    ?=
 
 .PHONY: study test bench setup clean lint
 
@@ -14,7 +16,7 @@ study: setup
 	$(BIN)/pom-study tune --method pom --preset $(PRESET)
 	$(BIN)/pom-study tune --method relief --preset $(PRESET) --no-engines
 	$(BIN)/pom-study tune --method quadtree --preset $(PRESET) --no-engines
-	$(BIN)/pom-study run --preset $(PRESET)
+	$(BIN)/pom-study run --preset $(PRESET) $(if $(PDF),--pdf)
 
 # The benchmark (run time against error, the study cold and warm): not part of `make test`.
 bench: setup

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import textwrap
 from pathlib import Path
 
@@ -110,7 +111,7 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, mon
     report_dir = tmp_path / "report"
     performance.write(doc, Report(tmp_path / "results" / "quick", report_dir))
     md = doc.markdown()
-    assert "## Performance" in md and "figures/bench_error_vs_time.png" in md
+    assert re.search(r"^### [\d.]+ Performance$", md, re.M) and "figures/bench_error_vs_time.png" in md
     assert "Fetch ratio" in md and "renders per second" in md
     assert "On photographed relief (gravel" in md and "p99 <= 1" in md
     assert "Relaxed cone map build time" in md and "fbm 16^2" in md

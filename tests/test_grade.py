@@ -203,6 +203,11 @@ def test_feedback_page_shows_images_numbers_thresholds_and_symptoms(cache, tmp_p
     assert "grade_bricks__grazing_view.png" in images
     assert "grade_stairs__moderate_shadow.png" in images
     assert all(f"images/{name}" in page for name in images)
+    # as a student's browser shows it: every image loads, no link to nothing, no error
+    from study.report.browser import check_page
+
+    seen = check_page(out / "index.html")
+    assert seen.ok, "\n".join(seen.problems())
     data = json.loads((out / "grade.json").read_text())
     assert data["total"] == pytest.approx(sum(c["points"] for c in data["criteria"]))
 

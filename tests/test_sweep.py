@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import textwrap
 from pathlib import Path
 
@@ -120,10 +121,12 @@ def test_a_new_report_figure_is_one_section_module_plus_one_list_entry(tiny, tmp
     monkeypatch.setattr(build, "SECTIONS", (*build.SECTIONS, write))
     assert run_cli(tiny, tmp_path) == 0
     md = (tmp_path / "report" / "index.md").read_text()
-    assert md.index("## Environment") < md.index("## Fetches per method")
+    # numbered after the last of the page's own sections (Reproduction)
+    assert md.index("Reproduction") < md.index("## 7 Fetches per method")
     assert "figures/fetches_per_method.png" in md and "Methods with steps: pom, relief." in md
     assert "Made by `pom-study report --preset tiny`" in md
-    assert "<h2>Fetches per method</h2>" in (tmp_path / "report" / "index.html").read_text()
+    assert ("<h2 id='7-fetches-per-method'>7 Fetches per method</h2>"
+            in (tmp_path / "report" / "index.html").read_text())
     assert (tmp_path / "report" / "figures" / "fetches_per_method.png").stat().st_size > 1000
 
 
@@ -290,7 +293,7 @@ def test_curved_scenes_sweep_into_the_same_table_with_angles_and_report(
         assert g["hole_px"].sum() == row["sil_hole_px"]
         assert g["flat_uv_err_mean"].notna().all()
     md = (tmp_path / "report" / "index.md").read_text()
-    assert "## Curved surfaces" in md and "flat-tangent-plane assumption" in md
+    assert re.search(r"^## \d+ Curved surfaces$", md, re.M) and "flat-tangent-plane assumption" in md
     for fig in ("curved_silhouette_vs_angle", "curved_parallax_vs_angle"):
         assert f"figures/{fig}.png" in md
         assert (tmp_path / "report" / "figures" / f"{fig}.png").stat().st_size > 1000

@@ -232,7 +232,7 @@ def test_the_sweep_runs_the_volume_mode_beside_the_quad_and_the_report_compares_
     assert sorted(df["entry"]) == ["quad", "quad", "volume"]
     assert pom.loc["volume", "sil_hole_px"] < pom.loc["quad", "sil_hole_px"] / 4
     md = (tmp_path / "report" / "index.md").read_text()
-    section = md.split("## Silhouettes with volume entry")[1].split("\n## ")[0]
+    section = md.split(" Silhouettes with volume entry\n")[1].split("\n## ")[0].split("\n### ")[0]
     assert "| 12 | pom 8 |" in section and "figures/volume_silhouettes.png" in section
     assert "figures/volume_strips.png" in section
     assert (tmp_path / "report" / "figures" / "volume_strips.png").is_file()

@@ -814,8 +814,9 @@ class RunRequest:
     (None: the default) and ``no_cache``; the ``preset`` (a name or a file) and its
     ``scenes``, ``methods`` and ``steps`` (None: the preset's); ``results`` the root of
     ``<results>/<preset>/``, ``report_dir``, ``no_report``, ``dry_run`` (the plan only),
-    ``workers`` (0: in this process) and ``scheduler`` (a Dask address, or None). run.json
-    records its fields as the run's options."""
+    ``workers`` (0: in this process), ``scheduler`` (a Dask address, or None) and ``pdf``
+    (the report printed as index.pdf too). run.json records its fields as the run's
+    options."""
 
     cache_dir: str | None
     no_cache: bool
@@ -829,6 +830,7 @@ class RunRequest:
     dry_run: bool
     workers: int
     scheduler: str | None
+    pdf: bool = False
 
 
 def _listed(items: tuple | None) -> list | None:
@@ -837,7 +839,7 @@ def _listed(items: tuple | None) -> list | None:
 
 def main(request: RunRequest, write_report: Callable[..., Any] | None = None) -> int:
     """The run verb: plan, sweep, tables, run record. ``write_report(results_dir,
-    report_dir, cache=, preset_name=, run_info=)`` writes the report at the end (the CLI
+    report_dir, cache=, preset_name=, run_info=, pdf=)`` writes the report at the end (the CLI
     passes :func:`study.report.build.write_report`: an experiment writes tables and
     never imports the report); None or ``no_report``: no report."""
     from study.core.variant import active_variant
@@ -863,7 +865,8 @@ def main(request: RunRequest, write_report: Callable[..., Any] | None = None) ->
                             for ext in ("parquet", "csv")] + ["floor.csv", "run.json",
                                                               "log.txt"], "--results")
     if not request.no_report and write_report is not None:
-        check_outputs(output_dir(request.report_dir, "--report-dir"), ["index.md", "index.html"],
+        check_outputs(output_dir(request.report_dir, "--report-dir"),
+                      ["index.md", "index.html"] + (["index.pdf"] if request.pdf else []),
                       "--report-dir")
     if any(not cache.has("row", row_key(cache, setting_c, job), "json")
            for setting, jobs in plan.groups for setting_c in [canonical(setting)]
@@ -900,7 +903,7 @@ def main(request: RunRequest, write_report: Callable[..., Any] | None = None) ->
         t0 = time.perf_counter()
         write_report(out_dir, Path(request.report_dir), cache=cache,
                      preset_name=str(preset.path), run_info=_run_info(
-                         request, preset, choice, stats, t_start, plan))
+                         request, preset, choice, stats, t_start, plan), pdf=request.pdf)
         stats.add("report", time.perf_counter() - t0)
     info = _run_info(request, preset, choice, stats, t_start, plan)
     write_text_atomic(out_dir / "run.json", json.dumps(info, indent=1, default=str))

@@ -15,12 +15,16 @@ from pathlib import Path
 from study.core.cache import Cache, write_text_atomic
 from study.report.document import Doc, Report, load_results, split_entries, split_surfaces
 from study.report.sections import (
+    abstract,
     curved,
     environment,
     errors,
     findings,
     floor,
     intro,
+    limitations,
+    method,
+    outline,
     performance,
     steps,
     stress,
@@ -29,17 +33,23 @@ from study.report.sections import (
 )
 from study.report.style import use_agg
 
+# The paper's order: title, abstract and contents; method (with the truth's floor);
+# results; tuned schedules; curved surfaces; limitations; reproduction.
 SECTIONS: tuple[Callable[[Doc, Report], None], ...] = (
     intro.write,
+    abstract.write,
+    method.write,
+    floor.write,
+    outline.results,
     findings.write,
     errors.write,
     steps.write,
-    floor.write,
-    curved.write,
     volume.write,
     stress.write,
-    tuned.write,
     performance.write,
+    tuned.write,
+    curved.write,
+    limitations.write,
     environment.write,
 )
 
@@ -63,9 +73,11 @@ def load_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
 
 
 def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
-                 preset_name: str | None = None, run_info: dict | None = None) -> Path:
+                 preset_name: str | None = None, run_info: dict | None = None,
+                 pdf: bool = False) -> Path:
     """Write ``report_dir/index.md``, ``index.html`` and ``figures/`` from the results: every
-    entry of :data:`SECTIONS` in order, on one :class:`Doc`.
+    entry of :data:`SECTIONS` in order, on one :class:`Doc`; with ``pdf``, ``index.pdf``
+    too, printed from the HTML by headless Chromium (:mod:`study.report.browser`).
 
     ``run_info`` (the run's options, versions and timings) defaults to ``run.json``."""
     use_agg()
@@ -77,8 +89,12 @@ def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None
     report_dir.mkdir(parents=True, exist_ok=True)
     md = report_dir / "index.md"
     write_text_atomic(md, doc.markdown())
-    write_text_atomic(report_dir / "index.html", doc.html("pom-study report"))
+    write_text_atomic(report_dir / "index.html", doc.html(intro.TITLE))
     print(f"wrote {md} and {report_dir / 'index.html'}")
+    if pdf:
+        from study.report.browser import print_pdf
+
+        print(f"wrote {print_pdf(report_dir / 'index.html', report_dir / 'index.pdf')}")
     return md
 
 
@@ -90,13 +106,14 @@ REPORT_FILES = ["index.md", "index.html"]
 class ReportRequest:
     """What ``pom-study report`` writes (study/cli/report.py fills every field): the report of
     ``<results>/<preset's name>/`` into ``report_dir``; ``preset`` a name or a preset file;
-    ``cache_dir`` (None: the default) and ``no_cache`` the cache's."""
+    ``cache_dir`` (None: the default) and ``no_cache`` the cache's; ``pdf``: index.pdf too."""
 
     preset: str
     results: str
     report_dir: str
     cache_dir: str | None
     no_cache: bool
+    pdf: bool = False
 
 
 def main(request: ReportRequest) -> int:
@@ -112,10 +129,12 @@ def main(request: ReportRequest) -> int:
         with as_usage(OutputError):  # a name as typed that would leave --results
             name = check_name(request.preset, "--preset")
     results = Path(output_dir(request.results, "--results")) / name
-    check_outputs(output_dir(request.report_dir, "--report-dir"), REPORT_FILES, "--report-dir")
+    check_outputs(output_dir(request.report_dir, "--report-dir"),
+                  REPORT_FILES + (["index.pdf"] if request.pdf else []), "--report-dir")
     if not (results / "results.parquet").is_file():
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
                                 f"{request.preset}` first)", str(results / "results.parquet"))
     write_report(results, output_dir(request.report_dir, "--report-dir"), cache=cache,
-                 preset_name=request.preset if Path(request.preset).suffix == ".toml" else None)
+                 preset_name=request.preset if Path(request.preset).suffix == ".toml" else None,
+                 pdf=request.pdf)
     return 0

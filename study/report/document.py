@@ -45,6 +45,11 @@ ERROR_METRICS = error_metrics()
 
 @dataclass
 class Doc:
+    """The page as blocks, rendered to Markdown and to HTML. Headings of level 2 and 3 are
+    numbered ("2", "2.1") in both, each with the anchor GitHub gives its text (:func:`slug`),
+    so a link ``[text](#anchor)`` in a paragraph works in both; :meth:`toc` puts a table of
+    contents of them where it is called; figures link to their full-size image."""
+
     blocks: list[tuple[str, Any]] = field(default_factory=list)
 
     def h(self, level: int, text: str) -> None:
@@ -65,15 +70,66 @@ class Doc:
     def code(self, text: str) -> None:
         self.blocks.append(("code", text))
 
+    def toc(self) -> None:
+        """The table of contents (every numbered heading of the page) at this point."""
+        self.blocks.append(("toc", None))
+
+    def reproduce(self, commands: list[str]) -> None:
+        """The commands that remake what the section shows, as a labelled code block."""
+        self.blocks.append(("reproduce", list(dict.fromkeys(commands))))
+
+    def headings(self) -> list[tuple[int, str, str]]:
+        """(level, numbered text, anchor) of every heading; level 1 (the title) unnumbered."""
+        out, counts = [], [0, 0]
+        for kind, val in self.blocks:
+            if kind != "h":
+                continue
+            level, text = val
+            if level == 2:
+                counts = [counts[0] + 1, 0]
+                text = f"{counts[0]} {text}"
+            elif level == 3:
+                counts[1] += 1
+                text = f"{counts[0]}.{counts[1]} {text}"
+            out.append((level, text, slug(text)))
+        return out
+
+    @staticmethod
+    def link(text: str, heading: str) -> str:
+        """A Markdown link to the heading whose own text (without its number) is
+        ``heading``; resolved to its anchor when the page is rendered, so a paragraph may
+        link to a section written after it (the abstract). A heading the page does not have
+        fails the rendering (KeyError)."""
+        return f"[{text}](#@{heading})"
+
+    def _resolve(self, text: str) -> str:
+        """``text`` with every :meth:`link` target replaced by its heading's anchor."""
+        import re
+
+        if "(#@" not in text:
+            return text
+        anchors = {t.split(" ", 1)[-1] if level > 1 else t: a
+                   for level, t, a in self.headings()}
+
+        def target(m: re.Match) -> str:
+            if m.group(1) not in anchors:
+                raise KeyError(f"the report links to a heading it does not have: "
+                               f"{m.group(1)!r}")
+            return f"(#{anchors[m.group(1)]})"
+
+        return re.sub(r"\(#@([^)]+)\)", target, text)
+
     def markdown(self) -> str:
+        heads = iter(self.headings())
         out: list[str] = []
         for kind, val in self.blocks:
             if kind == "h":
-                out.append("#" * val[0] + " " + val[1])
+                level, text, _ = next(heads)
+                out.append("#" * level + " " + text)
             elif kind == "p":
-                out.append(val)
+                out.append(self._resolve(val))
             elif kind == "ul":
-                out.append("\n".join(f"- {x}" for x in val))
+                out.append("\n".join(f"- {self._resolve(x)}" for x in val))
             elif kind == "fig":
                 path, caption, command = val
                 out.append(f"![{caption}]({path})\n\n*{caption}* Made by `{command}`.")
@@ -83,25 +139,37 @@ class Doc:
                            + "\n".join("| " + " | ".join(_cell(c) for c in r) + " |" for r in rows))
             elif kind == "code":
                 out.append("```\n" + val + "\n```")
+            elif kind == "toc":
+                out.append("**Contents**\n\n" + "\n".join(
+                    "  " * (level - 2) + f"- [{text}](#{a})"
+                    for level, text, a in self.headings() if level > 1))
+            elif kind == "reproduce":
+                out.append("Reproduce:\n\n```\n" + "\n".join(val) + "\n```")
         return "\n\n".join(out) + "\n"
 
     def html(self, title: str) -> str:
-        out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-               "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;"
-               "line-height:1.45;padding:0 1em}img{max-width:100%}table{border-collapse:"
-               "collapse;font-size:90%}td,th{border:1px solid #bbb;padding:2px 6px;text-align:"
-               "right}figcaption{font-size:90%;color:#333}code,pre{background:#f4f4f4}"
-               "</style></head><body>"]
+        out = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>"
+               f"{html.escape(title)}</title><style>body{{font-family:sans-serif;"
+               "max-width:1100px;margin:2em auto;line-height:1.45;padding:0 1em}img{max-width:"
+               "100%}table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #bbb;"
+               "padding:2px 6px;text-align:right}figcaption{font-size:90%;color:#333}code,pre{"
+               "background:#f4f4f4}nav ul{list-style:none;padding-left:1.2em}nav>ul{padding-"
+               "left:0}.reproduce{font-size:90%}</style></head><body>"]
+        heads = iter(self.headings())
         for kind, val in self.blocks:
             if kind == "h":
-                out.append(f"<h{val[0]}>{_inline(val[1])}</h{val[0]}>")
+                level, text, a = next(heads)
+                out.append(f"<h{level} id='{a}'>{_inline(text)}</h{level}>")
             elif kind == "p":
-                out.append(f"<p>{_inline(val)}</p>")
+                out.append(f"<p>{_inline(self._resolve(val))}</p>")
             elif kind == "ul":
-                out.append("<ul>" + "".join(f"<li>{_inline(x)}</li>" for x in val) + "</ul>")
+                out.append("<ul>" + "".join(f"<li>{_inline(self._resolve(x))}</li>"
+                                            for x in val) + "</ul>")
             elif kind == "fig":
                 path, caption, command = val
-                out.append(f"<figure><img src='{html.escape(path)}' alt='{html.escape(caption)}'>"
+                src = html.escape(path)
+                out.append(f"<figure id='fig-{html.escape(Path(path).stem)}'><a href='{src}'>"
+                           f"<img src='{src}' alt='{html.escape(caption)}'></a>"
                            f"<figcaption>{_inline(caption)} Made by <code>"
                            f"{html.escape(command)}</code>.</figcaption></figure>")
             elif kind == "table":
@@ -112,16 +180,50 @@ class Doc:
                            + "</table>")
             elif kind == "code":
                 out.append(f"<pre>{html.escape(val)}</pre>")
+            elif kind == "toc":
+                out.append("<nav><b>Contents</b>" + _toc_html(self.headings()) + "</nav>")
+            elif kind == "reproduce":
+                out.append("<div class='reproduce'>Reproduce:<pre>"
+                           + html.escape("\n".join(val)) + "</pre></div>")
         out.append("</body></html>")
         return "\n".join(out)
 
 
-def _inline(text: str) -> str:
-    """Escape, then render `code` spans and **bold** like Markdown does."""
+def slug(text: str) -> str:
+    """The anchor GitHub gives a heading: lower case, spaces to hyphens, punctuation but
+    hyphens and underscores dropped ("2.1 Steps needed" -> "21-steps-needed")."""
     import re
 
-    t = html.escape(text)
+    return re.sub(r"[^\w\- ]", "", text.strip().lower()).replace(" ", "-")
+
+
+def _toc_html(heads: list[tuple[int, str, str]]) -> str:
+    """Nested lists of the level-2 headings and, under each, its level-3 ones."""
+    out, open_sub = ["<ul>"], False
+    for level, text, a in heads:
+        if level == 2:
+            if open_sub:
+                out.append("</ul></li>")
+                open_sub = False
+            elif len(out) > 1:
+                out.append("</li>")
+            out.append(f"<li><a href='#{a}'>{_inline(text)}</a>")
+        elif level == 3:
+            if not open_sub:
+                out.append("<ul>")
+                open_sub = True
+            out.append(f"<li><a href='#{a}'>{_inline(text)}</a></li>")
+    out.append("</ul></li></ul>" if open_sub else ("</li></ul>" if len(out) > 1 else "</ul>"))
+    return "".join(out)
+
+
+def _inline(text: str) -> str:
+    """Escape, then render `code` spans, **bold** and [links](target) like Markdown does."""
+    import re
+
+    t = html.escape(text, quote=False)
     t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    t = re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r"<a href='\2'>\1</a>", t)
     return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
 
 

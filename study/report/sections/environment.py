@@ -1,5 +1,6 @@
-"""The "Environment" section: Mitsuba variant, GL renderer, commit, versions, the run's
-counts and stage timings, where the results are."""
+"""The "Reproduction" section: the commands that remake the page, then the environment it
+was made in (Mitsuba variant, GL renderer, commit, versions, the run's counts and stage
+timings, where the results are)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,18 @@ from study.report.document import Doc, Report
 
 
 def write(doc: Doc, report: Report) -> None:
-    """The heading and one bullet list from run.json (or the run's own record)."""
+    """The heading, the commands, and one bullet list from run.json (or the run's own
+    record)."""
     df, run, results_dir = report.df, report.run, report.results_dir
-    doc.h(2, "Environment")
+    doc.h(2, "Reproduction")
+    name = report.preset.name
+    doc.p("From a clone of the repository, `make study` sets everything up and runs the "
+          "quick preset and its tuned schedules; the commands it runs, and the others this "
+          "page reads, are:")
+    doc.reproduce([f"pom-study run --preset {name}", report.command,
+                   "pom-study bench --preset quick   # the performance section",
+                   "pom-study stress                 # the numerical stress test"])
+    doc.h(3, "Environment")
     versions = run.get("versions", {})
     doc.bullets([
         f"Mitsuba variant: `{run.get('mitsuba_variant', df['mitsuba_variant'].iloc[0])}` "

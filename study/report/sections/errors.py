@@ -32,7 +32,7 @@ def write(doc: Doc, report: Report) -> None:
     """Three headings, one figure each."""
     df, figs, rel, cmd = report.df, report.figures, report.rel, report.command
     cache = report.cache
-    doc.h(2, "Error against step count")
+    doc.h(3, "Error against step count")
     doc.figure(rel(cached_figure(cache, fig_error_vs_steps, df, figs, report.floor)),
                "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
                "dashed lines: methods without a search; grey band: the measured shadow floor "
@@ -43,11 +43,11 @@ def write(doc: Doc, report: Report) -> None:
                "does the light ray escape?) and terminator (they disagree on facing it): the "
                "first converges with the light march, the second is set by the normals.",
                cmd)
-    doc.h(2, "Error against cost")
+    doc.h(3, "Error against cost")
     doc.figure(rel(cached_figure(cache, fig_error_vs_cost, df, figs)),
                "p95 UV error against height fetches per pixel (deterministic) and wall frame "
                "time (llvmpipe, noisy), with the Pareto frontier.", cmd)
-    doc.h(2, "Error against view elevation")
+    doc.h(3, "Error against view elevation")
     doc.figure(rel(cached_figure(cache, fig_error_vs_elevation, df, figs)),
                "Error against elevation at 16 steps, down to grazing.", cmd)
 

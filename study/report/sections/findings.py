@@ -27,8 +27,8 @@ def write(doc: Doc, report: Report) -> None:
     """The heading and the bullets (the Pareto front is :func:`fetch_front`'s, the one the
     error-against-cost figure draws)."""
     df = report.df
-    doc.h(2, "Findings")
-    words = findings(df, fetch_front(df))
+    doc.h(3, "Findings")
+    words = findings(df, fetch_front(df), report.df_volume)
     breakdown = shadow_breakdown(df)
     if breakdown:
         words.append(breakdown)
@@ -90,24 +90,46 @@ def _baseline_findings(df) -> list[str]:
     return out
 
 
-def _silhouette_findings(df, max_steps: int) -> list[str]:
+def _silhouette_findings(df, max_steps: int, df_volume=None) -> list[str]:
     """Per elevation at ``max_steps``: silhouettes that match the truth, or their mean
-    holes and false-surface pixels and which of the two dominates."""
+    holes and false-surface pixels, which of the two dominates, whether more steps still
+    remove them (1 - IoU at ``max_steps`` against an eighth of it: "more steps do not" only
+    where it changed by less than a tenth), and what the volume mode leaves of them where the
+    run drew the volume's sides."""
     out = []
     top = df[(df["steps"] == max_steps)]
     g = top.groupby("elevation")[["sil_1miou", "sil_hole_px", "sil_false_px"]].mean()
+    fewer = df[df["steps"] == max(1, max_steps // 8)].groupby("elevation")["sil_1miou"].mean()
+    volume = None
+    if df_volume is not None and len(df_volume):
+        from study.report.sections.volume import pairs
+
+        both = pairs(df, df_volume)
+        volume = both[both["steps"] == max_steps].groupby("elevation")[
+            ["sil_1miou_volume", "sil_hole_px_volume"]].mean()
     for el, r in g.sort_index(ascending=False).iterrows():
         if r["sil_hole_px"] + r["sil_false_px"] < 1:
             out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps match the "
                        "truth (less than one wrong pixel per view on average).")
             continue
+        holes = r["sil_hole_px"] >= r["sil_false_px"]
         worse = "holes (the truth sees relief entering through the patch's side, which "
-        worse += "the flat quad never rasterizes)" if r["sil_hole_px"] >= r["sil_false_px"] \
+        worse += "the flat quad never rasterizes)" if holes \
             else "false surface (POM keeps fragments whose ray the truth sees leave)"
-        out.append(f"**Silhouettes at {el:g} deg** with {max_steps} steps: 1 - IoU "
-                   f"{fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
-                   f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
-                   f"mostly {worse}; more steps do not remove them.")
+        text = (f"**Silhouettes at {el:g} deg** with {max_steps} steps on the flat quad: "
+                f"1 - IoU {fmt(r['sil_1miou'])}, {fmt(r['sil_hole_px'])} hole and "
+                f"{fmt(r['sil_false_px'])} false-surface pixels per view on average, "
+                f"mostly {worse}")
+        before = fewer.get(el)
+        if before is not None and abs(before - r["sil_1miou"]) < 0.1 * max(before, 1e-12):
+            text += f"; {max_steps // 8} steps give the same ({fmt(before)}): more steps do "
+            text += "not remove them"
+        if volume is not None and el in volume.index:
+            v = volume.loc[el]
+            text += (f"; with the height volume's sides drawn, 1 - IoU "
+                     f"{fmt(v['sil_1miou_volume'])} and {fmt(v['sil_hole_px_volume'])} hole "
+                     "pixels")
+        out.append(text + ".")
     return out
 
 
@@ -149,14 +171,15 @@ def _default_findings(df) -> list[str]:
     return out
 
 
-def findings(df, front) -> list[str]:
-    """Sentences answering the study's question, each computed from the table."""
+def findings(df, front, df_volume=None) -> list[str]:
+    """Sentences answering the study's question, each computed from the table (and the
+    volume mode's rows, where the run drew the volume's sides)."""
     methods = step_methods(df)
     max_steps = int(df["steps"].max()) if df["steps"].notna().any() else None
     out = _steps_findings(df, methods, max_steps)
     out += _baseline_findings(df)
     if max_steps:
-        out += _silhouette_findings(df, max_steps)
+        out += _silhouette_findings(df, max_steps, df_volume)
     out += _shadow_findings(df)
     if front:
         out.append("**Pareto frontier** (mean p95 UV error against fetches): "

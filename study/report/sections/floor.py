@@ -10,7 +10,7 @@ def write(doc: Doc, report: Report) -> None:
     """The heading, then the floor's sentence and its table per setting (only the heading
     without a floor table)."""
     floor = report.floor
-    doc.h(2, "The reference floor")
+    doc.h(3, "The reference floor")
     if floor is not None and len(floor):
         doc.p("How well the references agree with the surface function and with each other: "
               f"the truth mesh deviates from the bilinear surface by at most "

@@ -23,7 +23,7 @@ def write(doc: Doc, report: Report) -> None:
     bench_dir = Path(results_dir).parent / "bench"
     df = bench.load_table(bench_dir)
     if df is None or not len(df):
-        doc.h(2, "Performance")
+        doc.h(3, "Performance")
         doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
               "table this section is made from.")
         return
@@ -52,7 +52,7 @@ def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, f
     against cost figures (frame time, view-ray fetches)."""
     from study.report import bench_figures
 
-    doc.h(2, "Performance")
+    doc.h(3, "Performance")
     doc.p(f"{len(df)} renders: {df['method'].nunique()} methods at their step counts on "
           f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings of "
           f"{df['scene'].nunique()} scenes at {int(df['size'].iloc[0])} px, each timed as the "

@@ -21,14 +21,14 @@ STRIP_STEPS = (2, 8, 32)
 def write(doc: Doc, report: Report) -> None:
     """Two headings: the tables, then one strip figure per kind of error."""
     df = report.df
-    doc.h(2, "Steps needed")
+    doc.h(3, "Steps needed")
     for th in THRESHOLDS:
         header, rows = table_steps_needed(df, th)
         doc.p(f"Fewest steps with p95 UV error <= {th:g} texel in every setting at that "
               "elevation (worst case over scenes, azimuths, lights):")
         doc.table(header, rows)
 
-    doc.h(2, "What the errors look like")
+    doc.h(3, "What the errors look like")
     cases = pick_strip_cases(df)
     scenes = scene_inputs(report.preset) if cases else None
     for case in cases:

@@ -16,13 +16,13 @@ def write(doc: Doc, report: Report) -> None:
     results_dir = report.results_dir
     df = stress.load_table(Path(results_dir).parent / "stress")
     if df is None or not len(df):
-        doc.h(2, "Numerical stress test")
+        doc.h(3, "Numerical stress test")
         doc.p("Not run with these results: `pom-study stress` writes the table this section "
               "is made from.")
         return
     failing = int((~df["ok"].astype(bool)).sum())
     skipped = int(stress.skipped_rows(df).sum())
-    doc.h(2, "Numerical stress test")
+    doc.h(3, "Numerical stress test")
     doc.p(f"{len(df) - skipped} renders ({skipped} skipped) of {df['method'].nunique()} "
           f"methods over {df['case'].nunique()} "
           "cases that push one input at a time to its edge: views down to "

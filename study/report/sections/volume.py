@@ -52,7 +52,7 @@ def shown_labels(both) -> list[str]:
 def write(doc: Doc, report: Report) -> None:
     """The heading, then the table against elevation, the figure, the image strips and the
     cost of the extra faces; a note where the run swept no volume mode."""
-    doc.h(2, "Silhouettes with volume entry")
+    doc.h(3, "Silhouettes with volume entry")
     df, dv = report.df, report.df_volume
     if dv is None or not len(dv) or df is None or not len(df):
         doc.p("Not run with these results: the preset names no `volume_methods`, the methods "

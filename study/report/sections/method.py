@@ -1,0 +1,50 @@
+"""The "Method" section: what was rendered, the two renderers, the truth, the metrics and
+the floors, with links to the project's docs/ where a reader wants the detail."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from study.report.document import Doc, Report
+
+DOCS = Path(__file__).resolve().parents[3] / "docs"  # the checkout's docs/ (absent in a wheel)
+
+
+def doc_link(report: Report, name: str, text: str) -> str:
+    """A link from the report's folder to ``docs/<name>``, or the plain ``docs/<name>``
+    where the package runs from a wheel without its docs."""
+    target = DOCS / name
+    if not target.is_file():
+        return f"{text} (docs/{name})"
+    return f"[{text}]({os.path.relpath(target, Path(report.report_dir).resolve())})"
+
+
+def write(doc: Doc, report: Report) -> None:
+    """The preset's scenes, settings and renders; the renderers; the truth; the metrics."""
+    df, name = report.df, report.preset.name
+    others = [f"{len(d)} {what}" for d, what in (
+        (report.df_volume, "with the height volume's sides drawn"),
+        (report.df_curved, "of curved scenes")) if d is not None and len(d)]
+    doc.h(2, "Method")
+    doc.p(f"Preset `{name}`: {df['scene'].nunique()} patch scenes, "
+          f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings "
+          f"(scene x view x light), {len(df)} renders of the flat quad"
+          + "".join(f", {o}" for o in others) + ", view elevations "
+          f"{', '.join(f'{e:g}' for e in sorted(df['elevation'].unique(), reverse=True))} deg. "
+          "Every render is compared per pixel with a Mitsuba 3 ray trace of the same "
+          "heightfield displaced into a mesh by pymeshlab, from the same camera. "
+          f"Made by `pom-study run --preset {name}`; this page by `{report.command}`.")
+    doc.p("Each parallax method is one GLSL file composed with a common frame that draws the "
+          "patch as one quad (or the height volume's box), counts every height fetch, and "
+          "writes the visible point's UV, its distance, normal and light visibility per pixel "
+          f"({doc_link(report, 'methods.md', 'methods')}; conventions in "
+          f"{doc_link(report, 'conventions.md', 'conventions')}). The truth traces the "
+          "displaced mesh with Mitsuba's primary and shadow rays "
+          f"({doc_link(report, 'truth.md', 'the truth')}). The metrics compare the two per "
+          "pixel: silhouette (1 - IoU of coverage, holes and false surface), occlusion (UV "
+          "error in texels), self-shadow (disagreement on being lit, split into occlusion and "
+          "terminator), depth, image (FLIP, PSNR) and cost (fetches, frame time) "
+          f"({doc_link(report, 'metrics.md', 'metrics')}). The truth is not exact: how far it "
+          "is from the surface function it stands for is measured per view below, and "
+          "errors under that floor are not resolved.")
