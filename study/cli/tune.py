@@ -11,7 +11,10 @@ HELP = ("fit the cheapest step schedule of a method that meets an error target o
         "check it on held-out views, scenes and a second map resolution, compare the "
         "engines' defaults; writes schedule.json, tuned_<method>.glsl, parallax_steps.glsl, "
         "settings.csv and a figure. Examples: pom-study tune --method pom --target p95=0.5; "
-        "pom-study tune --method relief --target max=1 --scenes my_scene.toml")
+        "pom-study tune --method relief --target max=1 --scenes my_scene.toml. With --check "
+        "SCHEDULE.json --scenes my.toml: render a tuned schedule on your own scenes' views "
+        "and report the pass rate, each failing view and the worst; exit 0 when all pass, "
+        "3 when any fails")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -45,13 +48,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="image size in pixels (default: the preset's view grid's)")
     p.add_argument("--no-engines", action="store_true",
                    help="do not render the engines' default schedules")
+    p.add_argument("--check", default=None, metavar="SCHEDULE.json",
+                   help="check a tune's schedule.json on the --scenes (every view of each, "
+                        "at their own map and image size, or --size) against its target, "
+                        "and warn where a map is harder than the maps it was fit on; "
+                        "exit 0 when every view passes, 3 when any fails")
     p.add_argument("--out", default=None,
                    help="where the outputs go (default: results/tune/<method>)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from study.core.errors import UsageError
     from study.experiments import tune
     from study.report.sections import tuned
+
+    if args.check is not None:
+        from study.experiments import tune_check
+
+        if not args.scenes:
+            raise UsageError("--check: give the scenes to check it on: --scenes my.toml")
+        return tune_check.main(tune_check.CheckRequest(
+            schedule=args.check, scenes=tuple(args.scenes), size=args.size,
+            preset=args.preset, cache_dir=args.cache_dir, no_cache=args.no_cache))
 
     request = tune.TuneRequest(
         method=args.method, target=args.target, preset=args.preset,

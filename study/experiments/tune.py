@@ -469,6 +469,68 @@ def build_plan(preset, scenes: list[str] | None, held_out_scenes: list[str] | No
     return plan
 
 
+# -- the fit maps ------------------------------------------------------------------------
+
+SCHEDULE_FORMAT = "pom-study tune schedule"  # schedule.json's "format"
+SCHEDULE_VERSION = 2  # its "format_version": 2 added the fit maps' statistics
+CLIFF_TEXELS = 1.0  # a cliff: neighbour texels whose depths differ by more than this (texels)
+# what a schedule.json records of each fit map (:func:`map_statistics`), and what
+# ``tune --check`` compares: every one is larger on a map that is harder to march
+MAP_STATISTICS = {
+    "relief_texels": "the map's depth range in texels, depth_scale * N * (max D - min D)",
+    "slope_p50": "the median slope |grad D| * depth_scale (UV units; 1 = 45 deg)",
+    "slope_p95": "the 95th percentile of the slope",
+    "slope_max": "the steepest slope",
+    "cliff_fraction": f"the fraction of neighbour texel pairs whose depths differ by more "
+                      f"than {CLIFF_TEXELS:g} texel",
+    "jump_max_texels": "the largest depth difference between neighbour texels, in texels",
+}
+
+
+def map_statistics(depth: np.ndarray, depth_scale: float) -> dict[str, float]:
+    """What a map is like for a step schedule: ``depth`` (H, W) float32 in [0, 1],
+    ``depth_scale`` in UV units of the long side, N = max(H, W) its texels (square
+    texels): ``depth_min``, ``depth_max`` and :data:`MAP_STATISTICS`. A texel of depth is
+    ``1 / (depth_scale * N)`` of D, so a depth difference ``dD`` is ``depth_scale * N * dD``
+    texels high and a slope of one texel per texel is 45 deg. The slope is that of each
+    bilinear cell (its mean gradient); a 1 x 1 map has none (0)."""
+    d = np.asarray(depth, np.float64)
+    scale = float(depth_scale) * max(d.shape)
+    gx, gy = np.diff(d, axis=1), np.diff(d, axis=0)  # neighbour differences, in D
+    jumps = scale * np.abs(np.concatenate([gx.ravel(), gy.ravel()]))
+    if min(d.shape) > 1:
+        cell = np.hypot(0.5 * (gx[1:] + gx[:-1]), 0.5 * (gy[:, 1:] + gy[:, :-1]))
+    else:
+        cell = np.abs(np.concatenate([gx.ravel(), gy.ravel()]))
+    slope = scale * cell.ravel() if cell.size else np.zeros(1)
+    jumps = jumps if jumps.size else np.zeros(1)
+    return {"depth_min": float(d.min()), "depth_max": float(d.max()),
+            "relief_texels": scale * float(d.max() - d.min()),
+            "slope_p50": float(np.percentile(slope, 50)),
+            "slope_p95": float(np.percentile(slope, 95)), "slope_max": float(slope.max()),
+            "cliff_fraction": float(np.mean(jumps > CLIFF_TEXELS)),
+            "jump_max_texels": float(jumps.max())}
+
+
+def map_record(scene, cache: Cache) -> dict[str, Any]:
+    """One map of schedule.json's ``fit_maps``: the scene's name, its map's ``shape``
+    [H, W], ``depth_scale`` and :func:`map_statistics`."""
+    depth = drive.depth_map(scene, cache)
+    return {"scene": scene.name, "shape": list(depth.shape), "depth_scale": scene.depth_scale,
+            **map_statistics(depth, scene.depth_scale)}
+
+
+def _fit_description(plan: Plan, cache: Cache) -> dict[str, Any]:
+    """What schedule.json records of the fit besides its results (format 2): the format,
+    each fit scene's map (:func:`map_record`) and the truth options it was scored with."""
+    scenes = {ts.setting.scene.name: ts.setting.scene for ts in plan.fit}
+    s = plan.fit[0].setting
+    return {"format": SCHEDULE_FORMAT, "format_version": SCHEDULE_VERSION,
+            "fit_maps": [map_record(scene, cache) for scene in scenes.values()],
+            "truth_options": {"truth_spp": s.truth_spp, "shadow_rays": s.shadow_rays,
+                              "mesh_refine": s.mesh_refine}}
+
+
 # -- renders -----------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -858,7 +920,7 @@ def tune(method: str, target: Target, plan: Plan, cache: Cache, engines: bool = 
         engine_rows = _engine_rows(renders, method, plan, target, evals) if engines else []
         held = forms[best]["held_out"]
         record = {
-            "method": info.name, "main_parameter": main,
+            **_fit_description(plan, cache), "method": info.name, "main_parameter": main,
             "target": {"text": target.text(), "label": target.label(),
                        "terms": {c: v for c, v in target.terms}},
             "form": best, "constants": forms[best]["constants"],
