@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     if args.check is not None:
         from study.experiments import tune_check
 
+        if not args.check:
+            raise UsageError("--check '': expected the path of a tune's schedule.json")
         if not args.scenes:
             raise UsageError("--check: give the scenes to check it on: --scenes my.toml")
         return tune_check.main(tune_check.CheckRequest(

@@ -478,7 +478,7 @@ CLIFF_TEXELS = 1.0  # a cliff: neighbour texels whose depths differ by more than
 # ``tune --check`` compares: every one is larger on a map that is harder to march
 MAP_STATISTICS = {
     "relief_texels": "the map's depth range in texels, depth_scale * N * (max D - min D)",
-    "slope_p50": "the median slope |grad D| * depth_scale (UV units; 1 = 45 deg)",
+    "slope_p50": "the median slope, rise over run (|grad D| * depth_scale, D per UV; 1 = 45 deg)",
     "slope_p95": "the 95th percentile of the slope",
     "slope_max": "the steepest slope",
     "cliff_fraction": f"the fraction of neighbour texel pairs whose depths differ by more "

@@ -156,6 +156,28 @@ def map_warnings(scene_name: str, stats: dict[str, float], fit_maps: list[dict[s
     return lines
 
 
+def view_warnings(scene, depth_shape: tuple[int, int], views, fewest: list[dict[str, Any]]
+                  ) -> list[str]:
+    """One line per view whose ray crosses more texels on its way to depth 1 (the
+    schedule's ``texels``, ``depth_scale * N / tan(elevation)`` at the view's center) than
+    every fit setting's by more than :data:`MARGIN`: past them a schedule's step count is
+    an extrapolation (the texel form's is clamped at its ``hi``)."""
+    known = [(float(f["texels"]), str(f.get("setting", "?"))) for f in fewest
+             if isinstance(f, dict) and isinstance(f.get("texels"), (int, float))]
+    if not known:
+        return []
+    most, where = max(known)
+    lines = []
+    for v in views:
+        t = scene.depth_scale * max(depth_shape) / max(math.tan(math.radians(v.elevation)),
+                                                        1e-6)
+        if t > most * (1 + MARGIN) + 1e-9:
+            lines.append(f"warning: {scene.name}/{v.name}: its ray crosses {_g(t)} texels down "
+                         f"to depth 1 (depth_scale * N / tan(elevation {v.elevation:g})), "
+                         f"more than any fit setting's, at most {_g(most)} ({where})")
+    return lines
+
+
 def _g(v: float) -> str:
     return f"{v:.3g}"
 
@@ -283,10 +305,13 @@ def main(request: CheckRequest) -> int:
     print(f"tune --check: {loaded.path}: {rec['method']}, {rec['form']} "
           f"({loaded.schedule.describe()}), fit for {loaded.target.text()}; rendering {what}")
     for scene in scenes:
-        stats = tune.map_statistics(drive.depth_map(scene, cache), scene.depth_scale)
-        if fit:
-            for line in map_warnings(scene.name, stats, fit):
-                print(line)
+        depth = drive.depth_map(scene, cache)
+        lines = map_warnings(scene.name, tune.map_statistics(depth, scene.depth_scale),
+                             fit) if fit else []
+        lines += view_warnings(scene, depth.shape, _views(scene, None),
+                               rec.get("fewest_steps") or [])
+        for line in lines:
+            print(line)
     if not fit:
         print(f"note: {loaded.path} records no fit maps (written before format_version "
               f"{tune.SCHEDULE_VERSION}): the maps are not compared; a rerun of "
