@@ -176,6 +176,8 @@ def test_a_schedule_from_before_the_fit_maps_still_checks(fitted, tmp_path, caps
     ("version 3", "format_version 3: this pom-study reads version 2"),
     ("bad target", "target {'terms': {'uv_err_p95': -1}}: expected"),
     ("no method file", "is not beside it, and 'my_pom' is no built-in method"),
+    ("bad constants", "constants {'steps': 'many'} of form"),
+    ("bad truth options", "truth_options {'truth_spp': 0}: expected 'truth_spp'"),
 ])
 def test_a_bad_schedule_is_one_line(fitted, tmp_path, capsys, case, fragment):
     schedule, cache = fitted
@@ -189,6 +191,10 @@ def test_a_bad_schedule_is_one_line(fitted, tmp_path, capsys, case, fragment):
         path.write_text(json.dumps({**rec, "format_version": 3}))
     elif case == "bad target":
         path.write_text(json.dumps({**rec, "target": {"terms": {"uv_err_p95": -1}}}))
+    elif case == "bad constants":
+        path.write_text(json.dumps({**rec, "constants": {"steps": "many"}}))
+    elif case == "bad truth options":
+        path.write_text(json.dumps({**rec, "truth_options": {"truth_spp": 0}}))
     elif case == "no method file":
         path.write_text(json.dumps({**rec, "method": "my_pom"}))
     like = _scene(tmp_path / "like.toml", SMOOTH, [("oblique", 35, 20)])

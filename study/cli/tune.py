@@ -52,7 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="check a tune's schedule.json on the --scenes (every view of each, "
                         "at their own map and image size, or --size) against its target, "
                         "and warn where a map is harder than the maps it was fit on; "
-                        "exit 0 when every view passes, 3 when any fails")
+                        "exit 0 when every view passes, 3 when any fails (of the other "
+                        "options it takes only --scenes, --size and --preset, whose truth "
+                        "options score a schedule that records none)")
     p.add_argument("--out", default=None,
                    help="where the outputs go (default: results/tune/<method>)")
 

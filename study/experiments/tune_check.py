@@ -31,6 +31,7 @@ from study.experiments import tune
 FAILED = 3  # the exit status when a view misses the target
 MARGIN = 0.10  # a statistic warns when it exceeds the fit maps' largest by more than this
 RECORD_KEYS = ("method", "main_parameter", "form", "constants", "target")
+TRUTH_KEYS = ("truth_spp", "shadow_rays", "mesh_refine")  # schedule.json's truth_options
 
 
 @dataclass(frozen=True)
@@ -90,17 +91,29 @@ def load_schedule(path: str | Path) -> Loaded:
     if form not in tune.FORMS:
         raise _refuse(path, f"form {form!r}: expected one of {', '.join(tune.FORMS)}")
     try:
+        if not _numbers(record["constants"]):
+            raise ValueError("expected numbers")
         schedule = tune.Schedule.from_record(form, dict(record["constants"]))
-        schedule.glsl()  # every constant of the form present and of its type
+        schedule.glsl()  # every constant of the form present
     except (KeyError, TypeError, ValueError) as exc:
         raise _refuse(path, f"constants {record['constants']!r} of form {form!r}: "
                             f"{type(exc).__name__} {exc}") from None
-    files = record.get("files") or []
+    files = record.get("files") if isinstance(record.get("files"), list) else []
     tuned = [f for f in files if isinstance(f, str) and f.startswith("tuned_")
              and f.endswith(".glsl") and Path(f).name == f]
     beside = path.parent / tuned[0] if tuned else None
     return Loaded(path, record, target, schedule,
                   beside if beside is not None and beside.is_file() else None)
+
+
+def _numbers(value: Any) -> bool:
+    """Whether ``value`` (a form's constants) holds only numbers, in lists and dicts."""
+    if isinstance(value, dict):
+        return all(_numbers(v) for v in value.values())
+    if isinstance(value, list):
+        return all(_numbers(v) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value)
 
 
 def _check_format(path: Path, record: dict[str, Any]) -> None:
@@ -124,6 +137,12 @@ def _check_format(path: Path, record: dict[str, Any]) -> None:
                 for k in tune.MAP_STATISTICS) for m in maps):
         raise _refuse(path, "fit_maps: expected a list of the fit maps, each with "
                             + ", ".join(keys))
+    options = record.get("truth_options")
+    if not isinstance(options, dict) or not all(
+            isinstance(options.get(k), int) and not isinstance(options.get(k), bool)
+            and options[k] >= 1 for k in TRUTH_KEYS):
+        raise _refuse(path, f"truth_options {options!r}: expected "
+                            + ", ".join(f"{k!r}" for k in TRUTH_KEYS) + ", integers >= 1")
 
 
 def _target_of(path: Path, target: Any) -> tune.Target:
@@ -295,9 +314,8 @@ def main(request: CheckRequest) -> int:
     cache = Cache(request.cache_dir, enabled=not request.no_cache)
     rec = loaded.record
     options = rec.get("truth_options")
-    if isinstance(options, dict):
-        truth = (int(options["truth_spp"]), int(options["shadow_rays"]),
-                 int(options["mesh_refine"]))
+    if isinstance(options, dict):  # checked by load_schedule
+        truth = tuple(int(options[k]) for k in TRUTH_KEYS)
     else:
         p = load_preset(request.preset)
         truth = (p.truth_spp, p.shadow_rays, p.mesh_refine)
