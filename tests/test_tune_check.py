@@ -115,6 +115,13 @@ def test_map_statistics_of_a_ramp_and_a_step():
     assert s["jump_max_texels"] == pytest.approx(3.2) and s["relief_texels"] == pytest.approx(3.2)
     assert s["cliff_fraction"] == pytest.approx(64 / (2 * 64 * 63))
     assert s["slope_p50"] == 0.0 and s["slope_max"] == pytest.approx(3.2)
+    # a non-square map keeps square texels: N is its long side (64 of 32 x 64), so the same
+    # step is as many texels high, and a 1 x 1 map has no slope and no cliff
+    s = tune.map_statistics(step[:32], 0.1)
+    assert s["jump_max_texels"] == pytest.approx(3.2)
+    assert s["cliff_fraction"] == pytest.approx(32 / (32 * 63 + 64 * 31))
+    s = tune.map_statistics(np.ones((1, 1), np.float32), 0.1)
+    assert s["relief_texels"] == 0 and s["slope_max"] == 0 and s["cliff_fraction"] == 0
 
 
 def test_check_names_the_failing_grazing_view_on_a_map_with_cliffs(fitted, tmp_path, capsys):

@@ -494,22 +494,26 @@ def map_statistics(depth: np.ndarray, depth_scale: float) -> dict[str, float]:
     ``1 / (depth_scale * N)`` of D, so a depth difference ``dD`` is ``depth_scale * N * dD``
     texels high and a slope of one texel per texel is 45 deg. The slope is that of each
     bilinear cell (its mean gradient); a 1 x 1 map has none (0)."""
-    d = np.asarray(depth, np.float64)
+    d = np.asarray(depth, np.float32)  # float32 as sampled: an 8192^2 map stays in memory
     scale = float(depth_scale) * max(d.shape)
-    gx, gy = np.diff(d, axis=1), np.diff(d, axis=0)  # neighbour differences, in D
-    jumps = scale * np.abs(np.concatenate([gx.ravel(), gy.ravel()]))
-    if min(d.shape) > 1:
-        cell = np.hypot(0.5 * (gx[1:] + gx[:-1]), 0.5 * (gy[:, 1:] + gy[:, :-1]))
-    else:
-        cell = np.abs(np.concatenate([gx.ravel(), gy.ravel()]))
-    slope = scale * cell.ravel() if cell.size else np.zeros(1)
-    jumps = jumps if jumps.size else np.zeros(1)
+    gx, gy = np.abs(np.diff(d, axis=1)), np.abs(np.diff(d, axis=0))  # neighbour |dD|
+    pairs = gx.size + gy.size
+    jump_max = max(float(gx.max(initial=0)), float(gy.max(initial=0)))
+    cliffs = int(np.count_nonzero(gx * scale > CLIFF_TEXELS)
+                 + np.count_nonzero(gy * scale > CLIFF_TEXELS))
+    if min(d.shape) > 1:  # the cell's mean gradient, from the signed differences
+        sx, sy = np.diff(d, axis=1), np.diff(d, axis=0)
+        slope = np.hypot(0.5 * (sx[1:] + sx[:-1]), 0.5 * (sy[:, 1:] + sy[:, :-1])).ravel()
+    else:  # a single row or column: its differences
+        slope = np.concatenate([gx.ravel(), gy.ravel()])
+    slope = slope if slope.size else np.zeros(1, np.float32)
+    p50, p95 = np.percentile(slope, [50, 95])
     return {"depth_min": float(d.min()), "depth_max": float(d.max()),
             "relief_texels": scale * float(d.max() - d.min()),
-            "slope_p50": float(np.percentile(slope, 50)),
-            "slope_p95": float(np.percentile(slope, 95)), "slope_max": float(slope.max()),
-            "cliff_fraction": float(np.mean(jumps > CLIFF_TEXELS)),
-            "jump_max_texels": float(jumps.max())}
+            "slope_p50": scale * float(p50), "slope_p95": scale * float(p95),
+            "slope_max": scale * float(slope.max()),
+            "cliff_fraction": cliffs / pairs if pairs else 0.0,
+            "jump_max_texels": scale * jump_max}
 
 
 def map_record(scene, cache: Cache) -> dict[str, Any]:
