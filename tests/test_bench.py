@@ -115,6 +115,18 @@ def test_tiny_bench_writes_table_summary_and_figures(tmp_path: Path, capsys, mon
     assert "Fetch ratio" in md and "renders per second" in md
     assert "On photographed relief (gravel" in md and "p99 <= 1" in md
     assert "Relaxed cone map build time" in md and "fbm 16^2" in md
+    # the report keeps its own copy of the tables it cites, and a report made where no bench
+    # has run (a fresh clone's make study) reads the copy: the same section, not a note
+    bench_out = tmp_path / "results" / "bench"
+    kept = report_dir / "data" / "bench"
+    assert (kept / "bench.csv").read_bytes() == (bench_out / "bench.csv").read_bytes()
+    assert "[data/bench/bench.csv](data/bench/bench.csv)" in md
+    import shutil
+
+    shutil.rmtree(bench_out)
+    again = Doc()
+    performance.write(again, Report(tmp_path / "results" / "quick", report_dir))
+    assert again.markdown() == md
 
 
 def test_cone_convergence_rows(tmp_path: Path):

@@ -1,6 +1,12 @@
-"""The "Performance" section, from ``<results root>/bench/`` (bench.csv, ratio.csv and
-bench.json, made by ``pom-study bench``): frame times, view-ray fetches, the fetch ratio of
-the accelerated methods to POM, which scene sets each method's cost, render rates."""
+"""The "Performance" section, from the tables ``pom-study bench`` writes (bench.csv,
+ratio.csv, photo_ratio.csv, shadow_fetches.csv and bench.json): frame times, view-ray
+fetches, the fetch ratio of the accelerated methods to POM, which scene sets each method's
+cost, render rates.
+
+The report keeps its own copy of those tables in ``<report>/data/bench/``: a report made
+where ``<results root>/bench/`` exists copies them there, and one made where it does not (a
+fresh clone's ``make study``) reads the copy, so the section the bench made is remade the
+same, not dropped, and a reader can open the tables it cites."""
 
 from __future__ import annotations
 
@@ -9,45 +15,84 @@ from pathlib import Path
 from typing import Any
 
 from study.report.document import Doc, Report, fmt
+from study.report.style import cached_figure
+
+BENCH_TABLES = ("bench.csv", "ratio.csv", "photo_ratio.csv", "shadow_fetches.csv",
+                "bench.json")
+KEPT = Path("data") / "bench"  # the report's copy, relative to its folder
+
+
+def bench_source(results_dir: Path, report_dir: Path) -> Path | None:
+    """The folder the section reads: ``<report>/data/bench/``, first brought up to date
+    from ``<results root>/bench/`` where the bench has run there; None when neither has a
+    bench.csv."""
+    from study.core.cache import write_bytes_atomic
+
+    made = Path(results_dir).parent / "bench"
+    kept = Path(report_dir) / KEPT
+    if (made / "bench.csv").is_file():
+        for name in BENCH_TABLES:
+            src, dst = made / name, kept / name
+            if src.is_file() and not (dst.is_file() and dst.read_bytes() == src.read_bytes()):
+                write_bytes_atomic(dst, src.read_bytes())
+    return kept if (kept / "bench.csv").is_file() else None
 
 
 def write(doc: Doc, report: Report) -> None:
-    """The performance section, from ``<results root>/bench/bench.csv`` and ``bench.json``
-    (made by ``pom-study bench``) when they exist; a note otherwise. Its two figures are
-    drawn here from bench.csv (``study.report.bench_figures``)."""
+    """The performance section from the bench's tables (:func:`bench_source`), a note
+    where there are none. Its figures and the per-scene costs come from the cache when the
+    tables' bytes and the code are unchanged."""
     import pandas as pd
 
     from study.experiments import bench
 
     results_dir, report_dir = report.results_dir, report.report_dir
-    bench_dir = Path(results_dir).parent / "bench"
-    df = bench.load_table(bench_dir)
+    source = bench_source(Path(results_dir), Path(report_dir))
+    df = bench.load_table(source) if source is not None else None
     if df is None or not len(df):
         doc.h(3, "Performance")
         doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
               "table this section is made from.")
         return
-    info = json.loads((bench_dir / "bench.json").read_text()) if (
-        bench_dir / "bench.json").exists() else {}
+    bench_dir = KEPT  # cited relative to the report: a link the reader can open
+    info = json.loads((source / "bench.json").read_text()) if (
+        source / "bench.json").exists() else {}
     cmd = info.get("command") or "pom-study bench"
     figs = Path(report_dir) / "figures"
-    _perf_intro(doc, df, info, cmd, bench_dir, figs, report_dir)
+    _perf_intro(doc, report, df, info, cmd, bench_dir, figs, report_dir)
     ratios = info.get("fetch_ratios") or bench.fetch_ratios(df, info.get("threshold", 0.5))
     th = info.get("threshold", 0.5)
     if ratios:
-        _perf_fetch_ratios(doc, ratios, th, info, cmd, bench_dir, figs, report_dir)
-    ratio_df = bench.load_table(bench_dir, "ratio.csv")
-    costs = info.get("scene_costs") or bench.scene_costs(
-        df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True), th)
+        _perf_fetch_ratios(doc, report, ratios, th, info, cmd, bench_dir, figs, report_dir)
+    costs = info.get("scene_costs")
+    if costs is None:
+        digest = {n: _digest(source / n) for n in ("bench.csv", "ratio.csv")}
+        cache = report.cache
+
+        def compute() -> list:
+            ratio_df = bench.load_table(source, "ratio.csv")
+            both = df if ratio_df is None else pd.concat([df, ratio_df], ignore_index=True)
+            return bench.scene_costs(both, th)
+
+        costs = (cache.json("scene_costs", {"tables": digest, "threshold": th},
+                            ("study/experiments/bench.py",), compute)
+                 if cache is not None and cache.enabled else compute())
     costs = [c for c in costs if c["elevation"] <= bench.GOAL_ELEVATION]
     if costs:
         _perf_scene_costs(doc, costs)
     _perf_photographed(doc, info, cmd, bench_dir)
     _perf_rates_and_timings(doc, info)
+    doc.reproduce([cmd])
 
 
-def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, figs: Path,
-                report_dir: Path) -> None:
+def _digest(path: Path) -> str | None:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+
+
+def _perf_intro(doc: Doc, report: Report, df, info: dict[str, Any], cmd: str, bench_dir: Path,
+                figs: Path, report_dir: Path) -> None:
     """The performance section's heading, what was timed and how, and its two error
     against cost figures (frame time, view-ray fetches)."""
     from study.report import bench_figures
@@ -60,17 +105,18 @@ def _perf_intro(doc: Doc, df, info: dict[str, Any], cmd: str, bench_dir: Path, f
           f"`ctx.finish()`, GL renderer `{df['gl_renderer'].iloc[0]}`"
           + ("" if info.get("timer_queries_meaningful") else
              "; a software rasterizer, so times are CPU times, useful as ratios")
-          + f"). Made by `{cmd}`; table `{bench_dir / 'bench.csv'}`.")
+          + f"). Made by `{cmd}`; table [{bench_dir / 'bench.csv'}]({bench_dir / 'bench.csv'}).")
     for cost, caption in (("wall_ms", "p95 UV error against frame time"),
                           ("fetches_view_mean", "p95 UV error against view-ray fetches")):
-        path = bench_figures.fig_bench_error_vs_cost(df, figs, cost)
+        path = cached_figure(report.cache, bench_figures.fig_bench_error_vs_cost, df, figs, cost)
         doc.figure(str(path.relative_to(report_dir)),
                    f"{caption}, one curve per method over its step counts (mean over "
                    "settings); stars: a method's own default.", cmd)
 
 
-def _perf_fetch_ratios(doc: Doc, ratios: list[dict[str, Any]], th: float, info: dict[str, Any],
-                       cmd: str, bench_dir: Path, figs: Path, report_dir: Path) -> None:
+def _perf_fetch_ratios(doc: Doc, report: Report, ratios: list[dict[str, Any]], th: float,
+                       info: dict[str, Any], cmd: str, bench_dir: Path, figs: Path,
+                       report_dir: Path) -> None:
     """The fetch ratio of the accelerated methods to POM at accuracy ``th`` (texels): how
     it is measured, the finding, its figure and its table."""
     from study.experiments import bench
@@ -84,9 +130,9 @@ def _perf_fetch_ratios(doc: Doc, ratios: list[dict[str, Any]], th: float, info: 
           "preset's maps), a sweep of POM, quadtree and relaxed_cone at the resolutions "
           f"{', '.join(map(str, info.get('ratio_resolutions') or [])) or '-'} and "
           f"elevations {', '.join(f'{e:g}' for e in info.get('ratio_elevations') or [])}"
-          f" (table `{bench_dir / 'ratio.csv'}`).")
+          f" (table [{bench_dir / 'ratio.csv'}]({bench_dir / 'ratio.csv'})).")
     doc.p(_fetch_ratio_finding(ratios))
-    path = bench_figures.fig_fetch_ratio(ratios, figs)
+    path = cached_figure(report.cache, bench_figures.fig_fetch_ratio, ratios, figs)
     doc.figure(str(path.relative_to(report_dir)),
                "Fetch ratio to POM against elevation, one line per method and map "
                "resolution; hollow markers: POM reaches the accuracy at no step count, so "
@@ -152,8 +198,8 @@ def _perf_photographed(doc: Doc, info: dict[str, Any], cmd: str, bench_dir: Path
         doc.p(f"On photographed relief ({', '.join(info.get('photo_textures') or [])}, "
               "scikit-image, brightness as depth, the gravel scene's depth scale; maps "
               f"{', '.join(f'{r}^2' for r in info.get('photo_resolutions') or [])}; table "
-              f"`{bench_dir / 'photo_ratio.csv'}`) a ray travels deep and POM's cost grows "
-              "with the footprint. The same rule as above, judged three ways: the cheapest "
+              f"[{bench_dir / 'photo_ratio.csv'}]({bench_dir / 'photo_ratio.csv'})) a ray "
+              "travels deep and POM's cost grows with the footprint. The same rule as above, judged three ways: the cheapest "
               "configuration whose p95, p99 or maximum UV error is at most the threshold in "
               "every setting (for the maximum: the best any configuration reaches there plus "
               f"{bench.MAX_SLACK:g} texel; the error is against the exact hit of the bilinear "
