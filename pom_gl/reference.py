@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pom_gl.patch import patch_extent, to_method
+
 F32 = np.float32
 
 
@@ -47,13 +49,9 @@ def sample_depth(depth: np.ndarray, uv: np.ndarray, dtype=np.float32) -> np.ndar
     return (top + fy * (bot - top)).astype(dtype)
 
 
-def entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int,
-                 height: int, patch_size: float = 1.0):
-    """Pixel-center rays onto z = 0. Returns ``(uv0, view_ts, inside)``.
-
-    uv0 (H, W, 2) and view_ts (H, W, 3) float64 (unit, toward the eye), row 0 at the top;
-    ``inside`` (H, W) bool: the ray meets z = 0 inside the patch from above.
-    """
+def _pixel_rays(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int,
+                height: int) -> np.ndarray:
+    """Unit world directions (H, W, 3) float64 of the pixel-center rays, from the eye."""
     eye = np.asarray(eye, dtype=np.float64)
     inv = np.linalg.inv(np.asarray(proj, dtype=np.float64) @ np.asarray(view, dtype=np.float64))
     xs = (np.arange(width) + 0.5) / width * 2.0 - 1.0
@@ -63,36 +61,53 @@ def entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int
     far = ndc @ inv.T
     far = far[..., :3] / far[..., 3:4]
     d = far - eye
-    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int,
+                 height: int, patch_size: float = 1.0,
+                 map_shape: tuple[int, int] | None = None):
+    """Pixel-center rays onto z = 0. Returns ``(uv0, view_ts, inside)``.
+
+    uv0 (H, W, 2) and view_ts (H, W, 3) float64 (unit, toward the eye, in the method's
+    tangent space: :func:`pom_gl.patch.to_method`), row 0 at the top; ``inside`` (H, W)
+    bool: the ray meets z = 0 inside the patch from above. ``map_shape`` (H, W) of the map
+    sets the patch's aspect (``patch_size`` its long side); None: a square patch.
+    """
+    shape = (1, 1) if map_shape is None else map_shape
+    eye = np.asarray(eye, dtype=np.float64)
+    d = _pixel_rays(view, proj, eye, width, height)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = -eye[2] / d[..., 2]
     p = eye + d * s[..., None]
-    uv0 = p[..., :2] / patch_size + 0.5
+    uv0 = p[..., :2] / np.asarray(patch_extent(patch_size, shape)) + 0.5
     inside = (s > 0) & np.all((uv0 >= 0) & (uv0 <= 1), axis=-1) & (eye[2] > 0)
     uv0 = np.where(inside[..., None], uv0, 0.5)
-    return uv0, -d, inside
+    return uv0, to_method(-d, shape), inside
 
 
 def volume_entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, width: int,
                         height: int, depth_scale: float, max_depth: float,
-                        patch_size: float = 1.0):
+                        patch_size: float = 1.0, map_shape: tuple[int, int] | None = None):
     """Pixel-center rays into the height volume's box (the volume mode; its sides are
     ``pom_gl.renderer.volume_sides``): the top z = 0 and the four sides down to
     ``z = -depth_scale * S * max_depth``. Returns ``(uv0, view_ts, entry_depth, inside)``.
 
     uv0 (H, W, 2) float64: where the ray is at depth 0 (on the top face: its entry; through
     a side: outside the patch, ``uv_entry + delta * entry_depth`` in float32 as the frame
-    computes it); view_ts (H, W, 3) unit, toward the eye; entry_depth (H, W): 0 on the top,
+    computes it); view_ts (H, W, 3) unit, toward the eye, in the method's tangent space
+    (``map_shape`` as in :func:`entry_points`); entry_depth (H, W): 0 on the top,
     the side's entry depth d0 > 0; ``inside`` (H, W) bool: the ray enters the box from
     outside through the top or a side, going down (not through the bottom).
     """
-    uv_top, view_ts, top = entry_points(view, proj, eye, width, height, patch_size)
+    uv_top, view_ts, top = entry_points(view, proj, eye, width, height, patch_size, map_shape)
     eye = np.asarray(eye, dtype=np.float64)
-    d = -view_ts.reshape(-1, 3)
-    h = 0.5 * patch_size
+    d = _pixel_rays(view, proj, eye, width, height).reshape(-1, 3)
+    extent = np.asarray(patch_extent(patch_size, (1, 1) if map_shape is None else map_shape))
+    hx, hy = 0.5 * extent
     z_lo = -depth_scale * patch_size * max_depth
-    lo = np.array([-h, -h, z_lo])
-    hi = np.array([h, h, 0.0])
+    lo = np.array([-hx, -hy, z_lo])
+    hi = np.array([hx, hy, 0.0])
     with np.errstate(divide="ignore", invalid="ignore"):
         t1 = (lo - eye) / d
         t2 = (hi - eye) / d
@@ -107,7 +122,7 @@ def volume_entry_points(view: np.ndarray, proj: np.ndarray, eye: np.ndarray, wid
         side[:] = False
     d0 = np.where(side, -p[:, 2] / (depth_scale * patch_size), 0.0).clip(0.0, 1.0)
     side &= d0 > 0
-    uv_e = p[:, :2] / patch_size + 0.5
+    uv_e = p[:, :2] / extent + 0.5
     rows = np.nonzero(side)[0]
     uv_e[rows, face[rows]] = (d[rows, face[rows]] < 0).astype(np.float64)  # the edge exactly
     v32 = view_ts.reshape(-1, 3).astype(F32)

@@ -45,6 +45,7 @@ from pom_gl.methods import (
     method_version,
     resolve_params,
 )
+from pom_gl.patch import patch_extent, patch_scale
 
 SHADOW_MODES = {None: 0, "none": 0, "hard": 1, "soft": 2}
 PRECISIONS = {"f32": "f4", "f16": "f2"}
@@ -132,15 +133,16 @@ QUAD_CLIP_LIMIT = 1e3
 QUAD_GUARD = 2.0
 
 
-def patch_polygon(view_proj: np.ndarray, patch_size: float) -> np.ndarray | None:
+def patch_polygon(view_proj: np.ndarray, extent: tuple[float, float]) -> np.ndarray | None:
     """The part of the patch quad near the view, as a convex polygon (K, 2) float32 of
-    ``in_corner`` coordinates (world xy / (S/2)), or None where the whole quad projects
+    ``in_corner`` coordinates (world xy / (Sx/2, Sy/2); ``extent`` is (Sx, Sy),
+    :func:`pom_gl.patch.patch_extent`), or None where the whole quad projects
     within :data:`QUAD_CLIP_LIMIT` half-widths (drawn as is). Clipped in float64 clip space
     (Sutherland-Hodgman) against ``|x|, |y| <= QUAD_GUARD * w`` and the near plane; world
     positions are linear in clip coordinates, so the clipped vertices lie on the quad's
     edges exactly. An empty polygon (K = 0): nothing of the patch is in view."""
     corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
-    half = 0.5 * patch_size
+    half = 0.5 * np.asarray(extent, dtype=np.float64)
     world = np.column_stack([corners * half, np.zeros(4), np.ones(4)])
     clip = world @ view_proj.T  # (4, 4): x, y, z, w per corner
     w = clip[:, 3]
@@ -166,23 +168,24 @@ def patch_polygon(view_proj: np.ndarray, patch_size: float) -> np.ndarray | None
     return np.array([v[4:6] for v in poly], dtype=np.float32).reshape(-1, 2)
 
 
-def volume_sides(patch_size: float, depth_scale: float, max_depth: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def volume_sides(patch_size: float, depth_scale: float, max_depth: float,
+                 map_shape: tuple[int, int] = (1, 1)) -> tuple[np.ndarray, np.ndarray]:
     """The four sides of the height volume's box (the volume mode of :meth:`Renderer.render`):
     (positions, normals), each (24, 3) float32 world, two triangles per side. The sides stand
-    on the patch's edges x, y = +-S/2 from the reference plane z = 0 down to the map's
-    deepest point ``z = -depth_scale * S * max_depth``: a ray that enters a side deeper
+    on the patch's edges x = +-Sx/2, y = +-Sy/2 (:func:`pom_gl.patch.patch_extent` of
+    ``map_shape``, (H, W); square by default) from the reference plane z = 0 down to the
+    map's deepest point ``z = -depth_scale * S * max_depth``: a ray that enters a side deeper
     than that is below the whole surface. Normals point out of the box. The box's top is the
     patch quad itself, so rays through it are the flat mode's, and its bottom is never
     needed (a ray through it comes from below the surface)."""
-    h = 0.5 * patch_size
+    half = [0.5 * e for e in patch_extent(patch_size, map_shape)]
     z = -depth_scale * patch_size * max_depth
     positions, normals = [], []
     for axis in (0, 1):
         for sign in (-1.0, 1.0):
             a, b = np.zeros(3), np.zeros(3)   # the side's edge on z = 0, from a to b
-            a[axis] = b[axis] = sign * h
-            a[1 - axis], b[1 - axis] = -h, h
+            a[axis] = b[axis] = sign * half[axis]
+            a[1 - axis], b[1 - axis] = -half[1 - axis], half[1 - axis]
             lo_a, lo_b = a + [0.0, 0.0, z], b + [0.0, 0.0, z]
             positions += [a, b, lo_b, a, lo_b, lo_a]
             n = np.zeros(3)
@@ -236,7 +239,9 @@ def bake_normal_map(depth: np.ndarray, depth_scale: float) -> np.ndarray:
 @dataclass(frozen=True)
 class FrameRequest:
     """Where and how big: the camera's ``view``, ``proj`` ((4, 4) float64, column vectors)
-    and ``eye`` ((3,) world), the film, and the patch's ``depth_scale`` and ``patch_size``."""
+    and ``eye`` ((3,) world), the film, and the patch's ``depth_scale`` and ``patch_size``
+    (its long side: the patch of a W x H map is ``pom_gl.patch.patch_extent`` wide and
+    high, texels square)."""
 
     view: np.ndarray
     proj: np.ndarray
@@ -656,7 +661,7 @@ class Renderer:
         prog = self._method_program(method, surface=surface is not None)
         self._set_uniforms(prog, hf, frame, light, options, resolved, surface)
         self._bind_textures(prog, hf, frame, options, surface)
-        draw, temporary = self._draw_call(prog, frame, surface)
+        draw, temporary = self._draw_call(prog, hf, frame, surface)
         sides = surface is None and geometry.volume and info.side_entry
         if sides:
             side_prog = self._method_program(method, side=True)
@@ -692,7 +697,8 @@ class Renderer:
         max_depth = float(self._sampled_depth(hf, options.precision).max())
         if not (frame.depth_scale * max_depth > 0.0):
             return (lambda: None), []
-        positions, normals = volume_sides(frame.patch_size, frame.depth_scale, max_depth)
+        positions, normals = volume_sides(frame.patch_size, frame.depth_scale, max_depth,
+                                          hf.shape)
         vbo = self.ctx.buffer(np.ascontiguousarray(positions).tobytes())
         nbo = self.ctx.buffer(np.ascontiguousarray(normals).tobytes())
         vao = self.ctx.vertex_array(prog, [(vbo, "3f", "in_position"),
@@ -708,6 +714,8 @@ class Renderer:
             "_pom_view_proj": _gl_mat(frame.proj @ frame.view),
             "_pom_eye": tuple(frame.eye),
             "_pom_patch_size": float(frame.patch_size),
+            "_pom_patch_extent": patch_extent(frame.patch_size, hf.shape),
+            "_pom_patch_scale": patch_scale(hf.shape),
             "_pom_depth_scale": float(frame.depth_scale),
             "_pom_height_size": (float(hf.shape[1]), float(hf.shape[0])),
             "_pom_light_dir": tuple(light.direction),
@@ -754,7 +762,8 @@ class Renderer:
             u.value = unit
             texture().use(location=unit)
 
-    def _draw_call(self, prog, frame: FrameRequest, surface: _SurfaceMesh | None):
+    def _draw_call(self, prog, hf: Heightfield, frame: FrameRequest,
+                   surface: _SurfaceMesh | None):
         """(draw, temporary GL objects): the patch quad (clipped to the view where it
         reaches far outside it, :func:`patch_polygon`) or the curved surface's mesh."""
         if surface is not None:
@@ -765,7 +774,7 @@ class Renderer:
                                             index_element_size=4)  # unread ones optimized out
                 surface.vaos[prog.glo] = vao
             return (lambda: vao.render(moderngl.TRIANGLES, vertices=3 * surface.faces)), []
-        polygon = patch_polygon(frame.proj @ frame.view, frame.patch_size)
+        polygon = patch_polygon(frame.proj @ frame.view, patch_extent(frame.patch_size, hf.shape))
         if polygon is None:
             vao = self._patch_vaos.get(prog.glo)
             if vao is None:

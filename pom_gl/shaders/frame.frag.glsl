@@ -6,10 +6,15 @@
 // at the hit) -> method's shadow() -> Lambertian shading -> buffers.
 // (Composed with POM_SURFACE 1, main is surface_main.glsl instead: a curved base mesh with a
 // per-vertex frame; docs/curved.md.)
-// Tangent frame = world axes (tangent +x, bitangent +y, normal +z), so tangent-space
-// vectors are world vectors; UV units and world units differ by the uniform scale S, which
-// leaves directions unchanged. A ray from entry uv with unit viewTS reaches depth d at
-//     uv - viewTS.xy / viewTS.z * depthScale * d.
+// Tangent frame = world axes (tangent +x, bitangent +y, normal +z). The patch of a W x H
+// map spans Sx x Sy world units, S = max(Sx, Sy) the long side (pom_gl/patch.py): u = x/Sx
+// + 1/2, v = y/Sy + 1/2, depth d at z = -depthScale * S * d. A method works in UV units of
+// the long side: a ray from entry uv with unit viewTS reaches depth d at
+//     uv - viewTS.xy / viewTS.z * depthScale * d,
+// which holds when a world direction w is given as m = (w.x S/Sx, w.y S/Sy, w.z), normalized
+// (_pom_to_method), and a method's normal n is the world normal normalize(n.x S/Sx,
+// n.y S/Sy, n.z) (_pom_to_world_normal). On a square map S/Sx = S/Sy = 1 and both are the
+// identity: tangent-space vectors are world vectors, as before non-square maps.
 //
 // The public API a method may use: fetchDepth, heightTexelSize, surfaceNormal,
 // surfaceGradient, heightNormal, normalMapNormal, lodSteps, clampSteps, shadowMode,
@@ -41,7 +46,9 @@ uniform sampler2D _pom_normal_map;  // baked unit normals for this depth_scale (
 uniform vec2 _pom_height_size;      // (W, H) texels
 uniform mat4 _pom_view_proj;
 uniform vec3 _pom_eye;              // world
-uniform float _pom_patch_size;      // S
+uniform float _pom_patch_size;      // S, the patch's long side
+uniform vec2 _pom_patch_extent;     // (Sx, Sy): the patch's world width and height
+uniform vec2 _pom_patch_scale;      // (S / Sx, S / Sy): exactly (1, 1) on a square map
 uniform float _pom_depth_scale;     // depth of the height volume in UV units
 uniform vec3 _pom_light_dir;        // unit, world, toward the light
 uniform float _pom_irradiance;      // E
@@ -115,8 +122,9 @@ float fetchDepth(vec2 uv) {
 vec2 heightTexelSize() { return 1.0 / _pom_height_size; }
 
 // A smoothed normal from the heightfield by central differences one texel apart (for a
-// method that wants it as its METHOD_NORMAL; the frame's own is surfaceNormal); the world
-// normal of z = -ds*S*D(x/S + 1/2, y/S + 1/2) is normalize(ds*dD/du, ds*dD/dv, 1).
+// method that wants it as its METHOD_NORMAL; the frame's own is surfaceNormal); the
+// tangent-space normal of z = -ds*D(u, v) in UV units is normalize(ds*dD/du, ds*dD/dv, 1)
+// (the world normal on a square patch; the frame maps it to the world, see the header).
 // These four taps are not ray fetches and are not counted.
 vec3 heightNormal(vec2 uv, float depthScale) {
     vec2 h = heightTexelSize();
@@ -152,8 +160,9 @@ vec2 surfaceGradient(vec2 uv) {
 }
 
 // The normal of a visible point: the exact normal of the surface function there,
-// normalize(ds * dD/du, ds * dD/dv, 1) (the world normal of z = -ds*S*D on the patch; on
-// a curved surface in UV units, scaled to the world by surface_main). The frame uses it
+// normalize(ds * dD/du, ds * dD/dv, 1), in the method's tangent space (UV units of the
+// long side; the world normal on a square patch, mapped to the world by the frame on a
+// non-square one and by surface_main on a curved surface). The frame uses it
 // for the light-facing test and for shading unless the method defines METHOD_NORMAL.
 vec3 surfaceNormal(vec2 uv, float depthScale) {
     return normalize(vec3(depthScale * surfaceGradient(uv), 1.0));
@@ -270,6 +279,19 @@ void _pom_shade_and_write(vec2 uv, vec2 uvHit, float d, vec3 n, vec3 lightTS, fl
 #if POM_SURFACE
 #include "surface_main.glsl"
 #else
+// A world direction (unit) as the method's tangent-space direction on the patch, and a
+// method's normal as the world normal (the header's frame); the identity on a square map.
+bool _pom_square() { return _pom_patch_scale == vec2(1.0); }
+vec3 _pom_to_method(vec3 w) {
+    if (_pom_square()) return w;
+    vec3 m = vec3(w.xy * _pom_patch_scale, w.z);
+    return m / length(m);
+}
+vec3 _pom_to_world_normal(vec3 n) {
+    if (_pom_square()) return n;
+    return normalize(vec3(n.xy * _pom_patch_scale, n.z));
+}
+
 // What both patch passes (the top quad and the volume's sides) do with a method's hit:
 // discard it where the ray left the patch (silhouettes), else shade and write it, with
 // gl_FragDepth at the hit (pixel depth offset).
@@ -280,18 +302,18 @@ void _pom_write_hit(vec3 hit, float S, float ds, float fetchesView) {
     float d = clamp(hit.z, 0.0, 1.0);
 
 #ifdef METHOD_NORMAL
-    vec3 n = methodNormal(uvHit, ds);
+    vec3 n = _pom_to_world_normal(methodNormal(uvHit, ds));
 #else
-    vec3 n = surfaceNormal(uvHit, ds);
+    vec3 n = _pom_to_world_normal(surfaceNormal(uvHit, ds));
 #endif
 
     // the marched point, its distance from the eye and its depth
-    vec3 P = vec3((uv - 0.5) * S, -ds * S * d);
+    vec3 P = vec3((uv - 0.5) * _pom_patch_extent, -ds * S * d);
     float t = length(P - _pom_eye);
     vec4 clip = _pom_view_proj * vec4(P, 1.0);
     gl_FragDepth = clamp(0.5 * clip.z / clip.w + 0.5, 0.0, 1.0);
 
-    _pom_shade_and_write(uv, uvHit, d, n, _pom_light_dir, ds, t, fetchesView);
+    _pom_shade_and_write(uv, uvHit, d, n, _pom_to_method(_pom_light_dir), ds, t, fetchesView);
 }
 
 #if POM_VOLUME_SIDE
@@ -309,9 +331,9 @@ void main() {
     vec3 toEye = _pom_eye - v_world;
     if (!(dot(toEye, v_side_normal) > 0.0)) discard;  // a side seen from inside the box
     _pom_entry_distance = length(toEye);
-    vec3 viewTS = toEye / _pom_entry_distance;
+    vec3 viewTS = _pom_to_method(toEye / _pom_entry_distance);
     if (!(viewTS.z > 0.0)) discard;  // a ray going up: it can only meet the underside
-    vec2 uvEntry = v_world.xy / S + 0.5;
+    vec2 uvEntry = v_world.xy / _pom_patch_extent + 0.5;
     // on the patch's edge exactly (the interpolated position rounds off it)
     if (v_side_normal.x != 0.0) uvEntry.x = v_side_normal.x > 0.0 ? 1.0 : 0.0;
     else uvEntry.y = v_side_normal.y > 0.0 ? 1.0 : 0.0;
@@ -332,10 +354,10 @@ void main() {
     _pom_ticks = 0;
     float S = _pom_patch_size;
     float ds = _pom_depth_scale;
-    vec2 uv0 = v_world.xy / S + 0.5 + _pom_uv_offset;
+    vec2 uv0 = v_world.xy / _pom_patch_extent + 0.5 + _pom_uv_offset;
     vec3 toEye = _pom_eye - v_world;
     _pom_entry_distance = length(toEye);
-    vec3 viewTS = toEye / _pom_entry_distance;
+    vec3 viewTS = _pom_to_method(toEye / _pom_entry_distance);
     if (!(viewTS.z > 0.0)) discard;  // the quad seen from below: the underside, no coverage
 
     vec3 hit = _pom_parallax(uv0, viewTS, ds, 0.0);

@@ -1,7 +1,8 @@
 #version 450 core
 // The sides of the height volume's box (Renderer.render with volume=True; docs/methods.md,
-// Side entry): four quads on the patch's edges x, y = +-S/2, from the reference plane z = 0
-// down to the map's deepest point, z = -depth_scale * S * max(D). The top face is the patch
+// Side entry): four quads on the patch's edges x = +-Sx/2, y = +-Sy/2, from the reference
+// plane z = 0 down to the map's deepest point, z = -depth_scale * S * max(D) (S the long
+// side). The top face is the patch
 // quad of patch.vert.glsl, drawn by the flat program. Passes each fragment's world position
 // (its entry point on the side) and the side's outward normal to frame.frag.glsl.
 
