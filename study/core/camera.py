@@ -168,7 +168,8 @@ class Camera:
                        ) -> tuple[np.ndarray, np.ndarray]:
         """(view, projection) for drawing the patch: clip planes around the bounding sphere of
         its height volume (x, y in [-S/2, S/2], z in [-depth_scale * S, 0]); a camera close
-        to the patch gets its near plane from the volume's box (:meth:`near_far`)."""
+        to the patch gets its near plane from the volume's box (:meth:`near_far`). S is the
+        patch's long side, so the box holds the patch of a non-square map too."""
         half = 0.5 * patch_size
         radius = patch_size * math.sqrt(0.5 + depth_scale**2)
         box = ((-half, -half, -depth_scale * patch_size), (half, half, 0.0))

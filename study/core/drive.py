@@ -203,7 +203,7 @@ def truth_of(setting: Setting, cache: Cache):
     depth = depth_map(scene, cache)
     check_memory(setting, depth.shape, truth=True)
     light = setting.light
-    albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else (0.8, 0.8, 0.8)
+    albedo = albedo_map(scene, max(depth.shape), cache) if setting.image else (0.8, 0.8, 0.8)
     depth_unit, mesh = truth_geometry(scene, cache)
     return truth.render_truth(
         depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
@@ -345,7 +345,7 @@ def render_pom(
     scene = setting.scene
     depth = depth_map(scene, cache)
     check_memory(setting, depth.shape, truth=False)
-    albedo = albedo_map(scene, depth.shape[0], cache) if setting.image else None
+    albedo = albedo_map(scene, max(depth.shape), cache) if setting.image else None
     frame, light = requests(setting)
     geometry = scene.surface.geometry(surface_of(scene, cache), volume)
     return draw_on(setting, depth, method, params, cache, frame, light, geometry, albedo)

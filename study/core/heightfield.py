@@ -961,11 +961,22 @@ def load_texture(name: str, resolution: int | None = None, normalize: bool = Tru
 # --------------------------------------------------------------------------------------
 
 
+def resized_shape(shape: tuple[int, ...], resolution: int) -> tuple[int, int]:
+    """(H', W'): a map of ``shape`` (H, W, ...) resized so that its long side is
+    ``resolution``, the aspect kept: the short side is ``round(short * resolution / long)``,
+    at least 1 (a square map: (R, R))."""
+    h, w = int(shape[0]), int(shape[1])
+    long = max(h, w)
+    return (max(1, round(h * resolution / long)), max(1, round(w * resolution / long)))
+
+
 def _resize(values: np.ndarray, resolution: int) -> np.ndarray:
-    """(R, R[, C]) bilinear resize, Gaussian anti-aliased when shrinking."""
+    """Bilinear resize to a long side of ``resolution`` with the aspect kept
+    (:func:`resized_shape`; (R, R[, C]) for a square input), Gaussian anti-aliased when
+    shrinking."""
     from skimage.transform import resize
 
-    shape = (resolution, resolution) + values.shape[2:]
+    shape = resized_shape(values.shape, resolution) + values.shape[2:]
     if values.shape == shape:
         return values
     shrinking = resolution < max(values.shape[:2])
@@ -973,8 +984,10 @@ def _resize(values: np.ndarray, resolution: int) -> np.ndarray:
 
 
 def resample(depth: np.ndarray, resolution: int) -> np.ndarray:
-    """``depth`` resized to ``(resolution, resolution) float32`` (bilinear, anti-aliased
-    when shrinking); returned unchanged (as float32) when it already has that shape."""
+    """``depth`` (H, W) resized to a long side of ``resolution``, float32, its aspect kept
+    (:func:`resized_shape`: ``(resolution, resolution)`` for a square map; bilinear,
+    anti-aliased when shrinking); returned unchanged (as float32) when it already has that
+    shape."""
     depth = validate_depth(depth, "resample")
     return _finish(_resize(depth, _check_resolution(resolution, "resample")))
 
@@ -1004,12 +1017,13 @@ def make_heightfield(
     base_dir: str | Path | None = None,
     normalize: bool = False,
 ) -> np.ndarray:
-    """The depth map of one source: ``(R, R) float32`` in [0, 1], row 0 at v = 0.
+    """The depth map of one source: ``(H, W) float32`` in [0, 1], row 0 at v = 0.
 
     Exactly one of ``generator`` (a :data:`GENERATORS` name, with ``params`` and
-    ``seed``), ``file`` (relative to ``base_dir``; see :func:`load_image`, ``normalize``
-    applies here) or ``texture`` (one of :data:`TEXTURES`). Files and textures are
-    resampled to ``resolution`` unless it is None (native size). ``invert=True`` returns
+    ``seed``; square, ``(R, R)``), ``file`` (relative to ``base_dir``; see
+    :func:`load_image`, ``normalize`` applies here) or ``texture`` (one of
+    :data:`TEXTURES`). Files and textures are resampled to a long side of ``resolution``
+    with their aspect kept (:func:`resample`) unless it is None (native size). ``invert=True`` returns
     ``1 - D``. Raises :class:`HeightfieldError` (a ``ValueError``).
     """
     where = "heightfield"

@@ -5,7 +5,8 @@ centers, clamp-to-edge) as an explicit triangle mesh:
 
 * **Grid.** Vertices sit on the texel centers plus the clamped border, so along u the
   vertex coordinates are ``0, 0.5/W, 1.5/W, ..., (W - 0.5)/W, 1`` (``W + 2`` of them; the
-  same along v with H) and the mesh spans the whole patch ``[-S/2, S/2]^2``. The border
+  same along v with H) and the mesh spans the whole patch, ``[-Sx/2, Sx/2] x [-Sy/2, Sy/2]``
+  (``pom_gl.patch.patch_extent``: S = ``patch_size`` the long side, texels square). The border
   strips are exact (there D is constant across the strip and linear along it); each
   interior cell is a bilinear patch cut into two triangles along its (0,0)-(1,1) diagonal.
   ``refine = r`` (1, 2 or 4) splits each interior cell into ``r x r`` sub-cells whose
@@ -14,7 +15,7 @@ centers, clamp-to-edge) as an explicit triangle mesh:
 * **Displacement** by a pymeshlab filter: the flat grid goes in with the vertex depth as
   vertex quality and ``compute_coord_by_function(z='-q*K')``, ``K = depth_scale * S``,
   moves it down to ``(x, y, -depth_scale * S * D(u, v))``. Per-vertex UVs are the vertex
-  ``(u, v)`` (``u = x/S + 1/2``); per-vertex normals come from pymeshlab
+  ``(u, v)`` (``u = x/Sx + 1/2``, ``v = y/Sy + 1/2``); per-vertex normals come from pymeshlab
   (``compute_normal_per_vertex``, weighted by angle).
 * **Optional simplification** with a bounded error: ``max_error`` (in depth units, i.e. a
   fraction of ``depth_scale * S``) bounds the two-sided Hausdorff distance between the
@@ -44,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from pom_gl.patch import patch_extent
 from study.core.cache import CODE_SOURCES, Cache, arrays_digest
 
 MESH_SOURCES = CODE_SOURCES
@@ -139,13 +141,15 @@ def grid_mesh(depth: np.ndarray, refine: int = 1) -> tuple[np.ndarray, np.ndarra
 # -- pymeshlab -----------------------------------------------------------------------------
 
 
-def _meshset_displaced(uv: np.ndarray, faces: np.ndarray, q: np.ndarray, k: float, s: float):
-    """A pymeshlab MeshSet holding the grid displaced by pymeshlab, with vertex normals."""
+def _meshset_displaced(uv: np.ndarray, faces: np.ndarray, q: np.ndarray, k: float,
+                       extent: tuple[float, float]):
+    """A pymeshlab MeshSet holding the grid displaced by pymeshlab, with vertex normals;
+    ``extent`` is the patch's (Sx, Sy)."""
     import pymeshlab
 
     flat = np.zeros((uv.shape[0], 3), dtype=np.float64)
-    flat[:, 0] = (uv[:, 0] - 0.5) * s
-    flat[:, 1] = (uv[:, 1] - 0.5) * s
+    flat[:, 0] = (uv[:, 0] - 0.5) * extent[0]
+    flat[:, 1] = (uv[:, 1] - 0.5) * extent[1]
     ms = pymeshlab.MeshSet()
     ms.add_mesh(
         pymeshlab.Mesh(
@@ -259,13 +263,15 @@ def measure_floor(
 
     Samples each triangle at the ``(n+1)(n+2)/2`` points of a barycentric lattice
     (``n = samples_per_edge``) and compares ``-z / (depth_scale * S)`` there with
-    :func:`bilinear_depth` at the point's ``(u, v) = (x/S + 1/2, y/S + 1/2)``. Returns
+    :func:`bilinear_depth` at the point's ``(u, v) = (x/Sx + 1/2, y/Sy + 1/2)`` (the
+    patch of ``depth``'s shape, S its long side). Returns
     ``floor_max`` and ``floor_mean`` (mean weighted by projected triangle area) of ``|dz|``,
     and ``floor_samples``.
     """
     k = depth_scale * patch_size
     if k <= 0:
         raise MeshError(f"depth_scale * patch_size must be > 0, got {k}")
+    sx, sy = patch_extent(patch_size, np.shape(depth))
     bary = _lattice(samples_per_edge)
     verts = np.asarray(vertices, dtype=np.float64)
     tris = np.asarray(faces, dtype=np.int64)
@@ -279,8 +285,8 @@ def measure_floor(
             + bary[None, :, 1, None] * p1[:, None, :]
             + bary[None, :, 2, None] * p2[:, None, :]
         )
-        u = pts[..., 0] / patch_size + 0.5
-        v = pts[..., 1] / patch_size + 0.5
+        u = pts[..., 0] / sx + 0.5
+        v = pts[..., 1] / sy + 0.5
         dz = np.abs(-pts[..., 2] / k - bilinear_depth(depth, u, v))
         e1, e2 = p1[:, :2] - p0[:, :2], p2[:, :2] - p0[:, :2]
         area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
@@ -361,7 +367,7 @@ def _compute_mesh(
     t0 = time.perf_counter()
     k = depth_scale * patch_size
     uv, faces, q = grid_mesh(depth, refine)
-    ms = _meshset_displaced(uv, faces, q, k, patch_size)
+    ms = _meshset_displaced(uv, faces, q, k, patch_extent(patch_size, depth.shape))
     t_displace = time.perf_counter() - t0
     full_vertices, full_faces = ms.current_mesh().vertex_number(), ms.current_mesh().face_number()
     simplify: dict[str, Any] = {}
@@ -409,7 +415,8 @@ def build_mesh(
     max_error: float | None = None,
     cache: Cache | None = None,
 ) -> DisplacedMesh:
-    """The displaced mesh of ``depth`` ((H, W) float in [0, 1], row 0 at v = 0).
+    """The displaced mesh of ``depth`` ((H, W) float in [0, 1], row 0 at v = 0) on the
+    patch of its shape, ``patch_size`` the long side (``pom_gl.patch.patch_extent``).
 
     ``refine`` in (1, 2, 4) sub-divides each texel cell; ``max_error`` (depth units, > 0)
     turns on bounded simplification. With a ``cache`` the mesh is stored under its content

@@ -214,8 +214,11 @@ def surface_normal(depth: np.ndarray, uv: np.ndarray, depth_scale: float) -> np.
     gradient of the bilinear patch of the cell the point lies in (texel centers at
     ``(j + 1/2) / W``, clamp to edge, so 0 along an axis in the border half-texel; a point on
     a cell boundary belongs to the cell on its +u / +v side), as the unit world normal of
-    the patch ``z = -depth_scale * S * D``: ``normalize(ds dD/du, ds dD/dv, 1)``, (..., 3).
-    The same definition as the frame's ``surfaceNormal``."""
+    the patch ``z = -depth_scale * S * D(x/Sx + 1/2, y/Sy + 1/2)`` (S the long side):
+    ``normalize(ds S/Sx dD/du, ds S/Sy dD/dv, 1)``, (..., 3), which on a square map is
+    ``normalize(ds dD/du, ds dD/dv, 1)``. The same definition as the frame's
+    ``surfaceNormal`` mapped to the world. With ``S/Sx = max(W, H)/W`` the gradient along
+    each axis is the cell's difference per texel times ``max(W, H)``."""
     depth = np.asarray(depth, np.float64)
     h, w = depth.shape
     uv = np.asarray(uv, np.float64)
@@ -228,8 +231,9 @@ def surface_normal(depth: np.ndarray, uv: np.ndarray, depth_scale: float) -> np.
     i0 = np.clip(y0.astype(np.int64), 0, h - 1)
     i1 = np.clip(y0.astype(np.int64) + 1, 0, h - 1)
     d00, d10, d01, d11 = depth[i0, j0], depth[i0, j1], depth[i1, j0], depth[i1, j1]
-    du = ((1 - fy) * (d10 - d00) + fy * (d11 - d01)) * w
-    dv = ((1 - fx) * (d01 - d00) + fx * (d11 - d10)) * h
+    long = max(h, w)  # S/Sx * W = S/Sy * H = max(W, H): per unit of the long side's UV
+    du = ((1 - fy) * (d10 - d00) + fy * (d11 - d01)) * long
+    dv = ((1 - fx) * (d01 - d00) + fx * (d11 - d10)) * long
     n = np.stack([depth_scale * du, depth_scale * dv, np.ones_like(du)], axis=-1)
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 

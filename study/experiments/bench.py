@@ -731,7 +731,7 @@ def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, n
     ds = setting.scene.depth_scale
     f, _ = drive.requests(setting)
     uv0, view_ts, inside = ref.entry_points(f.view, f.proj, f.eye, f.width, f.height,
-                                            setting.scene.patch_size)
+                                            setting.scene.patch_size, depth.shape)
     idx = np.nonzero(inside)
     foot = ds / math.tan(math.radians(max(setting.view.elevation, 0.1))) * max(h, w)
     hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds,

@@ -318,11 +318,14 @@ class Geometry:
     delta: np.ndarray
 
 
-def geometry(case: Case, args: dict[str, Any]) -> Geometry:
+def geometry(case: Case, args: dict[str, Any],
+             map_shape: tuple[int, int] | None = None) -> Geometry:
+    """The rays of ``case`` on the patch of a map of ``map_shape`` (H, W; None: square)."""
     from pom_gl import reference as ref
 
     uv0, vts, inside = ref.entry_points(args["view"], args["proj"], args["eye"],
-                                        args["width"], args["height"], case.patch_size)
+                                        args["width"], args["height"], case.patch_size,
+                                        map_shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = vts[..., :2] / vts[..., 2:3] * case.depth_scale
     delta = np.where(inside[..., None], delta, 0.0)
@@ -585,7 +588,7 @@ def run_case(renderer, case: Case, maps: MapStore, methods: list[str],
     sampled = depth.astype(np.float16).astype(np.float32) if case.heights == "f16" else depth
     hf = renderer.heightfield(depth)
     args = fit_view(case)
-    geo = geometry(case, args)
+    geo = geometry(case, args, depth.shape)
     exact = exact_reference(sampled, case, geo)
     twin = case.twin()
     frame = pom_gl.FrameRequest.of(args["view"], args["proj"], args["eye"], args["width"],

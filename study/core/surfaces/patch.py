@@ -1,5 +1,10 @@
-"""The flat patch (the default surface): the square ``[-S/2, S/2]^2`` in the z = 0 plane,
-``S`` the scene's ``patch_size``, the tangent frame the world's (+x, +y, +z).
+"""The flat patch (the default surface): ``[-Sx/2, Sx/2] x [-Sy/2, Sy/2]`` in the z = 0
+plane, the tangent frame the world's (+x, +y, +z). Its texels are square: ``S``, the scene's
+``patch_size``, is the long side and the other follows the map's aspect, ``(Sx, Sy) = S (W,
+H) / max(W, H)`` (``pom_gl.patch.patch_extent``; a square map: the square ``[-S/2, S/2]^2``).
+pom_gl takes the shape from the map it draws and the truth mesh from the map it displaces,
+so nothing here depends on it: views orbit the patch's center at distances in units of S,
+and the clip planes bound the square of side S, which holds the patch of any aspect.
 
 pom_gl draws it as one quad (``Renderer.draw`` with a ``QuadGeometry``, with the patch matrices that put the
 volume's depth in the camera's clip range); its truth mesh is the depth map's own, built at
