@@ -19,10 +19,11 @@ def patch_view(elevation: float, azimuth: float = 30.0, size: int = 64, distance
             "height": size}
 
 
-def entry(args: dict):
-    """The numpy twin's entry points of the patch's pixels (``ref.entry_points``)."""
+def entry(args: dict, map_shape: tuple[int, int] | None = None):
+    """The numpy twin's entry points of the patch's pixels (``ref.entry_points``) for a map
+    of ``map_shape`` (H, W; None: square)."""
     return ref.entry_points(args["view"], args["proj"], args["eye"], args["width"],
-                            args["height"])
+                            args["height"], map_shape=map_shape)
 
 
 # The searches the numpy twin (pom_gl.reference.march) repeats, as (method, params, refine

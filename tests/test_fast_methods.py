@@ -100,7 +100,7 @@ def test_cell_corners_are_the_clamped_texels(renderer, tmp_path):
     d = np.random.default_rng(2).random((5, 7)).astype(np.float32)
     hf = renderer.heightfield(d)
     args = view_args(80, size=48)
-    uv0, _, inside = entry(args)
+    uv0, _, inside = entry(args, d.shape)  # the 7 x 5 map's patch is 1 x 5/7
     s = uv0 * np.array([7, 5]) + 0.5
     cj, ci = np.floor(s[..., 0]).astype(int), np.floor(s[..., 1]).astype(int)
     safe = inside & (np.abs(s - np.round(s)) > 1e-3).all(axis=-1)  # clear of cell edges

@@ -567,8 +567,9 @@ def test_resample() -> None:
     small, big = resample(depth, 16), resample(depth, 128)
     assert small.shape == (16, 16) and big.shape == (128, 128) and small.dtype == np.float32
     assert 0.0 <= small.min() and big.max() <= 1.0
+    # a non-square map keeps its aspect: the long side 7 -> 3, the short 5 -> round(15/7) = 2
     np.testing.assert_array_equal(
-        resample(np.full((5, 7), 0.25, np.float32), 3), np.full((3, 3), 0.25)
+        resample(np.full((5, 7), 0.25, np.float32), 3), np.full((2, 3), 0.25)
     )
 
 

@@ -47,11 +47,13 @@ def test_grid_spans_the_patch_with_vertices_on_texel_centers_and_border():
     assert m.vertex_count == (w + 2) * (h + 2)
     assert m.face_count == 2 * (w + 1) * (h + 1)
     v = m.vertices.astype(np.float64)
-    assert v[:, 0].min() == -size / 2 and v[:, 0].max() == size / 2
-    assert v[:, 1].min() == -size / 2 and v[:, 1].max() == size / 2
-    # per-vertex uv is the position's (u, v) = (x/S + 1/2, y/S + 1/2)
-    np.testing.assert_allclose(m.uv[:, 0], v[:, 0] / size + 0.5, atol=1e-6)
-    np.testing.assert_allclose(m.uv[:, 1], v[:, 1] / size + 0.5, atol=1e-6)
+    # square texels: the long side (W = 7) is S, the short one S * 5/7
+    sx, sy = size, size * h / w
+    assert v[:, 0].min() == -sx / 2 and v[:, 0].max() == sx / 2
+    np.testing.assert_allclose([v[:, 1].min(), v[:, 1].max()], [-sy / 2, sy / 2], atol=1e-7)
+    # per-vertex uv is the position's (u, v) = (x/Sx + 1/2, y/Sy + 1/2)
+    np.testing.assert_allclose(m.uv[:, 0], v[:, 0] / sx + 0.5, atol=1e-6)
+    np.testing.assert_allclose(m.uv[:, 1], v[:, 1] / sy + 0.5, atol=1e-6)
     # the interior vertices (texel centers) carry z = -depth_scale * S * D[i, j]
     grid = v.reshape(h + 2, w + 2, 3)
     np.testing.assert_allclose(grid[1:-1, 1:-1, 2], -depth_scale * size * d, atol=1e-7)

@@ -90,8 +90,9 @@ def test_unknown_method_and_param_are_errors(renderer):
 
 def test_fetch_is_the_bilinear_surface_function(renderer, tmp_path):
     # A method that returns (uv, fetchDepth(uv)) exposes D(uv) at every entry point. On a
-    # non-square 5 x 7 map it must equal reference.sample_depth: bilinear on texel
-    # centers ((j + .5)/W, (i + .5)/H), row 0 at v = 0, clamped at the edges.
+    # non-square 5 x 7 map (its patch 1 x 5/7: square texels) it must equal
+    # reference.sample_depth: bilinear on texel centers ((j + .5)/W, (i + .5)/H), row 0 at
+    # v = 0, clamped at the edges.
     path = tmp_path / "probe.glsl"
     path.write_text("vec3 parallax(vec2 uv, vec3 v, float s) { return vec3(uv, fetchDepth(uv)); }\n"
                     "float shadow(vec2 uv, float d, vec3 l, float s) { return 1.0; }\n")
@@ -99,7 +100,7 @@ def test_fetch_is_the_bilinear_surface_function(renderer, tmp_path):
     args = view_args(70, size=64)
     _, stats = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
                                method_file=path)
-    uv0, _, inside = entry(args)
+    uv0, _, inside = entry(args, d.shape)
     want = ref.sample_depth(d, uv0)
     np.testing.assert_allclose(stats["ray_depth"][inside], want[inside], atol=2e-6)
 
@@ -343,7 +344,7 @@ def test_lod_reduces_steps_with_distance(renderer):
 
 def step_edge(n: int = 256, low: float = 0.5) -> np.ndarray:
     """D = 0 for u < 1/2 (a plateau on the reference plane), D = low for u > 1/2."""
-    d = np.zeros((8, n), np.float32)
+    d = np.zeros((n, n), np.float32)  # square: the patch is the unit square
     d[:, n // 2:] = low
     return d
 
@@ -354,7 +355,7 @@ def test_occluded_band_behind_a_step(renderer):
     # reaches the floor's depth 0.5 a further 0.5 * ds / tan(30) = 0.0866 toward -u, so
     # the floor band u in (0.5 - 0.0866, 0.5) is hidden behind the step: no pixel shows it,
     # while the floor beyond it and the plateau are seen.
-    d = np.zeros((8, 256), np.float32)
+    d = np.zeros((256, 256), np.float32)
     d[:, :128] = 0.5
     hf = renderer.heightfield(d)
     args = view_args(30, azimuth=0, size=96, distance=8.0, fov=8.0)
@@ -400,7 +401,7 @@ def coarse_step_lit(renderer, method: str = "pom", n: int = 32):
     """A step from D = 0 (texels j < n/2) down to D = 0.5, lit from -x (over the plateau)
     at 30 deg, seen from straight above: (u, visibility) of the covered pixels. The
     bilinear ramp between the texel centers (n/2 - 1/2)/n and (n/2 + 1/2)/n is the wall."""
-    d = np.zeros((8, n), np.float32)
+    d = np.zeros((n, n), np.float32)
     d[:, n // 2:] = 0.5
     hf = renderer.heightfield(d)
     args = view_args(90, azimuth=0, size=96, distance=1.6)
@@ -450,7 +451,8 @@ def test_hard_shadow_band_of_a_step_with_the_exact_normal(renderer):
 def test_frame_normal_is_the_exact_bilinear_normal(renderer):
     # bump shows the entry point itself, so each pixel's normal is the frame's normal at
     # its own uv. On a rough random map it must equal the numpy exact normal (the gradient
-    # of the cell's bilinear patch; 0 along an axis in the border half-texel) to float32
+    # of the cell's bilinear patch; 0 along an axis in the border half-texel; on this
+    # 16 x 12 map's 1 x 0.75 patch the world normal of the rectangle) to float32
     # rounding, 2e-5 per component. Points within 1e-3 texel of a cell boundary, where the
     # gradient jumps and float32 and float64 may pick different cells, are left out.
     from study.core.metrics import surface_normal
@@ -465,7 +467,7 @@ def test_frame_normal_is_the_exact_bilinear_normal(renderer):
     s = uv * (16, 12) - 0.5
     frac = s - np.floor(s)
     clear = np.all((frac > 1e-3) & (frac < 1 - 1e-3), axis=1)
-    assert clear.sum() > 4000
+    assert clear.sum() > 3000
     exact = surface_normal(d, uv[clear], DS)
     np.testing.assert_allclose(buf["normal"][cov][clear], exact, atol=2e-5)
     border = clear & (uv[:, 0] < 0.5 / 16)
