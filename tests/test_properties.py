@@ -66,11 +66,13 @@ depth_scales = st.floats(0.005, 0.4)
 step_counts = st.integers(1, 64)
 
 
-def render_args(elevation: float, azimuth: float, depth_scale: float) -> tuple:
+def render_args(elevation: float, azimuth: float, depth_scale: float,
+                map_shape: tuple[int, int] | None = None) -> tuple:
+    """(case, view arguments, the twin's rays on the patch of a map of ``map_shape``)."""
     case = stress.Case("property", "random", elevation, azimuth, depth_scale=depth_scale,
                        size=24)
     args = stress.fit_view(case)
-    return case, args, stress.geometry(case, args)
+    return case, args, stress.geometry(case, args, map_shape)
 
 
 @SETTINGS
@@ -89,7 +91,7 @@ def test_gl_march_matches_the_numpy_reference(renderer, depth, view, depth_scale
     elif method == "contact":
         refine = max(1, refine)
         params["refine_steps"] = refine
-    case, args, geo = render_args(*view, depth_scale)
+    case, args, geo = render_args(*view, depth_scale, depth.shape)
     buf, _ = renderer.render(renderer.heightfield(depth), **args, depth_scale=depth_scale,
                              method=method, params=params)
     r = ref.march(depth, geo.uv0, geo.view_ts, depth_scale, method, steps, refine)
@@ -110,7 +112,7 @@ def test_gl_march_matches_the_numpy_reference(renderer, depth, view, depth_scale
 def test_no_method_returns_nan(renderer, depth, view, depth_scale, steps, light, soft):
     from study.core.camera import direction_from_angles
 
-    case, args, geo = render_args(*view, depth_scale)
+    case, args, geo = render_args(*view, depth_scale, depth.shape)
     hf = renderer.heightfield(depth)
     for method, (n, params) in _every_method(steps):
         buf, stats = renderer.render(
@@ -139,7 +141,7 @@ def test_uv_error_never_exceeds_the_footprint(renderer, depth, view, depth_scale
     # limiting a shift along the same direction no longer than delta * D, the baselines
     # uv0 itself. The exact hit is a ray point at depth <= 1 too, so the UV error is at most
     # |delta| (in texels: the footprint), within float rounding.
-    case, args, geo = render_args(*view, depth_scale)
+    case, args, geo = render_args(*view, depth_scale, depth.shape)
     hf = renderer.heightfield(depth)
     exact = ref.exact_hit(depth, geo.uv0[geo.inside], geo.view_ts[geo.inside], depth_scale,
                           samples=512)
