@@ -32,7 +32,7 @@ from tiny_scenes import SINE_16, tiny_bricks
 
 from study.cli import main as cli_main
 from study.core.cache import Cache, CacheError
-from study.core.heightfield import HeightfieldError, load_image
+from study.core.heightfield import HeightfieldError, load_image, resized_shape
 from study.core.scene import SceneError, load_preset, load_scene
 
 GOOD_SCENE = SINE_16
@@ -426,7 +426,8 @@ def test_edge_inputs_that_are_valid(name: str, tmp_path: Path, capsys) -> None:
                      "--cache-dir", str(tmp_path / "cache")])
     assert code == 0, capsys.readouterr().err
     sampled = np.load(tmp_path / "out" / "depth.npy")
-    assert sampled.shape == (16, 16) and np.isfinite(sampled).all()
+    # the scene's resolution 16 is the long side; a non-square map keeps its aspect
+    assert sampled.shape == resized_shape(shape, 16) and np.isfinite(sampled).all()
     if name.startswith("constant"):
         assert np.ptp(sampled) < 1e-6  # flat: every texel the same depth
 
