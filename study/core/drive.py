@@ -67,7 +67,8 @@ def _check_albedo(arrays: dict[str, np.ndarray]) -> None:
 
 
 def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
-    """The scene's depth map, (R, R) float32 in [0, 1], row 0 at v = 0 (cached)."""
+    """The scene's depth map, (H, W) float32 in [0, 1], row 0 at v = 0 (cached): (R, R)
+    for a generator, a file's aspect kept (R its long side)."""
     from study.core import heightfield
 
     spec = scene.heightfield
