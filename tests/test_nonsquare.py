@@ -288,3 +288,36 @@ def test_resample_keeps_the_aspect(tmp_path):
     assert hfm.make_heightfield(file=path, resolution=93).shape == (93, 62)
     assert hfm.make_heightfield(file=path, resolution=None).shape == (186, 125)
     assert hfm.make_heightfield(generator="fbm", resolution=40).shape == (40, 40)
+
+
+# -- a scene file through the study -----------------------------------------------------------
+
+
+def test_a_scene_with_a_non_square_file_renders_with_its_aspect(tmp_path):
+    # What `render`, `truth` and the sweep compose (study.core.drive): a 25 x 37 NPY at
+    # resolution 37 (its long side: the native size) gives a 37 x 25 depth map, quadtree's
+    # render and the truth agree (silhouettes and UVs, texels per axis), and both cover the
+    # projected rectangle, S * 25/37 wide, seen straight down.
+    from study.core import drive
+    from study.core.cache import Cache
+    from study.core.scene import load_scene
+
+    np.save(tmp_path / "tall.npy", smooth_map(37, 25))
+    (tmp_path / "tall.toml").write_text(
+        f'depth_scale = {DS}\npatch_size = {S}\n[heightfield]\nfile = "tall.npy"\n'
+        'resolution = 37\n[exercises]\nshadows = false\n[[views]]\nname = "top"\nelevation = 90\nazimuth = 0\n'
+        'width = 64\nheight = 64\n[[views]]\nname = "low"\nelevation = 20\nazimuth = 30\n'
+        'width = 64\nheight = 64\n')
+    scene = load_scene(str(tmp_path / "tall.toml"))
+    cache = Cache(tmp_path / "cache")
+    assert drive.depth_map(scene, cache).shape == (37, 25)
+    for setting in drive.settings_of(scene, truth_spp=1, shadow_rays=1, mesh_refine=4):
+        bufs, _ = drive.render_pom(setting, "quadtree", {}, cache, volume=True)
+        t = drive.truth_of(setting, cache)
+        row = drive.score(setting, t, bufs, cache)
+        assert row["sil_false_px"] + row["sil_hole_px"] <= 2, setting.label()
+        assert row["uv_err_p95"] <= 0.01, (setting.label(), row["uv_err_p95"])
+        if setting.view.name == "top":
+            box = projected_box(setting.camera, patch_extent(S, (37, 25)))
+            for cov in (bufs["coverage"], t.buffers["coverage"]):
+                assert np.allclose(covered_box(cov), box, atol=1.0), (covered_box(cov), box)
