@@ -27,6 +27,11 @@ Public API::
     buffers, stats = r.render_mesh(vertices (N, 3), faces (M, 3), uv (N, 2),
                                    normals (N, 3), view, proj, eye, width, height)
 
+The patch of a W x H map keeps square texels, ``patch_size`` its long side:
+:mod:`pom_gl.patch` (``patch_extent``, ``patch_scale``, ``to_method`` for a light or view
+direction given to the numpy twin, ``to_world_normal``); the renderer takes the shape from
+the heightfield it draws.
+
 Matrices are float64, column-vector convention (``M @ p``), e.g. ``study.core.camera.Camera``'s
 ``view_matrix()`` and ``projection_matrix(near, far)``. ``buffers`` is the buffers dict
 (``coverage`` bool; ``uv``, ``t``, ``normal``, ``visibility``, ``radiance``,
