@@ -78,7 +78,8 @@ def depth_map(scene: Scene, cache: Cache) -> np.ndarray:
             depth = heightfield.make_heightfield(
                 generator=spec.generator, file=spec.file, texture=spec.texture,
                 resolution=spec.resolution, seed=spec.seed, params=spec.params_dict(),
-                invert=spec.invert, base_dir=scene.path.parent,
+                invert=spec.invert, nodata=spec.nodata, nodata_fill=spec.nodata_fill,
+                elevation=spec.elevation,
             )
         except ValueError as exc:
             raise ValueError(f"{scene.path}: {exc}") from None
@@ -98,7 +99,7 @@ def albedo_map(scene: Scene, resolution: int, cache: Cache) -> np.ndarray:
         try:
             return {"albedo": heightfield.make_albedo(
                 constant=spec.constant, checker=spec.checker, file=spec.file,
-                texture=spec.texture, resolution=resolution, base_dir=scene.path.parent,
+                texture=spec.texture, resolution=resolution,
             )}
         except ValueError as exc:  # a missing or corrupt albedo file: name the scene too
             raise ValueError(f"{scene.path}: {exc}") from None

@@ -83,7 +83,11 @@ __all__ = [
     "HeightfieldError",
     "Param",
     "describe",
+    "NODATA_FILLS",
+    "elevation_extent",
+    "fill_nodata",
     "load_image",
+    "load_map",
     "load_texture",
     "make_albedo",
     "make_heightfield",
@@ -678,8 +682,45 @@ def _scale_integers(pixels: np.ndarray, path: Path) -> np.ndarray:
     if np.issubdtype(pixels.dtype, np.floating):
         return pixels.astype(np.float64)
     raise HeightfieldError(
-        f"{path}: unsupported pixel type {pixels.dtype} (use 8- or 16-bit unsigned or float)"
+        f"{path}: unsupported pixel type {pixels.dtype} (use 8- or 16-bit unsigned or float; "
+        "an elevation model in data units: give heightfield.texel_size, docs/own_maps.md)"
     )
+
+
+def _as_float(pixels: np.ndarray, path: Path) -> np.ndarray:
+    """Integer or float pixels as float64, as stored (an elevation model's data units)."""
+    if pixels.dtype == np.bool_ or np.issubdtype(pixels.dtype, np.integer) or np.issubdtype(
+            pixels.dtype, np.floating):
+        return pixels.astype(np.float64)
+    raise HeightfieldError(f"{path}: unsupported pixel type {pixels.dtype} (expected integers "
+                           "or floats)")
+
+
+TIFF_SUFFIXES = (".tif", ".tiff")
+
+
+def _read_tiff(path: Path) -> np.ndarray:
+    """The first image of a TIFF (8/16/32-bit integer or float, as stored; a GeoTIFF's
+    overviews, later pages, are not read): (H, W) or (H, W, C), top row first."""
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages[0]
+            _check_size(path, int(page.imagewidth), int(page.imagelength))
+            frames = sum(1 for p in tif.pages if not getattr(p, "is_reduced", False))
+            if frames != 1:
+                raise HeightfieldError(f"{path}: has {frames} frames; expected a single image")
+            pixels = np.asarray(page.asarray())
+            samples = int(page.samplesperpixel)
+    except HeightfieldError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any decoder failure is a bad file
+        raise HeightfieldError(f"{path}: not a readable TIFF ({exc})") from exc
+    if pixels.ndim == 3 and samples > 1 and pixels.shape[0] == samples \
+            and pixels.shape[-1] != samples:
+        pixels = np.moveaxis(pixels, 0, -1)  # planar samples: (C, H, W)
+    return pixels
 
 
 def _png_is_16bit_color(path: Path) -> bool:
@@ -787,8 +828,8 @@ def _read_exr_channels(path: Path) -> dict[str, np.ndarray]:
         raise HeightfieldError(f"{path}: not a readable EXR ({exc})") from exc
 
 
-def _exr_gray(path: Path) -> np.ndarray:
-    channels = {k: _scale_integers(v, path) for k, v in _read_exr_channels(path).items()}
+def _exr_gray(path: Path, scale: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    channels = {k: scale(v) for k, v in _read_exr_channels(path).items()}
     if "Y" in channels:
         plane = channels["Y"]
     elif all(c in channels for c in "RGB"):
@@ -839,44 +880,141 @@ def _to_unit_range(values: np.ndarray, path: Path, normalize: bool) -> np.ndarra
     return np.clip(values, 0.0, 1.0)
 
 
+def _read_plane(path: Path, raw: bool = False) -> np.ndarray:
+    """The ``(H, W)`` values of a depth-map file, row 0 at v = 0 (image files flipped, NPY
+    as it is), not range-checked: NaN and values outside [0, 1] are the caller's. ``raw``:
+    integers as stored (an elevation model's data units), else scaled by their bit depth
+    (:func:`_scale_integers`). A missing, unreadable, empty or non-2-D file is refused."""
+    if not path.is_file():
+        what = "is a directory, not" if path.is_dir() else "no such"
+        raise HeightfieldError(f"{path}: {what} heightfield file")
+
+    def scale(pixels: np.ndarray) -> np.ndarray:
+        return _as_float(pixels, path) if raw else _scale_integers(pixels, path)
+
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        array = _read_npy(path)
+        if array.size == 0:
+            raise HeightfieldError(f"{path}: the array is empty (shape {array.shape})")
+        if array.ndim != 2:
+            raise HeightfieldError(f"{path}: expected a 2-D depth array, got shape {array.shape}")
+        return scale(np.asarray(array))
+    if suffix == ".exr":
+        values = np.flipud(_exr_gray(path, scale))
+    else:
+        pixels = _read_tiff(path) if suffix in TIFF_SUFFIXES else _read_raster(path)
+        values = np.flipud(_gray(scale(pixels), path))
+    if values.size == 0:
+        raise HeightfieldError(f"{path}: the image is empty (shape {values.shape})")
+    if values.ndim != 2:
+        raise HeightfieldError(f"{path}: expected a 2-D image, got shape {values.shape}")
+    return values
+
+
 def load_image(path: str | Path, invert: bool = False, normalize: bool = False) -> np.ndarray:
-    """Load a depth map from a PNG (8/16 bit), EXR or NPY file; ``(H, W) float32`` in [0, 1].
+    """Load a depth map from a PNG (8/16 bit), TIFF, EXR or NPY file; ``(H, W) float32`` in
+    [0, 1].
 
     Image files are flipped so that row 0 is v = 0; NPY arrays are taken as they are.
     ``invert=True`` reads a height map (D = 1 - h); ``normalize=True`` rescales the
     file's min..max to 0..1 first. Raises :class:`HeightfieldError` naming the file for a
     missing, unreadable, empty, non-2-D, non-finite, out-of-range or too large
-    (side > :data:`MAX_SIDE`) file.
+    (side > :data:`MAX_SIDE`) file. Nodata texels and elevation models: :func:`load_map`.
     """
     path = Path(path)
-    if not path.is_file():
-        what = "is a directory, not" if path.is_dir() else "no such"
-        raise HeightfieldError(f"{path}: {what} heightfield file")
-    suffix = path.suffix.lower()
-    if suffix == ".npy":
-        raw = _read_npy(path)
-        values = None
-    elif suffix == ".exr":
-        raw = None
-        values = np.flipud(_exr_gray(path))
-    else:
-        pixels = _read_raster(path)
-        raw = None
-        values = np.flipud(_gray(_scale_integers(pixels, path), path))
-    if raw is not None:
-        if raw.size == 0:
-            raise HeightfieldError(f"{path}: the array is empty (shape {raw.shape})")
-        if raw.ndim != 2:
-            raise HeightfieldError(f"{path}: expected a 2-D depth array, got shape {raw.shape}")
-        values = _scale_integers(np.asarray(raw), path)
-    if values.size == 0:
-        raise HeightfieldError(f"{path}: the image is empty (shape {values.shape})")
-    if values.ndim != 2:
-        raise HeightfieldError(f"{path}: expected a 2-D image, got shape {values.shape}")
-    values = _to_unit_range(values, path, normalize)
+    values = _to_unit_range(_read_plane(path), path, normalize)
     if invert:
         values = 1.0 - values
     return np.ascontiguousarray(values, dtype=np.float32)
+
+
+def load_map(path: str | Path, nodata: float | None = None, nodata_fill: str = "refuse",
+             elevation: bool = False, normalize: bool = False) -> np.ndarray:
+    """A depth map file with nodata texels and, for an elevation model, heights in data
+    units: ``(H, W) float32`` depth in [0, 1], row 0 at v = 0.
+
+    Texels that are NaN or equal ``nodata`` are filled by ``nodata_fill``
+    (:func:`fill_nodata`). ``elevation``: the values are *heights* (high = top) as stored,
+    integers unscaled; their min..max becomes depth 1..0 (a constant map: depth 0).
+    Otherwise the values are read as by :func:`load_image` (depth, ``normalize``)."""
+    path = Path(path)
+    values = fill_nodata(_read_plane(path, raw=elevation), nodata, nodata_fill, str(path))
+    if not elevation:
+        values = _to_unit_range(values, path, normalize)
+        return np.ascontiguousarray(values, dtype=np.float32)
+    _check_finite(values, str(path))
+    lo, hi = float(values.min()), float(values.max())
+    height = (values - lo) / (hi - lo) if hi > lo else np.ones_like(values)
+    return _finish(1.0 - height)
+
+
+def elevation_extent(path: str | Path,
+                     nodata: float | None = None) -> tuple[tuple[int, int], float, float]:
+    """``((H, W), lo, hi)`` of an elevation model's file: its native shape and the least and
+    greatest of its valid heights (not NaN, not ``nodata``), in data units as stored. Refused
+    (:class:`HeightfieldError`, with the count) when every texel is nodata."""
+    path = Path(path)
+    values = _read_plane(path, raw=True)
+    mask = _nodata_mask(values, nodata)
+    if mask.all():
+        raise HeightfieldError(_all_nodata(path, values, mask, nodata))
+    valid = values[~mask]
+    _check_finite(valid, str(path))
+    return (int(values.shape[0]), int(values.shape[1])), float(valid.min()), float(valid.max())
+
+
+NODATA_FILLS = ("nearest", "refuse")
+"""How nodata texels are handled: each takes the value of the nearest valid texel (Euclidean
+distance in texels; the first found on a tie), or the map is refused with their count."""
+
+
+def _nodata_mask(values: np.ndarray, nodata: float | None) -> np.ndarray:
+    mask = np.isnan(values)
+    if nodata is not None:
+        mask |= values == nodata
+    return mask
+
+
+def _nodata_words(values: np.ndarray, mask: np.ndarray, nodata: float | None) -> str:
+    """``'3 of 16 texels are nodata (2 NaN, 1 equal to nodata = -9999; first at index
+    (1, 2))'``."""
+    nan = int(np.isnan(values).sum())
+    parts = [f"{nan} NaN"]
+    if nodata is not None:
+        parts.append(f"{int(mask.sum()) - nan} equal to nodata = {nodata:g}")
+    first = tuple(int(x) for x in np.argwhere(mask)[0])
+    return (f"{int(mask.sum())} of {mask.size} texels are nodata ({', '.join(parts)}; first "
+            f"at index {first})")
+
+
+def _all_nodata(path: Path | str, values: np.ndarray, mask: np.ndarray,
+                nodata: float | None) -> str:
+    return (f"{path}: {_nodata_words(values, mask, nodata)}: every texel is nodata, there is "
+            "nothing to fill them from")
+
+
+def fill_nodata(values: np.ndarray, nodata: float | None, fill: str, where: str) -> np.ndarray:
+    """``values`` (H, W) float with its nodata texels (NaN, or equal to ``nodata``) filled
+    by ``fill`` (:data:`NODATA_FILLS`): ``"nearest"`` gives each the value of the nearest
+    valid texel; ``"refuse"`` raises :class:`HeightfieldError` with their count, as does a
+    map with no valid texel. Returned unchanged where there are none."""
+    if fill not in NODATA_FILLS:
+        raise HeightfieldError(f"{where}: nodata_fill = {fill!r}: expected one of "
+                               f"{', '.join(NODATA_FILLS)}")
+    mask = _nodata_mask(values, nodata)
+    if not mask.any():
+        return values
+    if mask.all():
+        raise HeightfieldError(_all_nodata(where, values, mask, nodata))
+    if fill == "refuse":
+        raise HeightfieldError(f"{where}: {_nodata_words(values, mask, nodata)}; "
+                               'nodata_fill = "refuse" ("nearest" fills each from the nearest '
+                               "valid texel)")
+    from scipy import ndimage
+
+    nearest = ndimage.distance_transform_edt(mask, return_distances=False, return_indices=True)
+    return values[tuple(nearest)]
 
 
 def save_image(path: str | Path, depth: np.ndarray, bits: int = 8, invert: bool = False) -> Path:
@@ -1003,14 +1141,18 @@ def make_heightfield(
     invert: bool = False,
     base_dir: str | Path | None = None,
     normalize: bool = False,
+    nodata: float | None = None,
+    nodata_fill: str = "refuse",
+    elevation: bool = False,
 ) -> np.ndarray:
     """The depth map of one source: ``(R, R) float32`` in [0, 1], row 0 at v = 0.
 
     Exactly one of ``generator`` (a :data:`GENERATORS` name, with ``params`` and
-    ``seed``), ``file`` (relative to ``base_dir``; see :func:`load_image`, ``normalize``
-    applies here) or ``texture`` (one of :data:`TEXTURES`). Files and textures are
-    resampled to ``resolution`` unless it is None (native size). ``invert=True`` returns
-    ``1 - D``. Raises :class:`HeightfieldError` (a ``ValueError``).
+    ``seed``), ``file`` (relative to ``base_dir``; see :func:`load_map`: ``normalize``,
+    ``nodata``, ``nodata_fill`` and ``elevation`` apply here) or ``texture`` (one of
+    :data:`TEXTURES`). Files and textures are resampled to ``resolution`` unless it is
+    None (native size). ``invert=True`` returns ``1 - D``. Raises
+    :class:`HeightfieldError` (a ``ValueError``).
     """
     where = "heightfield"
     source = _one_source(where, generator=generator, file=file, texture=texture)
@@ -1025,7 +1167,8 @@ def make_heightfield(
             resolution, seed=seed, **dict(params or {})
         )
     elif source == "file":
-        depth = load_image(_resolve(file, base_dir), normalize=normalize)
+        depth = load_map(_resolve(file, base_dir), nodata=nodata, nodata_fill=nodata_fill,
+                         elevation=elevation, normalize=normalize)
         if resolution is not None:
             depth = resample(depth, resolution)
     else:

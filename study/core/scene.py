@@ -23,6 +23,7 @@ import numpy as np
 
 from study.core.cache import KEY, KEY_SKIP
 from study.core.camera import Camera, direction_from_angles
+from study.core.heightfield import NODATA_FILLS
 from study.core.paths import reading
 from study.core.schema import Field, SceneError, check_table, fmt_value
 from study.core.surfaces import Surface, parse_surface
@@ -43,11 +44,14 @@ class HeightfieldSpec:
     generator: str | None = None
     file: Path | None = field(default=None, metadata={KEY: _file_key})
     texture: str | None = None
-    resolution: int = 256
+    resolution: int | None = 256  # None: a file's native size
     seed: int = 0
     params: tuple[tuple[str, Any], ...] = ()
     invert: bool = False
     file_sha256: str | None = None  # the file's bytes when loaded: cache keys see an edit
+    nodata: float | None = None  # a file's texels of this value (and NaN) are nodata
+    nodata_fill: str = "nearest"  # "nearest" valid texel, or "refuse"
+    elevation: bool = False  # a file of heights in data units (texel_size given)
 
     def params_dict(self) -> dict[str, Any]:
         return dict(self.params)
@@ -173,9 +177,17 @@ HEIGHTFIELD_KEYS = {
     "generator": Field("str"),
     "file": Field("str"),
     "texture": Field("str"),
-    "resolution": Field("int", 256, lo=1, hi=8192),
+    # default: 256 for a generator or a texture, a file's native size (docs/own_maps.md)
+    "resolution": Field("int", None, lo=1, hi=8192),
     "seed": Field("int", 0, lo=0),
+    # a file's elevation model (docs/own_maps.md): nodata texels and physical units
+    "nodata": Field("float"),
+    "nodata_fill": Field("str", "nearest", choices=NODATA_FILLS),
+    "texel_size": Field("float", lo=0.0, lo_open=True, hi=1e9),
+    "height_range": Field("float", lo=0.0, lo_open=True, hi=1e9),
 }
+FILE_ONLY_KEYS = ("nodata", "texel_size", "height_range")
+DEFAULT_RESOLUTION = 256  # a generator's or a texture's, when the scene gives none
 ALBEDO_KEYS = {
     "constant": Field("rgb"),
     "checker": Field("int", lo=1, hi=1024),
@@ -260,9 +272,14 @@ def _exactly_one(table: dict[str, Any], keys: tuple[str, ...], where: str) -> st
 
 
 def _resolve_file(path: Path, value: str, where: str) -> Path:
+    """The file ``value`` of the scene file ``path``, relative to the scene's folder, as
+    an absolute path: the one place a scene's path is resolved, so the bytes hashed here
+    (``file_sha256``) and those loaded later come from this same file, whatever the
+    working folder."""
     p = Path(value)
     if not p.is_absolute():
         p = path.parent / p
+    p = p.resolve()
     if not p.exists():
         raise SceneError(f"{where} = {fmt_value(value)}: no such file {p}")
     if not p.is_file():
@@ -348,17 +365,67 @@ def _parse_heightfield(data: dict[str, Any], path: Path, invert: bool,
             f"{where}: heightfield.texture = {fmt_value(hf['texture'])}: expected one of "
             f"{', '.join(PHOTO_TEXTURES)}"
         )
+    for key in FILE_ONLY_KEYS:
+        if hf[key] is not None and source != "file":
+            raise SceneError(f"{where}: heightfield.{key} = {fmt_value(hf[key])}: only applies "
+                             f"to a file, not a {source}")
+    if hf["height_range"] is not None and hf["texel_size"] is None:
+        raise SceneError(f"{where}: heightfield.height_range = {fmt_value(hf['height_range'])}: "
+                         "needs heightfield.texel_size (metres per texel) to give the depth "
+                         "scale")
     file = _resolve_file(path, hf["file"], f"{where}: heightfield.file") if hf["file"] else None
+    resolution = hf["resolution"]
+    if resolution is None and source != "file":
+        resolution = DEFAULT_RESOLUTION
     return HeightfieldSpec(
         generator=hf["generator"],
         file=file,
         texture=hf["texture"],
-        resolution=hf["resolution"],
+        resolution=resolution,
         seed=hf["seed"],
         params=tuple(sorted(params.items())),
         invert=invert,
         file_sha256=_file_sha256(file, f"{where}: heightfield.file"),
+        nodata=hf["nodata"],
+        nodata_fill=hf["nodata_fill"],
+        elevation=hf["texel_size"] is not None,
     )
+
+
+def _depth_scale(data: dict[str, Any], spec: HeightfieldSpec, given: float,
+                 where: str) -> float:
+    """The scene's ``depth_scale``: as given, or derived from an elevation model's physical
+    units, the volume's depth in UV units of the long side: ``height_range / (texel_size *
+    long side in texels)`` (the file's own texels; resampling changes neither)."""
+    hf = data["heightfield"]
+    if not spec.elevation:
+        return given
+    if "depth_scale" in data:
+        raise SceneError(f"{where}: depth_scale = {fmt_value(data['depth_scale'])}: give either "
+                         "depth_scale or heightfield.texel_size (with height_range), not both: "
+                         "the units give the depth scale")
+    from study.core import heightfield as hfmod
+
+    try:
+        shape, lo, hi = hfmod.elevation_extent(spec.file, spec.nodata)
+    except ValueError as exc:
+        raise SceneError(f"{where}: heightfield.file: {exc}") from None
+    texel = float(hf["texel_size"])
+    height = hf.get("height_range")
+    if height is None:
+        height = hi - lo
+        if height <= 0:
+            raise SceneError(f"{where}: heightfield.file {spec.file}: every valid texel holds "
+                             f"{lo:g}, so the heights span 0; give heightfield.height_range "
+                             "(metres)")
+    long_side = max(shape)
+    scale = float(height) / (texel * long_side)
+    if not 0.0 < scale <= 1.0:
+        raise SceneError(f"{where}: depth_scale = height_range / (texel_size * long side) = "
+                         f"{height:g} / ({texel:g} * {long_side}) = {scale:.6g}: expected "
+                         "(0, 1]; check heightfield.texel_size (metres per texel) and "
+                         "height_range (metres)")
+    return scale
 
 
 def _parse_albedo(data: dict[str, Any], path: Path, where: str) -> AlbedoSpec:
@@ -426,7 +493,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
         name=name,
         path=path,
         heightfield=spec,
-        depth_scale=top["depth_scale"],
+        depth_scale=_depth_scale(data, spec, top["depth_scale"], where),
         patch_size=top["patch_size"],
         albedo=albedo,
         views=views,
