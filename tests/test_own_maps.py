@@ -5,6 +5,7 @@ the example scenes of docs/examples/, each rendered."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -81,3 +82,64 @@ def test_a_scene_in_a_subfolder_by_a_relative_path_from_another_folder(tmp_path)
     np.testing.assert_array_equal(np.load(tmp_path / "t" / "depth.npy"), sampled)
     assert (tmp_path / "res" / "tiny" / "results.csv").is_file()
     assert not (maps / "maps").exists()
+
+
+# -- render --volume and the outputs' names -----------------------------------------------
+
+DEEP = """\
+depth_scale = 0.2
+[heightfield]
+generator = "bricks"
+resolution = 32
+[exercises]
+shadows = false
+[[views]]
+name = "low"
+elevation = 15
+azimuth = 30
+width = 48
+height = 48
+"""
+
+
+def test_render_volume_writes_the_methods_name_and_the_entry(tmp_path, capsys) -> None:
+    # At 15 degrees over a deep map the top quad alone misses the pixels where the view
+    # ray enters the volume through a side (the far edge's relief); the volume mode draws
+    # the sides too, so its coverage is the truth's up to the relief's own pixel error.
+    from study.cli import main as cli_main
+    from study.core.buffers import load
+
+    (tmp_path / "s.toml").write_text(DEEP)
+    cache = ["--cache-dir", str(tmp_path / "cache")]
+    scene = str(tmp_path / "s.toml")
+    for out, extra in (("quad", []), ("volume", ["--volume"])):
+        assert cli_main(["render", scene, "--method", "quadtree", "--out",
+                         str(tmp_path / out), *extra, *cache]) == 0, capsys.readouterr().err
+        assert sorted(p.name for p in (tmp_path / out).iterdir() if not p.name.startswith(
+            ".")) == ["depth.npy", "quadtree.exr", "quadtree.json", "quadtree.png"]
+    assert cli_main(["truth", scene, "--out", str(tmp_path / "truth"), "--mesh-refine", "1",
+                     *cache]) == 0
+    truth, _ = load(tmp_path / "truth" / "truth.exr")
+    mismatch = {}
+    for out in ("quad", "volume"):
+        bufs, meta = load(tmp_path / out / "quadtree.exr")
+        assert meta["entry"] == out and meta["method"] == "quadtree"
+        assert json.loads((tmp_path / out / "quadtree.json").read_text())["entry"] == out
+        mismatch[out] = int((bufs["coverage"] != truth["coverage"]).sum())
+    assert mismatch["volume"] < mismatch["quad"], mismatch
+
+
+@pytest.mark.parametrize(("argv", "fragments"), [
+    (["--method", "bump", "--volume"], ["--volume", "bump", "side entry", "quadtree"]),
+])
+def test_render_volume_refuses_a_method_without_side_entry(tmp_path, capsys, argv,
+                                                           fragments) -> None:
+    from study.cli import main as cli_main
+
+    (tmp_path / "s.toml").write_text(DEEP)
+    code = cli_main(["render", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
+                     "--cache-dir", str(tmp_path / "cache"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("pom-study: error: ") and err.count("\n") == 1, err
+    assert all(f in err for f in fragments), err
+    assert not (tmp_path / "o").exists()

@@ -27,6 +27,7 @@ Examples:
   pom-study run --scenes bricks --methods pom relief
   pom-study run --workers 2              # settings in parallel on a Dask LocalCluster
   pom-study render bricks --view oblique --method pom --param steps=32 --out out/pom
+  pom-study render maps/my.toml --method quadtree --volume --out out/q   # out/q/quadtree.exr
   pom-study truth bricks --view oblique --out out/truth
   pom-study report                       # rebuild report/ from results/quick
   pom-study check                        # the regression gate against study/data/baseline/

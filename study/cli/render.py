@@ -18,7 +18,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="method name, or a path to a .glsl file")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set a method parameter (repeatable)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--volume", action="store_true",
+                   help="the patch's volume mode: the height volume's sides drawn too, so "
+                   "silhouettes are right (a method with side entry; as the sweep's "
+                   "volume_methods)")
+    p.add_argument("--out", required=True,
+                   help="output folder: METHOD.exr, METHOD.json, METHOD.png and depth.npy")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -26,5 +31,5 @@ def run(args: argparse.Namespace) -> int:
 
     return drive.render_main(drive.RenderRequest(
         scene=args.scene, view=args.view, light=args.light, method=args.method,
-        params=tuple(args.param), out=args.out, cache_dir=args.cache_dir,
+        params=tuple(args.param), volume=args.volume, out=args.out, cache_dir=args.cache_dir,
         no_cache=args.no_cache))

@@ -405,14 +405,16 @@ def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
 class RenderRequest:
     """What ``pom-study render`` draws (study/cli/render.py fills every field): ``scene`` a
     scene name or file, ``view``/``light`` names (None: the scene's first), ``method`` a
-    name or a .glsl file, ``params`` its NAME=VALUE pairs as typed, ``out`` the folder;
-    ``cache_dir`` (None: the default) and ``no_cache`` the cache's."""
+    name or a .glsl file, ``params`` its NAME=VALUE pairs as typed, ``volume`` the patch's
+    volume mode (the height volume's sides drawn too: correct silhouettes), ``out`` the
+    folder; ``cache_dir`` (None: the default) and ``no_cache`` the cache's."""
 
     scene: str
     view: str | None
     light: str | None
     method: str
     params: tuple[str, ...]
+    volume: bool
     out: str
     cache_dir: str | None
     no_cache: bool
@@ -487,13 +489,15 @@ def render_main(request: RenderRequest) -> int:
     reading(*info.sources)  # the method file and its includes are inputs too
     with as_usage(pom_gl.ParamError):  # a name the method lacks, a value out of its range
         pom_gl.check_params(info, params, "--param")
+    name = _render_name(setting, info, request)
     out = output_dir(request.out, "--out")
-    check_outputs(out, ["pom.exr", "pom.json", "depth.npy", "pom.png"], "--out")
+    check_outputs(out, [f"{name}.exr", f"{name}.json", "depth.npy", f"{name}.png"], "--out")
     try:
-        bufs, stats = render_pom(setting, request.method, params, cache)
+        bufs, stats = render_pom(setting, request.method, params, cache, volume=request.volume)
     except pom_gl.ShaderError as exc:  # a file that does not compile
         raise ValueError(f"--method {request.method}: {exc}") from None
     meta = {
+        "entry": "volume" if request.volume else "quad",
         "camera": setting.camera.to_json(),
         "light": None if setting.light is None else setting.light.to_json(),
         "depth_scale": setting.scene.depth_scale,
@@ -503,12 +507,32 @@ def render_main(request: RenderRequest) -> int:
         "scene_hash": hash_inputs(setting.scene)[:16],
         **{k: v for k, v in stats.items() if _jsonable(v)},
     }
-    path = buffers_mod.save(out / "pom.exr", bufs, meta)
+    path = buffers_mod.save(out / f"{name}.exr", bufs, meta)
     buffers_mod.save_depth(out, depth_map(setting.scene, cache))
-    png = buffers_mod.save_png(out / "pom.png", buffers_mod.picture(bufs))
+    png = buffers_mod.save_png(out / f"{name}.png", buffers_mod.picture(bufs))
     print(f"{setting.label()}: {stats.get('method')} {json.dumps(stats.get('params', {}))}")
     print(f"wrote {path}, {path.with_suffix('.json')}, {out / 'depth.npy'}, {png}")
     return 0
+
+
+def _render_name(setting: Setting, info, request: RenderRequest) -> str:
+    """The name of ``render``'s outputs (``NAME.exr``, ``.json``, ``.png``): the method's
+    (a file's stem); the volume mode refused where it cannot apply (a curved surface, a
+    method without side entry: docs/methods.md, Side entry)."""
+    import pom_gl
+    from study.core.paths import OutputError, check_name
+
+    if request.volume and setting.curved:
+        raise UsageError(f"--volume: {setting.scene.path} is a {setting.scene.surface.kind}; "
+                         "the volume mode is the patch's")
+    if request.volume and not info.side_entry:
+        able = [m for m in pom_gl.list_methods() if pom_gl.method_info(m).side_entry]
+        raise UsageError(f"--volume: --method {request.method} does not support side entry "
+                         f"(docs/methods.md, Side entry); methods that do: {', '.join(able)}")
+    try:
+        return check_name(info.name, f"--method {request.method}: the outputs' name")
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _jsonable(v: Any) -> bool:
