@@ -43,6 +43,28 @@ def scene_with_file(name: str, extra: str = "") -> str:
     return GOOD_SCENE.replace('generator = "sine"', f'file = "{name}"') + extra
 
 
+def refusing_nodata(name: str) -> str:
+    """scene_with_file(name), its nodata texels refused (the default fills them)."""
+    return scene_with_file(name).replace(f'file = "{name}"',
+                                         f'file = "{name}"\nnodata_fill = "refuse"')
+
+
+def dem_scene(name: str, units: str = "texel_size = 30.0\nnodata = -9999") -> str:
+    """GOOD_SCENE reading an elevation model ``name`` in metres (no depth_scale: the units
+    give it) with the heightfield keys ``units``."""
+    return scene_with_file(name).replace("depth_scale = 0.08\n", "").replace(
+        f'file = "{name}"', f'file = "{name}"\n{units}')
+
+
+def dem_tif(values) -> Callable[[Path], None]:
+    """A writer of an int16 TIFF of ``values`` (a 4 x 4 array, or one value for all)."""
+    def write(path: Path) -> None:
+        import tifffile
+
+        tifffile.imwrite(path, np.broadcast_to(np.asarray(values, np.int16), (4, 4)).copy())
+    return write
+
+
 def preset_text(tmp: Path, extra: str, scenes: str | None = None) -> str:
     return textwrap.dedent(f"""\
         kind = "preset"
@@ -225,8 +247,39 @@ BAD: list[Bad] = [
     Bad("png_over_size_limit", {"m.png": lambda p: png8(p, np.zeros((1, 8193))),
                                 "s.toml": scene_with_file("m.png")}, _map("m.png"),
         HeightfieldError, ["{tmp}/m.png", "8193 x 1", "MAX_SIDE = 8192"], RENDER),
-    Bad("npy_nan", {"m.npy": with_nan, "s.toml": scene_with_file("m.npy")}, _map("m.npy"),
+    Bad("npy_nan", {"m.npy": with_nan, "s.toml": refusing_nodata("m.npy")}, _map("m.npy"),
         HeightfieldError, ["{tmp}/m.npy", "1 NaN", "index (1, 2)"], RENDER),
+    # -- elevation models (docs/own_maps.md): TIFF, nodata, metres -------------------------
+    Bad("tiff_unreadable", {"m.tif": lambda p: p.write_bytes(b"II*\x00 not a tiff" * 4),
+                            "s.toml": scene_with_file("m.tif")}, _map("m.tif"),
+        HeightfieldError, ["{tmp}/m.tif", "not a readable TIFF"], RENDER),
+    Bad("dem_unreadable", {"m.tif": lambda p: p.write_bytes(b"garbage"),
+                           "s.toml": dem_scene("m.tif")}, _scene, SceneError,
+        [S, "{tmp}/m.tif", "not a readable TIFF"], RENDER),
+    Bad("dem_all_nodata", {"m.tif": dem_tif(-9999), "s.toml": dem_scene("m.tif")}, _scene,
+        SceneError, [S, "{tmp}/m.tif", "16 of 16 texels are nodata", "every texel"], RENDER),
+    Bad("dem_nodata_refused", {"m.tif": dem_tif([[-9999, 5, 6, 7]] * 3 + [[1, 2, 3, -9999]]),
+                               "s.toml": dem_scene("m.tif", "texel_size = 30.0\nnodata = "
+                                                   '-9999\nnodata_fill = "refuse"')},
+        _scene_depth, ValueError,
+        [S, "{tmp}/m.tif", "4 of 16 texels are nodata (4 equal to nodata = -9999"], RENDER),
+    Bad("dem_texel_size_negative", {"m.tif": dem_tif(7), "s.toml": dem_scene(
+        "m.tif", "texel_size = -30.0")}, _scene, SceneError,
+        [S, "heightfield.texel_size = -30.0", "a number in (0, 1e+09]"], RENDER),
+    Bad("dem_depth_scale_and_units", {"m.tif": dem_tif([[1, 2, 3, 4]] * 4), "s.toml":
+        "depth_scale = 0.05\n" + dem_scene("m.tif", "texel_size = 30.0\nheight_range = 9")},
+        _scene, SceneError, [S, "depth_scale = 0.05", "not both"], RENDER),
+    Bad("dem_height_range_alone", {"m.tif": dem_tif(7), "s.toml": dem_scene(
+        "m.tif", "height_range = 90.0")}, _scene, SceneError,
+        [S, "heightfield.height_range = 90.0", "needs heightfield.texel_size"], RENDER),
+    Bad("dem_too_deep", {"m.tif": dem_tif([[1, 2, 3, 400]] * 4), "s.toml": dem_scene(
+        "m.tif", "texel_size = 1.0")}, _scene, SceneError,
+        [S, "399 / (1 * 4) = 99.75", "expected (0, 1]"], RENDER),
+    Bad("dem_flat", {"m.tif": dem_tif(7), "s.toml": dem_scene("m.tif")}, _scene, SceneError,
+        [S, "every valid texel holds 7", "heightfield.height_range"], RENDER),
+    Bad("nodata_on_a_generator", {"s.toml": GOOD_SCENE.replace(
+        "resolution = 16", "resolution = 16\nnodata = -1")}, _scene, SceneError,
+        [S, "heightfield.nodata = -1.0", "only applies to a file"], RENDER),
     Bad("exr_inf", {"m.exr": with_inf, "s.toml": scene_with_file("m.exr")}, _map("m.exr"),
         HeightfieldError, ["{tmp}/m.exr", "1 infinite"], RENDER),
     Bad("npy_out_of_range", {"m.npy": lambda p: np.save(p, np.array([[0.0, 2.0]], np.float32)),
@@ -251,7 +304,7 @@ BAD: list[Bad] = [
     Bad("map_is_a_directory", {"m.png": lambda p: p.mkdir(), "s.toml": scene_with_file("m.png")},
         _map("m.png"), HeightfieldError, ["{tmp}/m.png", "is a directory"], RENDER),
     Bad("scene_map_names_scene_and_file", {"m.npy": with_nan,
-                                           "s.toml": scene_with_file("m.npy")},
+                                           "s.toml": refusing_nodata("m.npy")},
         _scene_depth, ValueError, [S, "{tmp}/m.npy", "NaN"], RENDER),
     Bad("albedo_corrupt", {"a.png": lambda p: p.write_bytes(b"garbage"),
                            "s.toml": GOOD_SCENE + '[albedo]\nfile = "a.png"\n'

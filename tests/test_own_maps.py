@@ -143,3 +143,120 @@ def test_render_volume_refuses_a_method_without_side_entry(tmp_path, capsys, arg
     assert code == 2 and err.startswith("pom-study: error: ") and err.count("\n") == 1, err
     assert all(f in err for f in fragments), err
     assert not (tmp_path / "o").exists()
+
+
+# -- an elevation model: a 16-bit TIFF with nodata texels, heights in metres -----------------
+
+VOID = -32768  # SRTM's void value
+
+
+def _dem(path: Path) -> np.ndarray:
+    """A 32 x 32 int16 TIFF of heights in metres (100 + 2 per column + 1 per row, file rows
+    top first) with voids: one texel and a 2 x 2 block. Returns the stored array."""
+    import tifffile
+
+    i, j = np.mgrid[0:32, 0:32]
+    heights = (100 + 2 * j + i).astype(np.int16)
+    heights[5, 20] = VOID
+    heights[10:12, 3:5] = VOID
+    tifffile.imwrite(path, heights)
+    return heights
+
+
+def test_a_16_bit_tiff_with_voids_in_metres_runs_from_a_scene_file(tmp_path, capsys) -> None:
+    # depth_scale is the volume's depth in UV units of the long side: the heights span
+    # 100 .. 100 + 2*31 + 31 = 193 m over 32 texels of 30 m, so 93 / (30 * 32).
+    from study.cli import main as cli_main
+    from study.core.buffers import load
+    from study.core.scene import load_scene
+
+    stored = _dem(tmp_path / "dem.tif")
+    (tmp_path / "dem.toml").write_text(textwrap.dedent(f"""\
+        [heightfield]
+        file = "dem.tif"
+        nodata = {VOID}
+        texel_size = 30.0
+        [[views]]
+        name = "v"
+        elevation = 40
+        azimuth = 30
+        width = 48
+        height = 48
+        [[lights]]
+        name = "sun"
+        elevation = 35
+        azimuth = 200
+        """))
+    scene = load_scene(tmp_path / "dem.toml")
+    assert scene.depth_scale == pytest.approx(93 / (30 * 32))
+    args = [str(tmp_path / "dem.toml"), "--cache-dir", str(tmp_path / "cache")]
+    assert cli_main(["render", *args, "--method", "quadtree", "--out", str(tmp_path / "r")]) == 0
+    assert cli_main(["truth", *args, "--mesh-refine", "1", "--out", str(tmp_path / "t")]) == 0
+    capsys.readouterr()
+    depth = np.flipud(np.load(tmp_path / "r" / "depth.npy"))  # file rows again
+    valid = stored != VOID
+    # a DEM holds heights: the highest valid texel is depth 0, the lowest depth 1
+    np.testing.assert_allclose(depth[valid], (193.0 - stored[valid]) / 93.0, atol=1e-6)
+    for r, c in np.argwhere(~valid):  # each void takes a valid neighbour's depth
+        near = [depth[a, b] for a in range(r - 1, r + 2) for b in range(c - 1, c + 2)
+                if valid[a, b] and (a - r) ** 2 + (b - c) ** 2 <= 2]
+        assert np.isclose(near, depth[r, c], atol=1e-6).any(), (r, c, depth[r, c], near)
+    pom, meta = load(tmp_path / "r" / "quadtree.exr")
+    truth, _ = load(tmp_path / "t" / "truth.exr")
+    assert meta["depth_scale"] == pytest.approx(scene.depth_scale)
+    both = pom["coverage"] & truth["coverage"]
+    assert both.sum() > 500
+    err = np.linalg.norm((pom["uv"][both] - truth["uv"][both]) * 32, axis=-1)
+    assert np.percentile(err, 95) < 0.1, np.percentile(err, 95)  # texels
+
+
+# -- the examples of docs/own_maps.md ------------------------------------------------------
+
+EXAMPLES = REPO / "docs" / "examples"
+EXAMPLE_SHAPES = {"png_height": (40, 40), "exr_depth": (64, 64), "tiff_dem": (48, 48),
+                  "npy_depth": (40, 40)}
+
+
+def test_every_example_scene_is_documented_and_tested() -> None:
+    scenes = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+    assert scenes == sorted(EXAMPLE_SHAPES)
+    page = (REPO / "docs" / "own_maps.md").read_text()
+    assert all(f"examples/{name}.toml" in page for name in scenes)
+
+
+@pytest.mark.parametrize("name", list(EXAMPLE_SHAPES))
+def test_each_example_scene_renders(name: str, tmp_path, capsys) -> None:
+    from study.cli import main as cli_main
+    from study.core.buffers import load
+
+    code = cli_main(["render", str(EXAMPLES / f"{name}.toml"), "--out", str(tmp_path / "r"),
+                     "--cache-dir", str(tmp_path / "cache")])
+    assert code == 0, capsys.readouterr().err
+    depth = np.load(tmp_path / "r" / "depth.npy")
+    assert depth.shape == EXAMPLE_SHAPES[name] and np.isfinite(depth).all()
+    assert depth.min() >= 0 and depth.max() <= 1 and np.ptp(depth) > 0.5
+    bufs, _ = load(tmp_path / "r" / "pom.exr")
+    assert bufs["coverage"].mean() > 0.2  # the patch fills a good part of the 64 px view
+
+
+def test_an_elevation_model_read_as_depths_and_its_nodata_rules(tmp_path) -> None:
+    # load_map: heights min..max -> depth 1..0; make_heightfield's invert reads the same
+    # values as depths; the library refuses nodata unless asked to fill, naming the count
+    import tifffile
+
+    from study.core.heightfield import HeightfieldError, load_map, make_heightfield
+
+    values = np.array([[np.nan, 20.0, 25.0], [np.nan, 30.0, 40.0]], np.float32)
+    tifffile.imwrite(tmp_path / "m.tif", values)
+    depth = load_map(tmp_path / "m.tif", nodata_fill="nearest", elevation=True)
+    # file row 0 is the top row: flipped, row 0 (v = 0) holds (nan -> 30, 30, 40); each
+    # NaN takes its one valid neighbour at distance 1; 40 m is depth 0, 20 m depth 1
+    np.testing.assert_allclose(depth, [[0.5, 0.5, 0.0], [1.0, 1.0, 0.75]])
+    inverted = make_heightfield(file=tmp_path / "m.tif", resolution=None, invert=True,
+                                nodata_fill="nearest", elevation=True)
+    np.testing.assert_allclose(inverted, 1.0 - depth)
+    with pytest.raises(HeightfieldError, match=r"2 of 6 texels are nodata \(2 NaN"):
+        load_map(tmp_path / "m.tif", elevation=True)
+    np.save(tmp_path / "m.npy", np.array([[0.5, -1.0]], np.float32))
+    np.testing.assert_allclose(load_map(tmp_path / "m.npy", nodata=-1, nodata_fill="nearest"),
+                               [[0.5, 0.5]])

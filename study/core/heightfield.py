@@ -23,12 +23,15 @@ Sources (exactly one per heightfield, see :func:`make_heightfield`):
     ================  ======================================================
 
 ``file``
-    An image or array file (:func:`load_image`), relative to the scene's folder:
+    An image or array file (:func:`load_image`; with nodata texels or as an elevation
+    model, :func:`load_map`), which a scene gives relative to its own folder:
 
-    - PNG (and other formats Pillow reads: TIFF, JPEG...), 8 bit (value / 255) or 16 bit
+    - PNG (and other formats Pillow reads: JPEG...), 8 bit (value / 255) or 16 bit
       (value / 65535); RGB(A) is reduced to its Rec. 709 luminance of the stored values
       (exactly the channel when R = G = B), alpha is ignored. 16-bit RGB(A) PNGs, which
       Pillow would cut to 8 bits, are read through Mitsuba's libpng ``Bitmap``.
+    - TIFF through ``tifffile``: its first image, 8/16/32-bit integer or float; 8/16-bit
+      unsigned scaled as a PNG's, floats as they are (other integers: an elevation model).
     - EXR: channel ``Y``; else R, G, B (luminance, as above); else ``R``; else the only
       channel. Values are used as they are.
     - NPY: the depth array itself, ``D[i, j]`` exactly (as written by ``--out DIR``'s
@@ -51,7 +54,13 @@ Sources (exactly one per heightfield, see :func:`make_heightfield`):
     ``invert = true`` for grooves.)
 
 For every source ``invert=True`` returns ``1 - D`` of what it would return otherwise
-(for a file: the file holds height; for a texture: brightness is depth).
+(for a file: the file holds height; for an elevation model: it holds depth; for a texture:
+brightness is depth).
+
+Nodata (:func:`fill_nodata`): a file's NaN texels, and those equal to a ``nodata`` value,
+are filled from the nearest valid texel or refused with their count (``nodata_fill``). An
+elevation model (``elevation=True``; a scene's ``texel_size``) holds heights in data units:
+its valid min..max becomes depth 1..0 (docs/own_maps.md).
 
 :func:`make_albedo` builds the matching ``(H, W, 3) float32`` linear-RGB albedo.
 
@@ -980,7 +989,7 @@ def _nodata_words(values: np.ndarray, mask: np.ndarray, nodata: float | None) ->
     """``'3 of 16 texels are nodata (2 NaN, 1 equal to nodata = -9999; first at index
     (1, 2))'``."""
     nan = int(np.isnan(values).sum())
-    parts = [f"{nan} NaN"]
+    parts = [f"{nan} NaN"] if nan or nodata is None else []
     if nodata is not None:
         parts.append(f"{int(mask.sum()) - nan} equal to nodata = {nodata:g}")
     first = tuple(int(x) for x in np.argwhere(mask)[0])
