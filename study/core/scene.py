@@ -186,7 +186,7 @@ HEIGHTFIELD_KEYS = {
     "texel_size": Field("float", lo=0.0, lo_open=True, hi=1e9),
     "height_range": Field("float", lo=0.0, lo_open=True, hi=1e9),
 }
-FILE_ONLY_KEYS = ("nodata", "texel_size", "height_range")
+FILE_ONLY_KEYS = ("nodata", "nodata_fill", "texel_size", "height_range")
 DEFAULT_RESOLUTION = 256  # a generator's or a texture's, when the scene gives none
 ALBEDO_KEYS = {
     "constant": Field("rgb"),
@@ -366,7 +366,7 @@ def _parse_heightfield(data: dict[str, Any], path: Path, invert: bool,
             f"{', '.join(PHOTO_TEXTURES)}"
         )
     for key in FILE_ONLY_KEYS:
-        if hf[key] is not None and source != "file":
+        if key in hf_raw and source != "file":
             raise SceneError(f"{where}: heightfield.{key} = {fmt_value(hf[key])}: only applies "
                              f"to a file, not a {source}")
     if hf["height_range"] is not None and hf["texel_size"] is None:
