@@ -277,6 +277,9 @@ BAD: list[Bad] = [
         [S, "399 / (1 * 4) = 99.75", "expected (0, 1]"], RENDER),
     Bad("dem_flat", {"m.tif": dem_tif(7), "s.toml": dem_scene("m.tif")}, _scene, SceneError,
         [S, "every valid texel holds 7", "heightfield.height_range"], RENDER),
+    Bad("nodata_fill_unknown", {"m.tif": dem_tif(7), "s.toml": dem_scene(
+        "m.tif", 'texel_size = 30.0\nnodata_fill = "zero"')}, _scene, SceneError,
+        [S, 'heightfield.nodata_fill = "zero"', "'nearest', 'refuse'"], RENDER),
     Bad("nodata_on_a_generator", {"s.toml": GOOD_SCENE.replace(
         "resolution = 16", "resolution = 16\nnodata = -1")}, _scene, SceneError,
         [S, "heightfield.nodata = -1.0", "only applies to a file"], RENDER),

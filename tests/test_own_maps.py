@@ -129,16 +129,18 @@ def test_render_volume_writes_the_methods_name_and_the_entry(tmp_path, capsys) -
     assert mismatch["volume"] < mismatch["quad"], mismatch
 
 
-@pytest.mark.parametrize(("argv", "fragments"), [
-    (["--method", "bump", "--volume"], ["--volume", "bump", "side entry", "quadtree"]),
+@pytest.mark.parametrize(("scene", "argv", "fragments"), [
+    ("{tmp}/s.toml", ["--method", "bump", "--volume"],
+     ["--volume", "bump", "side entry", "quadtree"]),
+    ("sphere", ["--volume"], ["--volume", "sphere", "the volume mode is the patch's"]),
 ])
-def test_render_volume_refuses_a_method_without_side_entry(tmp_path, capsys, argv,
-                                                           fragments) -> None:
+def test_render_volume_is_refused_where_it_cannot_apply(tmp_path, capsys, scene, argv,
+                                                        fragments) -> None:
     from study.cli import main as cli_main
 
     (tmp_path / "s.toml").write_text(DEEP)
-    code = cli_main(["render", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
-                     "--cache-dir", str(tmp_path / "cache"), *argv])
+    code = cli_main(["render", scene.replace("{tmp}", str(tmp_path)), "--out",
+                     str(tmp_path / "o"), "--cache-dir", str(tmp_path / "cache"), *argv])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("pom-study: error: ") and err.count("\n") == 1, err
     assert all(f in err for f in fragments), err
