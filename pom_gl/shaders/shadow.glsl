@@ -14,17 +14,35 @@
 //     x = clamp(alpha_max / rho, -1, 1),  V = (acos(x) - x * sqrt(1 - x^2)) / pi.
 // So rho -> 0 gives the hard result (without the soft/hard bias difference).
 //
-// Samples: n = shadow_steps, at climbed depth t_k = depth * (k + 0.5) / n, k = 0..n-1
-// (none at the start point, none at the top where nothing can occlude); the ray point
-// there is uv + lightTS.xy / lightTS.z * depthScale * t_k at depth depth - t_k.
+// Samples: n per point, at climbed depth t_k = depth * (k + 0.5) / n, k = 0..n-1 (none at
+// the start point, none at the top where nothing can occlude); the ray point there is
+// uv + lightTS.xy / lightTS.z * depthScale * t_k at depth depth - t_k. By default n follows
+// the light ray's length in texels, like tune's texels form for the view: the ray climbs
+// from the point to the reference plane across
+//     texels = |lightTS.xy / lightTS.z * depthScale * depth * (W, H)|
+// texels (per axis, so a non-square map counts each axis in its own texels), and
+//     n = clamp(ceil(shadow_per_texel * texels), shadow_min_steps, shadow_max_steps),
+// two samples per texel crossed by default, so no blocker a texel wide is stepped over. A
+// hard shadow's edge is off by about half a sample spacing plus the bias's band, both
+// falling as 1 / shadow_per_texel; one sample per texel left grade_stairs/top as wrong as
+// the old fixed 16 (6.2% of pixels: the bias band of the short rays of shallow points),
+// two halve it (tools/shadow_defaults.py; docs/methods.md gives the table).
+// shadow_steps > 0 fixes n instead (the study's sweeps: shadow_steps = steps).
 // Fetches: n, fewer on an early exit (hard: first blocker; soft: fully occluded; both:
 // the light ray above the map's minimum depth).
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
 //
 // Parameters:
-//   shadow_steps  16    samples along the light ray (hard and soft), in [1, POM_MAX_STEPS]
-//   shadow_bias   0.5   how far a blocker must rise above the ray to count, in units of
-//                       1/n of the depth range (bias = shadow_bias / n depth units), in [0, 1]
+//   shadow_steps      0    fixed sample count along the light ray (hard and soft); 0 = per
+//                          texel crossed (above), in [0, POM_MAX_STEPS]
+//   shadow_per_texel  2.0  samples per texel the light ray crosses (shadow_steps 0), in
+//                          [0.01, 64]
+//   shadow_min_steps  16   fewest samples per point (shadow_steps 0), in [1, POM_MAX_STEPS]
+//   shadow_max_steps  256  most samples per point, the cap (shadow_steps 0), in
+//                          [1, POM_MAX_STEPS]
+//   shadow_bias       0.5  how far a blocker must rise above the ray to count, in units of
+//                          1/n of the depth range (bias = shadow_bias / n depth units), in
+//                          [0, 1]
 //
 // Why the bias shrinks with n: it absorbs the visible point's own error (a view march of
 // about n steps leaves it up to ~1/n below the surface: acne without a bias), and any
@@ -37,12 +55,25 @@
 #ifndef POM_SHADOW_GLSL
 #define POM_SHADOW_GLSL
 
-uniform int shadow_steps = 16;
+uniform int shadow_steps = 0;
+uniform float shadow_per_texel = 2.0;
+uniform int shadow_min_steps = 16;
+uniform int shadow_max_steps = 256;
 uniform float shadow_bias = 0.5;
+
+// The sample count of the light ray from a point at `depth` (the Samples rule above).
+int shadowSampleCount(float depth, vec3 lightTS, float depthScale) {
+    if (shadow_steps > 0) return clampSteps(lodSteps(shadow_steps));
+    vec2 texels = lightTS.xy / max(lightTS.z, 1e-6) * depthScale * depth / heightTexelSize();
+    float n = ceil(shadow_per_texel * length(texels));
+    int lo = clampSteps(shadow_min_steps);
+    int hi = max(lo, clampSteps(shadow_max_steps));
+    return clampSteps(lodSteps(int(clamp(n, float(lo), float(hi)))));
+}
 
 float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     if (depth <= 0.0) return 1.0;
-    int n = clampSteps(lodSteps(shadow_steps));
+    int n = shadowSampleCount(depth, lightTS, depthScale);
     vec2 delta = lightTS.xy / lightTS.z * depthScale;
     float rho = lightAngularRadius();
     bool soft = shadowMode() == 2 && rho > 0.0;

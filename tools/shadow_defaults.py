@@ -1,0 +1,90 @@
+"""Hard-shadow disagreement of the marched-shadow methods at their defaults (issue 26).
+
+    python tools/shadow_defaults.py [--methods pom relief contact secant steep]
+        [--sets grade quick maps512] [--size 96] [--param NAME=VALUE ...] [--cache-dir DIR]
+
+For every hard-light setting of the grade suites (``grade``), of the quick preset's patch
+scenes (``quick``) and of gravel and fbm with their maps at 512 x 512 (``maps512``), renders
+each method at its defaults (plus ``--param``) and prints shadow_disagree (percent of the
+compared pixels), the measured floor (the truth against the exact shadow ray,
+shadow_floor_disagree), their difference, and the light fetches per pixel (mean, max).
+The last line gives the worst difference over all rows: the defaults converge where it
+is at most 0.5%. ``--size`` sets the images' longer side (the grade suites keep 96).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from study.cli import guarded  # noqa: E402
+from study.core import drive  # noqa: E402
+from study.core.cache import Cache  # noqa: E402
+from study.core.scene import SCENES_DIR, load_preset, load_scene  # noqa: E402
+
+
+def scenes_of(which: str, size: int) -> list:
+    """(scene, truth options) of one set."""
+    def resize(s):
+        return replace(s, views=tuple(replace(v, width=size, height=size) for v in s.views))
+
+    if which == "grade":
+        return [(load_scene(SCENES_DIR / "suites" / f"{n}.toml"), (4, 4, 2))
+                for n in ("grade_bricks", "grade_sine", "grade_stairs")]
+    if which == "quick":
+        p = load_preset("quick")
+        return [(resize(s), (p.truth_spp, p.shadow_rays, p.mesh_refine))
+                for s in p.load_scenes() if not s.surface.curved]
+    if which == "maps512":
+        out = []
+        for n in ("gravel", "fbm"):
+            s = load_scene(n)
+            s = replace(s, heightfield=replace(s.heightfield, resolution=512))
+            out.append((resize(s), (8, 32, 1)))
+        return out
+    raise SystemExit(f"--sets: {which!r}: expected grade, quick or maps512")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--methods", nargs="+", default=["pom", "relief", "contact", "secant",
+                                                     "steep"])
+    ap.add_argument("--sets", nargs="+", default=["grade", "quick", "maps512"])
+    ap.add_argument("--size", type=int, default=96)
+    ap.add_argument("--param", nargs="*", default=[])
+    ap.add_argument("--cache-dir", default=None)
+    args = ap.parse_args()
+    cache = Cache(Path(args.cache_dir) if args.cache_dir else None)
+    extra = drive.parse_params(args.param)
+    print(f"{'setting':<34} {'method':<8} {'disagree':>8} {'floor':>7} {'excess':>7} "
+          f"{'light f/px':>10} {'max':>5}")
+    worst = (-1.0, "")
+    for which in args.sets:
+        for scene, (spp, rays, refine) in scenes_of(which, args.size):
+            for setting in drive.settings_of(scene, spp, rays, refine):
+                if setting.light is None or setting.light.angular_radius != 0:
+                    continue
+                truth = drive.truth_of(setting, cache)
+                fl = (drive.reference_floor(setting, cache, truth) or {}).get(
+                    "shadow_floor_disagree") or 0.0
+                for method in args.methods:
+                    bufs, _ = drive.render_pom(setting, method, dict(extra), cache)
+                    m = drive.score(setting, truth, bufs, cache, image=False)
+                    cov = bufs["coverage"]
+                    light = bufs["fetches_light"][cov]
+                    d = m["shadow_disagree"]
+                    label = f"{which}:{setting.label()}"
+                    worst = max(worst, (d - fl, f"{label} {method}"))
+                    print(f"{label:<34} {method:<8} {100 * d:>7.2f}% {100 * fl:>6.2f}% "
+                          f"{100 * (d - fl):>6.2f}% {light.mean():>10.1f} {light.max():>5.0f}",
+                          flush=True)
+    print(f"worst excess over the floor: {100 * worst[0]:.2f}% ({worst[1]})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(guarded(main))
