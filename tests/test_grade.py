@@ -371,3 +371,21 @@ def test_the_no_march_sentence_counts_the_fetches():
     assert defects_mod._t_no_march(e).startswith("No height fetch per pixel")
     views[0].fetches_view_max = 1.0
     assert defects_mod._t_no_march(e).startswith("At most 1 height fetch per pixel")
+
+
+def test_a_view_with_a_third_of_its_shadows_missed_cannot_score_full(graded):
+    # The 16 fixed light samples the built-ins had by default step over the stairs' shadows:
+    # 256 of the 768 truth-shadowed pixels at top, 208 of 604 at 45 degrees (0.33 and 0.34
+    # wrong per shadowed pixel, above the per-view full-marks line of 0.30). Pooled with the
+    # other views (0.149) it once scored 15/15; per view it cannot, and the page names the
+    # view that lost the most.
+    g = graded("shadow_fixed16")
+    c = g.criterion("shadow")
+    errs = c.measured["wrong_per_shadowed_px"]
+    assert errs["grade_stairs/top/low_sun"] > grade_mod.SHADOW_FULL, errs
+    assert c.points < c.max_points, c.points
+    assert "Most points lost at grade_stairs/" in symptoms(g, "shadow"), c.symptoms
+    # the correct built-ins keep full marks, by a margin (docs/assignment.md)
+    relief = graded("relief").criterion("shadow")
+    assert relief.points == relief.max_points, relief.measured
+    assert max(relief.measured["wrong_per_shadowed_px"].values()) < grade_mod.SHADOW_FULL - 0.05

@@ -218,8 +218,10 @@ def _headline(c: CriterionResult) -> str:
         return (f"in-patch 1-IoU {_fmt(m['error_in_patch'])} (full <= {SIL_FULL}, zero at "
                 f"{_fmt(m['zero_at'])})")
     if c.name == "shadow":
-        return (f"wrong per shadowed px {_fmt(m['wrong_per_shadowed_px'])} "
-                f"(full <= {SHADOW_FULL}, zero >= {SHADOW_ZERO})")
+        per_view = m["wrong_per_shadowed_px"] or {}
+        return ("wrong per shadowed px " + "/".join(_fmt(v) for v in per_view.values())
+                + f" per view (full <= {SHADOW_FULL}, zero >= {SHADOW_ZERO}; points: the "
+                "views' mean)")
     return f"{_fmt(m['fetches_per_px'])} fetches/px (full <= {FETCH_BUDGET:g}, zero >= {FETCH_ZERO:g})"
 
 

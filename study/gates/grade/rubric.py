@@ -19,7 +19,12 @@ DEEP_DEPTH = 0.75           # a visible point this deep is a "deep feature"
 DEEP_TOL = 0.05             # depth units: a deep pixel is reached within this
 DEEP_FULL = 0.95            # fraction of deep pixels reached for full points
 SIL_FULL = 0.01             # in-patch silhouette error for full points
-SHADOW_FULL = 0.15          # wrong shadow pixels per truth-shadowed pixel, full points
+# wrong shadow pixels per truth-shadowed pixel, per view, full points: the worst view of the
+# correct built-ins at their defaults is 0.232 (grade_stairs/moderate, every marched-shadow
+# built-in), and 0.30 leaves a margin of 0.068 above it, one column of that view's pixels
+# (0.065: the stairs' edges flip a column at a time). A march that steps over a third of a
+# view's shadows (0.333, the fixed 16 samples of before) is above it.
+SHADOW_FULL = 0.30
 SHADOW_ZERO = 1.0           # ... zero points (what a shadow that never darkens scores)
 FETCH_BUDGET = 64.0         # fetches per pixel (view + light), full points
 FETCH_ZERO = 256.0          # ... zero points
@@ -89,9 +94,11 @@ RUBRIC: tuple[Criterion, ...] = (
         "A low hard light casts shadows into grooves and down the stairs. Over the pixels "
         "whose visible point you find within a texel and that face the light in both your "
         "normal and the truth's: missed shadows plus false shadows, per pixel the truth shows "
-        "in cast shadow. A method without self-shadowing (shadow() returns 1) scores zero.",
-        f"full at <= {SHADOW_FULL} wrong pixels per truth-shadowed pixel, zero at "
-        f">= {SHADOW_ZERO}, linear between",
+        "in cast shadow, per view; the points are the views' mean, so one view whose shadows "
+        "are a third wrong loses points whatever the others do. A method without "
+        "self-shadowing (shadow() returns 1) scores zero.",
+        f"per view: full at <= {SHADOW_FULL} wrong pixels per truth-shadowed pixel, zero at "
+        f">= {SHADOW_ZERO}, linear between; the mean of the views",
     ),
     Criterion(
         "cost", "Cost within the fetch budget", 10, ("top", "moderate", "grazing"),

@@ -205,27 +205,47 @@ def score_silhouette(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) 
     return linear_score(err, SIL_FULL, zero) if zero > SIL_FULL else float(err <= SIL_FULL)
 
 
+def shadow_view_errors(vs: list[ViewMeasure]) -> dict[str, float]:
+    """Each view's shadow error, by label: (missed + false) pixels per pixel the truth shows
+    in cast shadow there; views where the truth shows none are left out."""
+    return {v.label: (v.shadow_missed_px + v.shadow_false_px) / v.shadowed_px
+            for v in vs if v.shadowed_px}
+
+
 def score_shadow(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
-    shadowed = sum(v.shadowed_px for v in vs)
-    missed = sum(v.shadow_missed_px for v in vs)
-    false_px = sum(v.shadow_false_px for v in vs)
-    err = (missed + false_px) / shadowed if shadowed else None
+    """The mean of the views' scores, each linear in its own error (:func:`shadow_view_errors`)
+    from SHADOW_FULL to SHADOW_ZERO: a view whose shadows are a third wrong cannot be hidden
+    by views that are right (pooled, a third of stairs/top's shadows missed once scored
+    full). The symptom names the view that lost the most points."""
+    errs = shadow_view_errors(vs)
+    scores = {k: linear_score(e, SHADOW_FULL, SHADOW_ZERO) for k, e in errs.items()}
     res.measured = {
         "truth_shadowed_px": {v.label: v.shadowed_px for v in vs},
         "missed_px": {v.label: v.shadow_missed_px for v in vs},
         "false_px": {v.label: v.shadow_false_px for v in vs},
         "dark_only_under_mirrored_light_px": {v.label: v.shadow_mirror_only_px for v in vs},
         "light_fetches_per_px": {v.label: _r(v.fetches_light_mean, 2) for v in vs},
-        "wrong_per_shadowed_px": _r(err, 4),
+        "wrong_per_shadowed_px": {k: _r(e, 4) for k, e in errs.items()} or None,
+        "view_scores": {k: _r(x) for k, x in scores.items()} or None,
         "full_at": SHADOW_FULL,
         "zero_at": SHADOW_ZERO,
         **{k: {v.label: _r(v.metrics.get(k), 4) for v in vs}
            for k in ("shadow_disagree", "shadow_occl_disagree", "shadow_term_disagree")},
     }
-    if not shadowed:
+    if not scores:
         return _unmeasured(res, "no pixel the truth shows in cast shadow is one your method "
                                 "covers, finds within a texel and faces the light at")
-    return linear_score(err, SHADOW_FULL, SHADOW_ZERO)
+    mean = float(np.mean(list(scores.values())))
+    worst = min(scores, key=scores.get)
+    if scores[worst] < 1.0:
+        v = next(v for v in vs if v.label == worst)
+        lost = c.points * (1.0 - scores[worst]) / len(scores)
+        res.symptoms.append(
+            f"Most points lost at {worst}: {v.shadow_missed_px} of the {v.shadowed_px} pixels "
+            f"the truth shows in cast shadow are lit and {v.shadow_false_px} are dark where the "
+            f"truth is lit ({errs[worst]:.3f} wrong per shadowed pixel, full at "
+            f"<= {SHADOW_FULL}): {lost:.1f} of the {c.points:g} points.")
+    return mean
 
 
 def score_cost(c: Criterion, vs: list[ViewMeasure], res: CriterionResult) -> float:
