@@ -82,3 +82,19 @@ def test_a_correct_builtin_gets_no_defect_message(cache, name):
     assert g.status == "graded" and g.defects == [], g.defects
     text = feedback(g)
     assert not [d.name for d in grade_mod.DEFECTS if d.words.lower() in text]
+
+
+@pytest.mark.parametrize("name, says, not_says", [
+    # issue 26: a loop capped at 15 trips; the cap's words, not the layers'
+    ("trip_cap_15", "a loop trip cap", "do not span"),
+    ("trip_cap", "a loop trip cap", "do not span"),
+    ("half_depth", "do not span", "trip cap"),
+    # issue 26: min 5 of 5..15, at most 7 at 15 degrees, 2 fetches before the loop and 3 in
+    # a secant refinement: the measured layers, not the most fetches, show the pin
+    ("pinned_secant", "pinned at its minimum", "too coarse"),
+    # issue 26: the occlusion test succeeds; what it multiplies cannot darken
+    ("shadow_attenuation", "cannot darken", "can never succeed"),
+])
+def test_the_words_match_the_mechanism(cache, name, says, not_says):
+    text = " ".join(feedback(grade_mod.grade(CORPUS / f"{name}.glsl", cache)).split())
+    assert says in text and not_says not in text, text

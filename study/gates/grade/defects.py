@@ -4,6 +4,7 @@ on a lost line that no class explains."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -29,6 +30,9 @@ from study.gates.grade.score import CriterionResult, pct
 STALE_TOL = 0.005           # depth units: a returned point this far off the surface (median)
 LAYER_ERROR = 0.25          # an error "of the size of a layer": p95 >= this x a layer's span
 COARSE_LAYER = 2.0          # texels: a layer of the view march spanning more is coarse
+GROWTH_MIN = 0.5            # an adaptive count growing by less than this part of its range
+                            # toward 15 degrees is pinned (_grows_too_little)
+TRIP_CAP_MARGIN = 0.05      # depth units: a view reaches this much deeper than a short one
 
 
 @dataclass
@@ -166,9 +170,13 @@ def _t_march_short(e: Evidence) -> str | None:
         return None
     by = ", ".join(f"{v.deepest_returned:.2f} at {v.label} (truth {v.deepest_truth:.2f})"
                    for v in short[:4])
+    # a trip cap: at a view with fewer layers the march goes deeper than it goes at any short
+    # view, judged by the deepest point the truth needs there (each reached view returns
+    # within 0.1 of its own) with a margin; layers that do not span 0..1 stop at one depth
+    # at every view, and a view whose truth is shallow "reaches" it no deeper than that
     reached = [v for v in vs if v not in short]
-    if reached and max(v.deepest_returned for v in short) < min(
-            v.deepest_returned for v in reached) - 0.1:
+    if reached and max(v.deepest_returned for v in short) + TRIP_CAP_MARGIN < max(
+            min(v.deepest_returned, v.deepest_truth) for v in reached):
         why = ("it reaches the bottom at some views and not at others, where the march has "
                "more layers: a loop trip cap (a fixed iteration limit) below the layer count")
     else:
@@ -214,10 +222,33 @@ def _t_no_refinement(e: Evidence) -> str | None:
             "search).")
 
 
+def _declared_range(e: Evidence) -> tuple[int, int] | None:
+    """(min_steps, max_steps) where the method declares both, min below max."""
+    lo, hi = e.params.get("min_steps"), e.params.get("max_steps")
+    if isinstance(lo, int) and isinstance(hi, int) and not isinstance(lo, bool) and hi > lo:
+        return lo, hi
+    return None
+
+
+def _grows_too_little(e: Evidence, n_top: float, n_graz: float, elevation: float) -> bool:
+    """The layer count does not grow toward grazing views. With a declared range: under
+    GROWTH_MIN of the growth Tatarchuk's mix(max_steps, min_steps, viewTS.z) gives from
+    the top's count to the grazing view's (an adaptive count pinned near its minimum still
+    grows by a layer or two, more than 1.25 x a count of 5); without one: at most 1.25 x."""
+    declared = _declared_range(e)
+    if declared is not None:
+        lo, hi = declared
+        expected = hi + (lo - hi) * math.sin(math.radians(elevation))
+        if expected > n_top + 1.0:
+            return (n_graz - n_top) / (expected - n_top) < GROWTH_MIN
+    return n_graz <= 1.25 * n_top
+
+
 def _fixed_count(e: Evidence) -> tuple[float, float, float] | None:
     """(steps looking straight down, most steps at 15 degrees, median layer span there in
-    texels) when the step count does not grow toward grazing views and the grazing error
-    is of the size of a layer; else None."""
+    texels) when the step count does not grow toward grazing views (:func:`_grows_too_little`;
+    the counts are the measured layers, :func:`march_steps`, without the fetches before the
+    loop and in a refinement) and the grazing error is of the size of a layer; else None."""
     tops = [march_steps(v) for v in e.relief("top") if v.fetches_view_max is not None]
     graz = [v for v in e.relief("grazing") if v.fetches_view_max is not None
             and v.layer_texels is not None and v.uv_p95 is not None]
@@ -226,16 +257,20 @@ def _fixed_count(e: Evidence) -> tuple[float, float, float] | None:
     n_top, n_graz = max(tops), max(march_steps(v) for v in graz)
     layer = float(np.median([v.layer_texels for v in graz]))
     big = max(v.uv_p95 / v.layer_texels for v in graz)
-    if n_graz < 2 or n_graz > 1.25 * n_top or layer <= COARSE_LAYER or big < LAYER_ERROR:
+    elevation = max(v.elevation for v in graz)
+    if n_graz < 2 or not _grows_too_little(e, n_top, n_graz, elevation) \
+            or layer <= COARSE_LAYER or big < LAYER_ERROR:
         return None
     return n_top, n_graz, layer
 
 
 def _pinned(e: Evidence) -> bool:
-    lo, hi = e.params.get("min_steps"), e.params.get("max_steps")
+    """A count that does not grow and sits at the declared min_steps (within a layer, or a
+    quarter of it: the measured count is good to about a layer)."""
+    declared = _declared_range(e)
     found = _fixed_count(e)
-    return (found is not None and isinstance(lo, int) and isinstance(hi, int) and hi > lo
-            and abs(found[0] - lo) <= 1)
+    return (found is not None and declared is not None
+            and abs(found[0] - declared[0]) <= max(1.0, 0.25 * declared[0]))
 
 
 def _t_pinned_steps(e: Evidence) -> str | None:
@@ -331,8 +366,11 @@ def _t_shadow_never_dark(e: Evidence) -> str | None:
         return None
     return (f"shadow() marches the light ray but never darkens: {_light_fetches(vs):.1f} "
             f"light fetches per pixel, and none of the {shadowed} pixels the truth shows in "
-            "cast shadow is dark. Its occlusion test can never succeed: compare the light "
-            "ray's depth with the surface's depth, both in [0, 1].")
+            "cast shadow is dark. Whatever its occlusion test finds, the visibility it returns "
+            "stays 1: either the test never succeeds (compare the light ray's depth with the "
+            "surface's, both in [0, 1]) or what it yields cannot darken (an attenuation that "
+            "is never positive, a factor of 1 - 0); return 0, or less than 1, where a "
+            "blocker is found.")
 
 
 def _t_light_sign(e: Evidence) -> str | None:

@@ -204,7 +204,7 @@ def _measure_cost(vm: ViewMeasure, setting: drive.Setting, bufs: dict[str, np.nd
         vm.layer_texels = float(ray_texels / march_steps(vm))
 
 
-LAYER_PROBE_DEPTHS = (0.25, 0.75)  # the constant maps march_layers renders the method on
+LAYER_PROBE_DEPTHS = (0.1, 0.9)  # the constant maps march_layers renders the method on
 
 
 def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | None:
@@ -212,12 +212,13 @@ def march_layers(setting: drive.Setting, method: str, cache: Cache) -> float | N
     most fetches (those count the fetches before the loop and in a refinement too: a
     32-layer march looked like 28 layers).
 
-    The method is rendered from the view on two constant maps, depth 0.25 and 0.75 (one
+    The method is rendered from the view on two constant maps, depth 0.1 and 0.9 (one
     corner texel each at 0 and 1, so that the map's range gives no early exit). A
     linear march of n layers stops at the first layer at or below the surface, about
-    0.25 n and 0.75 n layers in; what it fetches before its loop and in its refinement is
-    the same on both, so n = 2 x (median fetches at 0.75 - median at 0.25). None where the
-    view covers no pixel on both maps, or where the fetches do not grow with depth (an
+    0.1 n and 0.9 n layers in; what it fetches before its loop and in its refinement is
+    the same on both, so n = (median fetches at 0.9 - median at 0.1) / 0.8, good to about
+    a layer (each stop is a whole layer: 0.25 and 0.75 measured a 5-layer march as 4).
+    None where the view covers no pixel on both maps, or where the fetches do not grow with depth (an
     accelerated method, which jumps over a constant map)."""
     import pom_gl
 
