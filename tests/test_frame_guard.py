@@ -90,7 +90,7 @@ def test_the_reserved_names_are_read_from_the_frame():
 def test_every_shipped_method_passes_the_frame_checks():
     files = [REPO / "pom_gl/shaders/methods" / f"{m}.glsl" for m in pom_gl.list_methods()]
     files += sorted((REPO / "tests/defects").glob("*.glsl"))
-    files += [REPO / "docs/starter_method.glsl", REPO / "study/report/pom_height_normal.glsl"]
+    files += [REPO / "assignment/method.glsl", REPO / "study/report/pom_height_normal.glsl"]
     for f in files:
         composed(f)  # raises where a check refuses it
 

@@ -17,7 +17,7 @@ from study.gates.grade import defects as defects_mod
 
 FIXTURES = Path(__file__).parent / "fixtures" / "shaders"
 DEFECTS = Path(__file__).parent / "defects"
-STARTER = Path(__file__).parent.parent / "docs" / "starter_method.glsl"
+STARTER = Path(__file__).parent.parent / "assignment" / "method.glsl"
 BUILTINS = ("normal_map", "parallax", "steep", "pom", "relief")
 
 
@@ -389,3 +389,118 @@ def test_a_view_with_a_third_of_its_shadows_missed_cannot_score_full(graded):
     relief = graded("relief").criterion("shadow")
     assert relief.points == relief.max_points, relief.measured
     assert max(relief.measured["wrong_per_shadowed_px"].values()) < grade_mod.SHADOW_FULL - 0.05
+
+
+# Gradescope's results.json, as its autograder documentation gives it
+# (gradescope-autograders.readthedocs.io/en/latest/specs/, "Output format"): every key it
+# lists, with its type; "score" is required at the top unless every test has one, and this
+# grader always gives both. Unknown keys are refused, so a misspelt one cannot pass.
+_FORMATS = ["text", "html", "simple_format", "md", "ansi"]
+_VISIBILITY = ["hidden", "after_due_date", "after_published", "visible"]
+GRADESCOPE_TEST = {
+    "type": "object", "additionalProperties": False,
+    "required": ["name", "score", "max_score", "output"],
+    "properties": {
+        "score": {"type": "number"}, "max_score": {"type": "number"},
+        "status": {"enum": ["passed", "failed"]}, "name": {"type": "string"},
+        "name_format": {"enum": _FORMATS}, "number": {"type": "string"},
+        "output": {"type": "string"}, "output_format": {"enum": _FORMATS},
+        "tags": {"type": "array", "items": {"type": "string"}},
+        "visibility": {"enum": _VISIBILITY}, "extra_data": {"type": "object"},
+    },
+}
+GRADESCOPE_RESULTS = {
+    "type": "object", "additionalProperties": False, "required": ["score", "tests"],
+    "properties": {
+        "score": {"type": "number"}, "execution_time": {"type": "number"},
+        "output": {"type": "string"}, "output_format": {"enum": _FORMATS},
+        "test_output_format": {"enum": _FORMATS}, "test_name_format": {"enum": _FORMATS},
+        "visibility": {"enum": _VISIBILITY}, "stdout_visibility": {"enum": _VISIBILITY},
+        "extra_data": {"type": "object"},
+        "tests": {"type": "array", "items": GRADESCOPE_TEST},
+        "leaderboard": {"type": "array", "items": {"type": "object"}},
+    },
+}
+_TYPES = {"object": dict, "array": list, "string": str, "number": (int, float)}
+
+
+def schema_errors(value, schema: dict, where: str = "results") -> list[str]:
+    """Where ``value`` breaks ``schema`` (the subset of JSON Schema used above)."""
+    errors = []
+    if "enum" in schema and value not in schema["enum"]:
+        return [f"{where}: {value!r} not in {schema['enum']}"]
+    kind = schema.get("type")
+    if kind and (not isinstance(value, _TYPES[kind]) or isinstance(value, bool)):
+        return [f"{where}: {type(value).__name__}, expected {kind}"]
+    if kind == "object":
+        props = schema.get("properties", {})
+        errors += [f"{where}: no {k!r}" for k in schema.get("required", []) if k not in value]
+        if schema.get("additionalProperties") is False:
+            errors += [f"{where}: unknown key {k!r}" for k in value if k not in props]
+        for k, sub in props.items():
+            if k in value:
+                errors += schema_errors(value[k], sub, f"{where}.{k}")
+    if kind == "array" and "items" in schema:
+        for i, item in enumerate(value):
+            errors += schema_errors(item, schema["items"], f"{where}[{i}]")
+    return errors
+
+
+def test_the_schema_check_refuses_what_gradescope_would():
+    assert schema_errors({"score": 1.0, "tests": []}, GRADESCOPE_RESULTS) == []
+    assert schema_errors({"tests": []}, GRADESCOPE_RESULTS)                  # no score
+    assert schema_errors({"score": "1", "tests": []}, GRADESCOPE_RESULTS)    # a string
+    assert schema_errors({"score": 1, "tests": [{"name": "a", "score": 1, "max_score": 1}]},
+                         GRADESCOPE_RESULTS)                                 # no output
+    assert schema_errors({"score": 1, "tests": [], "visibilty": "hidden"},
+                         GRADESCOPE_RESULTS)                                 # misspelt
+
+
+def test_gradescope_results_validate_and_carry_the_feedback(graded, cache, tmp_path, capsys):
+    for g in (graded("relief"), graded("shadow_fixed16")):
+        r = grade_mod.gradescope_results(g)
+        assert schema_errors(r, GRADESCOPE_RESULTS) == [], schema_errors(r, GRADESCOPE_RESULTS)
+        assert r["score"] == g.total and len(r["tests"]) == len(grade_mod.RUBRIC)
+        assert sum(t["score"] for t in r["tests"]) == pytest.approx(g.total, abs=0.051)
+        assert sum(t["max_score"] for t in r["tests"]) == grade_mod.MAX_TOTAL
+    shadow = next(t for t in r["tests"] if t["name"] == "Self-shadowing")
+    assert shadow["status"] == "failed" and "Most points lost at grade_stairs/" in shadow["output"]
+    # the verb writes it; a refused file gets a valid results.json with its reason
+    bad = tmp_path / "bad.glsl"
+    bad.write_text("vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) { return vec3(uv, 0.0); }\n")
+    out = tmp_path / "results"
+    rc = cli_main(["grade", str(bad), "--format", "gradescope", "--out", str(out),
+                   "--cache-dir", str(cache.root)])
+    r = json.loads((out / "results.json").read_text())
+    assert rc == 1 and schema_errors(r, GRADESCOPE_RESULTS) == []
+    assert r["score"] == 0 and "shadow" in r["output"], r["output"]
+    assert "Gradescope results" in capsys.readouterr().out
+
+
+def test_the_autograder_script_grades_the_template(cache, tmp_path):
+    # assignment/run_autograder as Gradescope runs it, in a folder laid out like /autograder:
+    # the template as the submission; pom-study importable (the checkout), so no install
+    import os
+    import subprocess
+    import sys
+
+    root = tmp_path / "autograder"
+    (root / "submission").mkdir(parents=True)
+    (root / "submission" / "method.glsl").write_text(STARTER.read_text())
+    repo = STARTER.parent.parent
+    env = {**os.environ, "AUTOGRADER_ROOT": str(root), "PYTHON": sys.executable,
+           "POM_STUDY_CACHE": str(cache.root),
+           "PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}
+    subprocess.run([str(repo / "assignment" / "run_autograder")], env=env, check=True,
+                   timeout=600, cwd=root)
+    r = json.loads((root / "results" / "results.json").read_text())
+    assert schema_errors(r, GRADESCOPE_RESULTS) == []
+    assert r["score"] < 50, r["score"]
+    for name in ("no_parallax", "no_march", "shadow_none"):
+        assert name in r["output"], r["output"]
+    # no submission at all: still a results.json, zero points and why
+    (root / "submission" / "method.glsl").unlink()
+    subprocess.run([str(repo / "assignment" / "run_autograder")], env=env, check=True,
+                   timeout=60, cwd=root)
+    r = json.loads((root / "results" / "results.json").read_text())
+    assert r["score"] == 0 and "exactly one .glsl" in r["output"]

@@ -6,6 +6,7 @@ import argparse
 
 from study.cli.options import METHOD
 
+FORMATS = ("text", "json", "gradescope")
 HELP = ("grade a parallax method (a .glsl file or a built-in name) against the "
         "truth on a fixed suite: points per criterion, total, HTML feedback")
 
@@ -19,8 +20,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse a file that includes a built-in method (methods/*.glsl), with "
                         "zero points: for a course, where the submission must be the "
                         "student's own; the library files (march.glsl, ...) stay allowed")
-    p.add_argument("--json", action="store_true",
-                   help="print the grade as JSON on stdout instead of the table")
+    p.add_argument("--format", choices=FORMATS, default="text",
+                   help="text: the table; json: the grade as JSON on stdout; gradescope: "
+                        "also write results.json beside the page, in the format Gradescope's "
+                        "autograder reads (total score, one test per criterion with its "
+                        "feedback; docs/assignment.md, Gradescope)")
+    p.add_argument("--json", dest="format", action="store_const", const="json",
+                   default=argparse.SUPPRESS, help="the same as --format json")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -28,4 +34,4 @@ def run(args: argparse.Namespace) -> int:
 
     return grade.main(grade.GradeRequest(
         file=args.file, out=args.out, no_builtin_methods=args.no_builtin_methods,
-        json=args.json, cache_dir=args.cache_dir, no_cache=args.no_cache))
+        format=args.format, cache_dir=args.cache_dir, no_cache=args.no_cache))

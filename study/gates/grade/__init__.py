@@ -62,6 +62,7 @@ from study.gates.grade.page import (
     default_out,
     error_line,
     format_text,
+    gradescope_results,
     includes_line,
     render_html,
 )
@@ -124,7 +125,7 @@ __all__ = ["ADVICE", "COARSE_LAYER", "CSS", "Criterion", "CriterionResult", "DEE
            "PROBE_TEMPLATE", "RELIEF_SCENES", "RUBRIC", "SCORERS", "SHADOW_FULL", "SHADOW_ZERO",
            "SIL_FULL", "STALE_TOL", "SUITE_DIR", "TRUTH_OPTIONS", "UV_FULL_P95", "ViewMeasure",
            "builtin_methods_refusal", "default_out", "diagnose", "error_line", "flat_pixel_score",
-           "format_text", "grade", "included_files", "includes_line", "linear_score", "log_score",
+           "format_text", "grade", "gradescope_results", "included_files", "includes_line", "linear_score", "log_score",
            "main", "march_layers", "measure_view", "render_html", "resolve_method", "score_cost",
            "score_criteria", "score_depth", "score_flat", "score_parallax", "score_rubric",
            "score_shadow", "score_silhouette", "shadow_masks", "suite_settings", "write_probe"]

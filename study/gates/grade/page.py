@@ -1,5 +1,6 @@
 """The output: the feedback page (HTML, with the image strips), the terminal text, the
-error line of a file that was not graded, and the page's default folder."""
+Gradescope results, the error line of a file that was not graded, and the page's default
+folder."""
 
 from __future__ import annotations
 
@@ -223,6 +224,35 @@ def _headline(c: CriterionResult) -> str:
                 + f" per view (full <= {SHADOW_FULL}, zero >= {SHADOW_ZERO}; points: the "
                 "views' mean)")
     return f"{_fmt(m['fetches_per_px'])} fetches/px (full <= {FETCH_BUDGET:g}, zero >= {FETCH_ZERO:g})"
+
+
+def gradescope_results(g: Grade) -> dict[str, Any]:
+    """The grade as the ``results.json`` a Gradescope autograder writes
+    (gradescope-autograders.readthedocs.io, "Autograder Specifications"): the total
+    ``score``, ``execution_time`` in seconds, an ``output`` for the whole submission (its
+    status, messages, included files and the defect classes found), and one ``tests`` entry
+    per rubric line, its ``name``, ``score``, ``max_score``, ``status`` (passed at full
+    points) and ``output``, the feedback text the terminal table gives under it."""
+    head = [f"{g.file}: {g.status}, {g.total:g} / {g.max_total:g} points"]
+    head += [line for m in g.messages for line in m.splitlines()]
+    if g.includes:
+        head.append(includes_line(g))
+    if g.defects:
+        head.append("Defect classes found (docs/assignment.md): " + ", ".join(g.defects))
+    tests = []
+    for number, c in enumerate(g.criteria, 1):
+        lines = [c.explanation, f"Thresholds: {c.thresholds}."]
+        if c.zeroed:
+            lines.append(f"Zero points: {c.zeroed}.")
+        elif c.measured:
+            lines.append(f"Measured: {_headline(c)}.")
+        lines += [s for s in c.symptoms if not s.startswith("Zero points:")]
+        tests.append({"name": c.title, "number": str(number), "score": float(c.points),
+                      "max_score": float(c.max_points),
+                      "status": "passed" if c.points >= c.max_points else "failed",
+                      "output": "\n".join(lines), "output_format": "text"})
+    return {"score": float(g.total), "execution_time": round(g.seconds, 1),
+            "output": "\n".join(head), "output_format": "text", "tests": tests}
 
 
 def error_line(g: Grade) -> str:

@@ -19,7 +19,14 @@ from study.core.cache import Cache, write_text_atomic
 from study.core.scene import SCENES_DIR, load_scene
 from study.gates.grade.defects import diagnose
 from study.gates.grade.measure import ViewMeasure, march_layers, measure_view
-from study.gates.grade.page import default_out, error_line, format_text, render_html, view_images
+from study.gates.grade.page import (
+    default_out,
+    error_line,
+    format_text,
+    gradescope_results,
+    render_html,
+    view_images,
+)
 from study.gates.grade.probe import write_probe
 from study.gates.grade.rubric import FLAT_SCENE, MAX_TOTAL, RELIEF_SCENES
 from study.gates.grade.score import CriterionResult, Grade, loop_where, score_rubric, zero_grade
@@ -246,13 +253,15 @@ def _finish(g: Grade, out_dir: Path | None, t0: float,
 class GradeRequest:
     """What ``pom-study grade`` grades (study/cli/grade.py fills every field): ``file`` a
     .glsl file or a built-in name, ``out`` the page's folder (None: :func:`default_out`),
-    ``no_builtin_methods`` refuse a file that includes one, ``json`` print JSON instead of
-    the table; ``cache_dir`` (None: the default) and ``no_cache``."""
+    ``no_builtin_methods`` refuse a file that includes one, ``format`` what is printed
+    (``text``: the table; ``json``: the grade as JSON; ``gradescope``: also write
+    ``results.json`` in Gradescope's format beside the page, :func:`gradescope_results`);
+    ``cache_dir`` (None: the default) and ``no_cache``."""
 
     file: str
     out: str | None
     no_builtin_methods: bool
-    json: bool
+    format: str
     cache_dir: str | None
     no_cache: bool
 
@@ -264,10 +273,17 @@ def main(request: GradeRequest) -> int:
 
     cache = Cache(request.cache_dir, enabled=not request.no_cache)
     out_dir = output_dir(request.out if request.out is not None else default_out(request.file), "--out")
-    check_outputs(out_dir, ["index.html", "grade.json"], "--out")
+    outputs = ["index.html", "grade.json"] + (["results.json"]
+                                              if request.format == "gradescope" else [])
+    check_outputs(out_dir, outputs, "--out")
     g = grade(request.file, cache, out_dir, builtin_methods=not request.no_builtin_methods)
-    if request.json:
+    if request.format == "json":
         print(json.dumps(g.to_json(), indent=1))
+    elif request.format == "gradescope":
+        results = out_dir / "results.json"
+        write_text_atomic(results, json.dumps(gradescope_results(g), indent=1) + "\n")
+        print(f"{g.file}: {g.status}, {g.total:g} / {g.max_total:g}; Gradescope results: "
+              f"{results}")
     else:
         print(format_text(g))
         print(f"feedback page: {g.page} ({g.seconds:.1f} s)")

@@ -5,7 +5,8 @@
 // Describe in one paragraph what your method does: how it walks the view ray through the
 // height volume, how it finds the intersection, what it costs, and how shadow() decides
 // whether a point sees the light. As given, this file is plain texturing with no shadows:
-// it compiles and grades low (docs/assignment.md).
+// it compiles and grades 20 of 100, and the grader names what is missing: no_parallax,
+// no_march, shadow_none (docs/assignment.md).
 //
 // Parameters:
 //   steps         16  layers of the view-ray march (clamped to [1, POM_MAX_STEPS])
