@@ -357,7 +357,8 @@ def test_shadow_early_exit_keeps_visibility(renderer, tmp_path, maps, shadows, r
     args = view_args(45, size=64)
     light = dict(light_dir=direction_from_angles(30, 200), irradiance=1.0, shadows=shadows,
                  light_angular_radius=radius)
-    params = {"steps": 32, "shadow_steps": 32}
+    # without the crest search between the samples, which the full march has not either
+    params = {"steps": 32, "shadow_steps": 32, "shadow_refine_steps": 0}
     full, _ = renderer.render(hf, **args, depth_scale=DS, method_file=path, params=params,
                               **light)
     fast, _ = renderer.render(hf, **args, depth_scale=DS, method="pom", params=params, **light)
@@ -366,3 +367,29 @@ def test_shadow_early_exit_keeps_visibility(renderer, tmp_path, maps, shadows, r
     cov = full["coverage"]
     assert np.all(fast["fetches_light"][cov] <= full["fetches_light"][cov])
     assert fast["fetches_light"][cov].mean() < 0.8 * full["fetches_light"][cov].mean()
+
+
+@pytest.mark.parametrize("level", [0.1, 0.75])
+def test_the_default_light_march_takes_two_samples_per_texel_crossed(renderer, level):
+    # shadow.glsl's default count: n = clamp(ceil(2 * texels), 16, 256), texels =
+    # |lightTS.xy / lightTS.z * ds * d * (W, H)| the texels the light ray crosses from depth d
+    # up to the reference plane (here cot(elevation) * ds * d * 128). On a constant map at
+    # depth `level` (one corner texel at 0, away from the light, so the map's range allows
+    # no early exit below the top) every point away from that corner starts at d = level,
+    # no sample comes near a crest (no search between the samples), and the march fetches
+    # the samples k whose ray depth d (n - k - 0.5) / n is still above the bias 0.5 / n.
+    res = 128
+    d = np.full((res, res), level, np.float32)
+    d[-1, -1] = 0.0
+    hf = renderer.heightfield(d)
+    el = 30.0
+    buf, _ = renderer.render(hf, **view_args(90, size=64), depth_scale=DS, method="relief",
+                             light_dir=direction_from_angles(el, 200), irradiance=1.0,
+                             shadows="hard")
+    texels = DS * level * res / np.tan(np.radians(el))
+    n = int(np.clip(np.ceil(2.0 * texels), 16, 256))
+    k = np.arange(n)
+    fetched = int((level * (n - k - 0.5) / n - 0.5 / n > 0).sum())
+    away = buf["coverage"] & (buf["uv"] < 0.9).all(axis=-1)
+    assert np.unique(buf["fetches_light"][away]).tolist() == [fetched], (n, fetched)
+    assert buf["visibility"][away].min() == 1.0  # a constant map casts no shadow

@@ -76,7 +76,7 @@ def test_methods_listed_with_documented_params():
     assert pom_gl.method_params("pom") == {"steps": 0, "min_steps": 8, "max_steps": 50,
                                            "shadow_steps": 0, "shadow_per_texel": 2.0,
                                            "shadow_min_steps": 16, "shadow_max_steps": 256,
-                                           "shadow_bias": 0.5}
+                                           "shadow_bias": 0.5, "shadow_refine_steps": 6}
     assert pom_gl.method_info("pom").main_param == "steps"
     assert pom_gl.method_info("flat").main_param is None
 

@@ -62,3 +62,31 @@ def test_a_short_march_has_no_acne(sine):
             assert d < 0.05, (setting.label(), method, d)
     setting, truth, _ = next(s for s in settings if s[0].view.elevation == 20)
     assert disagree(cache, setting, truth, "pom", 16, shadow_bias=0.0) > 0.10
+
+
+@pytest.mark.usefixtures("gl_ctx")
+def test_the_default_count_finds_more_of_the_stairs_shadows(tmp_path):
+    # Issue 26: 16 fixed light samples stepped over a third of grade_stairs/top's shadows
+    # (6.21% of the compared pixels; the walls' shadows are 5.5 texels long per stair and
+    # the samples 1.7 texels apart at the bottom). Two per texel crossed, with the search
+    # for a crest between them, halve it (3.11%: what is left is the bias band,
+    # docs/methods.md); the bias rule is the same, so no acne appears (no false shadows).
+    from study.core.scene import SCENES_DIR, load_scene
+
+    scene = load_scene(SCENES_DIR / "suites" / "grade_stairs.toml")
+    cache = Cache(tmp_path / "cache")
+    setting = next(s for s in drive.settings_of(scene, truth_spp=4, shadow_rays=4,
+                                                mesh_refine=2) if s.view.name == "top")
+    truth = drive.truth_of(setting, cache)
+
+    def measured(params):
+        bufs, _ = drive.render_pom(setting, "relief", params, cache)
+        m = drive.score(setting, truth, bufs, cache, image=False)
+        false = ((bufs["visibility"] < 0.5) & (truth.buffers["visibility"] > 0.5)
+                 & bufs["coverage"] & truth.buffers["coverage"]).sum()
+        return m["shadow_disagree"], int(false)
+
+    old, _ = measured({"shadow_steps": 16, "shadow_refine_steps": 0})
+    new, false = measured({})
+    assert old > 0.05 and new <= 0.55 * old, (old, new)
+    assert false == 0, false

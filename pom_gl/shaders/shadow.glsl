@@ -27,8 +27,11 @@
 // falling as 1 / shadow_per_texel; one sample per texel left grade_stairs/top as wrong as
 // the old fixed 16 (6.2% of pixels: the bias band of the short rays of shallow points),
 // two halve it (tools/shadow_defaults.py; docs/methods.md gives the table).
-// shadow_steps > 0 fixes n instead (the study's sweeps: shadow_steps = steps).
-// Fetches: n, fewer on an early exit (hard: first blocker; soft: fully occluded; both:
+// shadow_steps > 0 fixes n instead (the study's sweeps: shadow_steps = steps). A hard
+// shadow then looks between the samples for a crest the march stepped over (shadowCrest):
+// at most shadow_refine_steps more fetches, only where a sample came within a spacing of
+// a blocker.
+// Fetches: n (+ up to shadow_refine_steps, hard), fewer on an early exit (hard: first blocker; soft: fully occluded; both:
 // the light ray above the map's minimum depth).
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
 //
@@ -40,6 +43,8 @@
 //   shadow_min_steps  16   fewest samples per point (shadow_steps 0), in [1, POM_MAX_STEPS]
 //   shadow_max_steps  256  most samples per point, the cap (shadow_steps 0), in
 //                          [1, POM_MAX_STEPS]
+//   shadow_refine_steps 6  hard shadows: fetches of a golden-section search for the crest
+//                          between the samples (shadowCrest, below), in [0, 32]; 0 = off
 //   shadow_bias       0.5  how far a blocker must rise above the ray to count, in units of
 //                          1/n of the depth range (bias = shadow_bias / n depth units), in
 //                          [0, 1]
@@ -60,6 +65,43 @@ uniform float shadow_per_texel = 2.0;
 uniform int shadow_min_steps = 16;
 uniform int shadow_max_steps = 256;
 uniform float shadow_bias = 0.5;
+uniform int shadow_refine_steps = 6;
+
+// Hard shadows: the light ray's closest approach to the surface between the samples. The
+// excess of the surface over the ray, e(t) = (depth - t) - D(uv + delta t) - bias, peaks at
+// a blocker's crest (a wall's top edge, a ridge); a crest between two samples that rises
+// above the ray is missed by the march and its shadow edge is off by up to a sample
+// spacing. Where the best sample (tBest, eBest) is within a spacing `dt` of a blocker
+// (eBest > -dt: beside the crest the ray climbs one depth unit per unit of t), a golden-
+// section search for the largest e on [tBest - dt, tBest + dt] (never before the first
+// sample) looks for it with `steps` more fetches. Returns 0 if it rises above the ray.
+float shadowCrest(vec2 uv, float depth, vec2 delta, float tBest, float eBest, float dt,
+                  float bias, int steps) {
+    if (steps <= 0 || eBest <= -dt) return 1.0;
+    const float g = 0.381966011;  // 1 - 1 / golden ratio
+    float a = max(tBest - dt, 0.5 * dt);
+    float b = min(tBest + dt, depth);
+    float x1 = a + g * (b - a);
+    float x2 = b - g * (b - a);
+    float e1 = (depth - x1) - fetchDepth(uv + delta * x1) - bias;
+    float e2 = (depth - x2) - fetchDepth(uv + delta * x2) - bias;
+    for (int i = 2; i < steps && e1 <= 0.0 && e2 <= 0.0; ++i) {
+        if (e1 >= e2) {  // the peak lies in [a, x2]: x1 becomes the upper probe
+            b = x2;
+            x2 = x1;
+            e2 = e1;
+            x1 = a + g * (b - a);
+            e1 = (depth - x1) - fetchDepth(uv + delta * x1) - bias;
+        } else {         // the peak lies in [x1, b]: x2 becomes the lower probe
+            a = x1;
+            x1 = x2;
+            e1 = e2;
+            x2 = b - g * (b - a);
+            e2 = (depth - x2) - fetchDepth(uv + delta * x2) - bias;
+        }
+    }
+    return e1 > 0.0 || e2 > 0.0 ? 0.0 : 1.0;
+}
 
 // The sample count of the light ray from a point at `depth` (the Samples rule above).
 int shadowSampleCount(float depth, vec3 lightTS, float depthScale) {
@@ -80,6 +122,9 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
     float alphaMax = -1e9;
     float bias = shadow_bias / float(n);  // depth units; -> 0 as the march refines
+    float tBest = 0.0;
+    float eBest = -1e9;
+    float ePrev = 1e9;
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
         // Early exit: once the light ray is above the map's minimum depth (plus the bias),
@@ -89,7 +134,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         // alphaMax (or alphaMax cannot matter, below -rho). The result is unchanged.
         float top = (depth - t) - mapMinDepth() - bias;
         if (top <= 0.0) {
-            if (!soft) return 1.0;
+            if (!soft) break;
             float eTop = depthScale * top;
             float alphaTop = atan(eTop * cosEl, depthScale * t / lightTS.z + eTop * lightTS.z);
             if (alphaTop <= max(alphaMax, -rho)) break;
@@ -98,6 +143,13 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         float excess = (depth - t) - h - bias;  // > 0: surface above the light ray
         if (!soft) {
             if (excess > 0.0) return 0.0;
+            // a crest: the excess rose into this sample (from the start it only falls
+            // over a flat surface, so the first sample is never one)
+            if (k > 0 && excess > ePrev && excess > eBest) {
+                eBest = excess;
+                tBest = t;
+            }
+            ePrev = excess;
         } else {
             // blocker top relative to the point: lightTS * s + (0, 0, ds * excess), s the
             // distance along the light ray (UV units) to the sample
@@ -108,7 +160,10 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
             if (alphaMax >= rho) return 0.0;
         }
     }
-    if (!soft) return 1.0;
+    if (!soft) {
+        return shadowCrest(uv, depth, delta, tBest, eBest, depth / float(n), bias,
+                           clamp(shadow_refine_steps, 0, 32));
+    }
     float x = clamp(alphaMax / rho, -1.0, 1.0);
     return (acos(x) - x * sqrt(1.0 - x * x)) / POM_PI;
 }

@@ -20,9 +20,9 @@ DEEP_TOL = 0.05             # depth units: a deep pixel is reached within this
 DEEP_FULL = 0.95            # fraction of deep pixels reached for full points
 SIL_FULL = 0.01             # in-patch silhouette error for full points
 # wrong shadow pixels per truth-shadowed pixel, per view, full points: the worst view of the
-# correct built-ins at their defaults is 0.232 (grade_stairs/moderate, every marched-shadow
-# built-in), and 0.30 leaves a margin of 0.068 above it, one column of that view's pixels
-# (0.065: the stairs' edges flip a column at a time). A march that steps over a third of a
+# correct built-ins at their defaults is 0.232 (grade_stairs/moderate: pom, relief, secant,
+# contact, relaxed_cone), and 0.30 leaves a margin of 0.068 above it, one column of that
+# view's pixels (0.065: the stairs' edges flip a column at a time). A march that steps over a third of a
 # view's shadows (0.333, the fixed 16 samples of before) is above it.
 SHADOW_FULL = 0.30
 SHADOW_ZERO = 1.0           # ... zero points (what a shadow that never darkens scores)
