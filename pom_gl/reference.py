@@ -11,8 +11,11 @@ the shader, so a GL method and its reference agree to rounding, pixel by pixel:
 * :func:`march` runs the linear search (samples at depth ``i / n``, the entry fetched) and
   the refinement of ``steep``, ``pom``, ``relief``, ``secant`` or ``contact``; it returns
   the visible UV, the ray depth, the fetch count and whether the UV stayed in [0, 1]^2.
-* :func:`exact_hit` is the first intersection of the ray with the surface function in
-  float64 (a dense search plus bisection): what every method converges to.
+* :func:`surface_hit` is the exact first hit of a ray with the surface function, float64:
+  the ray clipped to the volume's box, the cells it crosses walked in order (a 2-D DDA), the
+  root of a quadratic per cell, the volume's sides and the open surface's underside
+  included; :func:`exact_hit` asks it for rays entering at the reference plane. What every
+  method converges to, and the meter of the truth's own error.
 * :func:`exact_shadow` is the exact hard-shadow test of a visible point: the light ray
   against every cell's bilinear patch it crosses (a 2-D DDA, a quadratic per cell),
   float64: what ``shaders/shadow_exact.glsl`` computes and every shadow march converges to.
@@ -366,52 +369,6 @@ def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: 
             "fetches": fetches.reshape(shape), "covered": covered.reshape(shape)}
 
 
-def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
-              samples: int = 2048, bisections: int = 40) -> dict:
-    """First intersection of each ray with the surface function, float64.
-
-    A linear search of ``samples`` steps brackets the first crossing (features thinner
-    than 1/samples of the depth range can be missed), bisection refines it. Returns uv
-    (..., 2), depth (...), covered (...).
-    """
-    shape = np.shape(uv0)[:-1]
-    depth = np.asarray(depth, dtype=np.float64)
-    uv0 = np.asarray(uv0, dtype=np.float64).reshape(-1, 2)
-    v = np.asarray(view_ts, dtype=np.float64).reshape(-1, 3)
-    delta = v[:, :2] / v[:, 2:3] * depth_scale
-    p = uv0.shape[0]
-    h0 = sample_depth(depth, uv0, np.float64)
-    lo = np.zeros(p)
-    hi = np.zeros(p)
-    active = h0 > 0
-    prev = np.zeros(p)
-    for i in range(1, samples + 1):
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        d = i / samples
-        hit = sample_depth(depth, uv0[idx] - delta[idx] * d, np.float64) <= d
-        hidx = idx[hit]
-        lo[hidx] = prev[hidx]
-        hi[hidx] = d
-        active[hidx] = False
-        prev[idx[~hit]] = d
-    bracket = hi > lo
-    idx = np.nonzero(bracket)[0]
-    a, b = lo[idx], hi[idx]
-    for _ in range(bisections):
-        mid = 0.5 * (a + b)
-        below = sample_depth(depth, uv0[idx] - delta[idx] * mid[:, None], np.float64) <= mid
-        b = np.where(below, mid, b)
-        a = np.where(below, a, mid)
-    dhit = hi.copy()
-    dhit[idx] = 0.5 * (a + b)
-    uv = uv0 - delta * dhit[:, None]
-    covered = np.all((uv >= 0) & (uv <= 1), axis=-1)
-    return {"uv": uv.reshape(*shape, 2), "depth": dhit.reshape(shape),
-            "covered": covered.reshape(shape)}
-
-
 def _cell_corners(pad: np.ndarray, ci: np.ndarray, cj: np.ndarray) -> tuple:
     """(c00, c10, c01, c11) of cells [ci, cj] (c_xy at texel [ci - 1 + y, cj - 1 + x],
     clamped): ``pad`` is the map padded by one texel at the edges."""
@@ -532,3 +489,196 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
         tau[idx] = t1
         active[idx[done]] = False
     return shadowed.reshape(shape)
+
+
+# -- the exact first hit: a ray against the bilinear surface, cell by cell --------------------
+
+ILL_TOLERANCE = 1e-7  # depth units: a ray whose gap to a cell's surface has a minimum this
+#                       close to 0 inside the cell is tangent to it (ill-conditioned)
+
+
+def _surface_rays(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
+                  depth_scale: float, extent: tuple[float, float]) -> tuple:
+    """The rays in cell coordinates: ``(a, b)`` (P, 3) with the ray at ``a + b t`` (x, y in
+    cells, the map's texel ``[i, j]`` centered at (j + 1, i + 1), so the patch is
+    [0.5, W + 0.5] x [0.5, H + 0.5]; z the depth, in units of ``depth_scale * S``, S the long
+    side), for world rays ``origins + t dirs`` over the patch of ``extent`` (Sx, Sy)."""
+    h, w = depth.shape
+    sx, sy = (float(e) for e in extent)
+    k = depth_scale * max(sx, sy)
+    scale = np.array([w / sx, h / sy, -1.0 / k])
+    shift = np.array([0.5 * w + 0.5, 0.5 * h + 0.5, 0.0])
+    return origins * scale + shift, dirs * scale
+
+
+def _volume_span(a: np.ndarray, b: np.ndarray, size: np.ndarray, dmin: float,
+                 dmax: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_in, t_out, side) of rays ``a + b t`` (cell coordinates) in the box of the patch
+    between depths dmin and dmax, from t >= 0: where the surface can be met at all. ``side``:
+    the ray enters through one of the patch's four sides or rises through the bottom (not
+    through the top, where it is above the surface)."""
+    lo = np.array([0.5, 0.5, dmin - 1e-12])
+    hi = np.array([size[0] + 0.5, size[1] + 0.5, dmax + 1e-12])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - a) / b
+        t2 = (hi - a) / b
+    still = b == 0
+    inside = (a >= lo) & (a <= hi)
+    t_near = np.where(still, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    t_far = np.where(still, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    face = np.argmax(t_near, axis=1)
+    t_in = np.maximum(t_near.max(axis=1), 0.0)
+    t_out = t_far.min(axis=1)
+    from_below = (face == 2) & (b[:, 2] < 0)  # rising through the deepest level
+    side = ((face < 2) | from_below) & (t_near.max(axis=1) >= 0)
+    return t_in, t_out, side
+
+
+def _cell_gap(pad: np.ndarray, cell: np.ndarray, a: np.ndarray, b: np.ndarray,
+              t0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(g0, g1, g2): the gap ``D - depth`` between the surface of ``cell`` (P, 2) (x, y,
+    in the padded map) and the rays ``a + b t`` (P, 3) as ``g0 + g1 s + g2 s^2``, s = t - t0:
+    positive while the ray is above the surface."""
+    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
+    bx, by, bxy = c10 - c00, c01 - c00, c00 - c10 - c01 + c11
+    f = a[:, :2] + b[:, :2] * t0[:, None] - cell
+    fx, fy = f[:, 0], f[:, 1]
+    dx, dy = b[:, 0], b[:, 1]
+    g0 = c00 + bx * fx + by * fy + bxy * fx * fy - (a[:, 2] + b[:, 2] * t0)
+    g1 = bx * dx + by * dy + bxy * (fx * dy + fy * dx) - b[:, 2]
+    return g0, g1, bxy * dx * dy
+
+
+def _monotone_root(g0, g1, g2, lo, hi):
+    """The root of ``g0 + g1 s + g2 s^2`` in [lo, hi], where g is monotone with g(lo) > 0 >=
+    g(hi): the numerically stable quadratic formula (the root nearer the bracket), then two
+    Newton steps kept inside the bracket. Handles g2 = 0 (a line) and a double root."""
+    disc = np.maximum(g1 * g1 - 4.0 * g2 * g0, 0.0)
+    q = -0.5 * (g1 + np.where(g1 >= 0, 1.0, -1.0) * np.sqrt(disc))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.where(g2 != 0, q / g2, np.nan)
+        r2 = np.where(q != 0, g0 / q, np.nan)
+    mid = 0.5 * (lo + hi)
+    pick = np.where(np.abs(np.nan_to_num(r1, nan=np.inf) - mid)
+                    < np.abs(np.nan_to_num(r2, nan=np.inf) - mid), r1, r2)
+    s = np.clip(np.where(np.isfinite(pick), pick, mid), lo, hi)
+    for _ in range(2):
+        g = g0 + s * (g1 + g2 * s)
+        slope = g1 + 2.0 * g2 * s
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(slope != 0, g / slope, 0.0)
+        s = np.clip(s - step, lo, hi)
+    return s
+
+
+def _first_root(g0, g1, g2, length, tolerance):
+    """(hit, s, tangent) of one cell per ray: the first s in [0, length] where the gap
+    ``g0 + g1 s + g2 s^2`` (g0 > 0) reaches 0, and whether the gap has a minimum inside the
+    cell within ``tolerance`` of 0 (the ray tangent to the cell: ill-conditioned)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_v = np.where(g2 != 0, -g1 / (2.0 * g2), -1.0)
+    inner = (s_v > 0) & (s_v < length)
+    e1 = np.where(inner, s_v, length)
+    g_e1 = g0 + e1 * (g1 + g2 * e1)
+    g_end = g0 + length * (g1 + g2 * length)
+    first = g_e1 <= 0
+    second = ~first & inner & (g_end <= 0)
+    hit = first | second
+    lo = np.where(first, 0.0, e1)
+    hi = np.where(first, e1, length)
+    s = np.where(hit, _monotone_root(g0, g1, g2, lo, hi), 0.0)
+    tangent = inner & (g2 > 0) & (np.abs(g_e1) <= tolerance)
+    return hit, s, tangent
+
+
+def surface_hit(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
+                depth_scale: float, extent: tuple[float, float] = (1.0, 1.0),
+                tolerance: float = ILL_TOLERANCE) -> dict:
+    """The exact first hit of world rays ``origins + t dirs`` (t >= 0) with the surface
+    ``(x, y, -depth_scale * S * D(u, v))`` over the patch of ``extent`` (Sx, Sy), S the long
+    side, ``u = x / Sx + 1/2``, ``v = y / Sy + 1/2``; float64.
+
+    Exact, not sampled: the ray is clipped to the volume's box (the patch, between the map's
+    least and greatest depth), then a 2-D DDA visits the cells it crosses in order (the
+    bilinear patch between four texel centers, clamp to edge) and in each solves the gap
+    ``D - depth``, a quadratic in t, for its first root (:func:`_first_root`). The surface is
+    open: a ray that enters the box through a side below the surface meets its underside
+    first, and covers nothing. origins, dirs (..., 3). Returns covered (...) bool, uv
+    (..., 2), depth (...) (of the hit, depth units), t (...) (in the units of ``dirs``), and
+    ``ill`` (...) bool: a visited cell, up to the hit, where the ray is tangent to the
+    surface within ``tolerance`` depth units (hit or miss there is ill-conditioned). Rays
+    that cover nothing hold 0.
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    h, w = d.shape
+    shape = np.shape(origins)[:-1]
+    o = np.broadcast_to(np.asarray(origins, np.float64), (*shape, 3)).reshape(-1, 3)
+    v = np.broadcast_to(np.asarray(dirs, np.float64), (*shape, 3)).reshape(-1, 3)
+    flat = not depth_scale > 0  # the plane z = 0: walked as a map of zeros
+    surf = np.zeros_like(d) if flat else d
+    a, b = _surface_rays(surf, o, v, 1.0 if flat else depth_scale, extent)
+    size = np.array([w, h], np.float64)
+    span = _volume_span(a, b, size, float(surf.min()), float(surf.max()))
+    covered, t_hit, ill = _walk(np.pad(surf, 1, mode="edge"), a, b, span, tolerance)
+    p = a + b * t_hit[:, None]
+    uv = np.where(covered[:, None], (p[:, :2] - 0.5) / size, 0.0)
+    hit_depth = np.where(covered, sample_depth(d, uv, np.float64) if flat else p[:, 2], 0.0)
+    return {"covered": covered.reshape(shape), "uv": uv.reshape(*shape, 2),
+            "depth": hit_depth.reshape(shape), "t": t_hit.reshape(shape),
+            "ill": ill.reshape(shape)}
+
+
+def _walk(pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple,
+          tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(covered, t, ill) of :func:`surface_hit`'s rays ``a + b t`` (cell coordinates) over
+    their ``span`` (t_in, t_out, side) in the box: the DDA, one cell per ray per pass."""
+    t_in, t_out, side = span
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    last = np.array([w, h])
+    n = len(a)
+    covered, ill, t_hit = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)
+    active = t_in <= t_out
+    tau = np.where(active, t_in, 0.0)
+    sgn = np.sign(b[:, :2]).astype(np.int64)
+    start = a[:, :2] + b[:, :2] * tau[:, None] + sgn * 1e-9  # on a cell edge: the cell ahead
+    cell = np.clip(np.floor(start).astype(np.int64), 0, last)
+    first = active.copy()
+    for _ in range(2 * (w + h) + 8):  # a ray crosses at most w + h + 2 cells
+        idx = np.nonzero(active)[0]
+        if idx.size == 0:
+            break
+        g0, g1, g2 = _cell_gap(pad, cell[idx], a[idx], b[idx], tau[idx])
+        far = cell[idx] + (b[idx, :2] > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_side = np.where(b[idx, :2] != 0, (far - a[idx, :2]) / b[idx, :2], np.inf)
+        t1 = np.maximum(np.minimum(t_side.min(axis=1), t_out[idx]), tau[idx])
+        at_start = g0 <= 0  # on or under the surface where the ray comes into this cell
+        # entering through a side or the bottom under the surface, or at it but rising
+        # away: the first hit is the underside (on a side, within tolerance of the surface
+        # and going down into it: a hit on its edge)
+        under = at_start & first[idx] & side[idx] & ((g0 < -tolerance) | (g1 > 0))
+        hit, s, tangent = _first_root(np.maximum(g0, 0.0), g1, g2, t1 - tau[idx], tolerance)
+        hit |= at_start
+        ill[idx] |= tangent & ~at_start
+        found = idx[hit & ~under]
+        covered[found] = True
+        t_hit[found] = tau[found] + np.where(at_start, 0.0, s)[hit & ~under]
+        done = hit | (t1 >= t_out[idx])
+        move = (t_side <= t1[:, None]) & (b[idx, :2] != 0)
+        cell[idx] = np.clip(cell[idx] + move * sgn[idx], 0, last)
+        tau[idx] = t1
+        first[idx] = False
+        active[idx[done]] = False
+    return covered, t_hit, ill
+
+
+def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray,
+              depth_scale: float) -> dict:
+    """First intersection of each ray with the surface function, float64: what every method
+    converges to. The ray enters at ``uv0`` on the reference plane (z = 0) and goes along
+    ``-view_ts`` (tangent space, the patch's frame, S = 1): :func:`surface_hit`, exact.
+    Returns uv (..., 2), depth (...), covered (...) and ill (...) (a tangent ray)."""
+    uv0 = np.asarray(uv0, np.float64)
+    origins = np.concatenate([uv0 - 0.5, np.zeros(uv0.shape[:-1] + (1,))], axis=-1)
+    hit = surface_hit(depth, origins, -np.asarray(view_ts, np.float64), depth_scale)
+    return {k: hit[k] for k in ("uv", "depth", "covered", "ill")}

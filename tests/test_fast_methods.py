@@ -156,13 +156,13 @@ def test_constant_depth_hit_is_exact(renderer, method):
 def test_quadtree_finds_the_exact_first_hit(renderer, maps, name, elevation):
     # The quadtree never skips a node the ray could meet the surface in (the pyramid bounds
     # the bilinear surface, see above) and solves each cell exactly, so it finds the first
-    # intersection that reference.exact_hit finds by a dense float64 search: UV within
-    # 0.01 texel at 99.5% of the pixels (the rest: rays grazing a corner, where the dense
-    # search's 1/4096 depth step and float32 rounding disagree), coverage to a few pixels.
+    # intersection that reference.exact_hit solves exactly per cell in float64: UV within
+    # 0.01 texel at 99.5% of the pixels (the rest: rays grazing a corner, where the
+    # shader's float32 rounding decides), coverage to a few pixels.
     d = maps[name]
     args = view_args(elevation, size=96)
     uv0, vts, inside = entry(args)
-    exact = ref.exact_hit(d, uv0, vts, DS, samples=4096)
+    exact = ref.exact_hit(d, uv0, vts, DS)
     buf, stats = renderer.render(renderer.heightfield(d), **args, depth_scale=DS,
                                  method="quadtree")
     validate(buf)
@@ -183,7 +183,7 @@ def test_relaxed_cones_converge_to_the_exact_hit(renderer, maps, name):
     d = maps[name]
     args = view_args(35, size=96)
     uv0, vts, inside = entry(args)
-    exact = ref.exact_hit(d, uv0, vts, DS, samples=4096)
+    exact = ref.exact_hit(d, uv0, vts, DS)
     hf = renderer.heightfield(d)
     errs = {}
     for n in (8, 64):

@@ -141,8 +141,7 @@ def test_uv_error_never_exceeds_the_footprint(renderer, depth, view, depth_scale
     # |delta| (in texels: the footprint), within float rounding.
     case, args, geo = render_args(*view, depth_scale)
     hf = renderer.heightfield(depth)
-    exact = ref.exact_hit(depth, geo.uv0[geo.inside], geo.view_ts[geo.inside], depth_scale,
-                          samples=512)
+    exact = ref.exact_hit(depth, geo.uv0[geo.inside], geo.view_ts[geo.inside], depth_scale)
     shape = depth.shape
     foot = stress._texels(geo.delta, shape)
     for method, (n, params) in _every_method(steps):

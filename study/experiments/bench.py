@@ -723,8 +723,8 @@ def photo_settings(preset, textures: tuple[str, ...], resolution: int,
 
 def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The exact first hit of every pixel's ray with the bilinear surface of ``depth``
-    (:func:`pom_gl.reference.exact_hit`, float64, 4 samples per texel of the footprint and
-    at least 4096): (H, W, 2) UV and (H, W) bool coverage, for a patch setting."""
+    (:func:`pom_gl.reference.exact_hit`, float64, exact per cell): (H, W, 2) UV and (H, W)
+    bool coverage, for a patch setting."""
     from pom_gl import reference as ref
 
     h, w = depth.shape
@@ -733,9 +733,7 @@ def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, n
     uv0, view_ts, inside = ref.entry_points(f.view, f.proj, f.eye, f.width, f.height,
                                             setting.scene.patch_size)
     idx = np.nonzero(inside)
-    foot = ds / math.tan(math.radians(max(setting.view.elevation, 0.1))) * max(h, w)
-    hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds,
-                        samples=max(4096, int(math.ceil(4 * foot))))
+    hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds)
     uv = np.zeros(uv0.shape)
     covered = np.zeros(inside.shape, bool)
     uv[idx], covered[idx] = hit["uv"], hit["covered"]
@@ -887,8 +885,7 @@ def cone_convergence(preset, cache: Cache, texture: str = "gravel", resolution: 
     relaxed_cone with each :data:`CONE_VARIANTS` cone map at ``steps``, on ``texture`` at
     ``resolution`` texels, ``depth_scale``, one ``size`` px view at ``elevation`` (the
     gravel scene's azimuth), against the exact hit of the bilinear surface
-    (:func:`pom_gl.reference.exact_hit`, float64, 4 samples per texel of the footprint and
-    at least 4096). Per row: pixels more than a texel off, p99 and max UV error (texels),
+    (:func:`pom_gl.reference.exact_hit`, float64, exact per cell). Per row: pixels more than a texel off, p99 and max UV error (texels),
     mean view fetches over covered pixels."""
     import pom_gl
 
