@@ -511,14 +511,12 @@ def _surface_rays(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
     return origins * scale + shift, dirs * scale
 
 
-def _volume_span(a: np.ndarray, b: np.ndarray, size: np.ndarray, dmin: float,
-                 dmax: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(t_in, t_out, side) of rays ``a + b t`` (cell coordinates) in the box of the patch
-    between depths dmin and dmax, from t >= 0: where the surface can be met at all. ``side``:
-    the ray enters through one of the patch's four sides or rises through the bottom (not
-    through the top, where it is above the surface)."""
-    lo = np.array([0.5, 0.5, dmin - 1e-12])
-    hi = np.array([size[0] + 0.5, size[1] + 0.5, dmax + 1e-12])
+def _volume_span(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_in, t_out, side) of rays ``a + b t`` (cell coordinates) in the boxes [lo, hi]
+    ((3,) or (P, 3): x, y, depth), from t >= 0; t_in > t_out where a ray misses its box.
+    ``side``: the ray enters through one of the box's four sides or rises through its bottom
+    (not through the top, where it is above the surface)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         t1 = (lo - a) / b
         t2 = (hi - a) / b
@@ -609,23 +607,41 @@ def surface_hit(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
     surface within ``tolerance`` depth units (hit or miss there is ill-conditioned). Rays
     that cover nothing hold 0.
     """
-    d = np.asarray(depth, dtype=np.float64)
-    h, w = d.shape
-    shape = np.shape(origins)[:-1]
-    o = np.broadcast_to(np.asarray(origins, np.float64), (*shape, 3)).reshape(-1, 3)
-    v = np.broadcast_to(np.asarray(dirs, np.float64), (*shape, 3)).reshape(-1, 3)
-    flat = not depth_scale > 0  # the plane z = 0: walked as a map of zeros
-    surf = np.zeros_like(d) if flat else d
-    a, b = _surface_rays(surf, o, v, 1.0 if flat else depth_scale, extent)
-    size = np.array([w, h], np.float64)
-    span = _volume_span(a, b, size, float(surf.min()), float(surf.max()))
-    covered, t_hit, ill = _walk(np.pad(surf, 1, mode="edge"), a, b, span, tolerance)
-    p = a + b * t_hit[:, None]
-    uv = np.where(covered[:, None], (p[:, :2] - 0.5) / size, 0.0)
-    hit_depth = np.where(covered, sample_depth(d, uv, np.float64) if flat else p[:, 2], 0.0)
-    return {"covered": covered.reshape(shape), "uv": uv.reshape(*shape, 2),
-            "depth": hit_depth.reshape(shape), "t": t_hit.reshape(shape),
-            "ill": ill.reshape(shape)}
+    rays = _RaysInCells(depth, origins, dirs, depth_scale, extent)
+    w, h = rays.size
+    span = _volume_span(rays.a, rays.b, np.array([0.5, 0.5, rays.surf.min() - 1e-12]),
+                        np.array([w + 0.5, h + 0.5, rays.surf.max() + 1e-12]))
+    return rays.result(*_walk(rays.pad, rays.a, rays.b, span, tolerance))
+
+
+class _RaysInCells:
+    """World rays over the patch in cell coordinates (:func:`_surface_rays`), flat: ``a``,
+    ``b`` (P, 3), the padded map ``pad`` and its ``size`` (W, H), and :meth:`result`, the
+    hits as :func:`surface_hit` returns them. A depth_scale of 0 is the plane z = 0 (a map of
+    zeros is walked; the depth returned is still D(uv))."""
+
+    def __init__(self, depth, origins, dirs, depth_scale: float, extent) -> None:
+        self.depth = np.asarray(depth, dtype=np.float64)
+        h, w = self.depth.shape
+        self.shape = np.shape(origins)[:-1]
+        o = np.broadcast_to(np.asarray(origins, np.float64), (*self.shape, 3)).reshape(-1, 3)
+        v = np.broadcast_to(np.asarray(dirs, np.float64), (*self.shape, 3)).reshape(-1, 3)
+        self.flat = not depth_scale > 0
+        self.surf = np.zeros_like(self.depth) if self.flat else self.depth
+        self.a, self.b = _surface_rays(self.surf, o, v, 1.0 if self.flat else depth_scale,
+                                       extent)
+        self.size = np.array([w, h], np.float64)
+        self.pad = np.pad(self.surf, 1, mode="edge")
+
+    def result(self, covered: np.ndarray, t_hit: np.ndarray, ill: np.ndarray) -> dict:
+        shape = self.shape
+        p = self.a + self.b * t_hit[:, None]
+        uv = np.where(covered[:, None], (p[:, :2] - 0.5) / self.size, 0.0)
+        hit_depth = np.where(covered, sample_depth(self.depth, uv, np.float64) if self.flat
+                             else p[:, 2], 0.0)
+        return {"covered": covered.reshape(shape), "uv": uv.reshape(*shape, 2),
+                "depth": hit_depth.reshape(shape), "t": t_hit.reshape(shape),
+                "ill": ill.reshape(shape)}
 
 
 def _walk(pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple,

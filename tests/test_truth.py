@@ -247,8 +247,10 @@ def test_step_edge_casts_the_shadow_band_trigonometry_predicts():
     assert band == pytest.approx(h / math.tan(math.radians(theta)) - 1.0 / STEP_W, abs=pixel)
 
 
-def test_truth_normal_is_the_facet_normal_and_its_floor_is_measured():
-    # The truth's normal buffer is the mesh's geometric normal. On the step map every cell
+def test_truth_normal_is_the_exact_normal_and_the_facets_floor_is_measured():
+    # The truth's normal buffer is the exact normal of the bilinear surface at its exact
+    # point; before that refinement (exact=False) it is the mesh's geometric normal. On the
+    # step map every cell
     # is planar (D is linear in u and constant in v within a cell), so the mesh's facets
     # lie in the bilinear surface and their normals are its exact normals: the normal
     # floor is float32 rounding. On a random map the cells are twisted (bilinear, not
@@ -265,10 +267,14 @@ def test_truth_normal_is_the_facet_normal_and_its_floor_is_measured():
     rng = np.random.default_rng(5)
     rough = rng.random((16, 16)).astype(np.float32)
     coarse, fine = (normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
-                                              refine=r).buffers, rough, 0.05)
+                                              refine=r, exact=False).buffers, rough, 0.05)
                     for r in (1, 2))
     assert coarse["normal_floor_mean_deg"] > 0.5
     assert fine["normal_floor_mean_deg"] < 0.8 * coarse["normal_floor_mean_deg"]
+    # made exact, the truth's normal is the surface's at its point (float32 rounding)
+    exact = normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
+                                      refine=1).buffers, rough, 0.05)
+    assert exact["normal_floor_max_deg"] < 0.01
 
 
 def test_step_edge_soft_shadow_has_umbra_and_penumbra_where_the_cone_predicts():
@@ -402,7 +408,7 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     exact = exact_bilinear_hits(depth, depth_scale, cam)
     worst = {}
     for refine in (1, 4):
-        tr = render_truth(depth, depth_scale, cam, None, refine=refine)
+        tr = render_truth(depth, depth_scale, cam, None, refine=refine, exact=False)
         b = tr.buffers
         floor = tr.meta["floor"]["max"]
         assert floor == pytest.approx(tr.meta["mesh"]["floor_max"]) and floor > 0
@@ -418,6 +424,12 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
         worst[refine] = float(err_uv[both].max())
     # the floor is real: refining 4x shrinks the uv error (about 16x: twist / r^2)
     assert worst[4] < worst[1] / 8
+    # made exact on the bilinear surface (the default), the truth is the exact hit at
+    # refine 1 already, to float32 rounding
+    b = render_truth(depth, depth_scale, cam, None, refine=1).buffers
+    both = b["coverage"] & exact["coverage"]
+    assert np.linalg.norm(b["uv"] - exact["uv"], axis=-1)[both].max() < 1e-6
+    assert np.abs(b["t"] - exact["t"])[both].max() < 1e-5
 
 
 # -- scale invariance ----------------------------------------------------------------------

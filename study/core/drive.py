@@ -192,8 +192,10 @@ def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) ->
                        + (f" on {mesh} ({triangles:,} triangles)" if surface.curved else ""))
 
 
-def truth_of(setting: Setting, cache: Cache):
-    """The truth of a setting (:class:`study.core.truth.Truth`), cached by content key."""
+def truth_of(setting: Setting, cache: Cache, exact: bool = True):
+    """The truth of a setting (:class:`study.core.truth.Truth`), cached by content key.
+    ``exact=False``: the truth before its visible points are made exact on the bilinear
+    surface (Mitsuba's mesh hits; no image), for measuring what the refinement does."""
     from study.core import truth
     from study.core.variant import active_variant
 
@@ -209,8 +211,9 @@ def truth_of(setting: Setting, cache: Cache):
         depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
         else None,
         albedo, patch_size=depth_unit, refine=setting.mesh_refine, mesh=mesh,
-        shadow_rays=setting.shadow_rays, spp=setting.truth_spp, radiance=setting.image,
-        cache=cache, scene_hash=hash_inputs(scene)[:16],
+        shadow_rays=setting.shadow_rays, spp=setting.truth_spp,
+        radiance=setting.image and exact, cache=cache, scene_hash=hash_inputs(scene)[:16],
+        exact=exact and mesh is None,
     )
 
 
@@ -566,6 +569,47 @@ def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.n
     return float(((truth_buffers["visibility"][covered] > 0.5) != lit).mean())
 
 
+def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
+                   truth_buffers: dict[str, np.ndarray], patch_size: float = 1.0,
+                   prefix: str = "truth_exact") -> dict[str, Any]:
+    """The truth against the exact reference of the bilinear surface, per view: every
+    pixel-center ray walked exactly (:func:`pom_gl.reference.surface_hit`), and from each
+    exact point the exact shadow ray (:func:`pom_gl.reference.exact_shadow`, facing by the
+    exact normal). Keys (``prefix`` + ...): ``_uv_p50`` / ``_uv_p99`` / ``_uv_max`` (texels,
+    over pixels both cover and the exact walk finds well-conditioned), ``_coverage_mismatch``
+    (pixels), ``_ill_px`` (rays the exact walk flags tangent to a cell: counted, not
+    compared) and ``_shadow_disagree`` (for a ``light_dir`` (3,) toward the light, else
+    None: the fraction of the truth's covered pixels whose lit state, visibility > 0.5,
+    differs from the exact shadow ray's, where both cover)."""
+    from pom_gl import reference
+    from study.core import metrics
+
+    o, d = camera.primary_rays()
+    exact = reference.surface_hit(depth, o, d, depth_scale, (patch_size, patch_size))
+    cov = truth_buffers["coverage"].astype(bool)
+    both = cov & exact["covered"]
+    good = both & ~exact["ill"]
+    err = metrics.uv_error_texels(truth_buffers["uv"][good], exact["uv"][good], depth.shape)
+    p50, p99 = np.percentile(err, [50, 99]) if err.size else (None, None)
+    out: dict[str, Any] = {
+        f"{prefix}_uv_p50": None if p50 is None else float(p50),
+        f"{prefix}_uv_p99": None if p99 is None else float(p99),
+        f"{prefix}_uv_max": float(err.max()) if err.size else None,
+        f"{prefix}_coverage_mismatch": int((cov != exact["covered"]).sum()),
+        f"{prefix}_ill_px": int(exact["ill"].sum()),
+        f"{prefix}_shadow_disagree": None,
+    }
+    if light_dir is not None and "visibility" in truth_buffers and cov.any():
+        ld = np.asarray(light_dir, np.float64)
+        uv, dep = exact["uv"][both], exact["depth"][both]
+        facing = metrics.surface_normal(depth, uv, depth_scale) @ ld > 0
+        lit = (facing & ~reference.exact_shadow(depth, uv, ld, depth_scale, dep)
+               if ld[2] > 0 else np.zeros(len(uv), bool))
+        differ = (truth_buffers["visibility"][both] > 0.5) != lit
+        out[f"{prefix}_shadow_disagree"] = float(differ.sum() / cov.sum())
+    return out
+
+
 def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any] | None:
     """How far the references agree with each other, for one patch setting (cached; None
     for a curved surface, whose truth mesh samples the map only at its vertices):
@@ -577,7 +621,9 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     ``shadow_floor_disagree``: for a hard light, the truth's shadows against the exact
     shadow ray (:func:`shadow_floor_disagree`), None otherwise; ``normal_floor_mean_deg`` /
     ``normal_floor_max_deg``: the truth's facet normal against the exact normal of the
-    surface function at its visible points (:func:`study.core.metrics.normal_floor`).
+    surface function at its visible points (:func:`study.core.metrics.normal_floor`);
+    ``truth_hit_*`` and ``mesh_hit_*``: the truth against the exact reference
+    (:func:`truth_residual`), after and before its visible points are made exact.
     """
     from study.core import mesh as mesh_mod
     from study.core import metrics
@@ -617,15 +663,33 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
             "gl_mesh_uv_max": float(err.max()) if err.size else None,
             "shadow_floor_disagree": shadow_floor,
             **metrics.normal_floor(t.buffers, depth, scene.depth_scale),
+            **_residuals(setting, cache, depth, t, hard),
         }
 
     return cache.json("floor", inputs, FLOOR_SOURCES, compute, validate=_check_floor)
 
 
+RESIDUAL_KEYS = tuple(f"{who}_hit_{what}" for who in ("truth", "mesh")
+                      for what in ("uv_p50", "uv_p99", "uv_max", "coverage_mismatch", "ill_px",
+                                   "shadow_disagree"))
 FLOOR_KEYS = ("scene", "view", "mesh_faces", "mesh_floor_max", "mesh_floor_mean",
               "truth_covered_px", "gl_mesh_coverage_mismatch", "gl_mesh_uv_p95",
               "gl_mesh_uv_max", "shadow_floor_disagree", "normal_floor_mean_deg",
-              "normal_floor_max_deg")
+              "normal_floor_max_deg", *RESIDUAL_KEYS)
+
+
+def _residuals(setting: Setting, cache: Cache, depth: np.ndarray, truth,
+               hard: bool) -> dict[str, Any]:
+    """:func:`truth_residual` of the setting's truth (``truth_hit_*``) and of its truth
+    before the exact refinement (``mesh_hit_*``), shadows for a hard light only."""
+    scene = setting.scene
+    light_dir = setting.light.direction() if hard else None
+    out = truth_residual(depth, scene.depth_scale, setting.camera, light_dir, truth.buffers,
+                         scene.patch_size, prefix="truth_hit")
+    before = truth_of(setting, cache, exact=False)
+    out.update(truth_residual(depth, scene.depth_scale, setting.camera, light_dir,
+                              before.buffers, scene.patch_size, prefix="mesh_hit"))
+    return out
 
 
 def _check_floor(value: Any) -> None:

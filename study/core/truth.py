@@ -358,6 +358,150 @@ def _trace_scalar(mi, scene, o: np.ndarray, d: np.ndarray, light_dirs) -> dict:
     return out
 
 
+# -- the visible point made exact on the heightfield ---------------------------------------
+
+LIFT = 1e-4  # volume depths: a Mitsuba shadow ray starts this far above the mesh
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The heightfield the truth is of: ``depth`` (H, W) float32, ``depth_scale`` and the
+    patch's ``extent`` (Sx, Sy) in the units Mitsuba traces in (the long side is 1)."""
+
+    depth: np.ndarray
+    depth_scale: float
+    extent: tuple[float, float] = (1.0, 1.0)
+
+
+def exact_points(raw: dict[str, np.ndarray], camera: Camera,
+                 surface: Surface) -> dict[str, Any]:
+    """Make Mitsuba's visible points exact on the bilinear surface, in place on ``raw``
+    (:func:`trace_geometry`'s buffers, the camera's units): each pixel Mitsuba covers has
+    its ray walked exactly from the eye (:func:`pom_gl.reference.surface_hit`: the first
+    root, cell by cell). A polish of Mitsuba's hit in its cell and the 8 around it was
+    measured first and dropped: on bricks at 512 texels, a 160 px view at 45 degrees, a
+    ray that grazes a brick's edge before Mitsuba's hit came out 15 texels off. ``uv``,
+    ``t`` and ``normal`` (the exact normal, :func:`study.core.metrics.surface_normal`) come
+    from the exact point; a pixel the mesh covers and the exact surface does not keeps the
+    mesh's (counted: ``mesh_only_px``). Returns the points for :func:`exact_visibility` and
+    the counts for the sidecar."""
+    from pom_gl import reference
+    from study.core.metrics import surface_normal
+
+    cov = raw["coverage"]
+    o, d = camera.primary_rays()
+    o, d = o[cov], d[cov]
+    hit = reference.surface_hit(surface.depth, o, d, surface.depth_scale, surface.extent)
+    ok = hit["covered"]
+    uv = np.where(ok[:, None], hit["uv"], raw["uv"][cov])
+    t = np.where(ok, hit["t"], raw["t"][cov])
+    normal = np.where(ok[:, None], surface_normal(surface.depth, uv, surface.depth_scale),
+                      raw["normal"][cov])
+    raw["uv"][cov], raw["t"][cov], raw["normal"][cov] = uv, t, normal
+    counts = {"covered_px": int(cov.sum()), "mesh_only_px": int((~ok).sum()),
+              "ill_px": int(hit["ill"].sum())}
+    return {"point": o + d * t[:, None], "uv": uv, "normal": normal,
+            "depth": np.where(ok, hit["depth"], 0.0), "exact": ok, "counts": counts}
+
+
+def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
+                     light_dirs: np.ndarray, hard: bool) -> tuple[np.ndarray, dict]:
+    """Visibility (P,) of :func:`exact_points`' points and the cross-check counts. Facing
+    uses the exact normal. Each shadow ray starts at the exact point's (x, y), on or above
+    the mesh there (``LIFT`` volume depths over the higher of the two), and Mitsuba's
+    ``ray_test`` on the mesh answers it; for a hard light the exact shadow ray on the
+    bilinear surface (:func:`pom_gl.reference.exact_shadow`) decides, and where Mitsuba's
+    answer differs is counted (``mesh_shadow_disagree_px``)."""
+    from pom_gl import reference
+
+    usable, total = _usable(light_dirs)
+    p = points["point"]
+    origin = p.copy()
+    k = surface.depth_scale * max(surface.extent)
+    origin[:, 2] = np.maximum(p[:, 2], _mesh_height(mi, scene, p[:, :2])) + LIFT * k
+    escaped = np.zeros(len(p))
+    mesh_lit = np.zeros(len(p), bool)
+    for ld in usable:
+        facing = points["normal"] @ ld > 0.0
+        lit = facing & ~_ray_test(mi, scene, origin, ld, facing)
+        escaped += lit
+        mesh_lit = lit
+    counts: dict[str, Any] = {}
+    if hard and len(usable):
+        ld = usable[0]
+        facing = points["normal"] @ ld > 0.0
+        exact = facing & ~reference.exact_shadow(surface.depth, points["uv"], ld,
+                                                 surface.depth_scale, points["depth"])
+        exact = np.where(points["exact"], exact, mesh_lit)
+        counts["mesh_shadow_disagree_px"] = int((exact != mesh_lit).sum())
+        escaped = np.where(exact, float(total), 0.0)
+    return escaped / max(total, 1), counts
+
+
+def _exact_stage(mi, scene, raw: dict[str, np.ndarray], camera: Camera, surface: Surface,
+                 light: Light | None, light_dirs: np.ndarray | None) -> dict[str, Any]:
+    """:func:`exact_points` then, with a light, :func:`exact_visibility`, on ``raw`` in
+    place (the camera's units); returns their counts (the sidecar's ``exact``)."""
+    hw = raw["coverage"].shape
+    if light is not None:
+        raw["visibility"] = np.zeros(hw, np.float32)
+    if not raw["coverage"].any():  # nothing to make exact (and no empty Mitsuba batch)
+        return {"covered_px": 0, "mesh_only_px": 0, "ill_px": 0}
+    points = exact_points(raw, camera, surface)
+    counts = points["counts"]
+    if light is not None and light_dirs is not None:
+        vis, more = exact_visibility(mi, scene, points, surface, light_dirs,
+                                     light.angular_radius <= 0)
+        raw["visibility"][raw["coverage"]] = vis
+        counts.update(more)
+    return counts
+
+
+def _mesh_height(mi, scene, xy: np.ndarray) -> np.ndarray:
+    """The mesh's z under each (x, y) (P, 2) (a ray straight down from above the volume;
+    -inf where there is no mesh)."""
+    top = 1.0
+    o = np.concatenate([xy, np.full((len(xy), 1), top)], axis=1)
+    t, valid = _intersect_t(mi, scene, o, np.array([0.0, 0.0, -1.0]))
+    return np.where(valid, top - t, -np.inf)
+
+
+def _intersect_t(mi, scene, o: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, valid) of Mitsuba's first intersection of rays from ``o`` (P, 3) along one ``d``."""
+    if mi.variant().startswith("scalar"):
+        out = [scene.ray_intersect(mi.Ray3f(mi.Point3f(*map(float, q)),
+                                            mi.Vector3f(*map(float, d)))) for q in o]
+        return (np.array([float(si.t) if si.is_valid() else 0.0 for si in out]),
+                np.array([bool(si.is_valid()) for si in out], bool))
+    import drjit as dr
+
+    ray = mi.Ray3f(o=_points(mi, o), d=mi.Vector3f(*(float(c) for c in d)))
+    si = scene.ray_intersect(ray)
+    dr.eval(si)
+    return np.asarray(si.t, np.float64), np.asarray(si.is_valid(), bool)
+
+
+def _ray_test(mi, scene, o: np.ndarray, d: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Mitsuba's ``ray_test`` of rays from ``o`` (P, 3) along one unit ``d``, where
+    ``active``; blocked (P,) bool."""
+    if mi.variant().startswith("scalar"):
+        lv = mi.Vector3f(*(float(c) for c in d))
+        return np.array([bool(a) and bool(scene.ray_test(mi.Ray3f(mi.Point3f(*map(float, q)),
+                                                                  lv)))
+                         for q, a in zip(o, active, strict=True)], bool)
+    import drjit as dr
+
+    lv = mi.Vector3f(*(dr.opaque(mi.Float, float(c)) for c in d))
+    blocked = scene.ray_test(mi.Ray3f(o=_points(mi, o), d=lv), mi.Bool(active))
+    dr.eval(blocked)
+    return np.asarray(blocked, bool)
+
+
+def _points(mi, a: np.ndarray):
+    a = np.ascontiguousarray(a, dtype=np.float32)
+    return mi.Point3f(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
+
+
 # -- the truth of a view -------------------------------------------------------------------
 
 
@@ -401,6 +545,7 @@ def render_truth(
     cache: Cache | None = None,
     scene_hash: str | None = None,
     reuse_scene: bool = True,
+    exact: bool = True,
 ) -> Truth:
     """The truth buffers of one view.
 
@@ -411,7 +556,9 @@ def render_truth(
     ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
     path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
     ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or light
-    (same result, bit for bit; see :func:`scene_for`).
+    (same result, bit for bit; see :func:`scene_for`). ``exact`` (the patch only): Mitsuba's
+    visible points are made exact on the bilinear surface (:func:`_exact_stage`); False
+    keeps the mesh's (the truth before that, for measuring it).
     """
     if shadow_rays < 1 or spp < 1:
         raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
@@ -419,7 +566,7 @@ def render_truth(
     choice = active_variant()
     opts = TruthOptions(shadow_rays=int(shadow_rays), spp=int(spp), seed=int(seed),
                         radiance=radiance and light is not None, gi=gi and light is not None,
-                        gi_max_depth=int(gi_max_depth))
+                        gi_max_depth=int(gi_max_depth), exact=bool(exact))
     inputs = {
         "mesh": (
             mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
@@ -446,8 +593,10 @@ def render_truth(
             depth, depth_scale, patch_size, refine=refine, max_error=max_error, cache=cache
         )
     timing["mesh"] = time.perf_counter() - t0
+    counts: dict[str, Any] = {}
+    surface = Surface(depth, float(depth_scale)) if exact else None
     raw, gi_img = _trace(mesh, camera, light, albedo, float(patch_size), opts, reuse_scene,
-                         timing)
+                         timing, surface, counts)
     bufs = buffers_mod.clean(raw)
     norm = np.linalg.norm(bufs["normal"], axis=-1, keepdims=True)
     bufs["normal"] = np.where(norm > 0, bufs["normal"] / np.maximum(norm, 1e-30), 0.0).astype(
@@ -461,6 +610,7 @@ def render_truth(
                                                   "depth_sha256": hash_inputs(depth),
                                                   "mesh": mesh.stats.get("key"), "truth": key},
                        timing)
+    meta["exact"] = counts if exact else None
     truth = Truth(bufs, meta, gi_img)
     if cache is not None and key is not None:
         arrays = buffers_mod.to_arrays(bufs)
@@ -476,7 +626,7 @@ class TruthOptions:
     """What the truth computes beside the geometry: ``shadow_rays`` per pixel (a light of
     angular radius > 0), the ``direct`` image (``radiance``) and the path-traced one
     (``gi``, ``gi_max_depth`` bounces) at ``spp`` with ``seed``; radiance and gi only with
-    a light."""
+    a light; ``exact``: the visible points made exact on the bilinear surface."""
 
     shadow_rays: int = 64
     spp: int = 64
@@ -484,6 +634,7 @@ class TruthOptions:
     radiance: bool = True
     gi: bool = False
     gi_max_depth: int = 8
+    exact: bool = True
 
     @property
     def images(self) -> bool:
@@ -499,6 +650,7 @@ class TruthOptions:
             "radiance": self.radiance,
             "gi": self.gi,
             "gi_max_depth": self.gi_max_depth if self.gi else None,
+            "exact": self.exact,
         }
 
 
@@ -521,10 +673,14 @@ def _cached_truth(cache: Cache, key: str) -> Truth | None:
 
 def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Albedo,
            patch_size: float, opts: TruthOptions, reuse_scene: bool,
-           timing: dict[str, float]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+           timing: dict[str, float], surface: Surface | None = None,
+           counts: dict[str, Any] | None = None
+           ) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
     """Ray trace one view in the patch's own units (:func:`normalized_frame`): the raw
     geometry buffers (``t`` back in world units), the ``direct`` image and the path-traced
-    one where asked. Adds each stage's seconds to ``timing``."""
+    one where asked. With a ``surface`` the visible points are made exact on it
+    (:func:`_exact_stage`, its counts into ``counts``). Adds each stage's seconds to
+    ``timing``."""
     mi = mitsuba()
     t1 = time.perf_counter()
     mesh, camera_n = normalized_frame(mesh, camera, patch_size)
@@ -540,9 +696,15 @@ def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Alb
     lo, hi = (np.asarray(f(mesh.vertices, axis=0), np.float64) for f in (np.min, np.max))
     center, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
     start = max(0.0, float(np.linalg.norm(center - camera_n.eye)) - 1.05 * radius)
-    raw = trace_geometry(mi, scene, camera_n, light_dirs, start)
-    raw["t"] = (raw["t"].astype(np.float64) * patch_size).astype(np.float32)  # world
+    raw = trace_geometry(mi, scene, camera_n, None if surface else light_dirs, start)
     timing["geometry"] = time.perf_counter() - t1
+    if surface is not None:
+        t1 = time.perf_counter()
+        found = _exact_stage(mi, scene, raw, camera_n, surface, light, light_dirs)
+        if counts is not None:
+            counts.update(found)
+        timing["exact"] = time.perf_counter() - t1
+    raw["t"] = (raw["t"].astype(np.float64) * patch_size).astype(np.float32)  # world
 
     gi_img = None
     if opts.images:
