@@ -644,48 +644,107 @@ class _RaysInCells:
                 "ill": ill.reshape(shape)}
 
 
-def _walk(pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple,
-          tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(covered, t, ill) of :func:`surface_hit`'s rays ``a + b t`` (cell coordinates) over
-    their ``span`` (t_in, t_out, side) in the box: the DDA, one cell per ray per pass."""
-    t_in, t_out, side = span
-    h, w = pad.shape[0] - 2, pad.shape[1] - 2
-    last = np.array([w, h])
-    n = len(a)
-    covered, ill, t_hit = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)
-    active = t_in <= t_out
-    tau = np.where(active, t_in, 0.0)
-    sgn = np.sign(b[:, :2]).astype(np.int64)
-    start = a[:, :2] + b[:, :2] * tau[:, None] + sgn * 1e-9  # on a cell edge: the cell ahead
-    cell = np.clip(np.floor(start).astype(np.int64), 0, last)
-    first = active.copy()
-    for _ in range(2 * (w + h) + 8):  # a ray crosses at most w + h + 2 cells
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        g0, g1, g2 = _cell_gap(pad, cell[idx], a[idx], b[idx], tau[idx])
-        far = cell[idx] + (b[idx, :2] > 0)
+BLOCK = 8  # cells per side of the blocks whose least depth lets a ray skip them whole
+
+
+def _block_min(pad: np.ndarray) -> np.ndarray:
+    """The least depth of each block of BLOCK x BLOCK cells of the padded map (cell c has
+    the corners c and c + 1), (ceil((H + 1) / BLOCK), ceil((W + 1) / BLOCK))."""
+    m = pad
+    for axis in (0, 1):
+        m = np.moveaxis(m, axis, 0)
+        nb = -(-(m.shape[0] - 1) // BLOCK)
+        ext = np.full((nb * BLOCK + 1,) + m.shape[1:], np.inf)
+        ext[:m.shape[0]] = m
+        body = ext[:nb * BLOCK].reshape((nb, BLOCK) + m.shape[1:]).min(axis=1)
+        m = np.moveaxis(np.minimum(body, ext[BLOCK::BLOCK][:nb]), 0, axis)
+    return m
+
+
+class _Walk:
+    """The state of :func:`_walk`'s rays ``a + b t``: where each is (``tau``, its ``cell``),
+    whether it is still walking, and what it found."""
+
+    def __init__(self, pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple) -> None:
+        self.pad, self.a, self.b = pad, a, b
+        self.t_out, self.side = span[1], span[2]
+        h, w = pad.shape[0] - 2, pad.shape[1] - 2
+        self.last = np.array([w, h])
+        n = len(a)
+        self.covered, self.ill, self.t_hit = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)
+        self.active = span[0] <= self.t_out
+        self.tau = np.where(self.active, span[0], 0.0)
+        self.sgn = np.sign(b[:, :2]).astype(np.int64)
+        self.first = self.active.copy()
+        self.cell = self.cell_at(np.arange(n), self.tau)
+        self.bmin = _block_min(pad)
+
+    def cell_at(self, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The cell the rays ``idx`` are in at ``t`` (on a cell edge: the cell ahead)."""
+        p = self.a[idx, :2] + self.b[idx, :2] * t[:, None] + self.sgn[idx] * 1e-9
+        return np.clip(np.floor(p).astype(np.int64), 0, self.last)
+
+    def skip(self, idx: np.ndarray, least: np.ndarray) -> None:
+        """Rays ``idx`` above the least depth ``least`` of their block: on to where they
+        leave the block or reach that depth, whichever is first; no surface lies between."""
+        a, b = self.a[idx], self.b[idx]
+        far = (self.cell[idx] // BLOCK + (b[:, :2] > 0)) * BLOCK
         with np.errstate(divide="ignore", invalid="ignore"):
-            t_side = np.where(b[idx, :2] != 0, (far - a[idx, :2]) / b[idx, :2], np.inf)
-        t1 = np.maximum(np.minimum(t_side.min(axis=1), t_out[idx]), tau[idx])
+            t_side = np.where(b[:, :2] != 0, (far - a[:, :2]) / b[:, :2], np.inf)
+            t_reach = np.where(b[:, 2] > 0, (least - a[:, 2]) / b[:, 2], np.inf)
+        t1 = np.minimum(np.minimum(t_side.min(axis=1), t_reach), self.t_out[idx])
+        t1 = np.maximum(t1, self.tau[idx])
+        self.active[idx[t1 >= self.t_out[idx]]] = False
+        self.tau[idx] = t1
+        self.cell[idx] = self.cell_at(idx, t1)
+        self.first[idx] = False
+
+    def step(self, idx: np.ndarray, tolerance: float) -> None:
+        """Rays ``idx`` through their current cell: its first root, or on to the next."""
+        cell, tau = self.cell[idx], self.tau[idx]
+        g0, g1, g2 = _cell_gap(self.pad, cell, self.a[idx], self.b[idx], tau)
+        bxy = self.b[idx, :2]
+        far = cell + (bxy > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_side = np.where(bxy != 0, (far - self.a[idx, :2]) / bxy, np.inf)
+        t1 = np.maximum(np.minimum(t_side.min(axis=1), self.t_out[idx]), tau)
         at_start = g0 <= 0  # on or under the surface where the ray comes into this cell
         # entering through a side or the bottom under the surface, or at it but rising
         # away: the first hit is the underside (on a side, within tolerance of the surface
         # and going down into it: a hit on its edge)
-        under = at_start & first[idx] & side[idx] & ((g0 < -tolerance) | (g1 > 0))
-        hit, s, tangent = _first_root(np.maximum(g0, 0.0), g1, g2, t1 - tau[idx], tolerance)
+        under = at_start & self.first[idx] & self.side[idx] & ((g0 < -tolerance) | (g1 > 0))
+        hit, s, tangent = _first_root(np.maximum(g0, 0.0), g1, g2, t1 - tau, tolerance)
         hit |= at_start
-        ill[idx] |= tangent & ~at_start
-        found = idx[hit & ~under]
-        covered[found] = True
-        t_hit[found] = tau[found] + np.where(at_start, 0.0, s)[hit & ~under]
-        done = hit | (t1 >= t_out[idx])
-        move = (t_side <= t1[:, None]) & (b[idx, :2] != 0)
-        cell[idx] = np.clip(cell[idx] + move * sgn[idx], 0, last)
-        tau[idx] = t1
-        first[idx] = False
-        active[idx[done]] = False
-    return covered, t_hit, ill
+        self.ill[idx] |= tangent & ~at_start
+        front = hit & ~under
+        self.covered[idx[front]] = True
+        self.t_hit[idx[front]] = (tau + np.where(at_start, 0.0, s))[front]
+        self.active[idx[hit | (t1 >= self.t_out[idx])]] = False
+        move = (t_side <= t1[:, None]) & (bxy != 0)
+        self.cell[idx] = np.clip(cell + move * self.sgn[idx], 0, self.last)
+        self.tau[idx] = t1
+        self.first[idx] = False
+
+
+def _walk(pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple,
+          tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(covered, t, ill) of :func:`surface_hit`'s rays ``a + b t`` (cell coordinates) over
+    their ``span`` (t_in, t_out, side) in the box: the DDA, one cell per ray per pass, and
+    a whole block of BLOCK x BLOCK cells where the ray is above its least depth."""
+    walk = _Walk(pad, a, b, span)
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    for _ in range(4 * (w + h) + 16):  # a ray crosses at most w + h + 2 cells
+        idx = np.nonzero(walk.active)[0]
+        if idx.size == 0:
+            break
+        blk = walk.cell[idx] // BLOCK
+        least = walk.bmin[blk[:, 1], blk[:, 0]]
+        above = a[idx, 2] + b[idx, 2] * walk.tau[idx] < least - 1e-9
+        if above.any():
+            walk.skip(idx[above], least[above])
+        if not above.all():
+            walk.step(idx[~above], tolerance)
+    return walk.covered, walk.t_hit, walk.ill
 
 
 def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray,

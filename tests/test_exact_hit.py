@@ -183,14 +183,18 @@ def test_non_square_patch_extents():
     np.testing.assert_allclose(hit["t"], 1.0 + DS * 2.0 * d, atol=1e-9)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_agrees_with_a_dense_search_on_random_maps(seed):
+@pytest.mark.parametrize("seed, shape", [(0, (12, 12)), (1, (12, 12)), (2, (40, 56))])
+def test_agrees_with_a_dense_search_on_random_maps(seed, shape):
     # The dense search's bracket is one 1/8192 depth step, bisected to 1e-15: where the ray
     # crosses the surface transversally and no feature thinner than a step lies before the
     # crossing, both find the same first root; a dense search can only skip a thin
-    # crossing (then it is deeper), never find one the walk misses.
+    # crossing (then it is deeper), never find one the walk misses. The 40 x 56 map (a
+    # smooth hill plus noise) has whole blocks of cells that the walk skips above their
+    # least depth: skipping must not change the answer.
     rng = np.random.default_rng(seed)
-    depth = rng.random((12, 12))
+    yy, xx = np.mgrid[0:shape[0], 0:shape[1]] / max(shape)
+    hill = 0.5 + 0.4 * np.cos(4 * xx) * np.cos(3 * yy)
+    depth = hill + 0.1 * rng.random(shape) if shape != (12, 12) else rng.random(shape)
     n = 600
     uv0 = rng.uniform(0.05, 0.95, (n, 2))
     elev = np.radians(rng.uniform(20, 80, n))
@@ -200,6 +204,6 @@ def test_agrees_with_a_dense_search_on_random_maps(seed):
     dense = dense_hit(depth, uv0, vts, DS)
     assert (exact["covered"] != dense["covered"]).sum() <= 2
     both = exact["covered"] & dense["covered"]
-    err = np.hypot(*((exact["uv"] - dense["uv"])[both] * 12).T)  # texels
+    err = np.hypot(*((exact["uv"] - dense["uv"])[both] * shape[::-1]).T)  # texels
     assert (err < 1e-9).mean() >= 0.99
     assert (exact["depth"][both] <= dense["depth"][both] + 1e-9).all()
