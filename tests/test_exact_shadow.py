@@ -202,6 +202,12 @@ def test_shadow_floor_of_the_step_edge_truth(tmp_path):
     floor = drive.reference_floor(setting, cache)
     assert floor["shadow_floor_disagree"] is not None
     assert floor["shadow_floor_disagree"] < 0.01, floor
+    # against the exact walk and the exact shadow ray from its exact points: the truth made
+    # exact is the exact hit (float32 uv) and its hard shadow is that ray's; the truth
+    # before (Mitsuba's mesh hits) is measured beside it
+    assert floor["truth_hit_uv_max"] < 1e-3 and floor["truth_hit_coverage_mismatch"] <= 1
+    assert floor["truth_hit_shadow_disagree"] <= 0.002, floor
+    assert floor["mesh_hit_uv_max"] is not None and floor["mesh_hit_shadow_disagree"] is not None
     truth = drive.truth_of(setting, cache).buffers
     depth = drive.depth_map(scene, cache)
     all_lit = dict(truth, visibility=np.ones_like(truth["visibility"]))
