@@ -33,7 +33,8 @@ def test_gl_mesh_matches_mitsuba_truth(gl_context, elevation, azimuth):
     gl, _ = pom_gl.Renderer(gl_context).render_mesh(
         m.vertices, m.faces, m.uv, m.normals, cam.view_matrix(),
         cam.projection_matrix(near, far), np.asarray(cam.eye), cam.width, cam.height)
-    t = truth.render_truth(depth, ds, cam, None, mesh=m, radiance=False, spp=1)
+    # the mesh as Mitsuba hits it (exact=False): the same triangles GL draws
+    t = truth.render_truth(depth, ds, cam, None, mesh=m, radiance=False, spp=1, exact=False)
     gt = t.buffers
     mismatch = int((gl["coverage"] != gt["coverage"]).sum())
     assert gt["coverage"].sum() > 300

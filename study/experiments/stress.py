@@ -39,8 +39,9 @@ Every render is checked for (a row's ``problems`` names each failure):
 * ``drift``: a translated (``uv_offset``) or f16-target render differs from its f32,
   untranslated twin by more than its tolerance (p95 over pixels both cover).
 
-The exact hit is computed where it is affordable (a dense search of 4 samples per texel of
-the longest footprint, at most ``EXACT_MAX_SAMPLES``); elsewhere the error columns are empty
+The exact hit is computed where the dense search it once was (4 samples per texel of the
+longest footprint, at most ``EXACT_MAX_SAMPLES``) was affordable, so the same cases are
+checked (it is exact per cell now); elsewhere the error columns are empty
 and only the other checks apply. ``--quick`` runs a subset (under a minute on 2 cores; the
 test suite runs it); the full run takes a few minutes.
 
@@ -330,10 +331,10 @@ def geometry(case: Case, args: dict[str, Any]) -> Geometry:
 
 
 def exact_reference(depth: np.ndarray, case: Case, geo: Geometry) -> dict | None:
-    """:func:`pom_gl.reference.exact_hit` of every ray that meets the patch, with 4 samples
-    per texel of the longest footprint and at least EXACT_MIN_SAMPLES (a reference coarser
-    than a method's own search misses thin crossings the method finds: measured, it made
-    1024 steps look worse than 256 on an 8-bit map); None where that is over the budget."""
+    """:func:`pom_gl.reference.exact_hit` (exact per cell) of every ray that meets the
+    patch; None where the dense search it replaced (4 samples per texel of the longest
+    footprint, at least EXACT_MIN_SAMPLES) was over the budget, so the same cases as before
+    are checked."""
     from pom_gl import reference as ref
 
     h, w = depth.shape
@@ -344,8 +345,7 @@ def exact_reference(depth: np.ndarray, case: Case, geo: Geometry) -> dict | None
     samples = max(EXACT_MIN_SAMPLES, int(math.ceil(4.0 * float(foot.max(axis=-1).max()))))
     if samples > EXACT_MAX_SAMPLES or samples * idx[0].size > EXACT_MAX_WORK:
         return None
-    hit = ref.exact_hit(depth, geo.uv0[idx], geo.view_ts[idx], case.depth_scale,
-                        samples=samples)
+    hit = ref.exact_hit(depth, geo.uv0[idx], geo.view_ts[idx], case.depth_scale)
     uv = np.zeros(geo.uv0.shape)
     covered = np.zeros(geo.inside.shape, bool)
     uv[idx] = hit["uv"]
