@@ -517,7 +517,7 @@ def _volume_span(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
     ((3,) or (P, 3): x, y, depth), from t >= 0; t_in > t_out where a ray misses its box.
     ``side``: the ray enters through one of the box's four sides or rises through its bottom
     (not through the top, where it is above the surface)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t1 = (lo - a) / b
         t2 = (hi - a) / b
     still = b == 0
@@ -553,7 +553,7 @@ def _monotone_root(g0, g1, g2, lo, hi):
     Newton steps kept inside the bracket. Handles g2 = 0 (a line) and a double root."""
     disc = np.maximum(g1 * g1 - 4.0 * g2 * g0, 0.0)
     q = -0.5 * (g1 + np.where(g1 >= 0, 1.0, -1.0) * np.sqrt(disc))
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r1 = np.where(g2 != 0, q / g2, np.nan)
         r2 = np.where(q != 0, g0 / q, np.nan)
     mid = 0.5 * (lo + hi)
@@ -563,7 +563,7 @@ def _monotone_root(g0, g1, g2, lo, hi):
     for _ in range(2):
         g = g0 + s * (g1 + g2 * s)
         slope = g1 + 2.0 * g2 * s
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             step = np.where(slope != 0, g / slope, 0.0)
         s = np.clip(s - step, lo, hi)
     return s
@@ -573,7 +573,7 @@ def _first_root(g0, g1, g2, length, tolerance):
     """(hit, s, tangent) of one cell per ray: the first s in [0, length] where the gap
     ``g0 + g1 s + g2 s^2`` (g0 > 0) reaches 0, and whether the gap has a minimum inside the
     cell within ``tolerance`` of 0 (the ray tangent to the cell: ill-conditioned)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s_v = np.where(g2 != 0, -g1 / (2.0 * g2), -1.0)
     inner = (s_v > 0) & (s_v < length)
     e1 = np.where(inner, s_v, length)
@@ -689,7 +689,7 @@ class _Walk:
         leave the block or reach that depth, whichever is first; no surface lies between."""
         a, b = self.a[idx], self.b[idx]
         far = (self.cell[idx] // BLOCK + (b[:, :2] > 0)) * BLOCK
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t_side = np.where(b[:, :2] != 0, (far - a[:, :2]) / b[:, :2], np.inf)
             t_reach = np.where(b[:, 2] > 0, (least - a[:, 2]) / b[:, 2], np.inf)
         t1 = np.minimum(np.minimum(t_side.min(axis=1), t_reach), self.t_out[idx])
@@ -705,7 +705,7 @@ class _Walk:
         g0, g1, g2 = _cell_gap(self.pad, cell, self.a[idx], self.b[idx], tau)
         bxy = self.b[idx, :2]
         far = cell + (bxy > 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             t_side = np.where(bxy != 0, (far - self.a[idx, :2]) / bxy, np.inf)
         t1 = np.maximum(np.minimum(t_side.min(axis=1), self.t_out[idx]), tau)
         at_start = g0 <= 0  # on or under the surface where the ray comes into this cell
@@ -752,8 +752,20 @@ def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray,
     """First intersection of each ray with the surface function, float64: what every method
     converges to. The ray enters at ``uv0`` on the reference plane (z = 0) and goes along
     ``-view_ts`` (tangent space, the patch's frame, S = 1): :func:`surface_hit`, exact.
-    Returns uv (..., 2), depth (...), covered (...) and ill (...) (a tangent ray)."""
+    Returns uv (..., 2), depth (...), covered (...) and ill (...) (a tangent ray). A ray
+    that covers nothing (it leaves the patch first) holds the point where it leaves it, at
+    depth at most 1: a point of its footprint, as every method's answer is."""
     uv0 = np.asarray(uv0, np.float64)
+    vts = np.asarray(view_ts, np.float64)
     origins = np.concatenate([uv0 - 0.5, np.zeros(uv0.shape[:-1] + (1,))], axis=-1)
-    hit = surface_hit(depth, origins, -np.asarray(view_ts, np.float64), depth_scale)
-    return {k: hit[k] for k in ("uv", "depth", "covered", "ill")}
+    hit = surface_hit(depth, origins, -vts, depth_scale)
+    out = {k: hit[k] for k in ("uv", "depth", "covered", "ill")}
+    delta = vts[..., :2] / vts[..., 2:3] * depth_scale  # uv per unit of depth
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        to_edge = np.where(delta > 0, uv0 / delta, np.where(delta < 0, (uv0 - 1) / delta,
+                                                             np.inf))
+    d_exit = np.clip(to_edge.min(axis=-1), 0.0, 1.0)
+    miss = ~out["covered"]
+    out["depth"] = np.where(miss, d_exit, out["depth"])
+    out["uv"] = np.where(miss[..., None], uv0 - delta * d_exit[..., None], out["uv"])
+    return out
