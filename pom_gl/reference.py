@@ -442,6 +442,22 @@ def _shadow_cell_max(pad: np.ndarray, idx: np.ndarray, cell: np.ndarray, p0: np.
     return best, t1, t_out
 
 
+def _shadow_skip(idx: np.ndarray, cell: np.ndarray, p0: np.ndarray, step: np.ndarray,
+                 sgn: np.ndarray, tau: np.ndarray, end: np.ndarray, active: np.ndarray,
+                 size: tuple[int, int]) -> None:
+    """:func:`exact_shadow`'s rays ``idx``, above the least depth of their block of
+    BLOCK x BLOCK cells (and rising, so above it all the way through): on to where they leave
+    the block (or ``end``), in place; nothing in the block can block them."""
+    far = (cell[idx] // BLOCK + (step[idx] > 0)) * BLOCK
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t_exit = np.where(step[idx] != 0, (far - p0[idx]) / step[idx], np.inf)
+    t1 = np.maximum(np.minimum(t_exit.min(axis=1), end[idx]), tau[idx])
+    active[idx[t1 >= end[idx]]] = False
+    tau[idx] = t1
+    p = p0[idx] + step[idx] * t1[:, None] + sgn[idx] * 1e-9
+    cell[idx] = np.clip(np.floor(p).astype(np.int64), 0, np.array(size))
+
+
 def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
                  depth_scale: float, point_depth: np.ndarray | None = None,
                  tolerance: float = 1e-9) -> np.ndarray:
@@ -476,8 +492,16 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
     shadowed = np.zeros(n, dtype=bool)
     tau = np.zeros(n)
     active = end > 0
+    bmin = _block_min(pad)
     while active.any():
         idx = np.nonzero(active)[0]
+        blk = cell[idx] // BLOCK
+        above = top[idx] - tau[idx] < bmin[blk[:, 1], blk[:, 0]] - 1e-9
+        if above.any():  # the rising ray is above the whole block: on to its far side
+            _shadow_skip(idx[above], cell, p0, step, sgn, tau, end, active, (w, h))
+            idx = idx[~above]
+            if idx.size == 0:
+                continue
         best, t1, t_out = _shadow_cell_max(pad, idx, cell, p0, step, inv, top, tau, end)
         # the start point itself (g0 <= 0 there) is not a blocker: only tau > 0 counts
         hit = best > tolerance

@@ -901,24 +901,30 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
         depth = bench_depth(map_sizes[-1])
         other = View("bench2", elevation=60.0, azimuth=120.0, distance=1.8, fov=40.0,
                      width=image, height=image).camera(1.0)
-        # (label, camera, light, radiance, reuse the kept scene)
+        # (label, camera, light, radiance, reuse the kept scene, exact)
         cases = [
-            ("buffers, hard shadow, first call", camera, hard, False, False),
-            ("buffers, hard shadow", camera, hard, False, False),
-            (f"buffers + direct {spp} spp", camera, hard, True, False),
-            ("buffers, hard shadow, scene kept for the next call", other, hard, False, True),
-            (f"buffers + direct {spp} spp, next view on the kept scene", camera, hard, True,
+            ("buffers, hard shadow, first call", camera, hard, False, False, True),
+            ("buffers, hard shadow", camera, hard, False, False, True),
+            ("buffers, hard shadow, mesh hits (not made exact)", camera, hard, False, False,
+             False),
+            (f"buffers + direct {spp} spp", camera, hard, True, False, True),
+            (f"buffers + direct {spp} spp, mesh hits (not made exact)", camera, hard, True,
+             False, False),
+            ("buffers, hard shadow, scene kept for the next call", other, hard, False, True,
              True),
+            (f"buffers + direct {spp} spp, next view on the kept scene", camera, hard, True,
+             True, True),
         ]
         if soft:
-            cases.append(("buffers, soft shadow 64 rays", camera, soft_light, False, False))
+            cases.append(("buffers, soft shadow 64 rays", camera, soft_light, False, False,
+                          True))
         clear_scene_memo()
-        for label, cam, light, rad, reuse in cases:
+        for label, cam, light, rad, reuse, exact in cases:
             t0 = time.perf_counter()
             m = build_mesh(depth, 0.08, cache=cache)  # a cache hit
             t_load = time.perf_counter() - t0
             tr = render_truth(depth, 0.08, cam, light, mesh=m, spp=spp, radiance=rad,
-                              reuse_scene=reuse)
+                              reuse_scene=reuse, exact=exact)
             dt = time.perf_counter() - t0
             tm = tr.meta["timing_s"]
             results["truth_s"][label] = dt

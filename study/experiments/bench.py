@@ -402,8 +402,9 @@ def _nan(v: Any) -> float:
 
 def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, Any]]:
     """The truth's seconds per view, from the timing each truth recorded when it was
-    computed (``meta.timing_s``): per view (scene build + trace + shaded image) and the
-    mesh it shares with the scene's other views."""
+    computed (``meta.timing_s``): per view (scene build + trace + shaded image), the part
+    of it that made the visible points exact on the bilinear surface (``exact_s``, 0 for a
+    truth without that step) and the mesh it shares with the scene's other views."""
     out = []
     for s in settings:
         t = drive.truth_of(s, cache).meta.get("timing_s", {})
@@ -411,7 +412,8 @@ def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, A
         mesh = float(t.get("mesh", 0.0))
         out.append({"setting": s.label(), "size": s.view.width,
                     "truth_s_per_view": total - mesh, "mesh_s": mesh,
-                    "geometry_s": t.get("geometry"), "radiance_s": t.get("radiance")})
+                    "geometry_s": t.get("geometry"), "radiance_s": t.get("radiance"),
+                    "exact_s": float(t.get("exact", 0.0))})
     return out
 
 
@@ -1019,8 +1021,10 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
     tt = summary["truth_times"]
     if tt:
         per = [t["truth_s_per_view"] for t in tt if np.isfinite(t["truth_s_per_view"])]
+        exact = [t.get("exact_s", 0.0) for t in tt if np.isfinite(t["truth_s_per_view"])]
         print(f"\ntruth: {statistics.median(per):.3f} s per view (median of {len(per)}, "
-              f"{tt[0]['size']} px; mesh {max(t['mesh_s'] for t in tt):.2f} s at most, "
+              f"{tt[0]['size']} px; of it, making the visible points exact "
+              f"{statistics.median(exact):.3f} s; mesh {max(t['mesh_s'] for t in tt):.2f} s at most, "
               "shared by a scene's views)")
     for r in summary["study_timing"]:
         stages = ", ".join(f"{k} {v:.1f}" for k, v in r["seconds_by_stage"].items())
