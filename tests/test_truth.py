@@ -432,6 +432,42 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     assert np.abs(b["t"] - exact["t"])[both].max() < 1e-5
 
 
+
+def test_exact_truth_is_the_walk_and_its_hard_shadow_the_exact_shadow_ray():
+    # Made exact, the truth's uv and t are the exact walk's (pom_gl.reference.surface_hit)
+    # for every pixel both cover, its normal the surface's, and a hard light's visibility
+    # is the exact shadow ray from that point (facing by the exact normal): the same
+    # functions, so equal to float32 rounding. The sidecar counts what the step did; the
+    # truth before it (exact=False) records none.
+    from pom_gl import reference as ref
+
+    from study.core.metrics import surface_normal
+
+    depth = np.random.default_rng(11).random((12, 12)).astype(np.float32)
+    ds = 0.15
+    cam = View("v", elevation=35.0, azimuth=120.0, distance=2.0, fov=40.0,
+               width=64, height=64).camera()
+    sun = Light("sun", elevation=12.0, azimuth=200.0)
+    tr = render_truth(depth, ds, cam, sun, radiance=False)
+    b = tr.buffers
+    o, d = cam.primary_rays()
+    hit = ref.surface_hit(depth, o, d, ds)
+    both = b["coverage"] & hit["covered"]
+    assert both.sum() > 1000 and (b["coverage"] != hit["covered"]).sum() <= 2
+    assert np.abs(b["uv"] - hit["uv"])[both].max() < 1e-6
+    assert np.abs(b["t"] - hit["t"])[both].max() < 1e-5
+    n = surface_normal(depth, hit["uv"][both], ds)
+    assert np.abs(b["normal"][both] - n).max() < 1e-5
+    lit = (n @ sun.direction() > 0) & ~ref.exact_shadow(depth, hit["uv"][both],
+                                                         sun.direction(), ds,
+                                                         hit["depth"][both])
+    assert 0.05 < lit.mean() < 0.95
+    assert ((b["visibility"][both] > 0.5) != lit).sum() <= 1
+    counts = tr.meta["exact"]
+    assert counts["covered_px"] == int(b["coverage"].sum()) and counts["mesh_only_px"] <= 2
+    assert counts["mesh_shadow_disagree_px"] >= 0 and counts["ill_px"] >= 0
+    assert render_truth(depth, ds, cam, sun, radiance=False, exact=False).meta["exact"] is None
+
 # -- scale invariance ----------------------------------------------------------------------
 
 

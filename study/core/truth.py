@@ -13,6 +13,11 @@ Buffers (the record of docs/conventions.md, row 0 at the top, uncovered pixels 0
   interpolated normal smears a wall's slope onto the flat top beside it). At mesh refine
   >= 2 it lies close to the exact normal of the bilinear surface;
   :func:`study.core.metrics.normal_floor` measures how close.
+* **Made exact** (the patch; :func:`_exact_stage`, docs/truth.md): each covered pixel's ray
+  is walked exactly on the bilinear surface, and ``uv``, ``t``, ``normal`` (the exact normal)
+  and the shadow rays' start come from that point; a hard light's visibility is the exact
+  shadow ray's, a soft light's Mitsuba's ``ray_test`` from the exact point. What follows
+  is the truth before that step (``exact=False``, and a curved surface's mesh).
 * ``visibility``: shadow rays ``si.spawn_ray(l)`` tested with ``scene.ray_test``. A hard
   light (angular radius 0) casts one ray; a light of angular radius ``r`` casts
   ``shadow_rays`` (default 64) rays inside its cone, on a spherical Fibonacci lattice of
