@@ -440,7 +440,6 @@ def test_exact_truth_is_the_walk_and_its_hard_shadow_the_exact_shadow_ray():
     # functions, so equal to float32 rounding. The sidecar counts what the step did; the
     # truth before it (exact=False) records none.
     from pom_gl import reference as ref
-
     from study.core.metrics import surface_normal
 
     depth = np.random.default_rng(11).random((12, 12)).astype(np.float32)

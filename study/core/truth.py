@@ -561,12 +561,14 @@ def render_truth(
     ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
     path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
     ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or light
-    (same result, bit for bit; see :func:`scene_for`). ``exact`` (the patch only): Mitsuba's
-    visible points are made exact on the bilinear surface (:func:`_exact_stage`); False
-    keeps the mesh's (the truth before that, for measuring it).
+    (same result, bit for bit; see :func:`scene_for`). ``exact`` (the patch only: ignored
+    for a curved surface's mesh, whose stats name its ``surface``): Mitsuba's visible points
+    are made exact on the bilinear surface (:func:`_exact_stage`); False keeps the mesh's
+    (the truth before that, for measuring it).
     """
     if shadow_rays < 1 or spp < 1:
         raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
+    exact = exact and (mesh is None or "surface" not in mesh.stats)
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     choice = active_variant()
     opts = TruthOptions(shadow_rays=int(shadow_rays), spp=int(spp), seed=int(seed),
