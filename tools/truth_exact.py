@@ -9,7 +9,8 @@ For each map (the generators ``bricks``, ``cobblestones``, ``fbm`` and the photo
 patch sizes, fov 40, a hard sun at elevation 35, azimuth 200), renders the truth on its
 pymeshlab mesh (``--refine``) twice, without and with the exact refinement, and prints per
 view: uv p50 / p99 / max in texels against the exact walk (pixels both cover and the walk
-finds well-conditioned), coverage mismatch (px), ill-conditioned rays (px), the hard-shadow
+finds well-conditioned), coverage mismatch (px), ill-conditioned rays (px, listed by pixel
+where there are any), the hard-shadow
 disagreement (% of covered px), and the seconds per view (buffers, hard shadow and the
 direct image at ``--spp``). With ``--soft N``, a second table: a 2-degree light along the
 sun with N shadow rays, the truth's visibility before and after against the exact shadow rays
@@ -121,14 +122,17 @@ def main() -> int:
                                   exact=exact)
                 dt = time.perf_counter() - t1
                 total[exact] += dt
+                ill: list = []
                 r = drive.truth_residual(depth, ds, cam, sun.direction(), tr.buffers,
-                                         prefix="r")
+                                         prefix="r", ill_pixels=ill)
                 shadow = r["r_shadow_disagree"]
                 print(f"{name:<13}{el:>4g} {'exact' if exact else 'mesh':<7}"
                       f"{_fmt(r['r_uv_p50']):>9}{_fmt(r['r_uv_p99']):>9}"
                       f"{_fmt(r['r_uv_max']):>9}{r['r_coverage_mismatch']:>8}"
                       f"{r['r_ill_px']:>5}{_fmt(None if shadow is None else 100 * shadow, '.3f'):>9}"
                       f"{dt:>8.3f}", flush=True)
+                if ill and exact:
+                    print(f"  ill-conditioned rays (row, column): {ill}", flush=True)
         print(f"{name}: mesh build {mesh_s:.2f} s; mesh + {len(args.elevations)} views: "
               f"before {total[False]:.2f} s, after {total[True]:.2f} s, ratio "
               f"{total[True] / total[False]:.2f}", flush=True)

@@ -571,7 +571,8 @@ def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.n
 
 def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
                    truth_buffers: dict[str, np.ndarray], patch_size: float = 1.0,
-                   prefix: str = "truth_exact") -> dict[str, Any]:
+                   prefix: str = "truth_exact",
+                   ill_pixels: list | None = None) -> dict[str, Any]:
     """The truth against the exact reference of the bilinear surface, per view: every
     pixel-center ray walked exactly (:func:`pom_gl.reference.surface_hit`), and from each
     exact point the exact shadow ray (:func:`pom_gl.reference.exact_shadow`, facing by the
@@ -580,7 +581,8 @@ def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
     (pixels), ``_ill_px`` (rays the exact walk flags tangent to a cell: counted, not
     compared) and ``_shadow_disagree`` (for a ``light_dir`` (3,) toward the light, else
     None: the fraction of the truth's covered pixels whose lit state, visibility > 0.5,
-    differs from the exact shadow ray's, where both cover)."""
+    differs from the exact shadow ray's, where both cover). ``ill_pixels``: a list the
+    (row, column) of every ill-conditioned ray is appended to."""
     from pom_gl import reference
     from study.core import metrics
 
@@ -589,6 +591,9 @@ def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
     cov = truth_buffers["coverage"].astype(bool)
     both = cov & exact["covered"]
     good = both & ~exact["ill"]
+    if ill_pixels is not None:
+        ill_pixels.extend((int(r), int(c)) for r, c in zip(*np.nonzero(exact["ill"]),
+                                                          strict=True))
     err = metrics.uv_error_texels(truth_buffers["uv"][good], exact["uv"][good], depth.shape)
     p50, p99 = np.percentile(err, [50, 99]) if err.size else (None, None)
     out: dict[str, Any] = {
