@@ -11,8 +11,9 @@ pymeshlab mesh (``--refine``) twice, without and with the exact refinement, and 
 view: uv p50 / p99 / max in texels against the exact walk (pixels both cover and the walk
 finds well-conditioned), coverage mismatch (px), ill-conditioned rays (px, listed by pixel
 where there are any), the hard-shadow
-disagreement (% of covered px), and the seconds per view (buffers, hard shadow and the
-direct image at ``--spp``). With ``--soft N``, a second table: a 2-degree light along the
+disagreement (% of covered px), the seconds per view (buffers, hard shadow and the
+direct image at ``--spp``) and, for the exact truth, the cross-check: Mitsuba's shadow ray on
+the mesh from the exact points against the exact shadow ray (``mesh ray %``, of covered px). With ``--soft N``, a second table: a 2-degree light along the
 sun with N shadow rays, the truth's visibility before and after against the exact shadow rays
 from the exact points (mean |dV| and % of pixels off by more than 0.1; untimed). The mesh
 is built once per map, timed cold, and counted in the
@@ -99,7 +100,7 @@ def main() -> int:
     args = ap.parse_args()
     sun = Light("sun", elevation=35.0, azimuth=200.0, irradiance=3.0)
     print(f"{'map':<13}{'el':>4} {'truth':<7}{'uv p50':>9}{'uv p99':>9}{'uv max':>9}"
-          f"{'cov mis':>8}{'ill':>5}{'shadow %':>9}{'s/view':>8}")
+          f"{'cov mis':>8}{'ill':>5}{'shadow %':>9}{'s/view':>8}{'mesh ray %':>11}")
     for name in args.maps:
         source, ds = MAPS[name]
         depth = make_heightfield(resolution=args.resolution, **source)
@@ -126,11 +127,14 @@ def main() -> int:
                 r = drive.truth_residual(depth, ds, cam, sun.direction(), tr.buffers,
                                          prefix="r", ill_pixels=ill)
                 shadow = r["r_shadow_disagree"]
+                counts = tr.meta.get("exact") or {}
+                cross = (100 * counts["mesh_shadow_disagree_px"] / counts["covered_px"]
+                         if counts.get("covered_px") else None)
                 print(f"{name:<13}{el:>4g} {'exact' if exact else 'mesh':<7}"
                       f"{_fmt(r['r_uv_p50']):>9}{_fmt(r['r_uv_p99']):>9}"
                       f"{_fmt(r['r_uv_max']):>9}{r['r_coverage_mismatch']:>8}"
                       f"{r['r_ill_px']:>5}{_fmt(None if shadow is None else 100 * shadow, '.3f'):>9}"
-                      f"{dt:>8.3f}", flush=True)
+                      f"{dt:>8.3f}{_fmt(cross, '.3f'):>11}", flush=True)
                 if ill and exact:
                     print(f"  ill-conditioned rays (row, column): {ill}", flush=True)
         print(f"{name}: mesh build {mesh_s:.2f} s; mesh + {len(args.elevations)} views: "
