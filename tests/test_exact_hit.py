@@ -12,8 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from bilinear_cells import exact_bilinear_hits
 
 from pom_gl import reference as ref
+from study.core.scene import View
 
 DS = 0.1
 
@@ -207,3 +209,30 @@ def test_agrees_with_a_dense_search_on_random_maps(seed, shape):
     err = np.hypot(*((exact["uv"] - dense["uv"])[both] * shape[::-1]).T)  # texels
     assert (err < 1e-9).mean() >= 0.99
     assert (exact["depth"][both] <= dense["depth"][both] + 1e-9).all()
+
+
+def test_equals_an_all_cells_solver_on_random_views_with_side_entries():
+    # Every ray against every cell (tests/bilinear_cells.py: the smallest root inside its
+    # cell, front-facing for coverage) is the first hit by definition, with no walk to get
+    # wrong. Random maps (noise and 0/1 steps, 2 to 19 texels), depth scales up to 0.4 and
+    # views down to 2 degrees, so many rays enter the volume through a side, above or
+    # below the surface: the walk must cover the same pixels and find the same t.
+    rng = np.random.default_rng(42)
+    compared = 0
+    for trial in range(12):
+        n = int(rng.integers(2, 20))
+        depth = rng.random((n, n)).astype(np.float32)
+        if trial % 3 == 0:
+            depth = np.round(depth)
+        ds = float(rng.uniform(0.02, 0.4))
+        cam = View("v", elevation=float(rng.uniform(2, 89)), azimuth=float(rng.uniform(0, 360)),
+                   distance=float(rng.uniform(1.2, 3)), fov=40.0, width=32,
+                   height=32).camera()
+        brute = exact_bilinear_hits(depth, ds, cam)
+        o, d = cam.primary_rays()
+        hit = ref.surface_hit(depth, o, d, ds)
+        assert np.array_equal(hit["covered"], brute["coverage"]), trial
+        both = hit["covered"]
+        compared += int(both.sum())
+        assert np.abs(hit["t"] - brute["t"])[both].max(initial=0.0) < 1e-9, trial
+    assert compared > 3000
