@@ -11,8 +11,11 @@ the shader, so a GL method and its reference agree to rounding, pixel by pixel:
 * :func:`march` runs the linear search (samples at depth ``i / n``, the entry fetched) and
   the refinement of ``steep``, ``pom``, ``relief``, ``secant`` or ``contact``; it returns
   the visible UV, the ray depth, the fetch count and whether the UV stayed in [0, 1]^2.
-* :func:`exact_hit` is the first intersection of the ray with the surface function in
-  float64 (a dense search plus bisection): what every method converges to.
+* :func:`surface_hit` is the exact first hit of a ray with the surface function, float64:
+  the ray clipped to the volume's box, the cells it crosses walked in order (a 2-D DDA), the
+  root of a quadratic per cell, the volume's sides and the open surface's underside
+  included; :func:`exact_hit` asks it for rays entering at the reference plane. What every
+  method converges to, and the meter of the truth's own error.
 * :func:`exact_shadow` is the exact hard-shadow test of a visible point: the light ray
   against every cell's bilinear patch it crosses (a 2-D DDA, a quadratic per cell),
   float64: what ``shaders/shadow_exact.glsl`` computes and every shadow march converges to.
@@ -381,52 +384,6 @@ def march(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: 
             "fetches": fetches.reshape(shape), "covered": covered.reshape(shape)}
 
 
-def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray, depth_scale: float,
-              samples: int = 2048, bisections: int = 40) -> dict:
-    """First intersection of each ray with the surface function, float64.
-
-    A linear search of ``samples`` steps brackets the first crossing (features thinner
-    than 1/samples of the depth range can be missed), bisection refines it. Returns uv
-    (..., 2), depth (...), covered (...).
-    """
-    shape = np.shape(uv0)[:-1]
-    depth = np.asarray(depth, dtype=np.float64)
-    uv0 = np.asarray(uv0, dtype=np.float64).reshape(-1, 2)
-    v = np.asarray(view_ts, dtype=np.float64).reshape(-1, 3)
-    delta = v[:, :2] / v[:, 2:3] * depth_scale
-    p = uv0.shape[0]
-    h0 = sample_depth(depth, uv0, np.float64)
-    lo = np.zeros(p)
-    hi = np.zeros(p)
-    active = h0 > 0
-    prev = np.zeros(p)
-    for i in range(1, samples + 1):
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        d = i / samples
-        hit = sample_depth(depth, uv0[idx] - delta[idx] * d, np.float64) <= d
-        hidx = idx[hit]
-        lo[hidx] = prev[hidx]
-        hi[hidx] = d
-        active[hidx] = False
-        prev[idx[~hit]] = d
-    bracket = hi > lo
-    idx = np.nonzero(bracket)[0]
-    a, b = lo[idx], hi[idx]
-    for _ in range(bisections):
-        mid = 0.5 * (a + b)
-        below = sample_depth(depth, uv0[idx] - delta[idx] * mid[:, None], np.float64) <= mid
-        b = np.where(below, mid, b)
-        a = np.where(below, a, mid)
-    dhit = hi.copy()
-    dhit[idx] = 0.5 * (a + b)
-    uv = uv0 - delta * dhit[:, None]
-    covered = np.all((uv >= 0) & (uv <= 1), axis=-1)
-    return {"uv": uv.reshape(*shape, 2), "depth": dhit.reshape(shape),
-            "covered": covered.reshape(shape)}
-
-
 def _cell_corners(pad: np.ndarray, ci: np.ndarray, cj: np.ndarray) -> tuple:
     """(c00, c10, c01, c11) of cells [ci, cj] (c_xy at texel [ci - 1 + y, cj - 1 + x],
     clamped): ``pad`` is the map padded by one texel at the edges."""
@@ -500,6 +457,22 @@ def _shadow_cell_max(pad: np.ndarray, idx: np.ndarray, cell: np.ndarray, p0: np.
     return best, t1, t_out
 
 
+def _shadow_skip(idx: np.ndarray, cell: np.ndarray, p0: np.ndarray, step: np.ndarray,
+                 sgn: np.ndarray, tau: np.ndarray, end: np.ndarray, active: np.ndarray,
+                 size: tuple[int, int]) -> None:
+    """:func:`exact_shadow`'s rays ``idx``, above the least depth of their block of
+    BLOCK x BLOCK cells (and rising, so above it all the way through): on to where they leave
+    the block (or ``end``), in place; nothing in the block can block them."""
+    far = (cell[idx] // BLOCK + (step[idx] > 0)) * BLOCK
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t_exit = np.where(step[idx] != 0, (far - p0[idx]) / step[idx], np.inf)
+    t1 = np.maximum(np.minimum(t_exit.min(axis=1), end[idx]), tau[idx])
+    active[idx[t1 >= end[idx]]] = False
+    tau[idx] = t1
+    p = p0[idx] + step[idx] * t1[:, None] + sgn[idx] * 1e-9
+    cell[idx] = np.clip(np.floor(p).astype(np.int64), 0, np.array(size))
+
+
 def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
                  depth_scale: float, point_depth: np.ndarray | None = None,
                  tolerance: float = 1e-9) -> np.ndarray:
@@ -534,8 +507,16 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
     shadowed = np.zeros(n, dtype=bool)
     tau = np.zeros(n)
     active = end > 0
+    bmin = _block_min(pad)
     while active.any():
         idx = np.nonzero(active)[0]
+        blk = cell[idx] // BLOCK
+        above = top[idx] - tau[idx] < bmin[blk[:, 1], blk[:, 0]] - 1e-9
+        if above.any():  # the rising ray is above the whole block: on to its far side
+            _shadow_skip(idx[above], cell, p0, step, sgn, tau, end, active, (w, h))
+            idx = idx[~above]
+            if idx.size == 0:
+                continue
         best, t1, t_out = _shadow_cell_max(pad, idx, cell, p0, step, inv, top, tau, end)
         # the start point itself (g0 <= 0 there) is not a blocker: only tau > 0 counts
         hit = best > tolerance
@@ -547,3 +528,283 @@ def exact_shadow(depth: np.ndarray, uv: np.ndarray, light_ts: np.ndarray,
         tau[idx] = t1
         active[idx[done]] = False
     return shadowed.reshape(shape)
+
+
+# -- the exact first hit: a ray against the bilinear surface, cell by cell --------------------
+
+ILL_TOLERANCE = 1e-7  # depth units: a ray whose gap to a cell's surface has a minimum this
+#                       close to 0 inside the cell is tangent to it (ill-conditioned)
+
+
+def _surface_rays(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
+                  depth_scale: float, extent: tuple[float, float]) -> tuple:
+    """The rays in cell coordinates: ``(a, b)`` (P, 3) with the ray at ``a + b t`` (x, y in
+    cells, the map's texel ``[i, j]`` centered at (j + 1, i + 1), so the patch is
+    [0.5, W + 0.5] x [0.5, H + 0.5]; z the depth, in units of ``depth_scale * S``, S the long
+    side), for world rays ``origins + t dirs`` over the patch of ``extent`` (Sx, Sy)."""
+    h, w = depth.shape
+    sx, sy = (float(e) for e in extent)
+    k = depth_scale * max(sx, sy)
+    scale = np.array([w / sx, h / sy, -1.0 / k])
+    shift = np.array([0.5 * w + 0.5, 0.5 * h + 0.5, 0.0])
+    return origins * scale + shift, dirs * scale
+
+
+def _volume_span(a: np.ndarray, b: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_in, t_out, side) of rays ``a + b t`` (cell coordinates) in the boxes [lo, hi]
+    ((3,) or (P, 3): x, y, depth), from t >= 0; t_in > t_out where a ray misses its box.
+    ``side``: the ray enters through one of the box's four sides or rises through its bottom
+    (not through the top, where it is above the surface)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t1 = (lo - a) / b
+        t2 = (hi - a) / b
+    still = b == 0
+    inside = (a >= lo) & (a <= hi)
+    t_near = np.where(still, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    t_far = np.where(still, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    face = np.argmax(t_near, axis=1)
+    t_in = np.maximum(t_near.max(axis=1), 0.0)
+    t_out = t_far.min(axis=1)
+    from_below = (face == 2) & (b[:, 2] < 0)  # rising through the deepest level
+    side = ((face < 2) | from_below) & (t_near.max(axis=1) >= 0)
+    return t_in, t_out, side
+
+
+def _cell_gap(pad: np.ndarray, cell: np.ndarray, a: np.ndarray, b: np.ndarray,
+              t0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(g0, g1, g2): the gap ``D - depth`` between the surface of ``cell`` (P, 2) (x, y,
+    in the padded map) and the rays ``a + b t`` (P, 3) as ``g0 + g1 s + g2 s^2``, s = t - t0:
+    positive while the ray is above the surface."""
+    c00, c10, c01, c11 = _cell_corners(pad, cell[:, 1], cell[:, 0])
+    bx, by, bxy = c10 - c00, c01 - c00, c00 - c10 - c01 + c11
+    f = a[:, :2] + b[:, :2] * t0[:, None] - cell
+    fx, fy = f[:, 0], f[:, 1]
+    dx, dy = b[:, 0], b[:, 1]
+    g0 = c00 + bx * fx + by * fy + bxy * fx * fy - (a[:, 2] + b[:, 2] * t0)
+    g1 = bx * dx + by * dy + bxy * (fx * dy + fy * dx) - b[:, 2]
+    return g0, g1, bxy * dx * dy
+
+
+def _monotone_root(g0, g1, g2, lo, hi):
+    """The root of ``g0 + g1 s + g2 s^2`` in [lo, hi], where g is monotone with g(lo) > 0 >=
+    g(hi): the numerically stable quadratic formula (the root nearer the bracket), then two
+    Newton steps kept inside the bracket. Handles g2 = 0 (a line) and a double root."""
+    disc = np.maximum(g1 * g1 - 4.0 * g2 * g0, 0.0)
+    q = -0.5 * (g1 + np.where(g1 >= 0, 1.0, -1.0) * np.sqrt(disc))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r1 = np.where(g2 != 0, q / g2, np.nan)
+        r2 = np.where(q != 0, g0 / q, np.nan)
+    mid = 0.5 * (lo + hi)
+    pick = np.where(np.abs(np.nan_to_num(r1, nan=np.inf) - mid)
+                    < np.abs(np.nan_to_num(r2, nan=np.inf) - mid), r1, r2)
+    s = np.clip(np.where(np.isfinite(pick), pick, mid), lo, hi)
+    for _ in range(2):
+        g = g0 + s * (g1 + g2 * s)
+        slope = g1 + 2.0 * g2 * s
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            step = np.where(slope != 0, g / slope, 0.0)
+        s = np.clip(s - step, lo, hi)
+    return s
+
+
+def _first_root(g0, g1, g2, length, tolerance):
+    """(hit, s, tangent) of one cell per ray: the first s in [0, length] where the gap
+    ``g0 + g1 s + g2 s^2`` (g0 > 0) reaches 0, and whether the gap has a minimum inside the
+    cell within ``tolerance`` of 0 (the ray tangent to the cell: ill-conditioned)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s_v = np.where(g2 != 0, -g1 / (2.0 * g2), -1.0)
+    inner = (s_v > 0) & (s_v < length)
+    e1 = np.where(inner, s_v, length)
+    g_e1 = g0 + e1 * (g1 + g2 * e1)
+    g_end = g0 + length * (g1 + g2 * length)
+    first = g_e1 <= 0
+    second = ~first & inner & (g_end <= 0)
+    hit = first | second
+    lo = np.where(first, 0.0, e1)
+    hi = np.where(first, e1, length)
+    s = np.where(hit, _monotone_root(g0, g1, g2, lo, hi), 0.0)
+    tangent = inner & (g2 > 0) & (np.abs(g_e1) <= tolerance)
+    return hit, s, tangent
+
+
+def surface_hit(depth: np.ndarray, origins: np.ndarray, dirs: np.ndarray,
+                depth_scale: float, extent: tuple[float, float] = (1.0, 1.0),
+                tolerance: float = ILL_TOLERANCE) -> dict:
+    """The exact first hit of world rays ``origins + t dirs`` (t >= 0) with the surface
+    ``(x, y, -depth_scale * S * D(u, v))`` over the patch of ``extent`` (Sx, Sy), S the long
+    side, ``u = x / Sx + 1/2``, ``v = y / Sy + 1/2``; float64.
+
+    Exact, not sampled: the ray is clipped to the volume's box (the patch, between the map's
+    least and greatest depth), then a 2-D DDA visits the cells it crosses in order (the
+    bilinear patch between four texel centers, clamp to edge) and in each solves the gap
+    ``D - depth``, a quadratic in t, for its first root (:func:`_first_root`). The surface is
+    open: a ray that enters the box through a side below the surface meets its underside
+    first, and covers nothing. origins, dirs (..., 3). Returns covered (...) bool, uv
+    (..., 2), depth (...) (of the hit, depth units), t (...) (in the units of ``dirs``), and
+    ``ill`` (...) bool: a visited cell, up to the hit, where the ray is tangent to the
+    surface within ``tolerance`` depth units (hit or miss there is ill-conditioned). Rays
+    that cover nothing hold 0.
+    """
+    rays = _RaysInCells(depth, origins, dirs, depth_scale, extent)
+    w, h = rays.size
+    span = _volume_span(rays.a, rays.b, np.array([0.5, 0.5, rays.surf.min() - 1e-12]),
+                        np.array([w + 0.5, h + 0.5, rays.surf.max() + 1e-12]))
+    return rays.result(*_walk(rays.pad, rays.a, rays.b, span, tolerance))
+
+
+class _RaysInCells:
+    """World rays over the patch in cell coordinates (:func:`_surface_rays`), flat: ``a``,
+    ``b`` (P, 3), the padded map ``pad`` and its ``size`` (W, H), and :meth:`result`, the
+    hits as :func:`surface_hit` returns them. A depth_scale of 0 is the plane z = 0 (a map of
+    zeros is walked; the depth returned is still D(uv))."""
+
+    def __init__(self, depth, origins, dirs, depth_scale: float, extent) -> None:
+        self.depth = np.asarray(depth, dtype=np.float64)
+        h, w = self.depth.shape
+        self.shape = np.shape(origins)[:-1]
+        o = np.broadcast_to(np.asarray(origins, np.float64), (*self.shape, 3)).reshape(-1, 3)
+        v = np.broadcast_to(np.asarray(dirs, np.float64), (*self.shape, 3)).reshape(-1, 3)
+        self.flat = not depth_scale > 0
+        self.surf = np.zeros_like(self.depth) if self.flat else self.depth
+        self.a, self.b = _surface_rays(self.surf, o, v, 1.0 if self.flat else depth_scale,
+                                       extent)
+        self.size = np.array([w, h], np.float64)
+        self.pad = np.pad(self.surf, 1, mode="edge")
+
+    def result(self, covered: np.ndarray, t_hit: np.ndarray, ill: np.ndarray) -> dict:
+        shape = self.shape
+        p = self.a + self.b * t_hit[:, None]
+        uv = np.where(covered[:, None], (p[:, :2] - 0.5) / self.size, 0.0)
+        hit_depth = np.where(covered, sample_depth(self.depth, uv, np.float64) if self.flat
+                             else p[:, 2], 0.0)
+        return {"covered": covered.reshape(shape), "uv": uv.reshape(*shape, 2),
+                "depth": hit_depth.reshape(shape), "t": t_hit.reshape(shape),
+                "ill": ill.reshape(shape)}
+
+
+BLOCK = 8  # cells per side of the blocks whose least depth lets a ray skip them whole
+
+
+def _block_min(pad: np.ndarray) -> np.ndarray:
+    """The least depth of each block of BLOCK x BLOCK cells of the padded map (cell c has
+    the corners c and c + 1), (ceil((H + 1) / BLOCK), ceil((W + 1) / BLOCK))."""
+    m = pad
+    for axis in (0, 1):
+        m = np.moveaxis(m, axis, 0)
+        nb = -(-(m.shape[0] - 1) // BLOCK)
+        ext = np.full((nb * BLOCK + 1,) + m.shape[1:], np.inf)
+        ext[:m.shape[0]] = m
+        body = ext[:nb * BLOCK].reshape((nb, BLOCK) + m.shape[1:]).min(axis=1)
+        m = np.moveaxis(np.minimum(body, ext[BLOCK::BLOCK][:nb]), 0, axis)
+    return m
+
+
+class _Walk:
+    """The state of :func:`_walk`'s rays ``a + b t``: where each is (``tau``, its ``cell``),
+    whether it is still walking, and what it found."""
+
+    def __init__(self, pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple) -> None:
+        self.pad, self.a, self.b = pad, a, b
+        self.t_out, self.side = span[1], span[2]
+        h, w = pad.shape[0] - 2, pad.shape[1] - 2
+        self.last = np.array([w, h])
+        n = len(a)
+        self.covered, self.ill, self.t_hit = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)
+        self.active = span[0] <= self.t_out
+        self.tau = np.where(self.active, span[0], 0.0)
+        self.sgn = np.sign(b[:, :2]).astype(np.int64)
+        self.first = self.active.copy()
+        self.cell = self.cell_at(np.arange(n), self.tau)
+        self.bmin = _block_min(pad)
+
+    def cell_at(self, idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The cell the rays ``idx`` are in at ``t`` (on a cell edge: the cell ahead)."""
+        p = self.a[idx, :2] + self.b[idx, :2] * t[:, None] + self.sgn[idx] * 1e-9
+        return np.clip(np.floor(p).astype(np.int64), 0, self.last)
+
+    def skip(self, idx: np.ndarray, least: np.ndarray) -> None:
+        """Rays ``idx`` above the least depth ``least`` of their block: on to where they
+        leave the block or reach that depth, whichever is first; no surface lies between."""
+        a, b = self.a[idx], self.b[idx]
+        far = (self.cell[idx] // BLOCK + (b[:, :2] > 0)) * BLOCK
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t_side = np.where(b[:, :2] != 0, (far - a[:, :2]) / b[:, :2], np.inf)
+            t_reach = np.where(b[:, 2] > 0, (least - a[:, 2]) / b[:, 2], np.inf)
+        t1 = np.minimum(np.minimum(t_side.min(axis=1), t_reach), self.t_out[idx])
+        t1 = np.maximum(t1, self.tau[idx])
+        self.active[idx[t1 >= self.t_out[idx]]] = False
+        self.tau[idx] = t1
+        self.cell[idx] = self.cell_at(idx, t1)
+        self.first[idx] = False
+
+    def step(self, idx: np.ndarray, tolerance: float) -> None:
+        """Rays ``idx`` through their current cell: its first root, or on to the next."""
+        cell, tau = self.cell[idx], self.tau[idx]
+        g0, g1, g2 = _cell_gap(self.pad, cell, self.a[idx], self.b[idx], tau)
+        bxy = self.b[idx, :2]
+        far = cell + (bxy > 0)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            t_side = np.where(bxy != 0, (far - self.a[idx, :2]) / bxy, np.inf)
+        t1 = np.maximum(np.minimum(t_side.min(axis=1), self.t_out[idx]), tau)
+        at_start = g0 <= 0  # on or under the surface where the ray comes into this cell
+        # entering through a side or the bottom under the surface, or at it but rising
+        # away: the first hit is the underside (on a side, within tolerance of the surface
+        # and going down into it: a hit on its edge)
+        under = at_start & self.first[idx] & self.side[idx] & ((g0 < -tolerance) | (g1 > 0))
+        hit, s, tangent = _first_root(np.maximum(g0, 0.0), g1, g2, t1 - tau, tolerance)
+        hit |= at_start
+        self.ill[idx] |= tangent & ~at_start
+        front = hit & ~under
+        self.covered[idx[front]] = True
+        self.t_hit[idx[front]] = (tau + np.where(at_start, 0.0, s))[front]
+        self.active[idx[hit | (t1 >= self.t_out[idx])]] = False
+        move = (t_side <= t1[:, None]) & (bxy != 0)
+        self.cell[idx] = np.clip(cell + move * self.sgn[idx], 0, self.last)
+        self.tau[idx] = t1
+        self.first[idx] = False
+
+
+def _walk(pad: np.ndarray, a: np.ndarray, b: np.ndarray, span: tuple,
+          tolerance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(covered, t, ill) of :func:`surface_hit`'s rays ``a + b t`` (cell coordinates) over
+    their ``span`` (t_in, t_out, side) in the box: the DDA, one cell per ray per pass, and
+    a whole block of BLOCK x BLOCK cells where the ray is above its least depth."""
+    walk = _Walk(pad, a, b, span)
+    h, w = pad.shape[0] - 2, pad.shape[1] - 2
+    for _ in range(4 * (w + h) + 16):  # a ray crosses at most w + h + 2 cells
+        idx = np.nonzero(walk.active)[0]
+        if idx.size == 0:
+            break
+        blk = walk.cell[idx] // BLOCK
+        least = walk.bmin[blk[:, 1], blk[:, 0]]
+        above = a[idx, 2] + b[idx, 2] * walk.tau[idx] < least - 1e-9
+        if above.any():
+            walk.skip(idx[above], least[above])
+        if not above.all():
+            walk.step(idx[~above], tolerance)
+    return walk.covered, walk.t_hit, walk.ill
+
+
+def exact_hit(depth: np.ndarray, uv0: np.ndarray, view_ts: np.ndarray,
+              depth_scale: float) -> dict:
+    """First intersection of each ray with the surface function, float64: what every method
+    converges to. The ray enters at ``uv0`` on the reference plane (z = 0) and goes along
+    ``-view_ts`` (tangent space, the patch's frame, S = 1): :func:`surface_hit`, exact.
+    Returns uv (..., 2), depth (...), covered (...) and ill (...) (a tangent ray). A ray
+    that covers nothing (it leaves the patch first) holds the point where it leaves it, at
+    depth at most 1: a point of its footprint, as every method's answer is."""
+    uv0 = np.asarray(uv0, np.float64)
+    vts = np.asarray(view_ts, np.float64)
+    origins = np.concatenate([uv0 - 0.5, np.zeros(uv0.shape[:-1] + (1,))], axis=-1)
+    hit = surface_hit(depth, origins, -vts, depth_scale)
+    out = {k: hit[k] for k in ("uv", "depth", "covered", "ill")}
+    delta = vts[..., :2] / vts[..., 2:3] * depth_scale  # uv per unit of depth
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        to_edge = np.where(delta > 0, uv0 / delta, np.where(delta < 0, (uv0 - 1) / delta,
+                                                             np.inf))
+    d_exit = np.clip(to_edge.min(axis=-1), 0.0, 1.0)
+    miss = ~out["covered"]
+    out["depth"] = np.where(miss, d_exit, out["depth"])
+    out["uv"] = np.where(miss[..., None], uv0 - delta * d_exit[..., None], out["uv"])
+    return out

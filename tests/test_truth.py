@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bilinear_cells import exact_bilinear_hits
 
 from study.core import buffers as buffers_mod
 from study.core.cache import Cache
@@ -247,8 +248,10 @@ def test_step_edge_casts_the_shadow_band_trigonometry_predicts():
     assert band == pytest.approx(h / math.tan(math.radians(theta)) - 1.0 / STEP_W, abs=pixel)
 
 
-def test_truth_normal_is_the_facet_normal_and_its_floor_is_measured():
-    # The truth's normal buffer is the mesh's geometric normal. On the step map every cell
+def test_truth_normal_is_the_exact_normal_and_the_facets_floor_is_measured():
+    # The truth's normal buffer is the exact normal of the bilinear surface at its exact
+    # point; before that refinement (exact=False) it is the mesh's geometric normal. On the
+    # step map every cell
     # is planar (D is linear in u and constant in v within a cell), so the mesh's facets
     # lie in the bilinear surface and their normals are its exact normals: the normal
     # floor is float32 rounding. On a random map the cells are twisted (bilinear, not
@@ -265,10 +268,14 @@ def test_truth_normal_is_the_facet_normal_and_its_floor_is_measured():
     rng = np.random.default_rng(5)
     rough = rng.random((16, 16)).astype(np.float32)
     coarse, fine = (normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
-                                              refine=r).buffers, rough, 0.05)
+                                              refine=r, exact=False).buffers, rough, 0.05)
                     for r in (1, 2))
     assert coarse["normal_floor_mean_deg"] > 0.5
     assert fine["normal_floor_mean_deg"] < 0.8 * coarse["normal_floor_mean_deg"]
+    # made exact, the truth's normal is the surface's at its point (float32 rounding)
+    exact = normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
+                                      refine=1).buffers, rough, 0.05)
+    assert exact["normal_floor_max_deg"] < 0.01
 
 
 def test_step_edge_soft_shadow_has_umbra_and_penumbra_where_the_cone_predicts():
@@ -315,80 +322,6 @@ def test_cone_directions_lie_in_the_cone_and_spread_evenly():
 # -- the numpy bilinear intersection --------------------------------------------------------
 
 
-def bilinear_cells(depth: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(u0, u1, v0, v1, A, B, C, E), each (1, cells): the UV bounds of every cell of the
-    grid of texel centers plus the border, and its bilinear D = A + B s + C r + E s r
-    (s, r in [0, 1] across the cell; clamp to edge)."""
-    h, w = depth.shape
-    us = np.concatenate([[0.0], (np.arange(w) + 0.5) / w, [1.0]])
-    vs = np.concatenate([[0.0], (np.arange(h) + 0.5) / h, [1.0]])
-    iu = np.concatenate([[0], np.arange(w), [w - 1]])
-    iv = np.concatenate([[0], np.arange(h), [h - 1]])
-    cu, cv = np.meshgrid(np.arange(w + 1), np.arange(h + 1))
-    cu, cv = cu.ravel()[None, :], cv.ravel()[None, :]
-    c00 = depth[iv[cv], iu[cu]].astype(np.float64)
-    c10 = depth[iv[cv], iu[cu + 1]].astype(np.float64)
-    c01 = depth[iv[cv + 1], iu[cu]].astype(np.float64)
-    c11 = depth[iv[cv + 1], iu[cu + 1]].astype(np.float64)
-    return (us[cu], us[cu + 1], vs[cv], vs[cv + 1],
-            c00, c10 - c00, c01 - c00, c00 - c10 - c01 + c11)
-
-
-def exact_bilinear_hits(depth: np.ndarray, depth_scale: float, camera: Camera):
-    """Exact first hit of each pixel-center ray with the bilinear clamp-to-edge surface,
-    independently of study.core.mesh: per cell of the grid (texel centers plus the border) the
-    surface is z = -K (A + B s + C r + E s r) with s, r linear along the ray, so
-    ray z - surface z is a quadratic in t; the smallest root inside its cell wins.
-    Returns coverage, uv, t (as truth buffers) and |d(gap)/dt| at the hit."""
-    k = depth_scale  # patch size 1
-    o, d = camera.primary_rays()
-    o, d = o.reshape(-1, 1, 3), d.reshape(-1, 1, 3)
-    u0, u1, v0, v1, a_, b_, c_, e_ = bilinear_cells(depth)
-    # s(t) = s0 + s1 t, r(t) = r0 + r1 t (u = x + 1/2)
-    s0 = (o[..., 0] + 0.5 - u0) / (u1 - u0)
-    s1 = d[..., 0] / (u1 - u0)
-    r0 = (o[..., 1] + 0.5 - v0) / (v1 - v0)
-    r1 = d[..., 1] / (v1 - v0)
-    qa = k * e_ * s1 * r1
-    qb = d[..., 2] + k * (b_ * s1 + c_ * r1 + e_ * (s0 * r1 + s1 * r0))
-    qc = o[..., 2] + k * (a_ + b_ * s0 + c_ * r0 + e_ * s0 * r0)
-    disc = qb * qb - 4 * qa * qc
-    ok = disc >= 0
-    sq = np.sqrt(np.where(ok, disc, 0.0))
-    q = -0.5 * (qb + np.where(qb >= 0, sq, -sq))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        roots = np.stack([np.where(np.abs(qa) > 1e-14, q / qa, np.inf),
-                          np.where(q != 0, qc / q, np.inf)])
-    eps = 1e-9
-    s_at = s0[None] + s1[None] * roots
-    r_at = r0[None] + r1[None] * roots
-    valid = (ok[None] & np.isfinite(roots) & (roots > 0) & (s_at >= -eps) & (s_at <= 1 + eps)
-             & (r_at >= -eps) & (r_at <= 1 + eps))
-    roots = np.where(valid, roots, np.inf).min(axis=0)  # (P, cells)
-    cell = np.argmin(roots, axis=1)
-    t = roots[np.arange(roots.shape[0]), cell]
-    hit = np.isfinite(t)
-    t = np.where(hit, t, 0.0)
-    pick = (np.arange(roots.shape[0]), cell)
-    s_h = s0[pick] + s1[pick] * t
-    r_h = r0[pick] + r1[pick] * t
-    # upward normal of z = -K D(u, v): (K dD/du, K dD/dv, 1); front side iff n . d < 0
-    dd_du = (b_[0, cell] + e_[0, cell] * r_h) / (u1 - u0)[0, cell]
-    dd_dv = (c_[0, cell] + e_[0, cell] * s_h) / (v1 - v0)[0, cell]
-    dflat = d[:, 0, :]
-    front = (k * dd_du * dflat[:, 0] + k * dd_dv * dflat[:, 1] + dflat[:, 2]) < 0
-    p = o[:, 0, :] + t[:, None] * dflat
-    slope = np.abs(2 * qa[pick] * t + qb[pick])
-    shape = (camera.height, camera.width)
-    return {
-        "coverage": (hit & front).reshape(shape),
-        "uv": (p[:, :2] + 0.5).reshape(shape + (2,)),
-        "t": t.reshape(shape),
-        "gap_rate": slope.reshape(shape),
-        "dxy": np.linalg.norm(dflat[:, :2], axis=1).reshape(shape),
-    }
-
-
 def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     # The mesh's vertical error is at most floor_max (depth units), i.e. delta =
     # floor_max * depth_scale * S in z. Along a ray the gap "ray z - surface z" changes at
@@ -402,7 +335,7 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     exact = exact_bilinear_hits(depth, depth_scale, cam)
     worst = {}
     for refine in (1, 4):
-        tr = render_truth(depth, depth_scale, cam, None, refine=refine)
+        tr = render_truth(depth, depth_scale, cam, None, refine=refine, exact=False)
         b = tr.buffers
         floor = tr.meta["floor"]["max"]
         assert floor == pytest.approx(tr.meta["mesh"]["floor_max"]) and floor > 0
@@ -418,7 +351,48 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
         worst[refine] = float(err_uv[both].max())
     # the floor is real: refining 4x shrinks the uv error (about 16x: twist / r^2)
     assert worst[4] < worst[1] / 8
+    # made exact on the bilinear surface (the default), the truth is the exact hit at
+    # refine 1 already, to float32 rounding
+    b = render_truth(depth, depth_scale, cam, None, refine=1).buffers
+    both = b["coverage"] & exact["coverage"]
+    assert np.linalg.norm(b["uv"] - exact["uv"], axis=-1)[both].max() < 1e-6
+    assert np.abs(b["t"] - exact["t"])[both].max() < 1e-5
 
+
+
+def test_exact_truth_is_the_walk_and_its_hard_shadow_the_exact_shadow_ray():
+    # Made exact, the truth's uv and t are the exact walk's (pom_gl.reference.surface_hit)
+    # for every pixel both cover, its normal the surface's, and a hard light's visibility
+    # is the exact shadow ray from that point (facing by the exact normal): the same
+    # functions, so equal to float32 rounding. The sidecar counts what the step did; the
+    # truth before it (exact=False) records none.
+    from pom_gl import reference as ref
+    from study.core.metrics import surface_normal
+
+    depth = np.random.default_rng(11).random((12, 12)).astype(np.float32)
+    ds = 0.15
+    cam = View("v", elevation=35.0, azimuth=120.0, distance=2.0, fov=40.0,
+               width=64, height=64).camera()
+    sun = Light("sun", elevation=12.0, azimuth=200.0)
+    tr = render_truth(depth, ds, cam, sun, radiance=False)
+    b = tr.buffers
+    o, d = cam.primary_rays()
+    hit = ref.surface_hit(depth, o, d, ds)
+    both = b["coverage"] & hit["covered"]
+    assert both.sum() > 1000 and (b["coverage"] != hit["covered"]).sum() <= 2
+    assert np.abs(b["uv"] - hit["uv"])[both].max() < 1e-6
+    assert np.abs(b["t"] - hit["t"])[both].max() < 1e-5
+    n = surface_normal(depth, hit["uv"][both], ds)
+    assert np.abs(b["normal"][both] - n).max() < 1e-5
+    lit = (n @ sun.direction() > 0) & ~ref.exact_shadow(depth, hit["uv"][both],
+                                                         sun.direction(), ds,
+                                                         hit["depth"][both])
+    assert 0.05 < lit.mean() < 0.95
+    assert ((b["visibility"][both] > 0.5) != lit).sum() <= 1
+    counts = tr.meta["exact"]
+    assert counts["covered_px"] == int(b["coverage"].sum()) and counts["mesh_only_px"] <= 2
+    assert counts["mesh_shadow_disagree_px"] >= 0 and counts["ill_px"] >= 0
+    assert render_truth(depth, ds, cam, sun, radiance=False, exact=False).meta["exact"] is None
 
 # -- scale invariance ----------------------------------------------------------------------
 

@@ -402,8 +402,9 @@ def _nan(v: Any) -> float:
 
 def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, Any]]:
     """The truth's seconds per view, from the timing each truth recorded when it was
-    computed (``meta.timing_s``): per view (scene build + trace + shaded image) and the
-    mesh it shares with the scene's other views."""
+    computed (``meta.timing_s``): per view (scene build + trace + shaded image), the part
+    of it that made the visible points exact on the bilinear surface (``exact_s``, 0 for a
+    truth without that step) and the mesh it shares with the scene's other views."""
     out = []
     for s in settings:
         t = drive.truth_of(s, cache).meta.get("timing_s", {})
@@ -411,7 +412,8 @@ def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, A
         mesh = float(t.get("mesh", 0.0))
         out.append({"setting": s.label(), "size": s.view.width,
                     "truth_s_per_view": total - mesh, "mesh_s": mesh,
-                    "geometry_s": t.get("geometry"), "radiance_s": t.get("radiance")})
+                    "geometry_s": t.get("geometry"), "radiance_s": t.get("radiance"),
+                    "exact_s": float(t.get("exact", 0.0))})
     return out
 
 
@@ -723,8 +725,8 @@ def photo_settings(preset, textures: tuple[str, ...], resolution: int,
 
 def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The exact first hit of every pixel's ray with the bilinear surface of ``depth``
-    (:func:`pom_gl.reference.exact_hit`, float64, 4 samples per texel of the footprint and
-    at least 4096): (H, W, 2) UV and (H, W) bool coverage, for a patch setting."""
+    (:func:`pom_gl.reference.exact_hit`, float64, exact per cell): (H, W, 2) UV and (H, W)
+    bool coverage, for a patch setting."""
     from pom_gl import reference as ref
 
     h, w = depth.shape
@@ -733,9 +735,7 @@ def exact_hits(setting: drive.Setting, depth: np.ndarray) -> tuple[np.ndarray, n
     uv0, view_ts, inside = ref.entry_points(f.view, f.proj, f.eye, f.width, f.height,
                                             setting.scene.patch_size, depth.shape)
     idx = np.nonzero(inside)
-    foot = ds / math.tan(math.radians(max(setting.view.elevation, 0.1))) * max(h, w)
-    hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds,
-                        samples=max(4096, int(math.ceil(4 * foot))))
+    hit = ref.exact_hit(depth, uv0[idx], view_ts[idx], ds)
     uv = np.zeros(uv0.shape)
     covered = np.zeros(inside.shape, bool)
     uv[idx], covered[idx] = hit["uv"], hit["covered"]
@@ -887,8 +887,7 @@ def cone_convergence(preset, cache: Cache, texture: str = "gravel", resolution: 
     relaxed_cone with each :data:`CONE_VARIANTS` cone map at ``steps``, on ``texture`` at
     ``resolution`` texels, ``depth_scale``, one ``size`` px view at ``elevation`` (the
     gravel scene's azimuth), against the exact hit of the bilinear surface
-    (:func:`pom_gl.reference.exact_hit`, float64, 4 samples per texel of the footprint and
-    at least 4096). Per row: pixels more than a texel off, p99 and max UV error (texels),
+    (:func:`pom_gl.reference.exact_hit`, float64, exact per cell). Per row: pixels more than a texel off, p99 and max UV error (texels),
     mean view fetches over covered pixels."""
     import pom_gl
 
@@ -1022,8 +1021,10 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
     tt = summary["truth_times"]
     if tt:
         per = [t["truth_s_per_view"] for t in tt if np.isfinite(t["truth_s_per_view"])]
+        exact = [t.get("exact_s", 0.0) for t in tt if np.isfinite(t["truth_s_per_view"])]
         print(f"\ntruth: {statistics.median(per):.3f} s per view (median of {len(per)}, "
-              f"{tt[0]['size']} px; mesh {max(t['mesh_s'] for t in tt):.2f} s at most, "
+              f"{tt[0]['size']} px; of it, making the visible points exact "
+              f"{statistics.median(exact):.3f} s; mesh {max(t['mesh_s'] for t in tt):.2f} s at most, "
               "shared by a scene's views)")
     for r in summary["study_timing"]:
         stages = ", ".join(f"{k} {v:.1f}" for k, v in r["seconds_by_stage"].items())
