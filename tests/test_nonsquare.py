@@ -321,3 +321,22 @@ def test_a_scene_with_a_non_square_file_renders_with_its_aspect(tmp_path):
             box = projected_box(setting.camera, patch_extent(S, (37, 25)))
             for cov in (bufs["coverage"], t.buffers["coverage"]):
                 assert np.allclose(covered_box(cov), box, atol=1.0), (covered_box(cov), box)
+
+
+
+def test_the_exact_truth_is_exact_on_a_non_square_map(depth):
+    # the truth's visible points are walked exactly on the W x H patch (Sx != Sy) and its
+    # hard shadows are the exact shadow ray in the UV tangent space: against the exact
+    # reference of the same view, coverage and UV agree and no lit state differs (a
+    # square-patch extent or a world light direction in the shadow ray fails all three)
+    from study.core import drive, truth
+    from study.core.scene import Light
+
+    cam = camera(30.0, 35.0, 72)
+    light = Light(name="sun", elevation=35.0, azimuth=200.0)
+    bufs = truth.render_truth(depth, DS, cam, light, patch_size=S, radiance=False, spp=1,
+                              refine=1).buffers
+    res = drive.truth_residual(depth, DS, cam, light.direction(), bufs, S)
+    assert res["truth_exact_coverage_mismatch"] <= 1
+    assert res["truth_exact_uv_max"] < 1e-3
+    assert res["truth_exact_shadow_disagree"] == 0.0

@@ -579,9 +579,10 @@ def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.n
     (its ``uv``, at depth ``D(uv)``): the fraction of the truth's covered pixels whose
     lit/unlit state (visibility > 0.5) differs. None where the truth covers nothing.
 
-    ``depth`` (R, R') float32; ``light_dir`` (3,) unit, toward the light (the patch's
-    tangent frame is the world's, so it is also the tangent-space direction)."""
-    from pom_gl import reference
+    ``depth`` (H, W) float32; ``light_dir`` (3,) unit, toward the light in the world (the
+    exact shadow ray takes it in the UV tangent space, :func:`pom_gl.patch.to_method`: the
+    same on a square patch)."""
+    from pom_gl import patch, reference
 
     covered = truth_buffers["coverage"]
     if not covered.any():
@@ -589,7 +590,8 @@ def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.n
     light_dir = np.asarray(light_dir, np.float64)
     uv = truth_buffers["uv"][covered].astype(np.float64)
     if light_dir[2] > 0:
-        lit = ~reference.exact_shadow(depth, uv, light_dir, depth_scale)
+        lit = ~reference.exact_shadow(depth, uv, patch.to_method(light_dir, depth.shape),
+                                      depth_scale)
     else:  # the light below the patch's plane lights nothing (the frame agrees)
         lit = np.zeros(len(uv), dtype=bool)
     return float(((truth_buffers["visibility"][covered] > 0.5) != lit).mean())
@@ -609,11 +611,12 @@ def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
     None: the fraction of the truth's covered pixels whose lit state, visibility > 0.5,
     differs from the exact shadow ray's, where both cover). ``ill_pixels``: a list the
     (row, column) of every ill-conditioned ray is appended to."""
-    from pom_gl import reference
+    from pom_gl import patch, reference
     from study.core import metrics
 
     o, d = camera.primary_rays()
-    exact = reference.surface_hit(depth, o, d, depth_scale, (patch_size, patch_size))
+    exact = reference.surface_hit(depth, o, d, depth_scale,
+                                  patch.patch_extent(patch_size, depth.shape))
     cov = truth_buffers["coverage"].astype(bool)
     both = cov & exact["covered"]
     good = both & ~exact["ill"]
@@ -634,7 +637,8 @@ def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
         ld = np.asarray(light_dir, np.float64)
         uv, dep = exact["uv"][both], exact["depth"][both]
         facing = metrics.surface_normal(depth, uv, depth_scale) @ ld > 0
-        lit = (facing & ~reference.exact_shadow(depth, uv, ld, depth_scale, dep)
+        lit = (facing & ~reference.exact_shadow(depth, uv, patch.to_method(ld, depth.shape),
+                                                depth_scale, dep)
                if ld[2] > 0 else np.zeros(len(uv), bool))
         differ = (truth_buffers["visibility"][both] > 0.5) != lit
         out[f"{prefix}_shadow_disagree"] = float(differ.sum() / cov.sum())

@@ -417,7 +417,7 @@ def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
     ``ray_test`` on the mesh answers it; for a hard light the exact shadow ray on the
     bilinear surface (:func:`pom_gl.reference.exact_shadow`) decides, and where Mitsuba's
     answer differs is counted (``mesh_shadow_disagree_px``)."""
-    from pom_gl import reference
+    from pom_gl import patch, reference
 
     usable, total = _usable(light_dirs)
     p = points["point"]
@@ -435,7 +435,8 @@ def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
     if hard and len(usable):
         ld = usable[0]
         facing = points["normal"] @ ld > 0.0
-        exact = facing & ~reference.exact_shadow(surface.depth, points["uv"], ld,
+        ld_ts = patch.to_method(ld, surface.depth.shape)  # the method's (UV) tangent space
+        exact = facing & ~reference.exact_shadow(surface.depth, points["uv"], ld_ts,
                                                  surface.depth_scale, points["depth"])
         exact = np.where(points["exact"], exact, mesh_lit)
         counts["mesh_shadow_disagree_px"] = int((exact != mesh_lit).sum())
@@ -601,7 +602,10 @@ def render_truth(
         )
     timing["mesh"] = time.perf_counter() - t0
     counts: dict[str, Any] = {}
-    surface = Surface(depth, float(depth_scale)) if exact else None
+    from pom_gl import patch
+
+    surface = (Surface(depth, float(depth_scale), patch.patch_extent(1.0, depth.shape))
+               if exact else None)
     raw, gi_img = _trace(mesh, camera, light, albedo, float(patch_size), opts, reuse_scene,
                          timing, surface, counts)
     bufs = buffers_mod.clean(raw)
