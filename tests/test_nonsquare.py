@@ -170,7 +170,7 @@ def test_numpy_twin_agrees_with_gl(renderer, depth, volume):
                                                        float(depth.max()), S, depth.shape)
     else:
         uv0, vts, inside = ref.entry_points(view, proj, eye, 64, 64, S, depth.shape)
-    exact = ref.exact_hit(depth, uv0, vts, DS, samples=4096)
+    exact = ref.exact_hit(depth, uv0, vts, DS)
     want = exact["covered"] & inside
     if volume:
         want &= exact["depth"] > d0
@@ -240,7 +240,7 @@ def test_quadtree_and_relaxed_cone_stay_exact(renderer, depth):
     cam = camera(35.0, 70.0, 96)
     view, proj = cam.patch_matrices(DS, S)
     uv0, vts, inside = ref.entry_points(view, proj, np.asarray(cam.eye), 96, 96, S, depth.shape)
-    exact = ref.exact_hit(depth, uv0, vts, DS, samples=4096)
+    exact = ref.exact_hit(depth, uv0, vts, DS)
     want = exact["covered"] & inside
     for method, params, good in (("quadtree", {}, 1e-3), ("relaxed_cone", {"steps": 64}, 0.05)):
         gl, stats = gl_render(renderer, depth, cam, method=method, params=params)
