@@ -103,3 +103,13 @@ def test_links_resolve_to_numbered_anchors_and_a_missing_heading_fails():
     bad.p(Doc.link("nowhere", "No such section"))
     with pytest.raises(KeyError, match="No such section"):
         bad.markdown()
+
+
+def test_the_floor_claim_states_the_truths_residual_where_it_was_measured():
+    floor = pd.DataFrame([{"mesh_floor_max": 0.05, "mesh_floor_mean": 1e-4,
+                           "gl_mesh_uv_p95": 3e-5, "truth_hit_uv_max": 2.2e-5,
+                           "truth_hit_coverage_mismatch": 1, "mesh_hit_uv_max": 22.0,
+                           "mesh_hit_uv_p99": 0.15}])
+    claim = abstract.floor_claim(floor)
+    assert "within 2.2e-05 texels" in claim and "up to 22 texels (p99 up to 0.15)" in claim
+    assert "The truth against the exact surface" in claim

@@ -109,10 +109,23 @@ def shadow_claim(df, floor) -> str | None:
 
 
 def floor_claim(floor) -> str | None:
-    """The truth's floor: how far its mesh is from the surface function and how well GL
-    drawing the same mesh agrees with Mitsuba."""
+    """The truth's floor: against the exact reference of the bilinear surface (every pixel's
+    ray walked exactly), where the run measured it (floor.csv's ``truth_hit_*``, and
+    ``mesh_hit_*`` before the visible points were made exact); else how far its mesh is from
+    the surface function."""
     if floor is None or not len(floor):
         return None
+    if "truth_hit_uv_max" in floor and floor["truth_hit_uv_max"].notna().any():
+        text = (f"The truth is exact on the heightfield, not on its mesh: against an exact "
+                f"ray/bilinear reference its UV is within {fmt(floor['truth_hit_uv_max'].max())} "
+                f"texels and its coverage within "
+                f"{int(floor['truth_hit_coverage_mismatch'].max())} pixel of every view")
+        if "mesh_hit_uv_max" in floor and floor["mesh_hit_uv_max"].notna().any():
+            text += (f", where Mitsuba's mesh hits alone were off by up to "
+                     f"{fmt(floor['mesh_hit_uv_max'].max())} texels (p99 up to "
+                     f"{fmt(floor['mesh_hit_uv_p99'].max())})")
+        return text + _see("the truth against the exact surface",
+                           "The truth against the exact surface")
     return (f"Below the truth's floor nothing is resolved: its mesh deviates from the bilinear "
             f"surface by at most {fmt(floor['mesh_floor_max'].max())} depth units (mean "
             f"{fmt(floor['mesh_floor_mean'].mean())}), and GL drawing the same mesh differs "

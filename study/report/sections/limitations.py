@@ -11,7 +11,16 @@ def write(doc: Doc, report: Report) -> None:
     doc.h(2, "Limitations")
     items = []
     floor = report.floor
-    if floor is not None and len(floor):
+    if floor is not None and len(floor) and "truth_hit_uv_max" in floor \
+            and floor["truth_hit_uv_max"].notna().any():
+        items.append(
+            "What the truth does not make exact: its visible points, normals and hard shadows "
+            "are the bilinear surface's (UV within "
+            f"{fmt(floor['truth_hit_uv_max'].max())} texels of an exact reference), but its "
+            "image (the radiance FLIP and PSNR compare) is Mitsuba's render of the mesh, and a "
+            "soft light's shadow rays, started at the exact point, meet the mesh's facets; "
+            "errors below these are not resolved.")
+    elif floor is not None and len(floor):
         items.append(
             "The truth's floor: errors smaller than the truth's own distance from the surface "
             f"function are not resolved (its mesh is up to {fmt(floor['mesh_floor_max'].max())} "

@@ -40,11 +40,14 @@ def write(doc: Doc, report: Report) -> None:
           "writes the visible point's UV, its distance, normal and light visibility per pixel "
           f"({doc_link(report, 'methods.md', 'methods')}; conventions in "
           f"{doc_link(report, 'conventions.md', 'conventions')}). The truth traces the "
-          "displaced mesh with Mitsuba's primary and shadow rays "
+          "displaced mesh with Mitsuba, which decides what each pixel sees; each covered "
+          "pixel's ray is then walked exactly through the cells of the bilinear surface, and "
+          "the visible point, its normal and the start of its shadow rays come from there (a "
+          "hard light's visibility is the exact shadow ray) "
           f"({doc_link(report, 'truth.md', 'the truth')}). The metrics compare the two per "
           "pixel: silhouette (1 - IoU of coverage, holes and false surface), occlusion (UV "
           "error in texels), self-shadow (disagreement on being lit, split into occlusion and "
           "terminator), depth, image (FLIP, PSNR) and cost (fetches, frame time) "
-          f"({doc_link(report, 'metrics.md', 'metrics')}). The truth is not exact: how far it "
-          "is from the surface function it stands for is measured per view below, and "
-          "errors under that floor are not resolved.")
+          f"({doc_link(report, 'metrics.md', 'metrics')}). How far the truth is from the "
+          "surface function it stands for is measured per view below, never assumed; errors "
+          "under that floor are not resolved.")
