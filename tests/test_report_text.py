@@ -113,3 +113,15 @@ def test_the_floor_claim_states_the_truths_residual_where_it_was_measured():
     claim = abstract.floor_claim(floor)
     assert "within 2.2e-05 texels" in claim and "up to 22 texels (p99 up to 0.15)" in claim
     assert "The truth against the exact surface" in claim
+
+
+def test_the_exact_searchs_residual_is_said_to_be_the_meshs_only_when_the_table_shows_it():
+    df, _ = _rows({2: 0.3, 16: 0.183, 128: 0.183})
+    df["uv_err_max"] = 1e-5
+    df["uv_err_p99"] = 1e-5
+    floor = pd.DataFrame([{"mesh_hit_uv_max": 22.0, "mesh_hit_uv_p99": 0.15}])
+    said = findings.exact_search_residual(df, floor)
+    assert "1e-05 texels" in said and "up to 22 texels" in said
+    # a quadtree that misses by a texel: the claim is false and not made
+    df.loc[df["method"] == "quadtree", "uv_err_max"] = 1.2
+    assert findings.exact_search_residual(df, floor) is None

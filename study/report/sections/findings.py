@@ -32,6 +32,9 @@ def write(doc: Doc, report: Report) -> None:
     breakdown = shadow_breakdown(df)
     if breakdown:
         words.append(breakdown)
+    residual = exact_search_residual(df, report.floor)
+    if residual:
+        words.append(residual)
     normal_cost = report.cache.json(
         "normal_cost", {"preset": report.preset, "scenes": scene_inputs(report.preset)},
         (*FIGURE_SOURCES, HEIGHT_NORMAL_POM),
@@ -187,6 +190,29 @@ def findings(df, front, df_volume=None) -> list[str]:
                    + ".")
     out += _default_findings(df)
     return out
+
+
+EXACT_SEARCH = "quadtree"  # the search that stops at the hit of the bilinear surface
+
+
+def exact_search_residual(df, floor) -> str | None:
+    """Whose error the exact search's residual is: quadtree at its default against the
+    exact truth (max and p99 UV error over every view), beside how far the truth's own mesh
+    hits are from the exact surface on the same run's views (floor.csv's ``mesh_hit_*``).
+    Said only where the run has both, the search is within a hundredth of a texel and the
+    mesh alone is off by more: then what a mesh truth would charge it is the mesh's."""
+    rows = df[(df["method"] == EXACT_SEARCH) & df["steps"].isna()]
+    if not len(rows) or floor is None or "mesh_hit_uv_max" not in floor:
+        return None
+    mesh_max = floor["mesh_hit_uv_max"].max()
+    worst, p99 = rows["uv_err_max"].max(), rows["uv_err_p99"].max()
+    if not (worst < 0.01 < mesh_max):
+        return None
+    return (f"**{EXACT_SEARCH} at its default is exact to the truth's floor**: against the "
+            f"exact truth its largest UV error over every view is {fmt(worst)} texels (p99 at "
+            f"most {fmt(p99)}), while Mitsuba's mesh hits alone are off the exact surface by "
+            f"up to {fmt(mesh_max)} texels (p99 up to {fmt(floor['mesh_hit_uv_p99'].max())}) "
+            "on the same views: the misses a mesh truth charged it were the mesh's.")
 
 
 def shadow_breakdown(df) -> str | None:
