@@ -125,3 +125,10 @@ def test_the_exact_searchs_residual_is_said_to_be_the_meshs_only_when_the_table_
     # a quadtree that misses by a texel: the claim is false and not made
     df.loc[df["method"] == "quadtree", "uv_err_max"] = 1.2
     assert findings.exact_search_residual(df, floor) is None
+
+
+def test_the_shadow_claim_names_the_exact_shadow_truth_and_the_meshs_disagreement():
+    df, _ = _rows({2: 0.3, 16: 0.183, 128: 0.183})
+    floor = pd.DataFrame([{"shadow_floor_disagree": 0.0, "mesh_hit_shadow_disagree": 0.0098}])
+    claim = abstract.shadow_claim(df, floor)
+    assert "whose hard shadows are the exact shadow ray" in claim and "0.98%" in claim

@@ -101,8 +101,13 @@ def shadow_claim(df, floor) -> str | None:
     text = (f"Hard self-shadows converge with the light march: at {top} steps "
             f"{100 * at.min():.2f}% ({lo}) to {100 * at.max():.2f}% ({hi}) of the compared "
             "pixels disagree with the truth on being lit")
-    if floor is not None and "shadow_floor_disagree" in floor and \
-            floor["shadow_floor_disagree"].notna().any():
+    exact = floor is not None and "shadow_floor_disagree" in floor and \
+        floor["shadow_floor_disagree"].notna().any()
+    if exact and floor["shadow_floor_disagree"].max() == 0 and "mesh_hit_shadow_disagree" in floor:
+        text += (", against a truth whose hard shadows are the exact shadow ray (Mitsuba's "
+                 "shadow rays on the mesh disagree with it on "
+                 f"{100 * floor['mesh_hit_shadow_disagree'].mean():.2f}% on average)")
+    elif exact:
         text += (f", where the truth itself disagrees with an exact shadow ray on "
                  f"{100 * floor['shadow_floor_disagree'].mean():.2f}% on average")
     return text + _see("error against step count", "Error against step count")
@@ -118,8 +123,10 @@ def floor_claim(floor) -> str | None:
     if "truth_hit_uv_max" in floor and floor["truth_hit_uv_max"].notna().any():
         text = (f"The truth is exact on the heightfield, not on its mesh: against an exact "
                 f"ray/bilinear reference its UV is within {fmt(floor['truth_hit_uv_max'].max())} "
-                f"texels and its coverage within "
-                f"{int(floor['truth_hit_coverage_mismatch'].max())} pixel of every view")
+                + ("texels and its coverage the same on every view"
+                   if floor["truth_hit_coverage_mismatch"].max() == 0 else
+                   f"texels and its coverage within "
+                   f"{int(floor['truth_hit_coverage_mismatch'].max())} pixel of every view"))
         if "mesh_hit_uv_max" in floor and floor["mesh_hit_uv_max"].notna().any():
             text += (f", where Mitsuba's mesh hits alone were off by up to "
                      f"{fmt(floor['mesh_hit_uv_max'].max())} texels (p99 up to "
