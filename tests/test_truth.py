@@ -590,3 +590,28 @@ def test_the_truth_verb_writes_what_the_sweep_computes(tmp_path):
         assert np.array_equal(written[name], arr), name
     depth = np.load(tmp_path / "out" / "depth.npy")
     assert np.array_equal(depth, drive.depth_map(scene, cache))
+
+
+def test_the_exact_truths_image_is_the_lambertian_shading_of_its_exact_points():
+    # A flat map at depth 0.5 with a constant albedo 0.6 under a sun at 40 deg: every
+    # covered pixel faces straight up and nothing can shadow it, so the exact point's
+    # shading is L = 0.6 / pi * E * sin(40 deg) exactly, with no sampling noise (Mitsuba's
+    # render of the mesh is the same up to its pixel filter at the outline). A stair map
+    # shadows its lower half: there L is 0 where the exact shadow ray is blocked.
+    cam = Camera.from_orbit(60.0, 30.0, 2.0, 35.0, 48, 48)
+    sun = Light(name="sun", elevation=40.0, azimuth=200.0, irradiance=3.0)
+    flat = np.full((16, 16), 0.5, np.float32)
+    t = render_truth(flat, 0.05, cam, sun, (0.6, 0.6, 0.6), spp=4, shadow_rays=1)
+    cov = t.buffers["coverage"].astype(bool)
+    expected = 0.6 / math.pi * 3.0 * math.sin(math.radians(40.0))
+    assert cov.sum() > 500
+    np.testing.assert_allclose(t.buffers["radiance"][cov], expected, rtol=1e-5)
+    assert np.all(t.buffers["radiance"][~cov] == 0)
+    steps = np.where(np.arange(16)[None, :] < 8, 0.0, 1.0).repeat(16, 0).astype(np.float32)
+    t = render_truth(steps, 0.2, cam, Light(name="low", elevation=20.0, azimuth=180.0),
+                     (0.6, 0.6, 0.6), spp=4, shadow_rays=1)
+    cov = t.buffers["coverage"].astype(bool)
+    dark = cov & (t.buffers["visibility"] == 0)
+    assert dark.any() and np.all(t.buffers["radiance"][dark] == 0)
+    lit = cov & (t.buffers["visibility"] == 1)
+    assert np.all(t.buffers["radiance"][lit].max(axis=-1) > 0)

@@ -410,8 +410,11 @@ def exact_points(raw: dict[str, np.ndarray], camera: Camera,
 
 
 def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
-                     light_dirs: np.ndarray, hard: bool) -> tuple[np.ndarray, dict]:
-    """Visibility (P,) of :func:`exact_points`' points and the cross-check counts. Facing
+                     light_dirs: np.ndarray, hard: bool
+                     ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Visibility (P,) of :func:`exact_points`' points, their lit cosine (P,): the mean
+    over the light's N directions of ``max(0, n . l) * lit``, what the Lambertian shading
+    multiplies (:func:`exact_radiance`), and the cross-check counts. Facing
     uses the exact normal. Each shadow ray starts at the exact point's (x, y), on or above
     the mesh there (``LIFT`` volume depths over the higher of the two), and Mitsuba's
     ``ray_test`` on the mesh answers it; for a hard light the exact shadow ray on the
@@ -425,11 +428,14 @@ def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
     k = surface.depth_scale * max(surface.extent)
     origin[:, 2] = np.maximum(p[:, 2], _mesh_height(mi, scene, p[:, :2])) + LIFT * k
     escaped = np.zeros(len(p))
+    shade = np.zeros(len(p))
     mesh_lit = np.zeros(len(p), bool)
     for ld in usable:
-        facing = points["normal"] @ ld > 0.0
+        cosine = points["normal"] @ ld
+        facing = cosine > 0.0
         lit = facing & ~_ray_test(mi, scene, origin, ld, facing)
         escaped += lit
+        shade += np.where(lit, cosine, 0.0)
         mesh_lit = lit
     counts: dict[str, Any] = {}
     if hard and len(usable):
@@ -441,7 +447,8 @@ def exact_visibility(mi, scene, points: dict[str, Any], surface: Surface,
         exact = np.where(points["exact"], exact, mesh_lit)
         counts["mesh_shadow_disagree_px"] = int((exact != mesh_lit).sum())
         escaped = np.where(exact, float(total), 0.0)
-    return escaped / max(total, 1), counts
+        shade = np.where(exact, (points["normal"] @ ld) * total, 0.0)
+    return escaped / max(total, 1), shade / max(total, 1), counts
 
 
 def _exact_stage(mi, scene, raw: dict[str, np.ndarray], camera: Camera, surface: Surface,
@@ -452,15 +459,46 @@ def _exact_stage(mi, scene, raw: dict[str, np.ndarray], camera: Camera, surface:
     if light is not None:
         raw["visibility"] = np.zeros(hw, np.float32)
     if not raw["coverage"].any():  # nothing to make exact (and no empty Mitsuba batch)
+        raw["lit_cosine"] = np.zeros(hw, np.float32)
         return {"covered_px": 0, "mesh_only_px": 0, "ill_px": 0}
     points = exact_points(raw, camera, surface)
     counts = points["counts"]
+    raw["lit_cosine"] = np.zeros(hw, np.float32)
     if light is not None and light_dirs is not None:
-        vis, more = exact_visibility(mi, scene, points, surface, light_dirs,
-                                     light.angular_radius <= 0)
+        vis, shade, more = exact_visibility(mi, scene, points, surface, light_dirs,
+                                            light.angular_radius <= 0)
         raw["visibility"][raw["coverage"]] = vis
+        raw["lit_cosine"][raw["coverage"]] = shade
         counts.update(more)
     return counts
+
+
+def exact_radiance(raw: dict[str, np.ndarray], albedo: Albedo, light: Light | None
+                   ) -> np.ndarray:
+    """(H, W, 3) float32: the Lambertian shading of the exact visible points,
+    ``albedo(uv) / pi * E * lit_cosine`` (``lit_cosine``: :func:`exact_visibility`'s mean
+    of ``max(0, n . l) * lit`` over the light's directions), the albedo sampled as the GL
+    frame samples its texture (bilinear on texel centers, clamp to edge), at each pixel's
+    center as the frame shades it; 0 where nothing is covered or no light is given. The
+    exact truth's image: noise-free, where Mitsuba's ``direct`` render of the mesh sampled
+    one of the N emitters per sample at its own (faceted) hit."""
+    from pom_gl import reference
+
+    cov = raw["coverage"].astype(bool)
+    out = np.zeros(cov.shape + (3,), np.float32)
+    if light is None or not cov.any():
+        return out
+    uv = raw["uv"][cov].astype(np.float64)
+    if isinstance(albedo, np.ndarray):
+        a = np.asarray(albedo, np.float64)
+        a = np.repeat(a[..., None], 3, axis=2) if a.ndim == 2 else a
+        rgb = np.stack([reference.sample_depth(a[..., c], uv, np.float64) for c in range(3)],
+                       axis=-1)
+    else:
+        rgb = np.broadcast_to(np.asarray(albedo, np.float64), (len(uv), 3))
+    shade = raw["lit_cosine"][cov].astype(np.float64) * float(light.irradiance) / math.pi
+    out[cov] = (rgb * shade[:, None]).astype(np.float32)
+    return out
 
 
 def _mesh_height(mi, scene, xy: np.ndarray) -> np.ndarray:
@@ -724,9 +762,13 @@ def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Alb
                                                       clip=clip))
     if opts.radiance:
         t1 = time.perf_counter()
-        img = mi.render(scene, sensor=sensor, spp=opts.spp, seed=opts.seed)
-        raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
+        if surface is not None:  # the exact points, shaded as the frame shades
+            raw["radiance"] = exact_radiance(raw, albedo, light)
+        else:
+            img = mi.render(scene, sensor=sensor, spp=opts.spp, seed=opts.seed)
+            raw["radiance"] = np.asarray(img, dtype=np.float32)[..., :3]
         timing["radiance"] = time.perf_counter() - t1
+    raw.pop("lit_cosine", None)
     if opts.gi:
         t1 = time.perf_counter()
         path = mi.load_dict({"type": "path", "max_depth": opts.gi_max_depth})
