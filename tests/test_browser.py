@@ -22,7 +22,7 @@ def test_chromium_is_installed():
 
 def test_a_broken_page_is_caught(tmp_path):
     # the negative control: each of the three problems is seen, and named
-    (tmp_path / "here.png").write_bytes((ROOT / "report" / "figures" / "error_vs_steps.png")
+    (tmp_path / "here.png").write_bytes((ROOT / "report" / "figures" / "error_vs_cost.png")
                                         .read_bytes())
     (tmp_path / "page.html").write_text(
         "<!doctype html><html><body><h2 id='a'>A</h2><img src='here.png'>"

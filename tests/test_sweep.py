@@ -79,14 +79,15 @@ def test_tiny_sweep_writes_table_and_report_and_reruns_from_cache(tiny, tmp_path
     assert (out_dir / "results.csv").exists() and (out_dir / "floor.csv").exists()
     assert len(list((out_dir / "images").rglob("*.png"))) == len(df)
     md = (tmp_path / "report" / "index.md").read_text()
-    assert "Steps needed" in md and "figures/error_vs_steps.png" in md
+    assert "Steps needed" in md and "figures/error_vs_steps_occlusion.png" in md
     assert (tmp_path / "report" / "index.html").exists()
     # the floor measures the truth against the exact reference, after and before the
     # exact refinement, and the report's floor section shows it
     floor = pd.read_csv(out_dir / "floor.csv")
     assert (floor["truth_hit_uv_max"] < 1e-3).all() and floor["mesh_hit_uv_max"].notna().all()
     assert "The truth against the exact surface" in md
-    for fig in ("error_vs_steps", "error_vs_cost", "error_vs_elevation"):
+    for fig in ("error_vs_steps_occlusion", "error_vs_steps_silhouette", "error_vs_steps_shadow",
+                "error_vs_cost", "error_vs_elevation"):
         assert (tmp_path / "report" / "figures" / f"{fig}.png").stat().st_size > 1000
 
     # a rerun with nothing changed renders nothing and computes no truth

@@ -101,7 +101,8 @@ def test_a_warm_rerun_parses_nothing_and_redraws_only_changed_figures(tiny, tmp_
     assert cli_main(_args("run", tiny, tmp_path)) == 0
     assert drawn, "a cold run draws its figures"
     cold = _figures(tmp_path / "report")
-    assert {"error_vs_steps.png", "error_vs_cost.png", "error_vs_elevation.png"} <= set(cold)
+    assert {"error_vs_steps_occlusion.png", "error_vs_steps_shadow.png", "error_vs_cost.png",
+            "error_vs_elevation.png"} <= set(cold)
     parses, digests, drawn[:] = dict(methods_mod.PARSES), dict(cache_mod.DIGESTS), []
 
     # warm, same process: every row re-keyed without parsing or hashing a file again, and

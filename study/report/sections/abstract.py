@@ -110,7 +110,7 @@ def shadow_claim(df, floor) -> str | None:
     elif exact:
         text += (f", where the truth itself disagrees with an exact shadow ray on "
                  f"{100 * floor['shadow_floor_disagree'].mean():.2f}% on average")
-    return text + _see("error against step count", "Error against step count")
+    return text + _see("self-shadows", "Self-shadows")
 
 
 def floor_claim(floor) -> str | None:

@@ -1,11 +1,13 @@
-"""The three error figures' sections: error against step count, against cost (with the
-Pareto frontier), against view elevation."""
+"""The results' error figures by kind: occlusion, silhouettes and self-shadows each against
+step count (:func:`kind_section`), then every kind against view elevation, and the cost
+(error against fetches and frame time, with the Pareto frontier)."""
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
+from study.core import metrics as metric_registry
 from study.core.metrics import LABELS
 from study.report.document import (
     ERROR_METRICS,
@@ -27,37 +29,61 @@ from study.report.style import (
 )
 from study.report.style import colors as method_colors
 
+# The results by error kind: (metric group of study.core.metrics, heading, caption).
+KINDS = (
+    ("occlusion", "Occlusion", "UV error (p95, texels) against steps, per elevation; dashed: "
+     "methods without a search."),
+    ("silhouette", "Silhouettes", "Silhouette error (1 - IoU of coverage) against steps, per "
+     "elevation; dashed: methods without a search. The flat quad's holes at grazing views "
+     "are the subject of the volume mode below."),
+    ("shadow", "Self-shadows", "Shadow error against steps, per elevation: mean |visibility "
+     "difference|, the hard shadows' disagreement and its two parts, occlusion (both "
+     "renderers face the light; does the light ray escape?) and terminator (they disagree on "
+     "facing it); grey band: the measured shadow floor where it is not 0. Shadow error counts "
+     "only pixels whose UV is within a texel of the truth's, so for the methods without a "
+     "search it covers little more than the top of the relief and is not comparable."),
+)
 
-def write(doc: Doc, report: Report) -> None:
-    """Three headings, one figure each."""
-    df, figs, rel, cmd = report.df, report.figures, report.rel, report.command
-    cache = report.cache
-    doc.h(3, "Error against step count")
-    doc.figure(rel(cached_figure(cache, fig_error_vs_steps, df, figs, report.floor)),
-               "Silhouette, occlusion (UV) and shadow error against steps, per elevation; "
-               "dashed lines: methods without a search; grey band: the measured shadow floor "
-               "(the truth against an exact shadow ray). Shadow error counts only pixels whose "
-               "UV is within a texel of the truth's, so for the methods without a search it "
-               "covers little more than the top of the relief and is not comparable. The hard "
-               "shadows' disagreement is split into occlusion (both renderers face the light; "
-               "does the light ray escape?) and terminator (they disagree on facing it): the "
-               "first converges with the light march, the second is set by the normals.",
-               cmd)
+
+def kind_section(group: str):
+    """The section of one error kind: its heading and its error-against-steps figure (a
+    ``write(doc, report)`` for :data:`study.report.build.SECTIONS`)."""
+    _, title, caption = next(k for k in KINDS if k[0] == group)
+
+    def write(doc: Doc, report: Report) -> None:
+        doc.h(3, title)
+        doc.figure(report.rel(cached_figure(report.cache, fig_error_vs_steps, report.df,
+                                            report.figures, report.floor, group)),
+                   caption, report.command)
+
+    write.__name__ = f"write_{group}"
+    return write
+
+
+def write_cost(doc: Doc, report: Report) -> None:
+    """The cost: error against fetches and frame time, with the Pareto frontier."""
     doc.h(3, "Error against cost")
-    doc.figure(rel(cached_figure(cache, fig_error_vs_cost, df, figs)),
+    doc.figure(report.rel(cached_figure(report.cache, fig_error_vs_cost, report.df,
+                                        report.figures)),
                "p95 UV error against height fetches per pixel (deterministic) and wall frame "
-               "time (llvmpipe, noisy), with the Pareto frontier.", cmd)
+               "time (llvmpipe, noisy), with the Pareto frontier.", report.command)
+
+
+def write_elevation(doc: Doc, report: Report) -> None:
+    """Every error kind against the view's elevation at one step count."""
     doc.h(3, "Error against view elevation")
-    doc.figure(rel(cached_figure(cache, fig_error_vs_elevation, df, figs)),
-               "Error against elevation at 16 steps, down to grazing.", cmd)
+    doc.figure(report.rel(cached_figure(report.cache, fig_error_vs_elevation, report.df,
+                                        report.figures)),
+               "Error against elevation at 16 steps, down to grazing.", report.command)
 
 
-def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
-    """Error against step count, one curve per method; rows: silhouette, occlusion,
-    shadow (mean |dV|, the hard-shadow disagreement and its two parts); columns: view
-    elevation. Mean over scenes, azimuths and lights. The measured shadow floor (``floor``:
-    the floor table's ``shadow_floor_disagree``, the truth against the exact shadow ray) is
-    a grey band, its range over the column's views, on the total's row."""
+def fig_error_vs_steps(df, out: Path, floor=None, group: str | None = None) -> Path:
+    """Error against step count, one curve per method; rows: the plotted metrics of
+    ``group`` (a metric group: silhouette, occlusion, shadow; None: all of them, in order);
+    columns: view elevation. Mean over scenes, azimuths and lights. The measured shadow floor
+    (``floor``: the floor table's ``shadow_floor_disagree``, the truth against the exact
+    shadow ray) is a grey band, its range over the column's views, on the total's row.
+    Saved as ``error_vs_steps_<group>.png`` (``error_vs_steps.png`` for all)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -67,7 +93,10 @@ def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
     base = baseline_methods(df)
     colors = method_colors(methods + base)
     elevations = sorted(df["elevation"].unique(), reverse=True)
-    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()]
+    metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()
+               and (group is None or metric_registry.get(m).group == group)]
+    if not metrics:
+        metrics = [next(iter(ERROR_METRICS))]  # a run without that kind: an empty panel
     fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
                              figsize=(3.2 * len(elevations), 2.6 * len(metrics)), sharex=True)
     for r, metric in enumerate(metrics):
@@ -96,8 +125,8 @@ def fig_error_vs_steps(df, out: Path, floor=None) -> Path:
             if r == len(metrics) - 1:
                 ax.set_xlabel("steps")
             ax.grid(alpha=0.3, which="both")
-    figure_legend(fig, axes[0][0], 10)
-    path = out / "error_vs_steps.png"
+    figure_legend(fig, axes[0][0], 2 * len(elevations))
+    path = out / ("error_vs_steps.png" if group is None else f"error_vs_steps_{group}.png")
     savefig(fig, path)
     return path
 

@@ -19,7 +19,7 @@ STRIP_STEPS = (2, 8, 32)
 
 
 def write(doc: Doc, report: Report) -> None:
-    """Two headings: the tables, then one strip figure per kind of error."""
+    """The steps-needed tables (under the occlusion results)."""
     df = report.df
     doc.h(3, "Steps needed")
     for th in THRESHOLDS:
@@ -28,6 +28,10 @@ def write(doc: Doc, report: Report) -> None:
               "elevation (worst case over scenes, azimuths, lights):")
         doc.table(header, rows)
 
+
+def write_strips(doc: Doc, report: Report) -> None:
+    """One strip figure per kind of error: what the errors look like."""
+    df = report.df
     doc.h(3, "What the errors look like")
     cases = pick_strip_cases(df)
     scenes = scene_inputs(report.preset) if cases else None
