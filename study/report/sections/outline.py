@@ -14,3 +14,4 @@ def results(doc: Doc, report: Report) -> None:
           "self-shadows; then every kind against the view's elevation, what the errors look "
           "like, and the cost (error against fetches and frame time, the benchmark, numerical "
           "stability). Each figure says which command made it.")
+    doc.reproduce([f"pom-study run --preset {report.preset.name}", report.command])

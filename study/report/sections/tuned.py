@@ -100,6 +100,8 @@ def write(doc: Doc, report: Report) -> None:
     for m, rec in found.items():
         if rec["engines"]:
             _engines_against_tuned(doc, report, m, rec, root, preset)
+    doc.reproduce([f"pom-study tune --method {m} --preset {preset}"
+                   + ("" if found[m]["engines"] else " --no-engines") for m in found])
 
 
 def _schedules_table(doc: Doc, found: dict[str, dict]) -> None:
