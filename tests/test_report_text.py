@@ -76,7 +76,7 @@ def test_each_abstract_claim_carries_the_tables_number_and_a_link():
     vol = abstract.volume_claim(df, dv)
     assert "from 0.183 with the flat quad to 0.0004" in vol
     shadow = abstract.shadow_claim(df, floor)
-    assert "0.40% (pom)" in shadow and "0.26% on average" in shadow
+    assert "0.40% (pom)" in shadow and "at most 0.26% of a view" in shadow
     assert "at most 0.05 depth units" in abstract.floor_claim(floor)
     for claim in (steps, cost, vol, shadow):
         assert "](#@" in claim  # a link, resolved to the heading's anchor when rendered
@@ -119,11 +119,18 @@ def test_the_exact_searchs_residual_is_said_to_be_the_meshs_only_when_the_table_
     df, _ = _rows({2: 0.3, 16: 0.183, 128: 0.183})
     df["uv_err_max"] = 1e-5
     df["uv_err_p99"] = 1e-5
-    floor = pd.DataFrame([{"mesh_hit_uv_max": 22.0, "mesh_hit_uv_p99": 0.15}])
+    df["uv_frac_gt1"] = 0.0
+    floor = pd.DataFrame([{"mesh_hit_uv_max": 22.0, "mesh_hit_uv_p99": 0.15,
+                           "truth_hit_uv_max": 1e-5}])
     said = findings.exact_search_residual(df, floor)
-    assert "1e-05 texels" in said and "up to 22 texels" in said
-    # a quadtree that misses by a texel: the claim is false and not made
-    df.loc[df["method"] == "quadtree", "uv_err_max"] = 1.2
+    assert "within 0.01 texel on every view of 1 of 1 scenes (s)" in said
+    assert "up to 22 texels" in said and "own misses" not in said
+    # a quadtree that misses by a texel: that miss is named as its own
+    df.loc[df["method"] == "quadtree", "uv_err_max"] = 5.02
+    said = findings.exact_search_residual(df, floor)
+    assert "0 of 1 scenes" in said and "Its own misses" in said and "max 5.02 texels" in said
+    # a mesh as exact as the search: nothing to say about whose error it was
+    floor["mesh_hit_uv_max"] = 0.005
     assert findings.exact_search_residual(df, floor) is None
 
 

@@ -108,8 +108,8 @@ def shadow_claim(df, floor) -> str | None:
                  "shadow rays on the mesh disagree with it on "
                  f"{100 * floor['mesh_hit_shadow_disagree'].mean():.2f}% on average)")
     elif exact:
-        text += (f", where the truth itself disagrees with an exact shadow ray on "
-                 f"{100 * floor['shadow_floor_disagree'].mean():.2f}% on average")
+        text += (f", where the truth itself disagrees with an exact shadow ray on at most "
+                 f"{100 * floor['shadow_floor_disagree'].max():.2f}% of a view's pixels")
     return text + _see("self-shadows", "Self-shadows")
 
 
@@ -126,7 +126,7 @@ def floor_claim(floor) -> str | None:
                 + ("texels and its coverage the same on every view"
                    if floor["truth_hit_coverage_mismatch"].max() == 0 else
                    f"texels and its coverage within "
-                   f"{int(floor['truth_hit_coverage_mismatch'].max())} pixel of every view"))
+                   f"{int(floor['truth_hit_coverage_mismatch'].max())} pixels of every view"))
         if "mesh_hit_uv_max" in floor and floor["mesh_hit_uv_max"].notna().any():
             text += (f", where Mitsuba's mesh hits alone were off by up to "
                      f"{fmt(floor['mesh_hit_uv_max'].max())} texels (p99 up to "

@@ -197,22 +197,34 @@ EXACT_SEARCH = "quadtree"  # the search that stops at the hit of the bilinear su
 
 def exact_search_residual(df, floor) -> str | None:
     """Whose error the exact search's residual is: quadtree at its default against the
-    exact truth (max and p99 UV error over every view), beside how far the truth's own mesh
-    hits are from the exact surface on the same run's views (floor.csv's ``mesh_hit_*``).
-    Said only where the run has both, the search is within a hundredth of a texel and the
-    mesh alone is off by more: then what a mesh truth would charge it is the mesh's."""
+    exact truth, per scene (its largest UV error over the scene's views), beside how far the
+    truth's own mesh hits are from the exact surface (floor.csv's ``mesh_hit_*``) and how
+    far the truth is (``truth_hit_uv_max``). Said only where the run has them and the mesh
+    alone is off by more than a hundredth of a texel: then what a mesh truth charged the
+    search there was the mesh's, and a miss left is the search's own."""
     rows = df[(df["method"] == EXACT_SEARCH) & df["steps"].isna()]
-    if not len(rows) or floor is None or "mesh_hit_uv_max" not in floor:
+    if not len(rows) or floor is None or "mesh_hit_uv_max" not in floor \
+            or "truth_hit_uv_max" not in floor:
         return None
     mesh_max = floor["mesh_hit_uv_max"].max()
-    worst, p99 = rows["uv_err_max"].max(), rows["uv_err_p99"].max()
-    if not (worst < 0.01 < mesh_max):
+    if not mesh_max > 0.01:
         return None
-    return (f"**{EXACT_SEARCH} at its default is exact to the truth's floor**: against the "
-            f"exact truth its largest UV error over every view is {fmt(worst)} texels (p99 at "
-            f"most {fmt(p99)}), while Mitsuba's mesh hits alone are off the exact surface by "
-            f"up to {fmt(mesh_max)} texels (p99 up to {fmt(floor['mesh_hit_uv_p99'].max())}) "
-            "on the same views: the misses a mesh truth charged it were the mesh's.")
+    worst = rows.groupby("scene")[["uv_err_max", "uv_frac_gt1"]].max()
+    exact = [s for s, r in worst.iterrows() if r["uv_err_max"] < 0.01]
+    missed = [f"{s} (max {fmt(r['uv_err_max'])} texels, {100 * r['uv_frac_gt1']:.3f}% of its "
+              "pixels over 1 texel at worst)" for s, r in worst.iterrows()
+              if r["uv_err_max"] >= 0.01]
+    text = (f"**{EXACT_SEARCH} at its default against the exact truth**: within 0.01 texel "
+            f"on every view of {len(exact)} of {len(worst)} scenes"
+            + (f" ({', '.join(exact)})" if exact else "")
+            + f"; Mitsuba's mesh hits alone are off the exact surface by up to "
+            f"{fmt(mesh_max)} texels (p99 up to {fmt(floor['mesh_hit_uv_p99'].max())}) on "
+            "the same views, so the misses a mesh truth charged it there were the mesh's")
+    if missed:
+        text += (f". Its own misses, the truth being within "
+                 f"{fmt(floor['truth_hit_uv_max'].max())} texels of the exact surface: "
+                 + "; ".join(missed))
+    return text + "."
 
 
 def shadow_breakdown(df) -> str | None:
