@@ -117,6 +117,7 @@ def main() -> int:
         for el in args.elevations:
             cam = View("v", elevation=el, azimuth=30.0, distance=1.8, fov=40.0,
                        width=args.size, height=args.size).camera(1.0)
+            reference = drive.exact_reference(depth, ds, cam, sun.direction())  # both truths'
             for exact in (False, True):
                 t1 = time.perf_counter()
                 tr = render_truth(depth, ds, cam, sun, mesh=mesh, shadow_rays=1, spp=args.spp,
@@ -125,7 +126,7 @@ def main() -> int:
                 total[exact] += dt
                 ill: list = []
                 r = drive.truth_residual(depth, ds, cam, sun.direction(), tr.buffers,
-                                         prefix="r", ill_pixels=ill)
+                                         prefix="r", ill_pixels=ill, exact=reference)
                 shadow = r["r_shadow_disagree"]
                 counts = tr.meta.get("exact") or {}
                 cross = (100 * counts["mesh_shadow_disagree_px"] / counts["covered_px"]

@@ -597,26 +597,52 @@ def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.n
     return float(((truth_buffers["visibility"][covered] > 0.5) != lit).mean())
 
 
-def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
-                   truth_buffers: dict[str, np.ndarray], patch_size: float = 1.0,
-                   prefix: str = "truth_exact",
-                   ill_pixels: list | None = None) -> dict[str, Any]:
-    """The truth against the exact reference of the bilinear surface, per view: every
-    pixel-center ray walked exactly (:func:`pom_gl.reference.surface_hit`), and from each
-    exact point the exact shadow ray (:func:`pom_gl.reference.exact_shadow`, facing by the
-    exact normal). Keys (``prefix`` + ...): ``_uv_p50`` / ``_uv_p99`` / ``_uv_max`` (texels,
-    over pixels both cover and the exact walk finds well-conditioned), ``_coverage_mismatch``
-    (pixels), ``_ill_px`` (rays the exact walk flags tangent to a cell: counted, not
-    compared) and ``_shadow_disagree`` (for a ``light_dir`` (3,) toward the light, else
-    None: the fraction of the truth's covered pixels whose lit state, visibility > 0.5,
-    differs from the exact shadow ray's, where both cover). ``ill_pixels``: a list the
-    (row, column) of every ill-conditioned ray is appended to."""
+def exact_reference(depth: np.ndarray, depth_scale: float, camera, light_dir,
+                    patch_size: float = 1.0) -> dict[str, np.ndarray]:
+    """The exact reference of one view: every pixel-center ray walked exactly on the
+    bilinear surface (:func:`pom_gl.reference.surface_hit`; ``covered``, ``uv``, ``depth``,
+    ``ill`` per pixel, (H, W)[, 2]) and, for a ``light_dir`` (3,) toward the light, ``lit``
+    (H, W) bool: the exact shadow ray from each exact point (facing by the exact normal),
+    False where the walk covers nothing or the light is below the patch's plane. One per
+    view, shared by every truth compared with it (:func:`truth_residual`)."""
     from pom_gl import patch, reference
     from study.core import metrics
 
     o, d = camera.primary_rays()
-    exact = reference.surface_hit(depth, o, d, depth_scale,
-                                  patch.patch_extent(patch_size, depth.shape))
+    hit = reference.surface_hit(depth, o, d, depth_scale,
+                                patch.patch_extent(patch_size, depth.shape))
+    out = {k: hit[k] for k in ("covered", "uv", "depth", "ill")}
+    if light_dir is not None:
+        ld = np.asarray(light_dir, np.float64)
+        cov = hit["covered"]
+        lit = np.zeros(cov.shape, bool)
+        if ld[2] > 0 and cov.any():
+            uv, dep = hit["uv"][cov], hit["depth"][cov]
+            facing = metrics.surface_normal(depth, uv, depth_scale) @ ld > 0
+            lit[cov] = facing & ~reference.exact_shadow(
+                depth, uv, patch.to_method(ld, depth.shape), depth_scale, dep)
+        out["lit"] = lit
+    return out
+
+
+def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
+                   truth_buffers: dict[str, np.ndarray], patch_size: float = 1.0,
+                   prefix: str = "truth_exact",
+                   ill_pixels: list | None = None,
+                   exact: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+    """The truth against the exact reference of the bilinear surface, per view
+    (:func:`exact_reference`, or ``exact``, one already made for this view and light).
+    Keys (``prefix`` + ...): ``_uv_p50`` / ``_uv_p99`` / ``_uv_max`` (texels, over pixels both
+    cover and the exact walk finds well-conditioned), ``_coverage_mismatch`` (pixels),
+    ``_ill_px`` (rays the exact walk flags tangent to a cell: counted, not compared) and
+    ``_shadow_disagree`` (for a ``light_dir`` (3,) toward the light, else None: the fraction
+    of the truth's covered pixels whose lit state, visibility > 0.5, differs from the exact
+    shadow ray's, where both cover). ``ill_pixels``: a list the (row, column) of every
+    ill-conditioned ray is appended to."""
+    from study.core import metrics
+
+    if exact is None:
+        exact = exact_reference(depth, depth_scale, camera, light_dir, patch_size)
     cov = truth_buffers["coverage"].astype(bool)
     both = cov & exact["covered"]
     good = both & ~exact["ill"]
@@ -634,13 +660,7 @@ def truth_residual(depth: np.ndarray, depth_scale: float, camera, light_dir,
         f"{prefix}_shadow_disagree": None,
     }
     if light_dir is not None and "visibility" in truth_buffers and cov.any():
-        ld = np.asarray(light_dir, np.float64)
-        uv, dep = exact["uv"][both], exact["depth"][both]
-        facing = metrics.surface_normal(depth, uv, depth_scale) @ ld > 0
-        lit = (facing & ~reference.exact_shadow(depth, uv, patch.to_method(ld, depth.shape),
-                                                depth_scale, dep)
-               if ld[2] > 0 else np.zeros(len(uv), bool))
-        differ = (truth_buffers["visibility"][both] > 0.5) != lit
+        differ = (truth_buffers["visibility"][both] > 0.5) != exact["lit"][both]
         out[f"{prefix}_shadow_disagree"] = float(differ.sum() / cov.sum())
     return out
 
@@ -719,11 +739,14 @@ def _residuals(setting: Setting, cache: Cache, depth: np.ndarray, truth,
     before the exact refinement (``mesh_hit_*``), shadows for a hard light only."""
     scene = setting.scene
     light_dir = setting.light.direction() if hard else None
+    exact = exact_reference(depth, scene.depth_scale, setting.camera, light_dir,
+                            scene.patch_size)  # once, for both truths
     out = truth_residual(depth, scene.depth_scale, setting.camera, light_dir, truth.buffers,
-                         scene.patch_size, prefix="truth_hit")
+                         scene.patch_size, prefix="truth_hit", exact=exact)
     before = truth_of(setting, cache, exact=False)
     out.update(truth_residual(depth, scene.depth_scale, setting.camera, light_dir,
-                              before.buffers, scene.patch_size, prefix="mesh_hit"))
+                              before.buffers, scene.patch_size, prefix="mesh_hit",
+                              exact=exact))
     return out
 
 
