@@ -217,3 +217,15 @@ def test_check_needs_scenes(fitted, capsys):
     rc = main(["tune", "--cache-dir", str(cache), "--check", str(schedule)])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "--check" in err and "--scenes" in err
+
+
+def test_a_tall_maps_resolution_is_its_long_side(tmp_path):
+    # depth_scale is in UV units of the long side, so the texels a ray crosses (the tune's
+    # and the check's TuneSetting.texels) count the long side: 20 for a 20 x 10 map, not W
+    np.save(tmp_path / "tall.npy", np.linspace(0, 1, 200, dtype=np.float32).reshape(20, 10))
+    (tmp_path / "tall.toml").write_text(
+        'depth_scale = 0.1\n[heightfield]\nfile = "tall.npy"\n'
+        '[exercises]\nshadows = false\n'
+        '[[views]]\nname = "v"\nelevation = 30\nwidth = 16\nheight = 16\n')
+    scene = load_scene(tmp_path / "tall.toml")
+    assert tune.map_resolution(scene, Cache(tmp_path / "cache")) == 20

@@ -370,6 +370,12 @@ def _lit(v: Any) -> str:
 
 # -- settings ----------------------------------------------------------------------------
 
+def map_resolution(scene, cache: Cache) -> int:
+    """The long side of a scene's map in texels: what ``depth_scale`` (UV units of the long
+    side) multiplies to give a depth in texels (:meth:`TuneSetting.texels`)."""
+    return max(drive.depth_map(scene, cache).shape)
+
+
 @dataclass(frozen=True)
 class TuneSetting:
     """A setting of the tune (no light) and where it belongs: ``group`` ``fit``, or a
@@ -448,7 +454,7 @@ def build_plan(preset, scenes: list[str] | None, held_out_scenes: list[str] | No
     opts = (preset.truth_spp, preset.shadow_rays, preset.mesh_refine)
 
     def make(scene, views, group) -> list[TuneSetting]:
-        res = drive.depth_map(scene, cache).shape[1]
+        res = map_resolution(scene, cache)
         return [TuneSetting(drive.Setting(scene, v, None, *opts), group, res) for v in views]
 
     plan = Plan([], [])

@@ -277,7 +277,7 @@ def check(loaded: Loaded, scenes: list, size: int | None, truth: tuple[int, int,
         if path is None:  # not beside schedule.json: rebuilt from the record
             path = renders.method(loaded.record["method"], loaded.schedule)
         for scene in scenes:
-            res = drive.depth_map(scene, cache).shape[1]
+            res = tune.map_resolution(scene, cache)
             for view in _views(scene, size):
                 ts = tune.TuneSetting(drive.Setting(scene, view, None, *truth), "check", res)
                 r = renders.row(ts, path)
