@@ -352,3 +352,54 @@ def test_the_namespace_rule_can_fail(tmp_path: Path):
                     "def also_fine(case, args: dict):\n    return args['view']\n")
     assert sorted(namespace_reads(fake)) == ["x.py::C.go", "x.py::import argparse",
                                              "x.py::main"]
+
+
+# -- the surface is asked, not branched on (docs/architecture.md, Adding things) -------------
+
+SURFACES = ROOT / "study" / "core" / "surfaces"
+
+
+def curved_reads(path: Path) -> list[int]:
+    """Lines of every ``x.curved`` read (or ``getattr(x, "curved")``): what a surface kind
+    decides is a method or attribute of :class:`study.core.surfaces.Surface` named for the
+    decision (``has_volume``, ``scored_by_view_angle``, ...), asked by its callers; a flag
+    saying "curved" stays inside study/core/surfaces/. The module ``study.core.curved`` named
+    by its dotted path is not a read."""
+    def dotted_study(node: ast.AST) -> bool:
+        while isinstance(node, ast.Attribute):
+            node = node.value
+        return isinstance(node, ast.Name) and node.id == "study"
+
+    lines = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (isinstance(node, ast.Attribute) and node.attr == "curved"
+                and not dotted_study(node.value)):
+            lines.append(node.lineno)
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+              and node.func.id in ("getattr", "hasattr") and len(node.args) >= 2
+              and isinstance(node.args[1], ast.Constant) and node.args[1].value == "curved"):
+            lines.append(node.lineno)
+    return sorted(lines)
+
+
+def curved_branches() -> list[str]:
+    files = [*STUDY.values(), *modules("pom_gl").values(), *sorted((ROOT / "tools").glob("*.py"))]
+    return [f"{p.relative_to(ROOT)}:{line}" for p in files if not p.is_relative_to(SURFACES)
+            for line in curved_reads(p)]
+
+
+def test_no_curved_branch_outside_the_surfaces():
+    found = curved_branches()
+    assert not found, ("a `.curved` read outside study/core/surfaces/ (ask the surface what it "
+                       "decides: a method or attribute of Surface named for it):\n"
+                       + "\n".join(found))
+
+
+def test_the_curved_rule_can_fail(tmp_path: Path):
+    fake = tmp_path / "x.py"
+    fake.write_text("import study.core.curved\n\n\n"
+                    "def f(scene, setting):\n"
+                    "    if scene.surface.curved:\n"
+                    "        return study.core.curved.ANGLE_BINS\n"
+                    "    return getattr(setting, 'curved', False) or scene.surface.has_volume\n")
+    assert curved_reads(fake) == [5, 7]

@@ -241,7 +241,7 @@ def test_a_preset_view_grid_keeps_a_curved_scenes_views_at_its_image_size() -> N
     # (their angles to the surface span 0 to 90 deg anyway), rendered at the grid's size
     for name, size in (("quick", 96), ("full", 256)):
         for scene in load_preset(name).load_scenes():
-            if scene.surface.curved:
+            if not scene.surface.takes_view_grid:
                 own = load_scene(scene.name).views
                 assert [v.name for v in scene.views] == [v.name for v in own]
                 assert all((v.width, v.height) == (size, size) for v in scene.views)

@@ -205,3 +205,20 @@ def test_a_new_surface_renders_and_is_traced_through_drive(tmp_path: Path, torus
     assert (gl & gt).sum() / (gl | gt).sum() > 0.97  # measured 0.99 (7 of 670 px differ)
     m = drive.score(setting, drive.truth_of(setting, cache), bufs, cache)
     assert m["uv_err_world_mean"] is not None
+
+
+def test_a_surface_says_what_each_decision_is(torus) -> None:
+    # the study asks a surface what it decides (docs/architecture.md), never its kind: a
+    # Parametric subclass inherits the curved answers, and a kind that leaves one unset is
+    # refused when it is defined, naming what to set
+    assert {name: getattr(torus, name) for name in surfaces.DECISIONS} == {
+        "has_volume": False, "measures_floor": False, "takes_view_grid": False,
+        "sweep_only": True, "curved_lists": True, "scored_by_view_angle": True,
+        "periodic_u": True}
+    patch = surfaces.surface_class("patch")
+    assert not patch.sweep_only and patch.has_volume and patch.measures_floor
+    assert patch().gl_upload((16, 16), 1) == (0, "")
+    with pytest.raises(ValueError, match="'odd': set has_volume, measures_floor"):
+        type("Odd", (patch,), {"kind": "odd", "__module__": "elsewhere",
+                               "has_volume": None, "measures_floor": None})
+    assert "odd" not in surfaces.known_kinds()

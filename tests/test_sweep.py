@@ -334,9 +334,9 @@ def test_the_bench_and_other_verbs_take_patch_scenes_only():
     from study.experiments.bench import bench_settings
 
     preset = load_preset("quick")
-    assert any(s.surface.curved for s in sweep.select_scenes(preset, curved=True))
+    assert any(s.surface.sweep_only for s in sweep.select_scenes(preset, curved=True))
     settings = bench_settings(preset, None, 32)
-    assert settings and not any(s.curved for s in settings)
+    assert settings and not any(s.scene.surface.sweep_only for s in settings)
     with pytest.raises(ValueError, match="cylinder: a curved surface"):
         sweep.select_scenes(preset, ["cylinder"])
 

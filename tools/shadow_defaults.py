@@ -38,7 +38,7 @@ def scenes_of(which: str, size: int) -> list:
     if which == "quick":
         p = load_preset("quick")
         return [(resize(s), (p.truth_spp, p.shadow_rays, p.mesh_refine))
-                for s in p.load_scenes() if not s.surface.curved]
+                for s in p.load_scenes() if not s.surface.sweep_only]
     if which == "maps512":
         out = []
         for n in ("gravel", "fbm"):

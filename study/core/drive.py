@@ -142,10 +142,6 @@ class Setting:
         return self.view.camera(self.scene.view_size)
 
     @property
-    def curved(self) -> bool:
-        return self.scene.surface.curved
-
-    @property
     def shadows(self) -> bool:
         ex = self.scene.exercises
         return self.light is not None and (ex.shadows or ex.soft_shadows)
@@ -187,11 +183,9 @@ def check_memory(setting: Setting, depth_shape: tuple[int, int], truth: bool) ->
         budget.require(budget.truth_bytes(view.width, view.height, triangles),
                        f"{where}: the truth of {size} and {mesh} ({triangles:,} triangles)")
     else:
-        # a curved surface's pom_gl pass uploads its mesh; the patch's is one quad
-        base = budget.TRUTH_BYTES_PER_TRIANGLE * triangles if surface.curved else 0
-        budget.require(budget.gl_render_bytes(view.width, view.height) + base,
-                       f"{where}: a pom_gl render of {size}"
-                       + (f" on {mesh} ({triangles:,} triangles)" if surface.curved else ""))
+        upload, on = surface.gl_upload(depth_shape, setting.mesh_refine)
+        budget.require(budget.gl_render_bytes(view.width, view.height) + upload,
+                       f"{where}: a pom_gl render of {size}{on}")
 
 
 def truth_of(setting: Setting, cache: Cache, exact: bool = True):
@@ -363,7 +357,7 @@ def draw_on(setting: Setting, depth: np.ndarray, method: str | Path, params: dic
     (min-depth pyramid, cone map) from the cache, set once per map: (buffers, stats)."""
     r = renderer()
     hf = r.heightfield(depth, albedo)
-    for kind in r.aux_kinds(method, surface=setting.curved):
+    for kind in r.aux_kinds(method, surface=setting.scene.surface.periodic_u):
         if kind not in hf.aux:
             r.set_aux(hf, kind, aux_map(depth, kind, cache))
     return r.draw(hf, frame, light, method, params, geometry=geometry)
@@ -391,7 +385,7 @@ def score(setting: Setting, truth, bufs: dict[str, np.ndarray], cache: Cache,
     from study.core import metrics
 
     scene = setting.scene
-    if setting.curved:  # + uv_err_world_mean/_p95 with the local texel size
+    if scene.surface.scored_by_view_angle:  # + uv_err_world_mean/_p95, local texel size
         from study.core import curved
 
         return curved.compute(truth.buffers, bufs, surface_of(scene, cache), setting.camera,
@@ -526,7 +520,7 @@ def _render_name(setting: Setting, info, request: RenderRequest) -> str:
     import pom_gl
     from study.core.paths import OutputError, check_name
 
-    if request.volume and setting.curved:
+    if request.volume and not setting.scene.surface.has_volume:
         raise UsageError(f"--volume: {setting.scene.path} is a {setting.scene.surface.kind}; "
                          "the volume mode is the patch's")
     if request.volume and not info.side_entry:
@@ -683,7 +677,7 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     from study.core import mesh as mesh_mod
     from study.core import metrics
 
-    if setting.curved:
+    if not setting.scene.surface.measures_floor:
         return None  # the GL mesh pass covers by +z facing: a patch-only check
     inputs = {"setting": setting}
 

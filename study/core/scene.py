@@ -485,7 +485,7 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
                                          f"{where}: exercises"))
     views, lights = _parse_views_lights(data, exercises, where)
     surface = parse_surface(data.get("surface", {}), where)
-    if surface.curved and exercises.image_metrics and surface.tiling != (1.0, 1.0):
+    if exercises.image_metrics and surface.tiling != (1.0, 1.0):
         raise SceneError(f"{where}: exercises.image_metrics = true: expected false on a tiled "
                          f"surface (tiling {list(surface.tiling)}): the truth's albedo bitmap "
                          "clamps at UVs past 1, where GL samples the tile-local UV")
@@ -586,9 +586,9 @@ class Preset:
     def apply(self, scene: Scene) -> Scene:
         """``scene`` with this preset's overrides: its view grid, image and map size (so
         any scene file can be run with a preset's settings: ``run --scenes FILE.toml``)."""
-        grid = self.view_grid and not scene.surface.curved
+        grid = self.view_grid and scene.surface.takes_view_grid
         views = self.view_grid.views() if grid else scene.views
-        if self.view_grid and scene.surface.curved:
+        if self.view_grid and not scene.surface.takes_view_grid:
             views = tuple(replace(v, width=self.view_grid.width,
                                   height=self.view_grid.height) for v in views)
         if self.resolution:

@@ -185,11 +185,11 @@ def select_scenes(preset: Preset, scenes: list[str] | None = None,
                                  "among the chosen scenes (rows would mix): rename it")
             chosen.append(scene)
     if not curved:
-        named = [s.name for s in chosen if s.surface.curved and scenes]
+        named = [s.name for s in chosen if s.surface.sweep_only and scenes]
         if named:
             raise ValueError(f"--scenes {' '.join(named)}: a curved surface; only "
                              "`pom-study run` sweeps curved scenes (docs/curved.md)")
-        chosen = [s for s in chosen if not s.surface.curved]
+        chosen = [s for s in chosen if not s.surface.sweep_only]
     return chosen
 
 
@@ -209,13 +209,13 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
     plan = Plan(preset)
     checked: set[tuple] = set()
     for scene in chosen:
-        names, n_steps = (curved_names, curved_steps) if scene.surface.curved else (
+        names, n_steps = (curved_names, curved_steps) if scene.surface.curved_lists else (
             patch_names, step_list)
         for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
                                          preset.mesh_refine):
             jobs = [j for m in names
                     for j in jobs_for(m, n_steps, preset.adaptive, setting.shadows)]
-            if not scene.surface.curved:  # the volume mode is the patch's
+            if scene.surface.has_volume:  # the volume mode is the patch's
                 jobs += [replace(j, entry="volume", label=f"{j.label} volume")
                          for m in vol_names
                          for j in jobs_for(m, vol_steps, preset.adaptive, setting.shadows)]
@@ -465,7 +465,7 @@ def _score_row(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarr
         "gl_renderer": rstats.get("gl_renderer"),
         "mitsuba_variant": truth.meta.get("mitsuba_variant", active_variant().name),
     })
-    if setting.curved:
+    if setting.scene.surface.scored_by_view_angle:
         t0 = time.perf_counter()
         row["angle_bins"] = angle_rows(setting, job, truth, bufs, cache)
         stats.add("angles", time.perf_counter() - t0)
@@ -499,7 +499,8 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     # context's) renders the next jobs: FLIP and numpy let go of the GIL, so both cores
     # work. Rows are stored and reported here, in job order, so an interrupted sweep keeps
     # exactly the rows it reported. A curved setting scores here (its angle bins render).
-    pool = None if setting.curved or SCORE_THREADS < 1 else ThreadPoolExecutor(SCORE_THREADS)
+    pool = (None if setting.scene.surface.scored_by_view_angle or SCORE_THREADS < 1
+            else ThreadPoolExecutor(SCORE_THREADS))
     pending: deque[tuple[int, str, Job, Future, RunStats]] = deque()
 
     def finish(limit: int) -> None:

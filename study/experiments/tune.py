@@ -442,7 +442,7 @@ def build_plan(preset, scenes: list[str] | None, held_out_scenes: list[str] | No
     extra = []
     for ref in held_out_scenes or []:
         scene = preset.apply(load_scene(ref))
-        if scene.surface.curved:
+        if scene.surface.sweep_only:
             raise ValueError(f"--held-out-scenes {ref}: a curved surface; tune measures the "
                              "patch")
         if scene.name in names:

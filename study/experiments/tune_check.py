@@ -219,7 +219,7 @@ def _load_scenes(refs: tuple[str, ...]) -> list:
     scenes, names = [], set()
     for ref in refs:
         scene = load_scene(ref)
-        if scene.surface.curved:
+        if scene.surface.sweep_only:
             raise ValueError(f"--scenes {ref}: a curved surface; a schedule is tuned and "
                              "checked on the patch")
         if scene.name in names:

@@ -185,7 +185,7 @@ def _jobs(m: SuiteMethod, setting: drive.Setting) -> list[tuple[str, dict[str, A
     jobs = [(f"{m.name} {n}", params(n), False) for n in m.steps]
     if m.default:
         jobs.append((f"{m.name} default", {}, False))
-    if m.volume and not setting.curved:
+    if m.volume and setting.scene.surface.has_volume:
         jobs.append((f"{m.name} {m.steps[-1]} volume", params(m.steps[-1]), True))
     return jobs
 

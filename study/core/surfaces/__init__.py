@@ -13,6 +13,7 @@ import importlib
 import pkgutil
 
 from study.core.surfaces.base import (
+    DECISIONS,
     DEFAULT_KIND,
     Parametric,
     Surface,
@@ -31,6 +32,6 @@ for _module in pkgutil.iter_modules(__path__):
     if _module.name != "base":
         importlib.import_module(f"{__name__}.{_module.name}")
 
-__all__ = ["DEFAULT_KIND", "Parametric", "Surface", "Tessellation", "displace_surface",
+__all__ = ["DECISIONS", "DEFAULT_KIND", "Parametric", "Surface", "Tessellation", "displace_surface",
            "frame_at", "known_kinds", "make_surface", "parse_surface", "surface_class",
            "tile_local", "unregister"]

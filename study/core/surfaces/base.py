@@ -36,10 +36,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from study.core import budget
 from study.core.mesh import NORMAL_WEIGHTING, DisplacedMesh, arrays_checksum, bilinear_depth
 from study.core.schema import Field, SceneError, check_table, fmt_value
 
 DEFAULT_KIND = "patch"
+# what the study asks a surface instead of which kind it is (Surface's docstring)
+DECISIONS = ("has_volume", "measures_floor", "takes_view_grid", "sweep_only", "curved_lists",
+             "scored_by_view_angle", "periodic_u")
 _REGISTRY: dict[str, type[Surface]] = {}
 
 
@@ -49,19 +53,49 @@ class Surface(ABC):
     the parameters the scene gives; a class with a ``kind`` is registered under it.
 
     ``keys``: the ``[surface]`` keys it takes besides ``kind`` (a key two kinds share must
-    be the same :class:`study.core.schema.Field`); ``curved``: drawn by
-    ``Renderer.draw`` with a ``SurfaceGeometry`` from a :class:`Tessellation` (else with a ``QuadGeometry``,
-    whose truth mesh :mod:`study.core.mesh` builds); ``tiling``: ``(tile_u, tile_v)``.
+    be the same :class:`study.core.schema.Field`); ``tiling``: ``(tile_u, tile_v)``.
+
+    What the rest of the study asks a surface, each a class attribute named for what it
+    decides (callers ask these, never which kind it is):
+
+    * ``has_volume``: the patch's volume mode applies (the height volume's sides drawn too;
+      docs/methods.md, Side entry);
+    * ``measures_floor``: the reference floor is measured on it (the same mesh drawn as GL
+      geometry against the truth, which covers by +z facing: the patch's check);
+    * ``takes_view_grid``: a preset's view grid (elevations above the patch plane) replaces
+      its views; else it keeps its own views at the grid's image size;
+    * ``sweep_only``: only the sweep (``pom-study run``) measures it; the bench, the stress
+      test, the tune and its check measure the patch and refuse it;
+    * ``curved_lists``: the sweep renders it with the preset's ``curved_methods`` and
+      ``curved_steps`` (with the curvature-aware variant), not ``methods`` and ``steps``;
+    * ``scored_by_view_angle``: its rows are scored by :mod:`study.core.curved` (UV across
+      the seam, depth in its depth unit, ``uv_err_world_*``) and carry view-angle bins
+      beside the flat patch's (those render: it is scored on the GL thread);
+    * ``periodic_u``: u wraps around (the seam): the auxiliary maps a method reads are
+      built for the periodic tiling (pom_gl's ``aux_kinds(surface=True)``).
+
+    And, as methods: :meth:`geometry` (what pom_gl draws), :meth:`gl_upload` (what that
+    costs in memory), :meth:`triangles` (the truth mesh's size), :meth:`tessellate`.
     """
 
     kind: ClassVar[str]
-    curved: ClassVar[bool]
     keys: ClassVar[dict[str, Field]] = {}
+    has_volume: ClassVar[bool]
+    measures_floor: ClassVar[bool]
+    takes_view_grid: ClassVar[bool]
+    sweep_only: ClassVar[bool]
+    curved_lists: ClassVar[bool]
+    scored_by_view_angle: ClassVar[bool]
+    periodic_u: ClassVar[bool]
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "kind" not in cls.__dict__:
             return  # an intermediate base (Parametric)
+        unset = [name for name in DECISIONS if not isinstance(getattr(cls, name, None), bool)]
+        if unset:
+            raise ValueError(f"surface kind {cls.kind!r}: set {', '.join(unset)} (True or "
+                             "False; Surface's docstring says what each decides)")
         if cls.kind in _REGISTRY:
             raise ValueError(f"surface kind {cls.kind!r}: defined twice "
                              f"({_REGISTRY[cls.kind].__module__} and {cls.__module__})")
@@ -111,6 +145,11 @@ class Surface(ABC):
         """What pom_gl draws for this surface (a :data:`pom_gl.Geometry`): the patch's
         quad (``volume``: with the height volume's sides) or the curved base mesh
         ``tess``; ValueError for a volume of a surface that has none."""
+
+    @abstractmethod
+    def gl_upload(self, map_shape: tuple[int, int], mesh_refine: int) -> tuple[int, str]:
+        """What a pom_gl render of it uploads beside the frame's buffers, for the memory
+        budget: (bytes, how to name it in a message, "" for nothing)."""
 
 
 def known_kinds() -> tuple[str, ...]:
@@ -228,7 +267,13 @@ class Parametric(Surface):
     segments: tuple[int, int] | None = None
     tiling: tuple[float, float] = (1.0, 1.0)
 
-    curved: ClassVar[bool] = True
+    has_volume: ClassVar[bool] = False
+    measures_floor: ClassVar[bool] = False
+    takes_view_grid: ClassVar[bool] = False
+    sweep_only: ClassVar[bool] = True
+    curved_lists: ClassVar[bool] = True
+    scored_by_view_angle: ClassVar[bool] = True
+    periodic_u: ClassVar[bool] = True
     min_segments: ClassVar[tuple[int, int]] = (3, 1)
     keys: ClassVar[dict[str, Field]] = {
         "radius": Field("float", 1.0, lo=0.0, lo_open=True, hi=1e4),
@@ -285,6 +330,12 @@ class Parametric(Surface):
         return SurfaceGeometry.of(tess.vertices, tess.faces, tess.uv, tess.normals,
                                   tess.tangents, tess.texel_scale, tess.depth_unit,
                                   tess.tiling, tess.curvature)
+
+    def gl_upload(self, map_shape: tuple[int, int], mesh_refine: int) -> tuple[int, str]:
+        # the base mesh goes up as GL buffers (counted as the truth's bytes per triangle)
+        triangles, mesh = self.triangles(map_shape, mesh_refine)
+        return (budget.TRUTH_BYTES_PER_TRIANGLE * triangles,
+                f" on {mesh} ({triangles:,} triangles)")
 
     @abstractmethod
     def grid(self, aa: np.ndarray, bb: np.ndarray, cp: np.ndarray, sp: np.ndarray,
@@ -476,6 +527,6 @@ def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: floa
 
 
 
-__all__ = ["DEFAULT_KIND", "Parametric", "Surface", "Tessellation", "displace_surface",
+__all__ = ["DECISIONS", "DEFAULT_KIND", "Parametric", "Surface", "Tessellation", "displace_surface",
            "frame_at", "grid_faces", "known_kinds", "make_surface", "parse_surface",
            "surface_class", "tile_local", "unregister"]

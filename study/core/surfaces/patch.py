@@ -28,8 +28,14 @@ class Patch(Surface):
     """The flat patch; its parameters are the scene's (``patch_size``)."""
 
     kind = "patch"
-    curved: ClassVar[bool] = False
     tiling: ClassVar[tuple[float, float]] = (1.0, 1.0)
+    has_volume: ClassVar[bool] = True
+    measures_floor: ClassVar[bool] = True
+    takes_view_grid: ClassVar[bool] = True
+    sweep_only: ClassVar[bool] = False
+    curved_lists: ClassVar[bool] = False
+    scored_by_view_angle: ClassVar[bool] = False
+    periodic_u: ClassVar[bool] = False
 
     @classmethod
     def from_table(cls, values: dict[str, Any], raw: dict[str, Any], where: str) -> Surface:
@@ -60,6 +66,9 @@ class Patch(Surface):
         from pom_gl import QuadGeometry
 
         return QuadGeometry(volume=volume)
+
+    def gl_upload(self, map_shape: tuple[int, int], mesh_refine: int) -> tuple[int, str]:
+        return 0, ""  # one quad
 
 
 __all__ = ["Patch"]
