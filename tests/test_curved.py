@@ -11,7 +11,7 @@ import pom_gl
 from study.core import curved
 from study.core.camera import Camera
 from study.core.surfaces import displace_surface, frame_at, make_surface
-from study.core.truth import render_truth
+from study.core.truth import TruthOptions, render_truth
 
 pytestmark = pytest.mark.usefixtures("gl_ctx")
 
@@ -35,8 +35,8 @@ def pom_and_truth(renderer, surface, depth, method="pom"):
         eye=np.asarray(CAM.eye), width=CAM.width, height=CAM.height, depth_scale=DS,
         depth_unit=surface.depth_unit, method=method, curvature=surface.curvature,
         params=None if method == "flat" else {"steps": 64})
-    truth = render_truth(depth, DS, CAM, mesh=displace_surface(surface, depth, DS),
-                         radiance=False).buffers
+    truth = render_truth(depth, CAM, None, TruthOptions(
+        DS, mesh=displace_surface(surface, depth, DS), radiance=False)).buffers
     return buf, truth
 
 

@@ -65,8 +65,8 @@ def truth_of(d, cam: Camera, refine: int = 4):
     of UV at 15 degrees on these maps; unrefined it is 0.013 to 0.024, square or not)."""
     from study.core import truth
 
-    return truth.render_truth(d, DS, cam, None, patch_size=S, radiance=False, spp=1,
-                              refine=refine).buffers
+    return truth.render_truth(d, cam, None, truth.TruthOptions(
+        DS, patch_size=S, radiance=False, spp=1, refine=refine)).buffers
 
 
 def projected_box(cam: Camera, extent) -> tuple[float, float, float, float]:
@@ -334,8 +334,8 @@ def test_the_exact_truth_is_exact_on_a_non_square_map(depth):
 
     cam = camera(30.0, 35.0, 72)
     light = Light(name="sun", elevation=35.0, azimuth=200.0)
-    bufs = truth.render_truth(depth, DS, cam, light, patch_size=S, radiance=False, spp=1,
-                              refine=1).buffers
+    bufs = truth.render_truth(depth, cam, light, truth.TruthOptions(
+        DS, patch_size=S, radiance=False, spp=1, refine=1)).buffers
     res = drive.truth_residual(depth, DS, cam, light.direction(), bufs, S)
     assert res["truth_exact_coverage_mismatch"] <= 1
     assert res["truth_exact_uv_max"] < 1e-3

@@ -34,7 +34,8 @@ def test_gl_mesh_matches_mitsuba_truth(gl_context, elevation, azimuth):
         m.vertices, m.faces, m.uv, m.normals, cam.view_matrix(),
         cam.projection_matrix(near, far), np.asarray(cam.eye), cam.width, cam.height)
     # the mesh as Mitsuba hits it (exact=False): the same triangles GL draws
-    t = truth.render_truth(depth, ds, cam, None, mesh=m, radiance=False, spp=1, exact=False)
+    t = truth.render_truth(depth, cam, None, truth.TruthOptions(
+        ds, mesh=m, radiance=False, spp=1, exact=False))
     gt = t.buffers
     mismatch = int((gl["coverage"] != gt["coverage"]).sum())
     assert gt["coverage"].sum() > 300
@@ -72,7 +73,8 @@ def test_pom_and_truth_agree_at_the_closest_and_narrowest_allowed_views(
     gl, _ = r.render(r.heightfield(depth), method="pom", params={"steps": 64},
                      depth_scale=ds, patch_size=patch_size, **view)
     cam = Camera.from_orbit(elevation, 30.0, distance, fov, 32, 32, patch_size=patch_size)
-    gt = truth.render_truth(depth, ds, cam, None, patch_size=patch_size, radiance=False).buffers
+    gt = truth.render_truth(depth, cam, None, truth.TruthOptions(
+        ds, patch_size=patch_size, radiance=False)).buffers
     # at elevation 10 a ray through image height y (in [-1, 1]) points down iff
     # y < tan 10 / tan 20 = 0.48: rows 8 to 31 of 32, whose hits lie within 1e-3 patch
     # sizes of the eye's foot, inside the patch

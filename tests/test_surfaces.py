@@ -162,7 +162,7 @@ def test_displaced_sphere_outline_shrinks_by_the_expected_number_of_pixels():
     # inscribed in the sphere (96 x 48 quads: 1 - cos(pi / 96) = 5e-4 of R, 0.01 px), and the
     # area estimate of a disc's radius is good to a few hundredths of a pixel at this size.
     from study.core.camera import Camera
-    from study.core.truth import render_truth
+    from study.core.truth import TruthOptions, render_truth
 
     cam = Camera(eye=(4.0, 0.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, 1.0),
                  fov_y_deg=40.0, width=64, height=64)
@@ -176,7 +176,7 @@ def test_displaced_sphere_outline_shrinks_by_the_expected_number_of_pixels():
     for name, d in (("smooth", 0.0), ("displaced", 1.0)):
         depth = np.full((8, 8), d, np.float32)
         mesh = displace_surface(s, depth, ds)
-        truth = render_truth(depth, ds, cam, mesh=mesh, radiance=False)
+        truth = render_truth(depth, cam, None, TruthOptions(ds, mesh=mesh, radiance=False))
         radii[name] = _disc_radius_px(truth.buffers["coverage"])
     r_disp = 1.0 - ds * s.depth_unit
     assert radii["smooth"] == pytest.approx(expected_px(1.0), abs=0.15)

@@ -85,15 +85,15 @@ def test_cylinder_plain_texturing_matches_the_truth_of_the_undisplaced_cylinder(
     # is the interpolated base normal, the truth's the facet's geometric normal (what its
     # light-facing test and shading use), at most half a segment's angle, 360 / 48 / 2 deg,
     # apart, and along the cylinder's axis (z) not at all.
-    from study.core.truth import render_truth
+    from study.core.truth import TruthOptions, render_truth
 
     s = make_surface("cylinder", radius=1.0, segments=(48, 4), height=2.0)
     depth = np.zeros((16, 16), np.float32)
     hf = renderer.heightfield(depth)
     gl, _ = renderer.render_surface(hf, *geometry(s), **camera_args(SIDE_HIGH),
                                     depth_scale=DS, depth_unit=s.depth_unit, method="pom")
-    truth = render_truth(depth, DS, SIDE_HIGH, mesh=displace_surface(s, depth, DS),
-                         radiance=False).buffers
+    truth = render_truth(depth, SIDE_HIGH, None, TruthOptions(
+        DS, mesh=displace_surface(s, depth, DS), radiance=False)).buffers
     assert (gl["coverage"] != truth["coverage"]).sum() <= 2
     both = gl["coverage"] & truth["coverage"]
     assert both.sum() > 1500
@@ -152,7 +152,7 @@ def seam_case(renderer, method: str):
     """A cylinder tiled (3, 2) with a periodic map (crossed sines, 2 cycles a tile), POM
     and truth seen from SEAM_VIEW; returns (surface, pom, truth, map shape)."""
     from study.core.heightfield import make_heightfield
-    from study.core.truth import render_truth
+    from study.core.truth import TruthOptions, render_truth
 
     depth = make_heightfield(generator="sine", resolution=32,
                              params={"frequency": 2.0, "crossed": True})
@@ -164,8 +164,8 @@ def seam_case(renderer, method: str):
             near, far), eye=np.asarray(SEAM_VIEW.eye), width=96, height=96, depth_scale=DS,
         depth_unit=s.depth_unit, uv_max=s.tiling, curvature=s.curvature, method=method,
         params={"steps": 64})
-    truth = render_truth(depth, DS, SEAM_VIEW, mesh=displace_surface(s, depth, DS),
-                         radiance=False).buffers
+    truth = render_truth(depth, SEAM_VIEW, None, TruthOptions(
+        DS, mesh=displace_surface(s, depth, DS), radiance=False)).buffers
     return s, pom, truth, depth.shape
 
 

@@ -18,7 +18,7 @@ from study.core import buffers as buffers_mod
 from study.core.cache import Cache
 from study.core.camera import Camera
 from study.core.scene import Light, View
-from study.core.truth import cone_directions, render_truth, write_truth
+from study.core.truth import TruthOptions, cone_directions, render_truth, write_truth
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -53,7 +53,8 @@ def test_flat_map_t_is_the_plane_distance_and_every_light_above_the_horizon_is_v
     lights = [Light("low", 2.0, 10.0), Light("mid", 30.0, 135.0), Light("high", 89.5, 250.0),
               Light("soft", 10.0, 300.0, angular_radius=5.0)]
     for light in lights:
-        tr = render_truth(depth, depth_scale, cam, light, radiance=False, shadow_rays=32)
+        tr = render_truth(depth, cam, light, TruthOptions(
+            depth_scale, radiance=False, shadow_rays=32))
         b = tr.buffers
         cov = b["coverage"]
         assert (cov[inside]).all() and not cov[~inside & ~edge].any()
@@ -72,7 +73,7 @@ def test_flat_map_radiance_is_albedo_over_pi_times_e_cos():
                width=64, height=64).camera()
     light = Light("sun", elevation=30.0, azimuth=45.0, irradiance=3.0)
     albedo = (0.8, 0.5, 0.2)
-    tr = render_truth(depth, 0.08, cam, light, albedo, spp=8)
+    tr = render_truth(depth, cam, light, TruthOptions(0.08, albedo=albedo, spp=8))
     cov = tr.buffers["coverage"]
     # fully covered pixels (all 8 neighbours covered): the box filter sees only the plane
     inner = _interior(cov)
@@ -113,7 +114,8 @@ def test_radiance_follows_the_lambert_convention_on_a_curved_map():
     high = Light("high", elevation=40.0, azimuth=250.0, irradiance=2.5)
     low = Light("low", elevation=8.0, azimuth=250.0, irradiance=2.5)  # casts shadows
     for light in (high, low):
-        b = render_truth(depth, 0.06, cam, light, (0.7, 0.7, 0.7), spp=16, refine=2).buffers
+        b = render_truth(depth, cam, light, TruthOptions(
+            0.06, albedo=(0.7, 0.7, 0.7), spp=16, refine=2)).buffers
         lit = _interior(b["coverage"] & (b["visibility"] == 1.0))
         cos = np.maximum(0.0, b["normal"] @ light.direction())
         expected = 0.7 / math.pi * 2.5 * cos
@@ -139,7 +141,8 @@ def test_albedo_bitmap_is_bilinear_clamped_with_row_zero_at_v_zero():
     albedo[1, 1] = [1.0, 1.0, 1.0]
     cam = top_down(64)
     light = Light("sun", elevation=90.0, irradiance=math.pi)  # L = albedo exactly
-    tr = render_truth(np.zeros((8, 8), np.float32), 0.05, cam, light, albedo, spp=16)
+    tr = render_truth(np.zeros((8, 8), np.float32), cam, light, TruthOptions(
+        0.05, albedo=albedo, spp=16))
     b = tr.buffers
     u, v = b["uv"][..., 0], b["uv"][..., 1]
     rad = b["radiance"]
@@ -176,13 +179,15 @@ def test_top_down_coverage_is_the_patch_footprint():
     xn = (2 * np.arange(w) + 1 - w) / w
     assert np.min(np.abs(np.abs(xn) - limit)) > 1e-3  # no pixel center on the edge
     per_axis = int(np.sum(np.abs(xn) <= limit))
-    tr = render_truth(np.full((16, 16), c, np.float32), depth_scale, top_down(w), None)
+    flat = np.full((16, 16), c, np.float32)
+    tr = render_truth(flat, top_down(w), None, TruthOptions(depth_scale))
     assert int(tr.buffers["coverage"].sum()) == per_axis**2
     assert "visibility" not in tr.buffers and "radiance" not in tr.buffers
 
     # any map: the footprint lies between those of the top (z = 0) and bottom (z = -K) planes
     depth = np.random.default_rng(5).random((16, 16)).astype(np.float32)
-    got = int(render_truth(depth, depth_scale, top_down(w), None).buffers["coverage"].sum())
+    tr = render_truth(depth, top_down(w), None, TruthOptions(depth_scale))
+    got = int(tr.buffers["coverage"].sum())
     bounds = []
     for zb in (0.0, -depth_scale):
         lim = 0.5 / ((2.0 - zb) * math.tan(math.radians(20.0)))
@@ -198,7 +203,7 @@ def test_rays_that_meet_the_underside_are_not_coverage():
                width=48, height=48).camera()
     _, p = hits_on_plane(cam, -0.05)
     assert ((np.abs(p[..., 0]) < 0.4) & (np.abs(p[..., 1]) < 0.4)).sum() > 200
-    tr = render_truth(depth, 0.1, cam, Light("l", 45.0), spp=4)
+    tr = render_truth(depth, cam, Light("l", 45.0), TruthOptions(0.1, spp=4))
     assert not tr.buffers["coverage"].any()
     assert not tr.buffers["radiance"].any() and not tr.buffers["visibility"].any()
 
@@ -229,7 +234,7 @@ def test_step_edge_casts_the_shadow_band_trigonometry_predicts():
     x_top, x_bot = (15.5 / STEP_W - 0.5), (16.5 / STEP_W - 0.5)
     x_s = x_top + h / math.tan(math.radians(theta))
     light = Light("sun", elevation=theta, azimuth=180.0)
-    tr = render_truth(step_map(), STEP_SCALE, top_down(128), light, radiance=False)
+    tr = render_truth(step_map(), top_down(128), light, TruthOptions(STEP_SCALE, radiance=False))
     b = tr.buffers
     cov = b["coverage"]
     x = b["uv"][..., 0] - 0.5
@@ -262,19 +267,19 @@ def test_truth_normal_is_the_exact_normal_and_the_facets_floor_is_measured():
     light = Light("sun", elevation=40.0, azimuth=200.0)
     cam = View("v", elevation=60.0, azimuth=30.0, distance=2.0, fov=40.0,
                width=64, height=64).camera()
-    step = render_truth(step_map(), STEP_SCALE, cam, light, radiance=False).buffers
+    step = render_truth(step_map(), cam, light, TruthOptions(STEP_SCALE, radiance=False)).buffers
     floor = normal_floor(step, step_map(), STEP_SCALE)
     assert floor["normal_floor_max_deg"] < 0.05
     rng = np.random.default_rng(5)
     rough = rng.random((16, 16)).astype(np.float32)
-    coarse, fine = (normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
-                                              refine=r, exact=False).buffers, rough, 0.05)
+    coarse, fine = (normal_floor(render_truth(rough, cam, light, TruthOptions(
+        0.05, radiance=False, refine=r, exact=False)).buffers, rough, 0.05)
                     for r in (1, 2))
     assert coarse["normal_floor_mean_deg"] > 0.5
     assert fine["normal_floor_mean_deg"] < 0.8 * coarse["normal_floor_mean_deg"]
     # made exact, the truth's normal is the surface's at its point (float32 rounding)
-    exact = normal_floor(render_truth(rough, 0.05, cam, light, radiance=False,
-                                      refine=1).buffers, rough, 0.05)
+    exact = normal_floor(render_truth(rough, cam, light, TruthOptions(
+        0.05, radiance=False, refine=1)).buffers, rough, 0.05)
     assert exact["normal_floor_max_deg"] < 0.01
 
 
@@ -291,8 +296,8 @@ def test_step_edge_soft_shadow_has_umbra_and_penumbra_where_the_cone_predicts():
     x_umbra = x_top + h / math.tan(math.radians(theta + r))
     x_lit = x_top + h / math.tan(math.radians(theta - r))
     light = Light("sun", elevation=theta, azimuth=180.0, angular_radius=r)
-    tr = render_truth(step_map(), STEP_SCALE, top_down(128), light, radiance=False,
-                      shadow_rays=64)
+    tr = render_truth(step_map(), top_down(128), light, TruthOptions(
+        STEP_SCALE, radiance=False, shadow_rays=64))
     b = tr.buffers
     x, y = b["uv"][..., 0] - 0.5, b["uv"][..., 1] - 0.5
     vis = b["visibility"]
@@ -335,7 +340,7 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     exact = exact_bilinear_hits(depth, depth_scale, cam)
     worst = {}
     for refine in (1, 4):
-        tr = render_truth(depth, depth_scale, cam, None, refine=refine, exact=False)
+        tr = render_truth(depth, cam, None, TruthOptions(depth_scale, refine=refine, exact=False))
         b = tr.buffers
         floor = tr.meta["floor"]["max"]
         assert floor == pytest.approx(tr.meta["mesh"]["floor_max"]) and floor > 0
@@ -353,7 +358,7 @@ def test_truth_uv_matches_the_exact_bilinear_intersection_within_the_floor():
     assert worst[4] < worst[1] / 8
     # made exact on the bilinear surface (the default), the truth is the exact hit at
     # refine 1 already, to float32 rounding
-    b = render_truth(depth, depth_scale, cam, None, refine=1).buffers
+    b = render_truth(depth, cam, None, TruthOptions(depth_scale, refine=1)).buffers
     both = b["coverage"] & exact["coverage"]
     assert np.linalg.norm(b["uv"] - exact["uv"], axis=-1)[both].max() < 1e-6
     assert np.abs(b["t"] - exact["t"])[both].max() < 1e-5
@@ -374,7 +379,7 @@ def test_exact_truth_is_the_walk_and_its_hard_shadow_the_exact_shadow_ray():
     cam = View("v", elevation=35.0, azimuth=120.0, distance=2.0, fov=40.0,
                width=64, height=64).camera()
     sun = Light("sun", elevation=12.0, azimuth=200.0)
-    tr = render_truth(depth, ds, cam, sun, radiance=False)
+    tr = render_truth(depth, cam, sun, TruthOptions(ds, radiance=False))
     b = tr.buffers
     o, d = cam.primary_rays()
     hit = ref.surface_hit(depth, o, d, ds)
@@ -392,7 +397,8 @@ def test_exact_truth_is_the_walk_and_its_hard_shadow_the_exact_shadow_ray():
     counts = tr.meta["exact"]
     assert counts["covered_px"] == int(b["coverage"].sum()) and counts["mesh_only_px"] <= 2
     assert counts["mesh_shadow_disagree_px"] >= 0 and counts["ill_px"] >= 0
-    assert render_truth(depth, ds, cam, sun, radiance=False, exact=False).meta["exact"] is None
+    assert render_truth(depth, cam, sun, TruthOptions(
+        ds, radiance=False, exact=False)).meta["exact"] is None
 
 # -- scale invariance ----------------------------------------------------------------------
 
@@ -407,8 +413,8 @@ def test_truth_does_not_depend_on_the_world_scale():
     out = {}
     for s in (1e-3, 1.0, 1e4):
         cam = Camera.from_orbit(60.0, 20.0, 2.0, 40.0, 40, 40, patch_size=s)
-        out[s] = render_truth(step_map(), STEP_SCALE, cam, light, patch_size=s, spp=4,
-                              shadow_rays=1).buffers
+        out[s] = render_truth(step_map(), cam, light, TruthOptions(
+            STEP_SCALE, patch_size=s, spp=4, shadow_rays=1)).buffers
     ref = out[1.0]
     cov = ref["coverage"]
     assert 400 < cov.sum() < cov.size and 0 < ref["visibility"][cov].mean() < 0.95
@@ -432,11 +438,11 @@ def test_two_runs_give_bit_identical_buffers():
     light = Light("sun", elevation=35.0, azimuth=200.0, angular_radius=3.0)
     albedo = np.random.default_rng(4).random((16, 16, 3)).astype(np.float32)
     opts = dict(spp=8, shadow_rays=16, gi=True)
-    a = render_truth(depth, 0.1, cam, light, albedo, reuse_scene=False, **opts)
+    a = render_truth(depth, cam, light, TruthOptions(0.1, albedo=albedo, reuse_scene=False, **opts))
     # the kept scene, re-aimed at another light and another view, then back: same bits
     other = View("o", elevation=70.0, distance=2.5, width=32, height=32).camera()
-    render_truth(depth, 0.1, other, Light("l2", 60.0, 10.0), albedo, **opts)
-    b = render_truth(depth, 0.1, cam, light, albedo, **opts)
+    render_truth(depth, other, Light("l2", 60.0, 10.0), TruthOptions(0.1, albedo=albedo, **opts))
+    b = render_truth(depth, cam, light, TruthOptions(0.1, albedo=albedo, **opts))
     assert set(a.buffers) == {"coverage", "uv", "t", "normal", "visibility", "radiance"}
     for name in a.buffers:
         assert np.array_equal(a.buffers[name], b.buffers[name]), name
@@ -451,19 +457,20 @@ def test_truth_is_cached_by_content_key(tmp_path):
     depth = np.random.default_rng(3).random((8, 8)).astype(np.float32)
     cam = top_down(32)
     light = Light("sun", elevation=45.0)
-    first = render_truth(depth, 0.1, cam, light, spp=4, cache=cache)
-    again = render_truth(depth, 0.1, cam, light, spp=4, cache=cache)
+    first = render_truth(depth, cam, light, TruthOptions(0.1, spp=4), cache=cache)
+    again = render_truth(depth, cam, light, TruthOptions(0.1, spp=4), cache=cache)
     assert cache.hits["truth"] == 1 and cache.misses["truth"] == 1
     assert cache.misses["mesh"] == 1
     for name in first.buffers:
         assert np.array_equal(first.buffers[name], again.buffers[name])
     assert again.meta["keys"]["truth"] == first.meta["keys"]["truth"]
-    render_truth(depth, 0.1, cam, light, spp=8, cache=cache)  # new key, the mesh is reused
+    render_truth(depth, cam, light, TruthOptions(
+        0.1, spp=8), cache=cache)  # new key, the mesh is reused
     assert cache.misses["truth"] == 2 and cache.hits["mesh"] == 1
     # a corrupt truth entry is rebuilt
     for path in (tmp_path / "truth").rglob("*.npz"):
         path.write_bytes(b"not an npz")
-    render_truth(depth, 0.1, cam, light, spp=4, cache=cache)
+    render_truth(depth, cam, light, TruthOptions(0.1, spp=4), cache=cache)
     assert cache.misses["truth"] == 3
 
 
@@ -471,8 +478,8 @@ def test_write_truth_writes_buffers_sidecar_depth_and_preview(tmp_path):
     depth = np.random.default_rng(8).random((8, 8)).astype(np.float32)
     cam = View("v", elevation=50.0, distance=2.0, width=48, height=40).camera()
     light = Light("sun", elevation=40.0, azimuth=90.0)
-    paths = write_truth(tmp_path / "out", depth, 0.08, cam, light, spp=4, gi=True,
-                        scene_hash="abc123", refine=2)
+    paths = write_truth(tmp_path / "out", depth, cam, light, TruthOptions(
+        0.08, spp=4, gi=True, scene_hash="abc123", refine=2))
     for key in ("buffers", "sidecar", "depth", "preview", "gi"):
         assert paths[key].exists(), key
     bufs, meta = buffers_mod.load(paths["buffers"])
@@ -527,11 +534,11 @@ def test_hand_built_rays_match_the_mitsuba_sensor():
 _SCALAR_SCRIPT = r"""
 import sys, numpy as np
 from study.core.scene import Light, View
-from study.core.truth import render_truth
+from study.core.truth import TruthOptions, render_truth
 depth = np.random.default_rng(1).random((8, 8)).astype(np.float32)
 cam = View("v", elevation=35, azimuth=20, distance=2.0, fov=40, width=32, height=32).camera()
-tr = render_truth(depth, 0.15, cam, Light("l", 30, 100, angular_radius=4), spp=2,
-                  shadow_rays=16)
+tr = render_truth(depth, cam, Light("l", 30, 100, angular_radius=4),
+                  TruthOptions(0.15, spp=2, shadow_rays=16))
 assert tr.meta["mitsuba_variant"] == sys.argv[2], tr.meta["mitsuba_variant"]
 np.savez(sys.argv[1], **tr.buffers)
 """
@@ -601,15 +608,16 @@ def test_the_exact_truths_image_is_the_lambertian_shading_of_its_exact_points():
     cam = Camera.from_orbit(60.0, 30.0, 2.0, 35.0, 48, 48)
     sun = Light(name="sun", elevation=40.0, azimuth=200.0, irradiance=3.0)
     flat = np.full((16, 16), 0.5, np.float32)
-    t = render_truth(flat, 0.05, cam, sun, (0.6, 0.6, 0.6), spp=4, shadow_rays=1)
+    t = render_truth(flat, cam, sun, TruthOptions(
+        0.05, albedo=(0.6, 0.6, 0.6), spp=4, shadow_rays=1))
     cov = t.buffers["coverage"].astype(bool)
     expected = 0.6 / math.pi * 3.0 * math.sin(math.radians(40.0))
     assert cov.sum() > 500
     np.testing.assert_allclose(t.buffers["radiance"][cov], expected, rtol=1e-5)
     assert np.all(t.buffers["radiance"][~cov] == 0)
     steps = np.where(np.arange(16)[None, :] < 8, 0.0, 1.0).repeat(16, 0).astype(np.float32)
-    t = render_truth(steps, 0.2, cam, Light(name="low", elevation=20.0, azimuth=180.0),
-                     (0.6, 0.6, 0.6), spp=4, shadow_rays=1)
+    t = render_truth(steps, cam, Light(name="low", elevation=20.0, azimuth=180.0), TruthOptions(
+        0.2, albedo=(0.6, 0.6, 0.6), spp=4, shadow_rays=1))
     cov = t.buffers["coverage"].astype(bool)
     dark = cov & (t.buffers["visibility"] == 0)
     assert dark.any() and np.all(t.buffers["radiance"][dark] == 0)

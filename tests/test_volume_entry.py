@@ -43,7 +43,8 @@ def deep_base_map(n: int = 32) -> np.ndarray:
 
 def _truth_coverage(depth: np.ndarray, elevation: float, azimuth: float) -> np.ndarray:
     cam = Camera.from_orbit(elevation, azimuth, 2.0, 40.0, SIZE, SIZE)
-    return truth.render_truth(depth, DS, cam, None, radiance=False).buffers["coverage"]
+    return truth.render_truth(depth, cam, None, truth.TruthOptions(
+        DS, radiance=False)).buffers["coverage"]
 
 
 @pytest.mark.parametrize("method,params", [("pom", {"steps": 256}), ("quadtree", {}),

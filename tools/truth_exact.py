@@ -34,7 +34,12 @@ from study.core import drive  # noqa: E402
 from study.core.heightfield import make_heightfield  # noqa: E402
 from study.core.mesh import build_mesh  # noqa: E402
 from study.core.scene import Light, View  # noqa: E402
-from study.core.truth import clear_scene_memo, cone_directions, render_truth  # noqa: E402
+from study.core.truth import (  # noqa: E402
+    TruthOptions,
+    clear_scene_memo,
+    cone_directions,
+    render_truth,
+)
 
 MAPS = {"bricks": ({"generator": "bricks"}, 0.08),
         "cobblestones": ({"generator": "cobblestones"}, 0.08),
@@ -80,8 +85,8 @@ def _soft_table(args, sun: Light) -> None:
             cam = View("v", elevation=el, azimuth=30.0, distance=1.8, fov=40.0,
                        width=args.size, height=args.size).camera(1.0)
             for exact in (False, True):
-                tr = render_truth(depth, ds, cam, soft, mesh=mesh, shadow_rays=args.soft,
-                                  radiance=False, exact=exact)
+                tr = render_truth(depth, cam, soft, TruthOptions(
+                    ds, mesh=mesh, shadow_rays=args.soft, radiance=False, exact=exact))
                 mean, off = soft_residual(depth, ds, cam, soft, tr.buffers, args.soft)
                 print(f"{name:<13}{el:>4g} {'exact' if exact else 'mesh':<7}{mean:>10.4f}"
                       f"{100 * off:>10.2f}", flush=True)
@@ -111,8 +116,8 @@ def main() -> int:
         warm = View("w", elevation=45.0, azimuth=30.0, distance=1.8, fov=40.0, width=32,
                     height=32).camera(1.0)
         for exact in (False, True):  # Mitsuba's kernels compiled and the scene built, untimed
-            render_truth(depth, ds, warm, sun, mesh=mesh, shadow_rays=1, spp=args.spp,
-                         exact=exact)
+            render_truth(depth, warm, sun, TruthOptions(ds, mesh=mesh, shadow_rays=1,
+                                                     spp=args.spp, exact=exact))
         total = {False: mesh_s, True: mesh_s}
         for el in args.elevations:
             cam = View("v", elevation=el, azimuth=30.0, distance=1.8, fov=40.0,
@@ -120,8 +125,8 @@ def main() -> int:
             reference = drive.exact_reference(depth, ds, cam, sun.direction())  # both truths'
             for exact in (False, True):
                 t1 = time.perf_counter()
-                tr = render_truth(depth, ds, cam, sun, mesh=mesh, shadow_rays=1, spp=args.spp,
-                                  exact=exact)
+                tr = render_truth(depth, cam, sun, TruthOptions(
+                    ds, mesh=mesh, shadow_rays=1, spp=args.spp, exact=exact))
                 dt = time.perf_counter() - t1
                 total[exact] += dt
                 ill: list = []

@@ -136,7 +136,7 @@ def flat_patch_by_view_angle(
     """
     from pom_gl import FrameRequest, LightRequest
     from study.core.scene import View
-    from study.core.truth import render_truth
+    from study.core.truth import TruthOptions, render_truth
 
     hf = renderer.heightfield(depth)
     rows = []
@@ -147,8 +147,8 @@ def flat_patch_by_view_angle(
         frame = FrameRequest.of(*cam.patch_matrices(depth_scale, patch_size),
                                 np.asarray(cam.eye), size, size, depth_scale, patch_size)
         pom, _ = renderer.draw(hf, frame, LightRequest.of(None), method, params)
-        truth = render_truth(depth, depth_scale, cam, patch_size=patch_size,
-                             radiance=False, cache=cache).buffers
+        truth = render_truth(depth, cam, None, TruthOptions(
+            depth_scale, patch_size=patch_size, radiance=False), cache).buffers
         m = metrics.compute(truth, pom, depth.shape, depth_scale, patch_size,
                             metrics.MetricOptions(shadows=False))
         both = truth["coverage"].astype(bool) & pom["coverage"].astype(bool)

@@ -200,17 +200,16 @@ def truth_of(setting: Setting, cache: Cache, exact: bool = True):
     scene = setting.scene
     depth = depth_map(scene, cache)
     check_memory(setting, depth.shape, truth=True)
-    light = setting.light
-    albedo = albedo_map(scene, max(depth.shape), cache) if setting.image else (0.8, 0.8, 0.8)
+    albedo = (albedo_map(scene, max(depth.shape), cache) if setting.image
+              else truth.DEFAULT_ALBEDO)
     depth_unit, mesh = truth_geometry(scene, cache)
-    return truth.render_truth(
-        depth, scene.depth_scale, setting.camera, light if (setting.shadows or setting.image)
-        else None,
-        albedo, patch_size=depth_unit, refine=setting.mesh_refine, mesh=mesh,
-        shadow_rays=setting.shadow_rays, spp=setting.truth_spp,
-        radiance=setting.image and exact, cache=cache, scene_hash=hash_inputs(scene)[:16],
-        exact=exact and mesh is None,
-    )
+    options = truth.TruthOptions(
+        scene.depth_scale, albedo, patch_size=depth_unit, refine=setting.mesh_refine,
+        mesh=mesh, shadow_rays=setting.shadow_rays, spp=setting.truth_spp,
+        radiance=setting.image and exact, exact=exact and mesh is None,
+        scene_hash=hash_inputs(scene)[:16])
+    light = setting.light if (setting.shadows or setting.image) else None
+    return truth.render_truth(depth, setting.camera, light, options, cache)
 
 
 # -- curved surfaces (docs/curved.md) ----------------------------------------------------

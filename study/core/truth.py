@@ -52,6 +52,7 @@ batch) and in ``scalar_rgb`` (a per-pixel Python loop, slow but the same answer)
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -567,64 +568,94 @@ def _albedo_key(albedo: Albedo) -> Any:
     return [float(c) for c in albedo]
 
 
-# Over 60 lines by its keyword signature and docstring (every caller's API) and the content
-# key's inputs, which are kept in one piece on purpose: what the key holds is readable at once.
-def render_truth(
-    depth: np.ndarray,
-    depth_scale: float,
-    camera: Camera,
-    light: Light | None = None,
-    albedo: Albedo = DEFAULT_ALBEDO,
-    *,
-    patch_size: float = 1.0,
-    refine: int = 1,
-    max_error: float | None = None,
-    mesh: DisplacedMesh | None = None,
-    shadow_rays: int = 64,
-    spp: int = 64,
-    seed: int = 0,
-    radiance: bool = True,
-    gi: bool = False,
-    gi_max_depth: int = 8,
-    cache: Cache | None = None,
-    scene_hash: str | None = None,
-    reuse_scene: bool = True,
-    exact: bool = True,
-) -> Truth:
-    """The truth buffers of one view.
+@dataclass(frozen=True, eq=False)
+class TruthOptions:
+    """What one truth is made of besides the map, the camera and the light (the one typed
+    request :func:`render_truth` takes; :func:`study.core.drive.truth_of` builds the
+    sweep's).
 
-    ``depth`` (H, W) float in [0, 1] (row 0 at v = 0); ``depth_scale`` in UV units;
-    ``camera`` the view; ``light`` None for geometry only (no visibility, no radiance);
-    ``albedo`` an RGB triple or an (H', W'[, 3]) linear array. The mesh is built with
-    ``refine`` / ``max_error`` (see :func:`study.core.mesh.build_mesh`) unless ``mesh`` is given.
-    ``radiance`` renders the ``direct`` image at ``spp`` with ``seed``; ``gi`` adds a
-    path-traced image. With a ``cache``, the mesh and the truth are stored by content key.
-    ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or light
-    (same result, bit for bit; see :func:`scene_for`). ``exact`` (the patch only: ignored
-    for a curved surface's mesh, whose stats name its ``surface``): Mitsuba's visible points
-    are made exact on the bilinear surface (:func:`_exact_stage`); False keeps the mesh's
-    (the truth before that, for measuring it).
+    ``depth_scale`` in UV units of the long side; ``albedo`` an RGB triple or an (H', W'[,
+    3]) linear array; the patch's mesh built at ``patch_size`` with ``refine`` /
+    ``max_error`` (:func:`study.core.mesh.build_mesh`) unless ``mesh`` (a displaced mesh,
+    a curved surface's) is given; ``shadow_rays`` per pixel (a light of angular radius >
+    0); the ``direct`` image (``radiance``) and the path-traced one (``gi``,
+    ``gi_max_depth`` bounces) at ``spp`` with ``seed``, both only with a light; ``exact``
+    (the patch only: ignored for a curved surface's mesh, whose stats name its
+    ``surface``): Mitsuba's visible points made exact on the bilinear surface
+    (:func:`_exact_stage`), False keeps the mesh's (the truth before that, for measuring
+    it); ``reuse_scene`` keeps the Mitsuba scene of the last mesh for the next view or
+    light (same result, bit for bit; :func:`scene_for`); ``scene_hash`` the scene's
+    content key, recorded in the sidecar. ValueError on ``shadow_rays`` or ``spp`` < 1.
     """
-    if shadow_rays < 1 or spp < 1:
-        raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {shadow_rays}, {spp}")
-    exact = exact and (mesh is None or "surface" not in mesh.stats)
+
+    depth_scale: float
+    albedo: Albedo = DEFAULT_ALBEDO
+    patch_size: float = 1.0
+    refine: int = 1
+    max_error: float | None = None
+    mesh: DisplacedMesh | None = None
+    shadow_rays: int = 64
+    spp: int = 64
+    seed: int = 0
+    radiance: bool = True
+    gi: bool = False
+    gi_max_depth: int = 8
+    exact: bool = True
+    reuse_scene: bool = True
+    scene_hash: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.shadow_rays < 1 or self.spp < 1:
+            raise ValueError(f"need shadow_rays >= 1 and spp >= 1, got {self.shadow_rays}, "
+                             f"{self.spp}")
+
+    @property
+    def images(self) -> bool:
+        return self.radiance or self.gi
+
+    def applied(self, light: Light | None) -> TruthOptions:
+        """These options as they apply with ``light``: no images without one, no exact stage
+        on a curved surface's mesh."""
+        return dataclasses.replace(
+            self, shadow_rays=int(self.shadow_rays), spp=int(self.spp), seed=int(self.seed),
+            radiance=self.radiance and light is not None, gi=self.gi and light is not None,
+            gi_max_depth=int(self.gi_max_depth),
+            exact=bool(self.exact and (self.mesh is None or "surface" not in self.mesh.stats)))
+
+    def key_inputs(self, depth: np.ndarray, lit: bool) -> dict[str, Any]:
+        """The options' part of the truth's content key (what does not apply is None): the
+        mesh's inputs and what is computed on it."""
+        mesh = (mesh_inputs(depth, self.depth_scale, self.patch_size, self.refine,
+                            self.max_error) if self.mesh is None
+                else {"checksum": mesh_checksum(self.mesh), "depth": depth,
+                      "depth_scale": float(self.depth_scale),
+                      "patch_size": float(self.patch_size)})
+        return {
+            "mesh": mesh,
+            "albedo": _albedo_key(self.albedo) if self.images else None,
+            "shadow_rays": self.shadow_rays if lit else None,
+            "spp": self.spp if self.images else None,
+            "seed": self.seed,
+            "radiance": self.radiance,
+            "gi": self.gi,
+            "gi_max_depth": self.gi_max_depth if self.gi else None,
+            "exact": self.exact,
+        }
+
+
+def render_truth(depth: np.ndarray, camera: Camera, light: Light | None,
+                 options: TruthOptions, cache: Cache | None = None) -> Truth:
+    """The truth buffers of one view (module docstring): ``depth`` (H, W) float in [0, 1]
+    (row 0 at v = 0), ``camera`` the view, ``light`` None for geometry only (no visibility,
+    no images), ``options`` what else it is made of (:class:`TruthOptions`). With a
+    ``cache``, the mesh and the truth are stored by content key."""
+    opts = options.applied(light)
     depth = np.ascontiguousarray(depth, dtype=np.float32)
     choice = active_variant()
-    opts = TruthOptions(shadow_rays=int(shadow_rays), spp=int(spp), seed=int(seed),
-                        radiance=radiance and light is not None, gi=gi and light is not None,
-                        gi_max_depth=int(gi_max_depth), exact=bool(exact))
-    inputs = {
-        "mesh": (
-            mesh_inputs(depth, depth_scale, patch_size, refine, max_error)
-            if mesh is None
-            else {"checksum": mesh_checksum(mesh), "depth": depth,
-                  "depth_scale": float(depth_scale), "patch_size": float(patch_size)}
-        ),
-        "camera": camera.to_json(),
-        "light": None if light is None else light.to_json(),
-        **opts.key_inputs(albedo, light is not None),
-        "variant": choice.name,
-    }
+    inputs = opts.key_inputs(depth, light is not None)
+    inputs = {"mesh": inputs.pop("mesh"), "camera": camera.to_json(),
+              "light": None if light is None else light.to_json(), **inputs,
+              "variant": choice.name}
     key = None
     if cache is not None:
         key = cache.key("truth", inputs, TRUTH_SOURCES)
@@ -634,18 +665,16 @@ def render_truth(
 
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    if mesh is None:
-        mesh = build_mesh(
-            depth, depth_scale, patch_size, refine=refine, max_error=max_error, cache=cache
-        )
+    mesh = opts.mesh if opts.mesh is not None else build_mesh(
+        depth, opts.depth_scale, opts.patch_size, refine=opts.refine,
+        max_error=opts.max_error, cache=cache)
     timing["mesh"] = time.perf_counter() - t0
     counts: dict[str, Any] = {}
     from pom_gl import patch
 
-    surface = (Surface(depth, float(depth_scale), patch.patch_extent(1.0, depth.shape))
-               if exact else None)
-    raw, gi_img = _trace(mesh, camera, light, albedo, float(patch_size), opts, reuse_scene,
-                         timing, surface, counts)
+    surface = (Surface(depth, float(opts.depth_scale), patch.patch_extent(1.0, depth.shape))
+               if opts.exact else None)
+    raw, gi_img = _trace(mesh, camera, light, opts, timing, surface, counts)
     bufs = buffers_mod.clean(raw)
     norm = np.linalg.norm(bufs["normal"], axis=-1, keepdims=True)
     bufs["normal"] = np.where(norm > 0, bufs["normal"] / np.maximum(norm, 1e-30), 0.0).astype(
@@ -654,12 +683,10 @@ def render_truth(
     buffers_mod.validate(bufs, "truth")
     timing["total"] = time.perf_counter() - t0
 
-    meta = _truth_meta(depth, depth_scale, float(patch_size), camera, light, albedo, opts,
-                       dict(mesh.stats), choice, {"scene": scene_hash,
-                                                  "depth_sha256": hash_inputs(depth),
-                                                  "mesh": mesh.stats.get("key"), "truth": key},
-                       timing)
-    meta["exact"] = counts if exact else None
+    meta = _truth_meta(depth, camera, light, opts, dict(mesh.stats), choice,
+                       {"scene": opts.scene_hash, "depth_sha256": hash_inputs(depth),
+                        "mesh": mesh.stats.get("key"), "truth": key}, timing)
+    meta["exact"] = counts if opts.exact else None
     truth = Truth(bufs, meta, gi_img)
     if cache is not None and key is not None:
         arrays = buffers_mod.to_arrays(bufs)
@@ -668,39 +695,6 @@ def render_truth(
             arrays["radiance_gi"] = gi_img
         cache.save_arrays("truth", key, arrays)
     return truth
-
-
-@dataclass(frozen=True)
-class TruthOptions:
-    """What the truth computes beside the geometry: ``shadow_rays`` per pixel (a light of
-    angular radius > 0), the ``direct`` image (``radiance``) and the path-traced one
-    (``gi``, ``gi_max_depth`` bounces) at ``spp`` with ``seed``; radiance and gi only with
-    a light; ``exact``: the visible points made exact on the bilinear surface."""
-
-    shadow_rays: int = 64
-    spp: int = 64
-    seed: int = 0
-    radiance: bool = True
-    gi: bool = False
-    gi_max_depth: int = 8
-    exact: bool = True
-
-    @property
-    def images(self) -> bool:
-        return self.radiance or self.gi
-
-    def key_inputs(self, albedo: Albedo, lit: bool) -> dict[str, Any]:
-        """The options' part of the truth's content key (what does not apply is None)."""
-        return {
-            "albedo": _albedo_key(albedo) if self.images else None,
-            "shadow_rays": self.shadow_rays if lit else None,
-            "spp": self.spp if self.images else None,
-            "seed": self.seed,
-            "radiance": self.radiance,
-            "gi": self.gi,
-            "gi_max_depth": self.gi_max_depth if self.gi else None,
-            "exact": self.exact,
-        }
 
 
 def _cached_truth(cache: Cache, key: str) -> Truth | None:
@@ -720,8 +714,7 @@ def _cached_truth(cache: Cache, key: str) -> Truth | None:
     return None
 
 
-def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Albedo,
-           patch_size: float, opts: TruthOptions, reuse_scene: bool,
+def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, opts: TruthOptions,
            timing: dict[str, float], surface: Surface | None = None,
            counts: dict[str, Any] | None = None
            ) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
@@ -732,9 +725,10 @@ def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Alb
     ``timing``."""
     mi = mitsuba()
     t1 = time.perf_counter()
+    patch_size, albedo = float(opts.patch_size), opts.albedo
     mesh, camera_n = normalized_frame(mesh, camera, patch_size)
     emitters = opts.shadow_rays if light is not None else 0
-    scene = scene_for(mi, mesh, albedo, emitters, reuse=reuse_scene)
+    scene = scene_for(mi, mesh, albedo, emitters, reuse=opts.reuse_scene)
     light_dirs = None
     if light is not None:
         set_light(mi, scene, light, opts.shadow_rays)
@@ -780,8 +774,7 @@ def _trace(mesh: DisplacedMesh, camera: Camera, light: Light | None, albedo: Alb
     return raw, gi_img
 
 
-def _truth_meta(depth: np.ndarray, depth_scale: float, patch_size: float, camera: Camera,
-                light: Light | None, albedo: Albedo, opts: TruthOptions,
+def _truth_meta(depth: np.ndarray, camera: Camera, light: Light | None, opts: TruthOptions,
                 mesh_stats: dict[str, Any], choice, keys: dict[str, Any],
                 timing: dict[str, float]) -> dict[str, Any]:
     """The truth's sidecar (docs/truth.md): camera, light, patch, mesh and its floor,
@@ -792,15 +785,16 @@ def _truth_meta(depth: np.ndarray, depth_scale: float, patch_size: float, camera
         "gi_integrator": {"type": "path", "max_depth": opts.gi_max_depth} if opts.gi else None,
         "camera": camera.to_json(),
         "light": None if light is None else light.to_json(),
-        "depth_scale": float(depth_scale),
-        "patch_size": float(patch_size),
+        "depth_scale": float(opts.depth_scale),
+        "patch_size": float(opts.patch_size),
         "map_shape": list(depth.shape),
         "shadow_rays": opts.shadow_rays if light is not None else None,
         "shadow_rays_cast": (None if light is None else
                              1 if light.angular_radius <= 0 else opts.shadow_rays),
         "spp": opts.spp if opts.images else None,
         "seed": opts.seed,
-        "albedo": "bitmap" if isinstance(albedo, np.ndarray) else [float(c) for c in albedo],
+        "albedo": ("bitmap" if isinstance(opts.albedo, np.ndarray)
+                   else [float(c) for c in opts.albedo]),
         "mesh": mesh_stats,
         "floor": {"max": mesh_stats.get("floor_max"), "mean": mesh_stats.get("floor_mean"),
                   "units": "depth (fraction of depth_scale * patch_size)"},
@@ -851,26 +845,16 @@ def write_png(path: Path, image: np.ndarray) -> None:
     write_bytes_atomic(Path(path), buf.getvalue())
 
 
-def write_truth(
-    out_dir: str | Path,
-    depth: np.ndarray,
-    depth_scale: float,
-    camera: Camera,
-    light: Light | None = None,
-    albedo: Albedo = DEFAULT_ALBEDO,
-    *,
-    name: str = "truth",
-    **options: Any,
-) -> dict[str, Path]:
-    """Render (or load from the cache) the truth and write, in ``out_dir``:
-    ``<name>.exr`` + ``<name>.json`` (buffers + sidecar), ``depth.npy`` (the exact float32
-    depth array sampled), ``<name>.png`` (preview) and, with ``gi=True``,
-    ``<name>_gi.exr`` + ``.json``. ``options`` are :func:`render_truth`'s keywords
-    (``patch_size``, ``refine``, ``max_error``, ``shadow_rays``, ``spp``, ``seed``,
-    ``radiance``, ``gi``, ``cache``, ``scene_hash``, ...). Returns the paths written."""
+def write_truth(out_dir: str | Path, depth: np.ndarray, camera: Camera, light: Light | None,
+                options: TruthOptions, cache: Cache | None = None, name: str = "truth"
+                ) -> dict[str, Path]:
+    """Render (or load from the ``cache``) the truth (:func:`render_truth`) and write its
+    files in ``out_dir`` (:func:`save_truth`): ``<name>.exr`` + ``<name>.json`` (buffers +
+    sidecar), ``depth.npy`` (the exact float32 depth array sampled), ``<name>.png``
+    (preview) and, with ``options.gi``, ``<name>_gi.exr`` + ``.json``. Returns the paths
+    written."""
     depth = np.ascontiguousarray(depth, dtype=np.float32)
-    truth = render_truth(depth, depth_scale, camera, light, albedo, **options)
-    return save_truth(out_dir, truth, depth, name)
+    return save_truth(out_dir, render_truth(depth, camera, light, options, cache), depth, name)
 
 
 def save_truth(out_dir: str | Path, truth: Truth, depth: np.ndarray, name: str = "truth"
@@ -976,8 +960,8 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
             t0 = time.perf_counter()
             m = build_mesh(depth, 0.08, cache=cache)  # a cache hit
             t_load = time.perf_counter() - t0
-            tr = render_truth(depth, 0.08, cam, light, mesh=m, spp=spp, radiance=rad,
-                              reuse_scene=reuse, exact=exact)
+            tr = render_truth(depth, cam, light, TruthOptions(
+                0.08, mesh=m, spp=spp, radiance=rad, reuse_scene=reuse, exact=exact))
             dt = time.perf_counter() - t0
             tm = tr.meta["timing_s"]
             results["truth_s"][label] = dt
