@@ -53,6 +53,7 @@ march: :mod:`pom_gl.reference`. Frame-time ratios: ``python -m pom_gl.bench``.
 from pom_gl.context import get_context, gl_renderer, timer_queries_meaningful
 from pom_gl.glsl import MethodRefused, ShaderCompileError, ShaderError
 from pom_gl.methods import (
+    DEFAULT_STEPS,
     MethodInfo,
     ParamError,
     check_params,
@@ -83,6 +84,7 @@ __all__ = [
     "QuadGeometry",
     "RenderOptions",
     "SurfaceGeometry",
+    "DEFAULT_STEPS",
     "MethodInfo",
     "MethodRefused",
     "ParamError",

@@ -317,14 +317,21 @@ def coerce_param(method: str, name: str, default: Any, value: Any) -> int | floa
     return f
 
 
-def step_params(method: str | Path | MethodInfo, steps: int, shadow_steps: bool = False
-                ) -> dict[str, int]:
+# A method's own default step count, as a value of its own: not a count (POM's and the
+# quadtree's default, steps = 0, adapts to the view angle), and not "no step count" (None:
+# a method without a main step parameter). step_params gives it the method's defaults.
+DEFAULT_STEPS = "default"
+
+
+def step_params(method: str | Path | MethodInfo, steps: int | str,
+                shadow_steps: bool = False) -> dict[str, int]:
     """The one recipe from a step count to a method's parameters: ``{main_param: steps}``,
     with ``shadow_steps = steps`` too where ``shadow_steps`` is asked for and the method
     declares it (the light march as fine as the view march, as every sweep of the study
-    runs it). ``{}`` for a method with no main step parameter."""
+    runs it). ``{}`` for a method with no main step parameter, and for
+    :data:`DEFAULT_STEPS` (every parameter at its default)."""
     info = method if isinstance(method, MethodInfo) else method_info(method)
-    if info.main_param is None:
+    if info.main_param is None or steps == DEFAULT_STEPS:
         return {}
     params = {info.main_param: int(steps)}
     if shadow_steps and "shadow_steps" in info.params:

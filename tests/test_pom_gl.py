@@ -792,6 +792,8 @@ def test_one_recipe_turns_a_step_count_into_parameters():
     assert pom_gl.step_params("pom", 32) == {"steps": 32}
     assert pom_gl.step_params("pom", 32, shadow_steps=True) == {"steps": 32, "shadow_steps": 32}
     assert pom_gl.step_params("flat", 32, shadow_steps=True) == {}
+    # the method's own default is a value of its own (not a count, not None): its defaults
+    assert pom_gl.step_params("pom", pom_gl.DEFAULT_STEPS, shadow_steps=True) == {}
     info = pom_gl.method_info("quadtree")
     got = pom_gl.step_params(info, 8, shadow_steps=True)
     assert got[info.main_param] == 8

@@ -61,6 +61,23 @@ def run_cli(preset: Path, tmp_path: Path, *extra: str) -> int:
                      str(tmp_path / "cache"), *extra])
 
 
+def test_steps_none_means_no_step_count_and_the_default_has_its_own_value():
+    # flat has no main step parameter (None); pom's own default (adaptive 8..50) is
+    # pom_gl.DEFAULT_STEPS; the results table's steps is empty for both (params tell them
+    # apart) and the swept count for the rest
+    import pom_gl
+
+    flat = sweep.jobs_for("flat", (2, 8), True, True)
+    pom = sweep.jobs_for("pom", (2, 8), True, True)
+    assert [(j.steps, j.table_steps, j.params) for j in flat] == [(None, None, ())]
+    assert [(j.label, j.steps, j.table_steps) for j in pom] == [
+        ("pom 2", 2, 2), ("pom 8", 8, 8), ("pom default", pom_gl.DEFAULT_STEPS, None)]
+    assert pom[-1].params == () and dict(pom[0].params) == {"steps": 2, "shadow_steps": 2}
+    # relief's default (16) is a count, but one the sweep does not set: its own default too
+    assert sweep.jobs_for("relief", (16,), True, False)[-1].steps == 16
+    assert sweep.jobs_for("relief", (8,), True, False)[-1].steps == pom_gl.DEFAULT_STEPS
+
+
 @pytest.mark.slow
 def test_tiny_sweep_writes_table_and_report_and_reruns_from_cache(tiny, tmp_path, capsys):
     assert run_cli(tiny, tmp_path) == 0

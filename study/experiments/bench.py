@@ -153,7 +153,7 @@ def bench_rows(settings: list[drive.Setting], methods: list[str], steps: tuple[i
             "scene": setting.scene.name, "view": setting.view.name,
             "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
             "light": light.name if light else None,
-            "method": job.method, "steps": job.steps,
+            "method": job.method, "steps": job.table_steps,
             "params": json.dumps(stats.get("params", job.params_dict()), sort_keys=True),
             "size": setting.view.width,
             "resolution": int(drive.depth_map(setting.scene, cache).shape[1]),
@@ -783,7 +783,7 @@ def photo_rows(settings: list[drive.Setting], steps: tuple[int, ...], cache: Cac
         rows.append({
             "scene": setting.scene.name, "view": setting.view.name,
             "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
-            "light": None, "method": job.method, "steps": job.steps,
+            "light": None, "method": job.method, "steps": job.table_steps,
             "params": json.dumps(stats.get("params", job.params_dict()), sort_keys=True),
             "size": setting.view.width, "resolution": int(depth.shape[1]),
             "mesh_refine": None, "repeats": repeats,

@@ -64,18 +64,25 @@ CURVED_METHOD = "pom_curved"  # the curvature-aware POM variant, swept on curved
 
 @dataclass(frozen=True)
 class Job:
-    """One render: a method with its parameters. ``steps`` is the main step count (None for
-    a method without one, or for the method's own adaptive default); ``entry`` one of
+    """One render: a method with its parameters. ``steps``: the main step count swept,
+    :data:`pom_gl.DEFAULT_STEPS` for the method's own default (POM's adapts to the view
+    angle), None for a method without a main step parameter; ``entry`` one of
     :data:`ENTRIES`."""
 
     method: str
     params: tuple[tuple[str, Any], ...]
-    steps: int | None
+    steps: int | str | None
     label: str
     entry: str = "quad"
 
     def params_dict(self) -> dict[str, Any]:
         return dict(self.params)
+
+    @property
+    def table_steps(self) -> int | None:
+        """The results table's ``steps``: the swept count, empty (None) where the render
+        sets none (a method without one, or at its own default; ``params`` says which)."""
+        return self.steps if isinstance(self.steps, int) else None
 
 
 @dataclass
@@ -133,7 +140,7 @@ def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_s
         jobs.append(Job(method, tuple(sorted(params.items())), int(n), f"{name} {n}"))
     default = info.params[info.main_param]
     if adaptive and default not in steps:
-        jobs.append(Job(method, (), None, f"{name} default"))
+        jobs.append(Job(method, (), pom_gl.DEFAULT_STEPS, f"{name} default"))
     return jobs
 
 
@@ -343,7 +350,7 @@ def _identity(setting: drive.Setting, job: Job, resolved: dict[str, Any]) -> dic
         "azimuth": setting.view.azimuth,
         "light": setting.light.name if setting.light else None,
         "method": Path(job.method).stem if job.method.endswith(".glsl") else job.method,
-        "steps": job.steps,
+        "steps": job.table_steps,
         "params": json.dumps(resolved, sort_keys=True),
         "surface": setting.scene.surface.kind,
         "entry": job.entry,
