@@ -86,8 +86,8 @@ def named(what: str) -> Callable[[str], str]:
     return parse
 
 
-SCENE = named("a scene name (study/data/scenes/) or a scene file (FILE.toml)")
-PRESET = named("a preset name (study/data/scenes/) or a preset file (FILE.toml)")
+SCENE = named("a scene name (scenes/) or a scene file (FILE.toml)")
+PRESET = named("a preset name (scenes/) or a preset file (FILE.toml)")
 METHOD = named("a method name or a method file (FILE.glsl)")
 VIEW = named("a view name of the scene")
 LIGHT = named("a light name of the scene")

@@ -11,7 +11,7 @@ HELP = ("sweep scenes x views x lights x methods x steps; write table and report
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="quick", type=PRESET,
-                   help="preset name in study/data/scenes/ or a path")
+                   help="preset name in scenes/ or a path")
     p.add_argument("--scenes", nargs="+", default=None, type=SCENE,
                    help="restrict to these scenes of the preset, or run scene files "
                         "(FILE.toml) with the preset's settings")

@@ -10,7 +10,7 @@ HELP = ("ray trace the ground-truth buffers of one view (Mitsuba)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", type=SCENE, help="scene name in study/data/scenes/ or a path")
+    p.add_argument("scene", type=SCENE, help="scene name in scenes/ or a path")
     p.add_argument("--view", default=None, type=VIEW, help="view name (default: the scene's first)")
     p.add_argument("--light", default=None, type=LIGHT,
                    help="light name (default: the scene's first)")

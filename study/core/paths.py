@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import importlib.resources
 import os
 import re
 from pathlib import Path
@@ -24,6 +25,24 @@ from study.core.errors import UsageError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]  # study/core/paths.py -> the checkout
 MAX_NAME = 64
+
+
+def data_dir() -> Path:
+    """The package's own data (``study/data``: the gate's baseline), found through
+    importlib.resources so an installed wheel has it too."""
+    return Path(str(importlib.resources.files("study") / "data"))
+
+
+def _scenes_dir() -> Path:
+    """The scene and preset files: ``scenes/`` at the top of a checkout; in an installed
+    wheel, the package's copy of it (``study/scenes``, pyproject.toml's package data)."""
+    installed = Path(str(importlib.resources.files("study"))) / "scenes"
+    return installed if installed.is_dir() else REPO_ROOT / "scenes"
+
+
+# The one home of where the scenes are: the built-in scenes and presets, and in suites/ the
+# gate's and the grader's.
+SCENES_DIR = _scenes_dir()
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*")
 
 

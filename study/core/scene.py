@@ -1,4 +1,4 @@
-"""Scenes: TOML files in ``study/data/scenes/`` loaded into frozen dataclasses with strict validation.
+"""Scenes: TOML files in ``scenes/`` loaded into frozen dataclasses with strict validation.
 
 A scene file names one heightfield (a generator with parameters and a seed, an image file,
 or a photographed texture), ``invert``, ``depth_scale``, ``patch_size``, an albedo, its
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import difflib
 import hashlib
-import importlib.resources
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -24,7 +23,7 @@ import numpy as np
 from study.core.cache import KEY, KEY_SKIP
 from study.core.camera import Camera, direction_from_angles
 from study.core.heightfield import NODATA_FILLS
-from study.core.paths import reading
+from study.core.paths import SCENES_DIR, reading
 from study.core.schema import Field, SceneError, check_table, fmt_value
 from study.core.surfaces import Surface, parse_surface
 from study.core.surfaces.patch import Patch
@@ -151,15 +150,6 @@ class Scene:
 # Loading and validation
 # ---------------------------------------------------------------------------------------
 
-def data_dir() -> Path:
-    """The package's own data (``study/data``: scenes, presets, the gate's suite scenes and
-    baseline), found through importlib.resources so an installed wheel has it too."""
-    return Path(str(importlib.resources.files("study") / "data"))
-
-
-SCENES_DIR = data_dir() / "scenes"
-
-
 SCENE_KEYS = {
     "kind": Field("str", "scene", choices=("scene",)),
     "name": Field("str"),
@@ -218,7 +208,7 @@ LIGHT_KEYS = {
     "angular_radius": Field("float", 0.0, lo=0.0, hi=45.0),
 }
 PHOTO_TEXTURES = ("brick", "gravel", "grass")
-# Arrays and tables a scene or preset file may nest: the files in study/data/scenes/ go 2
+# Arrays and tables a scene or preset file may nest: the files in scenes/ go 2
 # deep (views -> a view); tomllib recurses per level and overflows the stack near 300.
 MAX_TOML_DEPTH = 32
 
@@ -505,9 +495,9 @@ def parse_scene(data: dict[str, Any], path: Path) -> Scene:
 
 
 def scene_path(name_or_path: str | Path) -> Path:
-    """A scene file by path, or by name in ``study/data/scenes/``."""
+    """A scene file by path, or by name in ``scenes/``."""
     if not str(name_or_path).strip():  # Path("") is the current folder: ".: cannot read"
-        raise SceneError(f"{str(name_or_path)!r}: expected a scene name (study/data/scenes/) "
+        raise SceneError(f"{str(name_or_path)!r}: expected a scene name (scenes/) "
                          "or a scene file (FILE.toml), not an empty name")
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
@@ -523,7 +513,7 @@ def scene_path(name_or_path: str | Path) -> Path:
 
 
 def load_scene(name_or_path: str | Path) -> Scene:
-    """Load and validate one scene file (a path, or a name in ``study/data/scenes/``)."""
+    """Load and validate one scene file (a path, or a name in ``scenes/``)."""
     path = scene_path(name_or_path)
     data = _read_toml(path)
     if data.get("kind") == "preset":
@@ -638,7 +628,7 @@ VIEW_GRID_KEYS = {
 
 def is_scene_file(ref: str | Path) -> bool:
     """Whether a scene reference is a file path (``x.toml``, ``maps/x``), not a name in
-    ``study/data/scenes/``."""
+    ``scenes/``."""
     return str(ref).endswith(".toml") or "/" in str(ref)
 
 
@@ -715,7 +705,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
 
 
 def all_scene_files() -> list[Path]:
-    """Every scene (not preset) file in ``study/data/scenes/``."""
+    """Every scene (not preset) file in ``scenes/``."""
     out = []
     for p in sorted(SCENES_DIR.glob("*.toml")):
         try:

@@ -1,6 +1,6 @@
 """The shader-quality regression gate: ``pom-study check``.
 
-A fixed small suite (the scenes ``study/data/scenes/suites/check_*.toml``, 64 px, a handful of
+A fixed small suite (the scenes ``scenes/suites/check_*.toml``, 64 px, a handful of
 built-in methods at a few step counts, :func:`default_suite`) is rendered, every metric of docs/metrics.md is
 computed against the truth with :func:`study.core.metrics.compute`, and each value is compared
 with the committed baseline ``study/data/baseline/check.json`` under the per-metric tolerances
@@ -45,7 +45,8 @@ from study.core.cache import (
     write_text_atomic,
 )
 from study.core.errors import UsageError
-from study.core.scene import SCENES_DIR, data_dir, load_scene
+from study.core.paths import SCENES_DIR, data_dir
+from study.core.scene import load_scene
 
 SUITE_DIR = SCENES_DIR / "suites"
 DEFAULT_BASELINE = data_dir() / "baseline" / "check.json"
@@ -66,7 +67,7 @@ class SuiteMethod:
 
 @dataclass(frozen=True)
 class Suite:
-    """What the gate renders: scene files in ``study/data/scenes/suites/`` x methods, with the truth
+    """What the gate renders: scene files in ``scenes/suites/`` x methods, with the truth
     options of every setting."""
 
     scenes: tuple[str, ...]

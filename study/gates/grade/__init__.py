@@ -2,7 +2,7 @@
 
 A user's method (the plug-in interface of ``docs/methods.md``, ``docs/assignment.md``), or a
 built-in by name, is rendered with its default parameters on a fixed suite, the scenes
-``study/data/scenes/suites/grade_*.toml`` (a flat map; bricks, sine waves and stairs seen from
+``scenes/suites/grade_*.toml`` (a flat map; bricks, sine waves and stairs seen from
 above, at 45 degrees and at 15 degrees, lit by a low hard light), and compared with the
 ray-traced truth of every view. Each criterion of :data:`RUBRIC` turns measured numbers
 into points between two stated thresholds; the total is out of 100.
