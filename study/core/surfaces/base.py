@@ -527,6 +527,6 @@ def displace_surface(surface: Tessellation, depth: np.ndarray, depth_scale: floa
 
 
 
-__all__ = ["DECISIONS", "DEFAULT_KIND", "Parametric", "Surface", "Tessellation", "displace_surface",
-           "frame_at", "grid_faces", "known_kinds", "make_surface", "parse_surface",
-           "surface_class", "tile_local", "unregister"]
+__all__ = ["DECISIONS", "DEFAULT_KIND", "Parametric", "Surface", "Tessellation",
+           "displace_surface", "frame_at", "grid_faces", "known_kinds", "make_surface",
+           "parse_surface", "surface_class", "tile_local", "unregister"]
