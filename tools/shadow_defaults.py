@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from study.cli import guarded  # noqa: E402
 from study.core import drive  # noqa: E402
 from study.core.cache import Cache  # noqa: E402
-from study.core.scene import SCENES_DIR, load_preset, load_scene  # noqa: E402
+from study.core.paths import SCENES_DIR  # noqa: E402
+from study.core.scene import load_preset, load_scene  # noqa: E402
 
 
 def scenes_of(which: str, size: int) -> list:
