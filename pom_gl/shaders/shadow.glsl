@@ -2,9 +2,11 @@
 // methods' shadow()). Heights only through fetchDepth; every fetch counts as a light fetch.
 //
 // Hard: Brawley & Tatarchuk 2004 / Policarpo et al. 2005: march the light ray from the
-// visible point (uv, depth) up to the reference plane; the point is shadowed if any sample
-// finds the surface above the ray by more than the bias, shadow_bias / n depth units
-// (n the sample count below).
+// surface at the visible point's UV, (uv, D(uv)) (one fetch), up to the reference plane;
+// the point is shadowed if any sample finds the surface above the ray by more than the
+// bias, shadow_bias / n depth units (n the sample count below). Beyond the patch's edges
+// nothing blocks (the ray is followed to where it leaves [0, 1]^2, as shadowExact and the
+// truth do; clamp to edge would make the border a wall).
 // Soft: after Tatarchuk 2006 (section 5, "soft shadows"): the penumbra is estimated from
 // the same samples, from the largest blocker height above the light ray relative to its
 // distance from the point (Tatarchuk weights blocker heights by inverse distance with a
@@ -23,16 +25,17 @@
 // texels (per axis, so a non-square map counts each axis in its own texels), and
 //     n = clamp(ceil(shadow_per_texel * texels), shadow_min_steps, shadow_max_steps),
 // two samples per texel crossed by default, so no blocker a texel wide is stepped over. A
-// hard shadow's edge is off by about half a sample spacing plus the bias's band, both
-// falling as 1 / shadow_per_texel; one sample per texel left grade_stairs/top as wrong as
+// hard shadow's edge is off by about half a sample spacing (plus the bias's band where
+// shadow_bias > 0), falling as 1 / shadow_per_texel; one sample per texel left grade_stairs/top as wrong as
 // the old fixed 16 (6.2% of pixels: the bias band of the short rays of shallow points),
 // two halve it (tools/shadow_defaults.py; docs/methods.md gives the table).
 // shadow_steps > 0 fixes n instead (the study's sweeps: shadow_steps = steps). A hard
 // shadow then looks between the samples for a crest the march stepped over (shadowCrest):
 // at most shadow_refine_steps more fetches, only where a sample came within a spacing of
 // a blocker.
-// Fetches: n (+ up to shadow_refine_steps, hard), fewer on an early exit (hard: first blocker; soft: fully occluded; both:
-// the light ray above the map's minimum depth).
+// Fetches: 1 + n (+ up to shadow_refine_steps, hard), fewer on an early exit (hard: the
+// first blocker; soft: fully occluded; both: the light ray above the map's minimum depth
+// or out of the patch).
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
 //
 // Parameters:
@@ -45,17 +48,23 @@
 //                          [1, POM_MAX_STEPS]
 //   shadow_refine_steps 6  hard shadows: fetches of a golden-section search for the crest
 //                          between the samples (shadowCrest, below), in [0, 32]; 0 = off
-//   shadow_bias       0.5  how far a blocker must rise above the ray to count, in units of
+//   shadow_bias       0.0  how far a blocker must rise above the ray to count, in units of
 //                          1/n of the depth range (bias = shadow_bias / n depth units), in
 //                          [0, 1]
 //
-// Why the bias shrinks with n: it absorbs the visible point's own error (a view march of
-// about n steps leaves it up to ~1/n below the surface: acne without a bias), and any
-// fixed bias also hides every blocker that grazes the ray by less than it, so a fixed one
-// leaves an error that no step count removes (0.01: sine, sun at elevation 20, 0.72% of
-// pixels at n = 256 against a floor of 0.18%). With shadow_bias / n both go to 0 as n
-// grows; 0.5 was measured best of 0.25, 0.5, 1 and 2 (tools/shadow_bias.py prints the
-// disagreement on the quick preset's hard lights for any values).
+// Why the light ray starts on the surface, and the bias is 0 by default: the bias used to
+// absorb the visible point's own error (a view march leaves its point up to a layer below
+// the surface: acne without a bias), and at 0.5 / n it also hid every blocker that rises
+// less than that above the ray, a band at every shadow edge: on grade_stairs/moderate
+// relief's point was 1e-4 below the surface and 140 pixels (4.46%) were lit because the
+// wall's crest rose 0.0078 above the ray against a bias of 0.0156 (n = 32). The point's
+// depth error is now removed where it arises, by starting at D(uv); the samples read the
+// same surface function, so there is nothing left for a bias to absorb but rounding, and
+// 0 measured best (tools/shadow_defaults.py: relief's worst view 4.46% -> 0.78% at
+// shadow_bias 0, 1.03% at 0.02; no false shadows on the built-ins, docs/methods.md). The
+// rule (shadow_bias / n) is kept for a method or a GPU that needs one. A point above the
+// surface (POM's chord, relief's bracket midpoint) is lowered onto it too: from there
+// the ray missed blockers that graze it (gravel at 512: 0.94% -> 0.82% for relief).
 
 #ifndef POM_SHADOW_GLSL
 #define POM_SHADOW_GLSL
@@ -64,7 +73,7 @@ uniform int shadow_steps = 0;
 uniform float shadow_per_texel = 2.0;
 uniform int shadow_min_steps = 16;
 uniform int shadow_max_steps = 256;
-uniform float shadow_bias = 0.5;
+uniform float shadow_bias = 0.0;
 uniform int shadow_refine_steps = 6;
 
 // Hard shadows: the light ray's closest approach to the surface between the samples. The
@@ -75,12 +84,12 @@ uniform int shadow_refine_steps = 6;
 // (eBest > -dt: beside the crest the ray climbs one depth unit per unit of t), a golden-
 // section search for the largest e on [tBest - dt, tBest + dt] (never before the first
 // sample) looks for it with `steps` more fetches. Returns 0 if it rises above the ray.
-float shadowCrest(vec2 uv, float depth, vec2 delta, float tBest, float eBest, float dt,
-                  float bias, int steps) {
+float shadowCrest(vec2 uv, float tEnd, float depth, vec2 delta, float tBest, float eBest,
+                  float dt, float bias, int steps) {
     if (steps <= 0 || eBest <= -dt) return 1.0;
     const float g = 0.381966011;  // 1 - 1 / golden ratio
     float a = max(tBest - dt, 0.5 * dt);
-    float b = min(tBest + dt, depth);
+    float b = min(tBest + dt, tEnd);
     float x1 = a + g * (b - a);
     float x2 = b - g * (b - a);
     float e1 = (depth - x1) - fetchDepth(uv + delta * x1) - bias;
@@ -103,6 +112,17 @@ float shadowCrest(vec2 uv, float depth, vec2 delta, float tBest, float eBest, fl
     return e1 > 0.0 || e2 > 0.0 ? 0.0 : 1.0;
 }
 
+// The climbed depth at which the light ray from uv (delta: its UV offset per depth unit)
+// leaves its tile's patch, [0, 1]^2 (uv - tileOf(uv)); beyond it nothing blocks, as for
+// shadowExact and the truth (the surface is open and ends at the patch's edges).
+float shadowPatchExit(vec2 uv, vec2 delta) {
+    vec2 p = uv - tileOf(uv);
+    vec2 t = vec2(1e30);
+    if (delta.x > 0.0) t.x = (1.0 - p.x) / delta.x; else if (delta.x < 0.0) t.x = -p.x / delta.x;
+    if (delta.y > 0.0) t.y = (1.0 - p.y) / delta.y; else if (delta.y < 0.0) t.y = -p.y / delta.y;
+    return max(min(t.x, t.y), 0.0);
+}
+
 // The sample count of the light ray from a point at `depth` (the Samples rule above).
 int shadowSampleCount(float depth, vec3 lightTS, float depthScale) {
     if (shadow_steps > 0) return clampSteps(lodSteps(shadow_steps));
@@ -115,6 +135,12 @@ int shadowSampleCount(float depth, vec3 lightTS, float depthScale) {
 
 float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     if (depth <= 0.0) return 1.0;
+    // The light ray starts on the surface at the visible point's UV (one fetch): a point
+    // the view march left below the surface would shadow itself (acne), one above it
+    // would miss blockers that graze the ray, and neither is the surface the frame shades
+    // there (its normal is taken at uv). shadowExact starts there too.
+    depth = fetchDepth(uv);
+    if (depth <= 0.0) return 1.0;
     int n = shadowSampleCount(depth, lightTS, depthScale);
     vec2 delta = lightTS.xy / lightTS.z * depthScale;
     float rho = lightAngularRadius();
@@ -122,11 +148,13 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
     float alphaMax = -1e9;
     float bias = shadow_bias / float(n);  // depth units; -> 0 as the march refines
+    float tEnd = min(depth, shadowPatchExit(uv, delta));
     float tBest = 0.0;
     float eBest = -1e9;
-    float ePrev = 1e9;
+    float ePrev = 0.0;  // the start, on the surface
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
+        if (t > tEnd) break;  // the ray left the patch: nothing blocks beyond its edges
         // Early exit: once the light ray is above the map's minimum depth (plus the bias),
         // no sample from here on can find a blocker (D >= mapMinDepth()). Hard: lit. Soft:
         // the blocker angles of the remaining samples are at most that of a blocker at the
@@ -161,7 +189,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         }
     }
     if (!soft) {
-        return shadowCrest(uv, depth, delta, tBest, eBest, depth / float(n), bias,
+        return shadowCrest(uv, tEnd, depth, delta, tBest, eBest, depth / float(n), bias,
                            clamp(shadow_refine_steps, 0, 32));
     }
     float x = clamp(alphaMax / rho, -1.0, 1.0);
