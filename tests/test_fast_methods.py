@@ -305,7 +305,8 @@ def test_min_depth_start_gives_the_full_search_result(renderer, method, refine, 
 
 
 FULL_SHADOW = """\
-// shadow.glsl's march without the early exit above the map's minimum depth (the old one)
+// shadow.glsl's march without the early exit above the map's minimum depth (the old one;
+// from the surface at uv, to the patch's edge, as shadowMarch)
 #include "march.glsl"
 #include "shadow.glsl"
 uniform int steps = 16;
@@ -316,8 +317,11 @@ vec3 parallax(vec2 uv, vec3 viewTS, float depthScale) {
 }
 float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     if (depth <= 0.0) return 1.0;
+    depth = fetchDepth(uv);  // from the surface, as shadowMarch
+    if (depth <= 0.0) return 1.0;
     int n = clampSteps(lodSteps(shadow_steps));
     vec2 delta = lightTS.xy / lightTS.z * depthScale;
+    float tEnd = min(depth, shadowPatchExit(uv, delta));
     float rho = lightAngularRadius();
     bool soft = shadowMode() == 2 && rho > 0.0;
     float cosEl = sqrt(max(0.0, 1.0 - lightTS.z * lightTS.z));
@@ -325,6 +329,7 @@ float shadow(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float bias = shadow_bias / float(n);
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
+        if (t > tEnd) break;  // out of the patch: nothing blocks
         float h = fetchDepth(uv + delta * t);
         float excess = (depth - t) - h - bias;
         if (!soft) {
@@ -375,9 +380,11 @@ def test_the_default_light_march_takes_two_samples_per_texel_crossed(renderer, l
     # |lightTS.xy / lightTS.z * ds * d * (W, H)| the texels the light ray crosses from depth d
     # up to the reference plane (here cot(elevation) * ds * d * 128). On a constant map at
     # depth `level` (one corner texel at 0, away from the light, so the map's range allows
-    # no early exit below the top) every point away from that corner starts at d = level,
-    # no sample comes near a crest (no search between the samples), and the march fetches
-    # the samples k whose ray depth d (n - k - 0.5) / n is still above the bias 0.5 / n.
+    # no early exit below the top) every point away from that corner starts at d = level
+    # (one fetch, the surface at its UV), no sample comes near a crest (no search between
+    # the samples), and the march fetches the samples k whose ray depth d (n - k - 0.5) / n
+    # is still above the map's minimum (the bias is 0). The points compared are those whose
+    # light ray stays on the patch (it climbs 0.104 in UV from 0.75, toward -u, -v).
     res = 128
     d = np.full((res, res), level, np.float32)
     d[-1, -1] = 0.0
@@ -389,7 +396,7 @@ def test_the_default_light_march_takes_two_samples_per_texel_crossed(renderer, l
     texels = DS * level * res / np.tan(np.radians(el))
     n = int(np.clip(np.ceil(2.0 * texels), 16, 256))
     k = np.arange(n)
-    fetched = int((level * (n - k - 0.5) / n - 0.5 / n > 0).sum())
-    away = buf["coverage"] & (buf["uv"] < 0.9).all(axis=-1)
+    fetched = 1 + int((level * (n - k - 0.5) / n > 0).sum())
+    away = buf["coverage"] & (buf["uv"] < 0.9).all(axis=-1) & (buf["uv"] > 0.15).all(axis=-1)
     assert np.unique(buf["fetches_light"][away]).tolist() == [fetched], (n, fetched)
     assert buf["visibility"][away].min() == 1.0  # a constant map casts no shadow

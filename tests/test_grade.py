@@ -390,10 +390,38 @@ def test_a_view_with_a_third_of_its_shadows_missed_cannot_score_full(graded):
     assert errs["grade_stairs/top/low_sun"] > grade_mod.SHADOW_FULL, errs
     assert c.points < c.max_points, c.points
     assert "Most points lost at grade_stairs/" in symptoms(g, "shadow"), c.symptoms
+    # ... and the defect is named on that view: shadow_missed judges each view, like the
+    # score (pooled over the six views a third of one view's shadows is 0.15 and was not
+    # named)
+    assert g.defects == ["shadow_missed"], g.defects
+    assert "cast shadows at grade_stairs/top/low_sun are missed" in symptoms(g, "shadow"), \
+        c.symptoms
     # the correct built-ins keep full marks, by a margin (docs/assignment.md)
     relief = graded("relief").criterion("shadow")
     assert relief.points == relief.max_points, relief.measured
     assert max(relief.measured["wrong_per_shadowed_px"].values()) < grade_mod.SHADOW_FULL - 0.05
+
+
+def test_missed_shadows_and_acne_are_judged_per_view_and_name_the_view():
+    # Six views, one with a third of its 300 shadowed pixels missed (or dark where the truth
+    # is lit), the rest right: pooled it is 100 / 1800 = 0.06, under the 0.3 line; per view
+    # 0.33, over it, and the sentence names that view.
+    def views(missed=0, false=0):
+        return [grade_mod.ViewMeasure(
+            label=f"{scene}/{view}/low_sun", scene=scene, view=view, elevation=el,
+            metrics={}, shadowed_px=300,
+            shadow_missed_px=missed if (scene, view) == ("grade_stairs", "top") else 0,
+            shadow_false_px=false if (scene, view) == ("grade_stairs", "top") else 0)
+            for scene in ("grade_bricks", "grade_sine", "grade_stairs")
+            for view, el in (("top", 90), ("moderate", 45))]
+
+    for test, words, kwargs in ((defects_mod._t_shadow_missed, "are missed", "missed"),
+                                (defects_mod._t_shadow_acne, "shadow acne", "false")):
+        assert test(grade_mod.Evidence(views(), {}, {})) is None
+        assert test(grade_mod.Evidence(views(**{kwargs: 89}), {}, {})) is None  # 0.297
+        sentence = test(grade_mod.Evidence(views(**{kwargs: 100}), {}, {}))
+        assert sentence and words in sentence and "grade_stairs/top/low_sun" in sentence, \
+            sentence
 
 
 # Gradescope's results.json, as its autograder documentation gives it

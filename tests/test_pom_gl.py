@@ -76,7 +76,7 @@ def test_methods_listed_with_documented_params():
     assert pom_gl.method_params("pom") == {"steps": 0, "min_steps": 8, "max_steps": 50,
                                            "shadow_steps": 0, "shadow_per_texel": 2.0,
                                            "shadow_min_steps": 16, "shadow_max_steps": 256,
-                                           "shadow_bias": 0.5, "shadow_refine_steps": 6}
+                                           "shadow_bias": 0.0, "shadow_refine_steps": 6}
     assert pom_gl.method_info("pom").main_param == "steps"
     assert pom_gl.method_info("flat").main_param is None
 
@@ -277,12 +277,11 @@ def test_fetch_counts_on_constant_depth(renderer):
     # of 1/32: the first j with 0.3 <= 0.25 + j/32 is j = 2 (2 fetches). The quadtree and
     # relaxed cones answer a plane analytically (0). Parallax mapping fetches once, the
     # baselines never. Hard shadows with shadow_steps = 5 and shadow_bias = 0.05 (a bias of
-    # 0.05 / 5 = 0.01 depth units) from a point at the surface (depth
-    # 0.3, or relief's 0.3047): the first light sample is already above the map's minimum
-    # depth plus the bias (0.3 - 0.03 < 0.3 + 0.01), so the light ray ends lit, 0 fetches.
-    # Steep's point is the layer d = 3/8, 0.075 below the surface: its first light sample
-    # (climbed 3/80) is still 0.0375 under the surface, more than the bias 0.01, so it is
-    # self-shadowed after 1 fetch (steep's acne).
+    # 0.05 / 5 = 0.01 depth units): the light ray starts on the surface at the returned UV,
+    # depth 0.3 (one fetch, steep's point 3/8 and relief's 0.3047 included), and its first
+    # sample is already above the map's minimum depth plus the bias (0.3 - 0.03 < 0.3 +
+    # 0.01), so the light ray ends lit after that one fetch. The quadtree's exact shadow
+    # knows a point at the map's minimum is lit without a fetch.
     hf = renderer.heightfield(np.full((8, 8), 0.3, np.float32))
     args = view_args(60, size=48)
     light = dict(light_dir=direction_from_angles(45, 10), irradiance=1.0, shadows="hard")
@@ -303,7 +302,7 @@ def test_fetch_counts_on_constant_depth(renderer):
         cov = buf["coverage"]
         assert cov.sum() > 300
         assert np.all(buf["fetches_view"][cov] == n_view), m
-        n_light = (1 if m == "steep" else 0) if has_shadow else 0
+        n_light = 1 if has_shadow and m != "quadtree" else 0  # its exact shadow: none
         assert np.all(buf["fetches_light"][cov] == n_light), m
         assert not buf["fetches_view"][~cov].any()
 

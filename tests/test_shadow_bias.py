@@ -1,4 +1,4 @@
-"""shadow.glsl's bias shrinks with the march (shadow_bias / n depth units): the hard-shadow
+"""shadow.glsl's light march (a bias of shadow_bias / n depth units, 0 by default): the hard-shadow
 disagreement with the truth converges to the measured shadow floor as shadow_steps grows,
 and a short march still has no acne. Real GL and Mitsuba on the quick preset's sine scene
 (its three view elevations, the sun), at 64 px.
@@ -51,17 +51,16 @@ def test_hard_shadow_reaches_the_floor_at_256_steps(sine, method):
 
 @pytest.mark.usefixtures("gl_ctx")
 def test_a_short_march_has_no_acne(sine):
-    # At 16 steps the bias (0.5 / 16 depth units) still covers the view hit's error: under
-    # 5% of the pixels disagree (measured 2.8 to 3.5%). Without a bias the visible point,
-    # up to a step below the surface, shadows itself: sine at elevation 20 measured 25%
-    # for pom, so the bound is one acne would break.
+    # The light ray starts on the surface at the visible point's UV (shadow.glsl), so a view
+    # march of 16 steps, whose point can lie a layer below the surface, needs no bias: with
+    # shadow_bias 0 under 1% of the pixels disagree (measured 0.00 to 0.30%). Started at
+    # the point itself, without a bias, sine at elevation 20 measured 25% for pom (acne),
+    # so the bound is one acne would break.
     cache, settings = sine
     for setting, truth, _ in settings:
-        for method in ("pom", "relief"):
-            d = disagree(cache, setting, truth, method, 16)
-            assert d < 0.05, (setting.label(), method, d)
-    setting, truth, _ = next(s for s in settings if s[0].view.elevation == 20)
-    assert disagree(cache, setting, truth, "pom", 16, shadow_bias=0.0) > 0.10
+        for method in ("pom", "relief"):  # steep's own error is its view march's layers
+            d = disagree(cache, setting, truth, method, 16, shadow_bias=0.0)
+            assert d < 0.01, (setting.label(), method, d)
 
 
 @pytest.mark.usefixtures("gl_ctx")
@@ -69,8 +68,9 @@ def test_the_default_count_finds_more_of_the_stairs_shadows(tmp_path):
     # Issue 26: 16 fixed light samples stepped over a third of grade_stairs/top's shadows
     # (6.21% of the compared pixels; the walls' shadows are 5.5 texels long per stair and
     # the samples 1.7 texels apart at the bottom). Two per texel crossed, with the search
-    # for a crest between them, halve it (3.11%: what is left is the bias band,
-    # docs/methods.md); the bias rule is the same, so no acne appears (no false shadows).
+    # for a crest between them, halved it (3.11%: the rest was the bias band of 0.5 / n,
+    # docs/methods.md); from the surface, with no bias, none is left (0.00%), and no
+    # false shadow appears.
     from study.core.scene import SCENES_DIR, load_scene
 
     scene = load_scene(SCENES_DIR / "suites" / "grade_stairs.toml")
@@ -86,7 +86,7 @@ def test_the_default_count_finds_more_of_the_stairs_shadows(tmp_path):
                  & bufs["coverage"] & truth.buffers["coverage"]).sum()
         return m["shadow_disagree"], int(false)
 
-    old, _ = measured({"shadow_steps": 16, "shadow_refine_steps": 0})
+    old, _ = measured({"shadow_steps": 16, "shadow_refine_steps": 0, "shadow_bias": 0.5})
     new, false = measured({})
-    assert old > 0.05 and new <= 0.55 * old, (old, new)
+    assert old > 0.05 and new <= 0.005, (old, new)
     assert false == 0, false

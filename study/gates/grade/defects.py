@@ -386,25 +386,34 @@ def _t_light_sign(e: Evidence) -> str | None:
             "climbs toward the light: uv + lightTS.xy / lightTS.z * depthScale * t.")
 
 
+def _worst_view(vs: list[ViewMeasure], count: Callable[[ViewMeasure], int], share: float
+                ) -> tuple[ViewMeasure, float] | None:
+    """The view whose ``count`` per pixel the truth shows in cast shadow there is largest,
+    with that ratio, where it is over ``share``: judged per view, like the shadow score, so
+    a view whose shadows are a third wrong is not hidden by views that are right."""
+    ratios = [(v, count(v) / v.shadowed_px) for v in vs if v.shadowed_px]
+    worst = max(ratios, key=lambda r: r[1], default=None)
+    return worst if worst is not None and worst[1] > share else None
+
+
 def _t_shadow_missed(e: Evidence) -> str | None:
-    vs = _shadow_views(e)
-    shadowed = sum(v.shadowed_px for v in vs)
-    missed = sum(v.shadow_missed_px for v in vs)
-    if not shadowed or missed <= 0.3 * shadowed:
+    worst = _worst_view(_shadow_views(e), lambda v: v.shadow_missed_px, 0.3)
+    if worst is None:
         return None
-    return (f"{pct(missed / shadowed)} of the cast shadows are missed: the light march does "
-            "not find the blockers (too few steps, or it skips them).")
+    v, share = worst
+    return (f"{pct(share)} of the cast shadows at {v.label} are missed ({v.shadow_missed_px} "
+            f"of the {v.shadowed_px} pixels the truth shows in cast shadow there are lit): "
+            "the light march does not find the blockers (too few steps, or it skips them).")
 
 
 def _t_shadow_acne(e: Evidence) -> str | None:
-    vs = _shadow_views(e)
-    shadowed = sum(v.shadowed_px for v in vs)
-    false_px = sum(v.shadow_false_px for v in vs)
-    if not shadowed or false_px <= 0.3 * shadowed:
+    worst = _worst_view(_shadow_views(e), lambda v: v.shadow_false_px, 0.3)
+    if worst is None:
         return None
-    return (f"{false_px} px are dark where the truth is lit ({false_px / shadowed:.2f} per "
-            "truth-shadowed pixel): shadow acne. The light march starts below the surface (a "
-            "view march that returns the first sample under it) or has no bias.")
+    v, share = worst
+    return (f"{v.shadow_false_px} px at {v.label} are dark where the truth is lit ({share:.2f} "
+            "per truth-shadowed pixel there): shadow acne. The light march starts below the "
+            "surface (a view march that returns the first sample under it) or has no bias.")
 
 
 def _silhouette(e: Evidence) -> tuple[int, int, int]:
@@ -518,10 +527,12 @@ DEFECTS: tuple[Defect, ...] = (
            "0.2 per truth-shadowed pixel and twice those only the real light explains",
            _t_light_sign, unless=_SHIFT),
     Defect("shadow_missed", ("shadow",), "cast shadows are missed",
-           "over 30% of the truth's cast-shadow pixels lit", _t_shadow_missed,
+           "per view: over 30% of the truth's cast-shadow pixels lit (the view named)",
+           _t_shadow_missed,
            unless=(*_SHIFT, "light_sign", "shadow_none", "shadow_never_dark")),
     Defect("shadow_acne", ("shadow",), "shadow acne",
-           "dark pixels where the truth is lit: over 0.3 per truth-shadowed pixel",
+           "per view: dark pixels where the truth is lit, over 0.3 per truth-shadowed pixel "
+           "(the view named)",
            _t_shadow_acne, unless=(*_SHIFT, "stale_depth", "light_sign")),
     Defect("silhouette_kept", ("silhouette",), "kept where the truth sees nothing",
            "pixels you cover and the truth does not, inside the quad: over 0.5% of the union",
