@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -394,8 +395,8 @@ def test_a_view_with_a_third_of_its_shadows_missed_cannot_score_full(graded):
     # score (pooled over the six views a third of one view's shadows is 0.15 and was not
     # named)
     assert g.defects == ["shadow_missed"], g.defects
-    assert "cast shadows at grade_stairs/top/low_sun are missed" in symptoms(g, "shadow"), \
-        c.symptoms
+    assert re.search(r"of the cast shadows at grade_stairs/(top|moderate)/low_sun are missed",
+                     symptoms(g, "shadow")), c.symptoms
     # the correct built-ins keep full marks, by a margin (docs/assignment.md)
     relief = graded("relief").criterion("shadow")
     assert relief.points == relief.max_points, relief.measured

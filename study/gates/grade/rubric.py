@@ -19,11 +19,12 @@ DEEP_DEPTH = 0.75           # a visible point this deep is a "deep feature"
 DEEP_TOL = 0.05             # depth units: a deep pixel is reached within this
 DEEP_FULL = 0.95            # fraction of deep pixels reached for full points
 SIL_FULL = 0.01             # in-patch silhouette error for full points
-# wrong shadow pixels per truth-shadowed pixel, per view, full points: the worst view of the
-# correct built-ins at their defaults is 0.232 (grade_stairs/moderate: pom, relief, secant,
-# contact, relaxed_cone), and 0.30 leaves a margin of 0.068 above it, one column of that
-# view's pixels (0.065: the stairs' edges flip a column at a time). A march that steps over a third of a
-# view's shadows (0.333, the fixed 16 samples of before) is above it.
+# wrong shadow pixels per truth-shadowed pixel, per view, full points: set at 0.30 when the
+# correct built-ins' worst view was 0.232 (grade_stairs/moderate, the bias band of the light
+# march of before) with a margin of one column of that view's pixels (0.065: the stairs'
+# edges flip a column at a time); with the light march from the surface their worst is
+# 0.0009 (steep 0.029), so they keep full marks by a wide margin. A march that steps over a
+# third of a view's shadows (0.333, the fixed 16 samples of before) is above it.
 SHADOW_FULL = 0.30
 SHADOW_ZERO = 1.0           # ... zero points (what a shadow that never darkens scores)
 FETCH_BUDGET = 64.0         # fetches per pixel (view + light), full points
