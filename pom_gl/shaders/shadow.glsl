@@ -26,14 +26,14 @@
 //     n = clamp(ceil(shadow_per_texel * texels), shadow_min_steps, shadow_max_steps),
 // two samples per texel crossed by default, so no blocker a texel wide is stepped over. A
 // hard shadow's edge is off by about half a sample spacing (plus the bias's band where
-// shadow_bias > 0), falling as 1 / shadow_per_texel; one sample per texel left grade_stairs/top as wrong as
-// the old fixed 16 (6.2% of pixels: the bias band of the short rays of shallow points),
-// two halve it (tools/shadow_defaults.py; docs/methods.md gives the table).
-// shadow_steps > 0 fixes n instead (the study's sweeps: shadow_steps = steps). A hard
-// shadow then looks between the samples for a crest the march stepped over (shadowCrest):
-// at most shadow_refine_steps more fetches, only where a sample came within a spacing of
-// a blocker.
-// Fetches: 1 + n (+ up to shadow_refine_steps, hard), fewer on an early exit (hard: the
+// shadow_bias > 0), falling as 1 / shadow_per_texel (tools/shadow_defaults.py;
+// docs/methods.md gives the table). shadow_steps > 0 fixes n instead (the study's sweeps:
+// shadow_steps = steps). A hard shadow then looks between the samples for a crest the
+// march stepped over (shadowCrest): around the best rising sample, only where a sample
+// came within a spacing of a blocker, and between the start and the first sample where the
+// ground rises toward the light there (a bump beside the point can rise and fall unseen
+// by any sample: gravel at 512), each at most shadow_refine_steps more fetches.
+// Fetches: 1 + n (+ up to 2 shadow_refine_steps, hard), fewer on an early exit (hard: the
 // first blocker; soft: fully occluded; both: the light ray above the map's minimum depth
 // or out of the patch).
 // A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
@@ -82,13 +82,13 @@ uniform int shadow_refine_steps = 6;
 // above the ray is missed by the march and its shadow edge is off by up to a sample
 // spacing. Where the best sample (tBest, eBest) is within a spacing `dt` of a blocker
 // (eBest > -dt: beside the crest the ray climbs one depth unit per unit of t), a golden-
-// section search for the largest e on [tBest - dt, tBest + dt] (never before the first
-// sample) looks for it with `steps` more fetches. Returns 0 if it rises above the ray.
+// section search for the largest e on [tBest - dt, tBest + dt] (never before the start)
+// looks for it with `steps` more fetches. Returns 0 if it rises above the ray.
 float shadowCrest(vec2 uv, float tEnd, float depth, vec2 delta, float tBest, float eBest,
                   float dt, float bias, int steps) {
     if (steps <= 0 || eBest <= -dt) return 1.0;
     const float g = 0.381966011;  // 1 - 1 / golden ratio
-    float a = max(tBest - dt, 0.5 * dt);
+    float a = max(tBest - dt, 0.0);
     float b = min(tBest + dt, tEnd);
     float x1 = a + g * (b - a);
     float x2 = b - g * (b - a);
@@ -152,6 +152,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float tBest = 0.0;
     float eBest = -1e9;
     float ePrev = 0.0;  // the start, on the surface
+    float eFirst = -1e9;
     for (int k = 0; k < n; ++k) {
         float t = depth * (float(k) + 0.5) / float(n);
         if (t > tEnd) break;  // the ray left the patch: nothing blocks beyond its edges
@@ -177,6 +178,7 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
                 eBest = excess;
                 tBest = t;
             }
+            if (k == 0) eFirst = excess;
             ePrev = excess;
         } else {
             // blocker top relative to the point: lightTS * s + (0, 0, ds * excess), s the
@@ -189,8 +191,16 @@ float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
         }
     }
     if (!soft) {
-        return shadowCrest(uv, tEnd, depth, delta, tBest, eBest, depth / float(n), bias,
-                           clamp(shadow_refine_steps, 0, 32));
+        // a blocker may also rise and fall between the start (excess 0) and the first
+        // sample, at t = dt / 2: look there too where the surface at that sample is higher
+        // than at the start (excess above -dt / 2, that of flat ground), so ground that
+        // rises toward the light; flat and falling ground costs nothing
+        float dt = depth / float(n);
+        int m = clamp(shadow_refine_steps, 0, 32);
+        if (eFirst + 0.5 * dt > 1e-6
+            && shadowCrest(uv, tEnd, depth, delta, 0.5 * dt, eFirst, dt, bias, m) == 0.0)
+            return 0.0;
+        return shadowCrest(uv, tEnd, depth, delta, tBest, eBest, dt, bias, m);
     }
     float x = clamp(alphaMax / rho, -1.0, 1.0);
     return (acos(x) - x * sqrt(1.0 - x * x)) / POM_PI;
