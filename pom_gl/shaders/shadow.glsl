@@ -113,14 +113,18 @@ float shadowCrest(vec2 uv, float tEnd, float depth, vec2 delta, float tBest, flo
 }
 
 // The climbed depth at which the light ray from uv (delta: its UV offset per depth unit)
-// leaves its tile's patch, [0, 1]^2 (uv - tileOf(uv)); beyond it nothing blocks, as for
-// shadowExact and the truth (the surface is open and ends at the patch's edges).
+// leaves the surface: the patch's [0, 1]^2, beyond which nothing blocks, as for
+// shadowExact and the truth (the surface is open and ends at the patch's edges). A curved
+// surface that goes on past its tile's edge (its next tile, or across its seam) is followed
+// on (1e30), as before: clamp to edge of each tile reads it there.
 float shadowPatchExit(vec2 uv, vec2 delta) {
     vec2 p = uv - tileOf(uv);
     vec2 t = vec2(1e30);
     if (delta.x > 0.0) t.x = (1.0 - p.x) / delta.x; else if (delta.x < 0.0) t.x = -p.x / delta.x;
     if (delta.y > 0.0) t.y = (1.0 - p.y) / delta.y; else if (delta.y < 0.0) t.y = -p.y / delta.y;
-    return max(min(t.x, t.y), 0.0);
+    float tExit = max(min(t.x, t.y), 0.0);
+    vec2 beyond = uv + delta * tExit + sign(delta) * 1e-4 * heightTexelSize();
+    return surfaceContinues(beyond) ? 1e30 : tExit;
 }
 
 // The sample count of the light ray from a point at `depth` (the Samples rule above).
