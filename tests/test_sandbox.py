@@ -116,7 +116,7 @@ def test_includes_inside_the_folder_and_builtins_still_resolve(tmp_path):
     path.write_text(method_text("", '#include "lib/a.glsl"\n#include "shadow.glsl"\n'))
     assert pom_gl.method_params(path) == {"b_steps": 3, "shadow_steps": 0,
                                           "shadow_per_texel": 2.0, "shadow_min_steps": 16,
-                                          "shadow_max_steps": 256, "shadow_bias": 0.5,
+                                          "shadow_max_steps": 256, "shadow_bias": 0.0,
                                           "shadow_refine_steps": 6}
 
 
