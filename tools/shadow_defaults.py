@@ -7,9 +7,11 @@ For every hard-light setting of the grade suites (``grade``), of the quick prese
 scenes (``quick``) and of gravel and fbm with their maps at 512 x 512 (``maps512``), renders
 each method at its defaults (plus ``--param``) and prints shadow_disagree (percent of the
 compared pixels), the measured floor (the truth against the exact shadow ray,
-shadow_floor_disagree), their difference, and the light fetches per pixel (mean, max).
-The last line gives the worst difference over all rows: the defaults converge where it
-is at most 0.5%. ``--size`` sets the images' longer side (the grade suites keep 96).
+shadow_floor_disagree), their difference, its two parts (``occl``: pixels where both
+normals face the light, the light march's own error; ``term``: pixels where the two
+disagree on facing the light, an error of the visible point, docs/metrics.md) and the light
+fetches per pixel (mean, max). The last lines give the worst difference over all rows (the
+defaults converge where it is at most 0.5%) and the worst occlusion part. ``--size`` sets the images' longer side (the grade suites keep 96).
 """
 
 from __future__ import annotations
@@ -61,8 +63,9 @@ def main() -> int:
     cache = Cache(Path(args.cache_dir) if args.cache_dir else None)
     extra = drive.parse_params(args.param)
     print(f"{'setting':<34} {'method':<8} {'disagree':>8} {'floor':>7} {'excess':>7} "
-          f"{'light f/px':>10} {'max':>5}")
+          f"{'occl':>6} {'term':>6} {'light f/px':>10} {'max':>5}")
     worst = (-1.0, "")
+    worst_occl = (-1.0, "")
     for which in args.sets:
         for scene, (spp, rays, refine) in scenes_of(which, args.size):
             for setting in drive.settings_of(scene, spp, rays, refine):
@@ -77,12 +80,16 @@ def main() -> int:
                     cov = bufs["coverage"]
                     light = bufs["fetches_light"][cov]
                     d = m["shadow_disagree"]
+                    occl, term = m["shadow_occl_disagree"] or 0.0, m["shadow_term_disagree"] or 0.0
                     label = f"{which}:{setting.label()}"
                     worst = max(worst, (d - fl, f"{label} {method}"))
+                    worst_occl = max(worst_occl, (occl, f"{label} {method}"))
                     print(f"{label:<34} {method:<8} {100 * d:>7.2f}% {100 * fl:>6.2f}% "
-                          f"{100 * (d - fl):>6.2f}% {light.mean():>10.1f} {light.max():>5.0f}",
-                          flush=True)
+                          f"{100 * (d - fl):>6.2f}% {100 * occl:>5.2f}% {100 * term:>5.2f}% "
+                          f"{light.mean():>10.1f} {light.max():>5.0f}", flush=True)
     print(f"worst excess over the floor: {100 * worst[0]:.2f}% ({worst[1]})")
+    print(f"worst occlusion part (both normals face the light: the light march's own): "
+          f"{100 * worst_occl[0]:.2f}% ({worst_occl[1]})")
     return 0
 
 
