@@ -12,14 +12,20 @@
 //
 // Parameters:
 //   steps         16  first-pass linear search steps (clamped to [1, POM_MAX_STEPS])
-//   refine_steps  8   second-pass steps inside the bracket (clamped to [1, POM_MAX_STEPS])
+//   refine_steps  40  second-pass steps inside the bracket (clamped to [1, POM_MAX_STEPS]).
+//                     40, not the engines' usual 8: the segment intersection across a
+//                     wall's top edge leaves the point past it, facing the light where the
+//                     truth's point on the wall faces away; 8 left grade_bricks at 15
+//                     degrees 2.02% wrong in its hard shadows, 32 0.53%, 40 0.44%
+//                     (tools/shadow_defaults.py, docs/methods.md), at 43 fetches a pixel on
+//                     the grade suite instead of 26
 // Main parameter: steps
 
 #include "march.glsl"
 #include "shadow.glsl"
 
 uniform int steps = 16;
-uniform int refine_steps = 8;
+uniform int refine_steps = 40;
 
 vec3 parallax(vec2 uv, vec3 viewTS, float depthScale, float entryDepth) {
     vec2 delta = rayDelta(viewTS, depthScale);

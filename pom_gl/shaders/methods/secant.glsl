@@ -13,14 +13,20 @@
 //
 // Parameters:
 //   steps         16  linear search steps (clamped to [1, POM_MAX_STEPS])
-//   secant_steps  4   secant iterations (clamped to [0, 32])
+//   secant_steps  16  secant iterations (clamped to [0, 32]). 16, not the paper's few: the
+//                     hit on a wall's top edge (a kink of the height profile, where the
+//                     secant converges slowly) leaves the point past the edge, facing the
+//                     light where the truth's point on the wall faces away; 4 left
+//                     grade_bricks at 15 degrees 2.63% wrong in its hard shadows, 16 0.44%
+//                     (tools/shadow_defaults.py, docs/methods.md), at 37 fetches a pixel on
+//                     the grade suite instead of 26
 // Main parameter: steps
 
 #include "march.glsl"
 #include "shadow.glsl"
 
 uniform int steps = 16;
-uniform int secant_steps = 4;
+uniform int secant_steps = 16;
 
 vec3 parallax(vec2 uv, vec3 viewTS, float depthScale, float entryDepth) {
     vec2 delta = rayDelta(viewTS, depthScale);
