@@ -84,12 +84,15 @@ def _add_sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 def _add_study_timing_arguments(p: argparse.ArgumentParser) -> None:
     """How the study itself is timed: cold and warm, and the full preset."""
+    from study.experiments.bench import FULL_GOAL_S
     p.add_argument("--no-study-timing", action="store_true",
                    help="skip timing `pom-study run` cold and warm")
     p.add_argument("--full-preset", choices=("estimate", "run", "none"), default="estimate",
-                   help="the full preset's time from a fresh cache: estimated from a sample "
-                        "of its settings, measured by running it once (half an hour before "
-                        "issue 19), or skipped; --no-study-timing skips it too")
+                   help="the full preset's time from a fresh cache, printed against the "
+                        f"{FULL_GOAL_S:g} s goal: estimated from a sample of its settings (the report not "
+                        "included), measured by running `pom-study run --preset full` once "
+                        "(report included; 20 minutes on 2 cores), or skipped; "
+                        "--no-study-timing skips it too")
     p.add_argument("--full-sample", type=int_in(1), default=2,
                    help="settings per scene the full-preset estimate runs")
     p.add_argument("--study-preset", default=None, type=PRESET,

@@ -447,32 +447,26 @@ def study_timing(preset: str, keep: Path | None = None) -> list[dict[str, Any]]:
 
 def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False,
                      keep: Path | None = None) -> dict[str, Any]:
-    """How long ``pom-study run --preset PRESET`` takes from a fresh cache, in seconds.
+    """How long ``pom-study run --preset PRESET`` takes from a fresh cache, in seconds, for
+    the preset as its file is now (``renders``: its plan's, ``preset_path``: the file).
 
-    ``run``: the whole sweep once, in a subprocess (no report), its ``seconds_total``.
-    Else an estimate from a sample, in this process on a fresh cache: ``per_scene``
-    settings of each scene are run (:func:`study.experiments.sweep.run_group`, error strips
-    written), its first (which also builds the scene's mesh) and others spread evenly over
-    the rest (views from overhead to grazing), so the estimate is
-    ``t_first + (n - 1) * mean(t_others)`` per scene (n: its settings), plus the planning.
-    The report's time is not in it."""
+    ``run``: the very command once, in a subprocess, report included (into a temporary
+    folder), its ``seconds_total``. Else an estimate from a sample, in this process on a
+    fresh cache: ``per_scene`` settings of each scene are run
+    (:func:`study.experiments.sweep.run_group`, error strips written), its first (which also
+    builds the scene's mesh) and others spread evenly over the rest (views from overhead to
+    grazing), so the estimate is ``t_first + (n - 1) * mean(t_others)`` per scene (n: its
+    settings), plus the planning. The report's time is not in the estimate.
+    :func:`full_preset_line` says which of the two it is, against :data:`FULL_GOAL_S`."""
     from study.core.scene import load_preset
     from study.experiments import sweep
 
     tmp = Path(tempfile.mkdtemp(prefix="pom-full-", dir=keep))
+    loaded = load_preset(preset)
     if run:
-        cmd = [sys.executable, "-m", "study.cli", "run", "--preset", preset, "--no-report",
-               "--cache-dir", str(tmp / "cache"), "--results", str(tmp / "results")]
-        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO_ROOT)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
-                               f"{proc.stderr[-3000:]}")
-        info = json.loads(next((tmp / "results").glob("*/run.json")).read_text())
-        return {"kind": "run", "preset": preset, "seconds": info.get("seconds_total"),
-                "renders": info.get("renders_done"),
-                "command": " ".join(["pom-study", *cmd[3:]])}
+        return _full_preset_run(preset, str(loaded.path), tmp)
     t0 = time.perf_counter()
-    plan = sweep.build_plan(load_preset(preset))
+    plan = sweep.build_plan(loaded)
     plan_s = time.perf_counter() - t0
     cache = Cache(tmp / "cache")
     by_scene: dict[str, list[tuple[Any, list]]] = {}
@@ -500,11 +494,58 @@ def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False
                        "first_s": round(times[0], 3),
                        "other_s": round(statistics.mean(times[1:] or times), 3),
                        "estimate_s": round(estimate, 2)})
-    return {"kind": "estimate", "preset": preset, "seconds": round(total, 1),
+    return {"kind": "estimate", "preset": preset, "preset_path": str(loaded.path),
+            "seconds": round(total, 1),
             "renders": plan.total, "renders_sampled": sampled, "plan_s": round(plan_s, 3),
             "per_scene": per_scene, "scenes": scenes, "score_threads": sweep.SCORE_THREADS,
             "seconds_by_stage": {s: round(stages[s], 3) for s in STAGES + ("angles",)
                                  if s in stages}}
+
+
+def _full_preset_run(preset: str, preset_path: str, tmp: Path) -> dict[str, Any]:
+    """:func:`full_preset_time` measured: ``pom-study run --preset PRESET`` in a subprocess,
+    fresh cache, results and report under ``tmp``."""
+    cmd = [sys.executable, "-m", "study.cli", "run", "--preset", preset,
+           "--cache-dir", str(tmp / "cache"), "--results", str(tmp / "results"),
+           "--report-dir", str(tmp / "report")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO_ROOT)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
+                           f"{proc.stderr[-3000:]}")
+    info = json.loads(next((tmp / "results").glob("*/run.json")).read_text())
+    return {"kind": "run", "preset": preset, "preset_path": preset_path,
+            "seconds": info.get("seconds_total"), "renders": info.get("renders_done"),
+            "command": " ".join(["pom-study", *cmd[3:]]),
+            "seconds_by_stage": info.get("seconds_by_stage", {})}
+
+
+def full_preset_line(full: dict[str, Any]) -> str:
+    """The bench's full-preset line(s) from :func:`full_preset_time`'s record: a measured run
+    or an estimate (said first, and how it was made), its seconds against
+    :data:`FULL_GOAL_S`, the renders of the preset file it planned; then its seconds by
+    stage."""
+    seconds = full["seconds"]
+    measured = full["kind"] == "run"
+    if seconds is None:
+        verdict = "no time recorded"
+    else:
+        verdict = (f"within the goal of {FULL_GOAL_S:g} s" if seconds <= FULL_GOAL_S else
+                   f"over the goal of {FULL_GOAL_S:g} s by {seconds - FULL_GOAL_S:.0f} s")
+    how = (f"the run `{full['command']}`, report included" if measured else
+           f"from {full['renders_sampled']} of its renders: per scene its first setting "
+           f"and {full['per_scene'] - 1} more spread over its views, on a fresh cache, "
+           "a scene = first + (settings - 1) x mean(others); the report not included")
+    minutes = "" if seconds is None else f" = {seconds / 60:.1f} min"
+    line = (f"full preset, {'MEASURED' if measured else 'ESTIMATED'}: {seconds} s{minutes}, "
+            f"{full['renders']} renders of {full.get('preset_path') or full['preset']} from "
+            f"a fresh cache; {verdict} ({'measured by' if measured else 'estimated'} {how})")
+    stages = full.get("seconds_by_stage") or {}
+    if stages:
+        line += ("\n  by stage" + ("" if measured else ", estimated the same way")
+                 + " (thread-seconds: scoring runs on threads beside the GL thread, so they "
+                 "add up to more than the wall time): "
+                 + ", ".join(f"{k} {v:.1f}" for k, v in stages.items()))
+    return line
 
 
 def _scene_estimate(seconds: list[float], settings: int) -> float:
@@ -1035,20 +1076,8 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
         if r["run"] == "warm":
             print(f"\nwarm rerun (nothing changed): {r['seconds_total']} s "
                   f"(goal <= {WARM_GOAL_S:g} s; subprocess {r['wall_s']} s)")
-    full = summary.get("full_preset")
-    if full:
-        minutes = full["seconds"] / 60 if full["seconds"] is not None else float("nan")
-        how = (f"measured: {full['command']}" if full["kind"] == "run" else
-               f"estimated from {full['renders_sampled']} of {full['renders']} renders, the "
-               f"first {full['per_scene']} settings of each scene on a fresh cache; a scene = "
-               "first + (settings - 1) x mean(others); the report not included")
-        print(f"full preset: {full['seconds']} s = {minutes:.1f} min, {full['renders']} renders "
-              f"(goal <= {FULL_GOAL_S / 60:g} min; {how})")
-        if full.get("seconds_by_stage"):
-            print("  by stage, estimated the same way (thread-seconds: scoring runs on "
-                  f"{full['score_threads']} threads beside the GL thread, so they add up "
-                  "to more than the wall time): "
-                  + ", ".join(f"{k} {v:.1f}" for k, v in full["seconds_by_stage"].items()))
+    if summary.get("full_preset"):
+        print(full_preset_line(summary["full_preset"]))
     print(f"\nwrote {out / 'bench.csv'}, {out / 'bench.json'}, "
           + ", ".join(summary["figures"]))
 

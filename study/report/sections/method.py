@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from study.report.document import Doc, Report
+from study.report.document import Doc, Report, step_methods
 
 DOCS = Path(__file__).resolve().parents[3] / "docs"  # the checkout's docs/ (absent in a wheel)
 
@@ -20,16 +20,28 @@ def doc_link(report: Report, name: str, text: str) -> str:
     return f"[{text}]({os.path.relpath(target, Path(report.report_dir).resolve())})"
 
 
+def swept_steps(df) -> str:
+    """The step counts a table's searching methods were rendered at, and whether at their
+    own defaults too: what a preset's list (``steps``, ``volume_steps``, ``curved_steps``)
+    swept, as the table has it."""
+    searching = df[df["method"].isin(step_methods(df))]
+    counts = sorted({int(s) for s in searching["steps"].dropna()})
+    if not counts:
+        return "no step counts"
+    text = "steps " + ", ".join(map(str, counts))
+    return text + (" and the methods' own defaults" if searching["steps"].isna().any() else "")
+
+
 def write(doc: Doc, report: Report) -> None:
     """The preset's scenes, settings and renders; the renderers; the truth; the metrics."""
     df, name = report.df, report.preset.name
-    others = [f"{len(d)} {what}" for d, what in (
+    others = [f"{len(d)} {what} ({swept_steps(d)})" for d, what in (
         (report.df_volume, "with the height volume's sides drawn"),
         (report.df_curved, "of curved scenes")) if d is not None and len(d)]
     doc.h(2, "Method")
     doc.p(f"Preset `{name}`: {df['scene'].nunique()} patch scenes, "
           f"{df.groupby(['scene', 'view', 'light'], dropna=False).ngroups} settings "
-          f"(scene x view x light), {len(df)} renders of the flat quad"
+          f"(scene x view x light), {len(df)} renders of the flat quad ({swept_steps(df)})"
           + "".join(f", {o}" for o in others) + ", view elevations "
           f"{', '.join(f'{e:g}' for e in sorted(df['elevation'].unique(), reverse=True))} deg. "
           "Every render is compared per pixel with a Mitsuba 3 ray trace of the same "
