@@ -53,6 +53,7 @@ def write(doc: Doc, report: Report) -> None:
         doc.h(3, "Performance")
         doc.p("Not run with these results: `pom-study bench` (or `make bench`) writes the "
               "table this section is made from.")
+        _perf_gpu(doc, report)
         return
     bench_dir = KEPT  # cited relative to the report: a link the reader can open
     info = json.loads((source / "bench.json").read_text()) if (
@@ -82,6 +83,7 @@ def write(doc: Doc, report: Report) -> None:
         _perf_scene_costs(doc, costs)
     _perf_photographed(doc, info, cmd, bench_dir)
     _perf_rates_and_timings(doc, info)
+    _perf_gpu(doc, report)
     doc.reproduce([cmd])
 
 
@@ -293,6 +295,62 @@ def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
                         if stages else ""))
     if lines:
         doc.bullets(lines)
+
+
+GPU_JSON = Path("gpu") / "gpu_bench.json"  # under the results root; the report keeps a copy
+GPU_COMMAND = "bash tools/gpu_bench.sh"
+
+
+def gpu_source(results_dir: Path, report_dir: Path) -> dict[str, Any] | None:
+    """``tools/gpu_bench.sh``'s summary: ``<results root>/gpu/gpu_bench.json`` copied to
+    ``<report>/data/gpu_bench.json`` where a GPU run made it (a ``--smoke`` run's never),
+    then read from the copy; None where there is none."""
+    from study.core.cache import write_bytes_atomic
+
+    made = Path(results_dir).parent / GPU_JSON
+    kept = Path(report_dir) / "data" / GPU_JSON.name
+    if made.is_file():
+        data = made.read_bytes()
+        if not json.loads(data).get("smoke") and not (kept.is_file()
+                                                      and kept.read_bytes() == data):
+            write_bytes_atomic(kept, data)
+    return json.loads(kept.read_text()) if kept.is_file() else None
+
+
+def _perf_gpu(doc: Doc, report: Report) -> None:
+    """Frame ms per method on each map and the truth's seconds per view on a GPU, marked
+    with the device, where :func:`gpu_source` has them; else where they will come from."""
+    import statistics
+
+    info = gpu_source(Path(report.results_dir), Path(report.report_dir))
+    if info is None:
+        doc.p(f"On a GPU: none measured yet. `{GPU_COMMAND}` on a machine with an NVIDIA GPU "
+              "(EGL on its driver, Mitsuba's `cuda_ad_rgb`) writes `results/gpu/"
+              "gpu_bench.json`: GL frame ms per method from timer queries at 1024^2 and "
+              "4096^2 maps and the truth's seconds per view, which this section then shows "
+              "here with the device (docs/scaling.md). Every time above is llvmpipe's.")
+        return
+    maps = info["maps"]
+    doc.p(f"On a GPU: {info.get('gpu') or 'an NVIDIA GPU'} (GL renderer "
+          f"`{info['gl_renderer']}`, Mitsuba `{info['mitsuba_variant']}`), made by "
+          f"`{GPU_COMMAND}` (`{info['command']}`): GL frame ms from timer queries, median of "
+          f"{info['repeats']} frames at {info['size']}^2 px on {info['scene']} with its map "
+          "at each resolution, median over the elevations "
+          f"{', '.join(f'{e:g}' for e in info['elevations'])} deg:")
+    rows = []
+    for label in dict.fromkeys(r["label"] for r in info["frames"]):
+        cells = []
+        for m in maps:
+            v = [r["frame_gpu_ms"] for r in info["frames"]
+                 if r["label"] == label and r["map"] == m and r["frame_gpu_ms"] is not None]
+            cells.append(statistics.median(v) if v else None)
+        rows.append([label, *cells])
+    doc.table(["method", *[f"{m}^2 map (ms)" for m in maps]], rows)
+    if info.get("truths"):
+        doc.bullets([f"truth, {t['map']}^2 map, {t['size']}^2 px, {t['elevation']:g} deg: "
+                     f"{fmt(t['truth_s_per_view'])} s per view (its exact stage, on the CPU, "
+                     f"{fmt(t['exact_s'])} s; the mesh {fmt(t['mesh_s'])} s, once per map)"
+                     for t in info["truths"]])
 
 
 def _fetch_ratio_finding(ratios: list[dict[str, Any]]) -> str:
