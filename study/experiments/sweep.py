@@ -735,10 +735,13 @@ def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commi
             raise ValueError(f"--scheduler {scheduler}: cannot connect within "
                              f"{SCHEDULER_TIMEOUT_S} s ({why}); expected the address of a "
                              "running Dask scheduler, like tcp://host:8786") from None
+    # absolute: a worker started in another folder (or on another machine) would resolve a
+    # relative --cache-dir or --results against its own working folder
+    cache_root, out_root = str(Path(cache.root).absolute()), str(Path(out_dir).absolute())
     try:
         futures = {
-            client.submit(_remote_group, setting, jobs, str(cache.root), cache.enabled,
-                          str(out_dir), write_images, commit, pure=False): i
+            client.submit(_remote_group, setting, jobs, cache_root, cache.enabled,
+                          out_root, write_images, commit, pure=False): i
             for i, (setting, jobs) in enumerate(plan.groups)
         }
         results: list[GroupResult | None] = [None] * len(plan.groups)
