@@ -101,7 +101,7 @@ def frame_rows(setting, resolution: int, cache, repeats: int) -> list[dict[str, 
             cov = bufs["coverage"]
             rows.append({"map": resolution, "size": setting.view.width,
                          "elevation": setting.view.elevation, "method": method,
-                         "steps": job.steps, "label": job.label,
+                         "steps": job.table_steps, "label": job.label,
                          "frame_gpu_ms": stats["gpu_ms"], "frame_wall_ms": stats["wall_ms"],
                          "fetches_view_mean": float(bufs["fetches_view"][cov].mean())
                          if cov.any() else None})
