@@ -142,3 +142,36 @@ def test_cone_convergence_rows(tmp_path: Path):
     assert all(r["covered_px"] > 0 and r["fetches_view_mean"] > 0 for r in rows)
     fetches = {(r["cone_map"], r["steps"]): r["fetches_view_mean"] for r in rows}
     assert fetches[("conservative", 64)] >= fetches[("policarpo", 64)]
+
+
+def test_the_full_preset_line_says_estimate_or_run_against_the_goal(tmp_path):
+    # the bench's full-preset line for a tiny preset: first an estimate from a sample, then
+    # the very command run once (report included); each says which it is, the renders of
+    # the preset file it planned, and its seconds against FULL_GOAL_S
+    scene = tiny_bricks(tmp_path / "s.toml", size=24)
+    preset = tmp_path / "tiny_full.toml"
+    preset.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{scene}"]
+        methods = ["pom"]
+        steps = [2]
+        adaptive = false
+        truth_spp = 2
+        shadow_rays = 2
+        volume_methods = ["pom"]
+        volume_steps = [2]
+        """))
+    estimate = bench.full_preset_time(str(preset), per_scene=1, keep=tmp_path)
+    line = bench.full_preset_line(estimate)
+    assert estimate["kind"] == "estimate" and estimate["renders"] == 2
+    assert line.startswith("full preset, ESTIMATED: ")
+    assert f"2 renders of {preset} from a fresh cache" in line
+    assert f"within the goal of {bench.FULL_GOAL_S:g} s" in line
+    assert "the report not included" in line
+    run = bench.full_preset_time(str(preset), run=True, keep=tmp_path)
+    line = bench.full_preset_line(run)
+    assert run["kind"] == "run" and run["renders"] == 2 and run["seconds"] > 0
+    assert line.startswith("full preset, MEASURED: ") and "report included" in line
+    assert "report" in run["seconds_by_stage"]  # the very command: its report was written
+    over = bench.full_preset_line({**run, "seconds": bench.FULL_GOAL_S + 100.0})
+    assert f"over the goal of {bench.FULL_GOAL_S:g} s by 100 s" in over

@@ -282,9 +282,10 @@ def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
                      f"cache; by stage (s): {stages}")
     full = info.get("full_preset")
     if full and full.get("seconds") is not None:
-        how = (f"measured by `{full['command']}`" if full["kind"] == "run" else
-               f"estimated from {full['renders_sampled']} of its renders: per scene, its first "
-               "setting plus the others at the mean of the sampled ones, on a fresh cache")
+        how = (f"measured by `{full['command']}`, its report included" if full["kind"] == "run"
+               else f"estimated from {full['renders_sampled']} of its renders: per scene, its "
+               "first setting plus the others at the mean of the sampled ones, on a fresh "
+               "cache, the report not included")
         stages = ", ".join(f"{k} {fmt(v)}" for k, v in (full.get("seconds_by_stage")
                                                          or {}).items())
         lines.append(f"the full preset from a fresh cache: {fmt(full['seconds'])} s "
