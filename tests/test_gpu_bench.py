@@ -9,6 +9,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -35,6 +36,19 @@ def test_the_script_refuses_in_one_line_without_an_nvidia_gpu(tmp_path):
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "no NVIDIA GPU here" in proc.stderr
     assert not (tmp_path / "gpu").exists()
+
+
+def test_the_script_runs_its_python_part_with_smoke(tmp_path):
+    # --smoke skips the GPU checks; POM_STUDY_PYTHON: an interpreter with the package, no
+    # `make setup`
+    env = {**os.environ, "POM_STUDY_PYTHON": sys.executable,
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run(["bash", str(ROOT / "tools" / "gpu_bench.sh"), "--smoke", "--out",
+                           str(tmp_path / "gpu"), "--cache-dir", str(tmp_path / "cache")],
+                          capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "SMOKE TEST, not GPU numbers" in proc.stdout
+    assert json.loads((tmp_path / "gpu" / "gpu_bench.json").read_text())["smoke"] is True
 
 
 @pytest.mark.skipif(not NO_GPU, reason="this machine has nvidia-smi")

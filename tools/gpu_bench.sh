@@ -12,7 +12,8 @@
 #    GPU's and not Mesa's llvmpipe; Mitsuba picks cuda_ad_rgb itself (study/core/variant.py:
 #    a CUDA device that answers its probe; POM_STUDY_VARIANT overrides).
 # 3. `make setup` (the .venv with the package, Debian's libLLVM 19; PYTHON=python3.12 picks the
-#    interpreter; without network, PIP_NO_INDEX=1 PIP_FIND_LINKS=DIR installs from wheels).
+#    interpreter; without network, PIP_NO_INDEX=1 PIP_FIND_LINKS=DIR installs from wheels), or
+#    POM_STUDY_PYTHON=/path/to/python: an interpreter that already has the package.
 # 4. Runs tools/gpu_bench.py, which checks GL_RENDERER and the variant again in the process
 #    that measures, and writes <out>/gpu_bench.json and gpu_bench.csv.
 set -euo pipefail
@@ -43,6 +44,11 @@ if [ "$smoke" = 0 ]; then
   echo "EGL vendor: $__EGL_VENDOR_LIBRARY_FILENAMES; GPU: $(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | head -n 1)"
 fi
 
-make setup
+if [ -n "${POM_STUDY_PYTHON:-}" ]; then
+  python="$POM_STUDY_PYTHON"   # an interpreter that already has the package: no setup
+else
+  make setup
+  python=.venv/bin/python
+fi
 export PYTHONUNBUFFERED=1
-exec .venv/bin/python tools/gpu_bench.py "$@"
+exec "$python" tools/gpu_bench.py "$@"
