@@ -16,7 +16,8 @@ import numpy as np
 
 from study.core import drive
 from study.core.cache import Cache, write_text_atomic
-from study.core.scene import SCENES_DIR, load_scene
+from study.core.paths import SCENES_DIR
+from study.core.scene import load_scene
 from study.gates.grade.defects import diagnose
 from study.gates.grade.measure import ViewMeasure, march_layers, measure_view
 from study.gates.grade.page import (
