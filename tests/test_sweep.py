@@ -14,7 +14,7 @@ from study.cli import main as cli_main
 from study.core.cache import Cache
 from study.core.metrics import METRIC_COLUMNS
 from study.core.scene import load_preset
-from study.experiments import sweep
+from study.experiments import products, sweep
 
 TIMING = ["wall_ms", "gpu_ms", "git_commit"]
 
@@ -94,7 +94,11 @@ def test_tiny_sweep_writes_table_and_report_and_reruns_from_cache(tiny, tmp_path
     pom = df[df["method"] == "pom"].set_index("steps")
     assert pom.loc[8, "uv_err_mean"] < pom.loc[2, "uv_err_mean"]
     assert (out_dir / "results.csv").exists() and (out_dir / "floor.csv").exists()
-    assert len(list((out_dir / "images").rglob("*.png"))) == len(df)
+    # the products the report reads, not an image a render: no volume rows, so no strips;
+    # the error-kind figures pictures and the normal cost renders (a hard light)
+    assert not (out_dir / "images").exists()
+    assert {p.name for p in (out_dir / "products").iterdir()} >= {"strip_occlusion.npz",
+                                                                   "normal_cost.csv"}
     md = (tmp_path / "report" / "index.md").read_text()
     assert "Steps needed" in md and "figures/error_vs_steps_occlusion.png" in md
     assert (tmp_path / "report" / "index.html").exists()
@@ -447,7 +451,7 @@ def test_the_strips_uv_error_panel_has_the_float_strips_colors_for_every_value()
                         np.nextafter(k, np.float32(-1)), np.nextafter(k, np.float32(2))])
     uv_err = (x * np.float32(4))[None, :]  # (1, N) texels
     floats = matplotlib.colormaps["magma"](np.clip(uv_err / 4.0, 0, 1))[..., :3]
-    np.testing.assert_array_equal(sweep.uv_error_panel(uv_err), buffers.rgba8(floats))
+    np.testing.assert_array_equal(products.uv_error_panel(uv_err), buffers.rgba8(floats))
 
 
 def test_report_numbers_are_never_printed_in_exponent_form_above_one():

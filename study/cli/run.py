@@ -24,6 +24,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-report", action="store_true", help="skip the report at the end")
     p.add_argument("--pdf", action="store_true",
                    help="also print the report as index.pdf (headless Chromium)")
+    p.add_argument("--images", action="store_true",
+                   help="write every computed render's error strip (truth | method | UV error "
+                        "| silhouette) under <results>/<preset>/images/, not only those the "
+                        "report shows")
     p.add_argument("--dry-run", action="store_true", help="print the plan and what is cached")
     p.add_argument("--workers", type=int_in(0), default=0,
                    help="run settings on a Dask LocalCluster of this many worker processes "
@@ -43,5 +47,6 @@ def run(args: argparse.Namespace) -> int:
         cache_dir=args.cache_dir, no_cache=args.no_cache, preset=args.preset,
         scenes=listed(args.scenes), methods=listed(args.methods), steps=listed(args.steps),
         results=args.results, report_dir=args.report_dir, no_report=args.no_report,
-        dry_run=args.dry_run, workers=args.workers, scheduler=args.scheduler, pdf=args.pdf)
-    return sweep.main(request, write_report=build.write_report)
+        dry_run=args.dry_run, workers=args.workers, scheduler=args.scheduler, images=args.images,
+        pdf=args.pdf)
+    return sweep.main(request, write_report=build.write_report, needed=build.needed)

@@ -197,11 +197,12 @@ def rgba8(image: np.ndarray) -> np.ndarray:
     return rgba
 
 
-def save_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write an image as PNG, atomically: an (H, W, 3) float image in [0, 1] (quantized by
+def png_bytes(image: np.ndarray) -> bytes:
+    """The PNG file of an image: an (H, W, 3) float image in [0, 1] (quantized by
     :func:`rgba8`) or an (H, W, 4) uint8 RGBA one as it is, with matplotlib's Software text,
-    at zlib level 1 (a third of the time of the default level; a sweep writes one a
-    render)."""
+    at zlib level 1 (a third of the time of the default level)."""
+    import io
+
     import matplotlib
     import PIL.Image
     import PIL.PngImagePlugin
@@ -214,9 +215,15 @@ def save_png(path: str | Path, image: np.ndarray) -> Path:
     info = PIL.PngImagePlugin.PngInfo()
     info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, "
                               "https://matplotlib.org/")
+    out = io.BytesIO()
+    PIL.Image.frombuffer("RGBA", (rgba.shape[1], rgba.shape[0]), rgba, "raw", "RGBA", 0,
+                         1).save(out, format="png", pnginfo=info, dpi=(100, 100),
+                                 compress_level=1)
+    return out.getvalue()
+
+
+def save_png(path: str | Path, image: np.ndarray) -> Path:
+    """Write :func:`png_bytes` of ``image`` to ``path``, atomically."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        PIL.Image.frombuffer("RGBA", (rgba.shape[1], rgba.shape[0]), rgba, "raw", "RGBA", 0,
-                             1).save(tmp, format="png", pnginfo=info, dpi=(100, 100),
-                                     compress_level=1)
+    write_bytes_atomic(path, png_bytes(image))
     return path

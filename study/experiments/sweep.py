@@ -5,9 +5,11 @@ Each (scene, view, light) is a :class:`~study.core.drive.Setting`; its truth is 
 under a content key, so an interrupted run resumes where it stopped and a warm rerun
 renders nothing (the log counts renders done and rows taken from the cache).
 
-Writes ``results/<preset>/results.parquet`` and ``results.csv`` (the columns of docs/metrics.md), one error
-image per computed render in ``results/<preset>/images/``, and ``run.json`` / ``log.txt``
-with the options, versions and counts of the run.
+Writes ``results/<preset>/results.parquet`` and ``results.csv`` (the columns of docs/metrics.md),
+the products the report reads (:mod:`study.experiments.products`: the error images it
+shows under ``images/``, its extra tables and arrays under ``products/``; with ``--images``
+an error image of every computed render), and ``run.json`` / ``log.txt`` with the options,
+versions and counts of the run.
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ from study import __version__
 from study.core import buffers as buffers_mod
 from study.core import drive, metrics
 from study.core.cache import (
-    CODE_SOURCES,
     BadEntry,
     Cache,
     Canonical,
@@ -43,6 +44,8 @@ from study.core.cache import (
 from study.core.errors import UsageError, as_usage
 from study.core.paths import made_here
 from study.core.scene import Preset, is_scene_file, load_preset, load_scene
+from study.experiments import products
+from study.experiments.products import error_strip, strip_path, truth_picture_of
 
 IDENTITY_COLUMNS = ("scene", "view", "elevation", "azimuth", "light", "method", "steps", "params",
                     "surface", "entry")
@@ -53,7 +56,7 @@ ENTRIES = ("quad", "volume")
 CURVED_COLUMNS = ("uv_err_world_mean", "uv_err_world_p95")
 PROVENANCE_COLUMNS = ("git_commit", "package_version", "gl_renderer", "mitsuba_variant")
 COLUMNS = IDENTITY_COLUMNS + metrics.METRIC_COLUMNS + CURVED_COLUMNS + PROVENANCE_COLUMNS
-ROW_SOURCES = (*CODE_SOURCES, "study/experiments")  # whole folders: none can be left out
+ROW_SOURCES = products.PRODUCT_SOURCES  # whole folders: none can be left out
 # the per-angle table of curved renders (angles.parquet / angles.csv)
 ANGLE_COLUMNS = ("scene", "surface", "view", "elevation", "azimuth", "method", "steps",
                  "angle_lo", "angle_hi", "pixels", "hole_px", "false_px", "uv_err_mean",
@@ -357,40 +360,6 @@ def _identity(setting: drive.Setting, job: Job, resolved: dict[str, Any]) -> dic
     }
 
 
-def error_strip(truth: dict[str, np.ndarray], pom: dict[str, np.ndarray],
-                map_shape: tuple[int, int],
-                truth_picture: tuple[float, np.ndarray] | None = None) -> np.ndarray:
-    """truth | method | UV error | silhouette, (H, 4W, 4) uint8 RGBA as
-    :func:`study.core.buffers.save_png` writes it, for one render. ``truth_picture``:
-    :func:`truth_picture_of` of ``truth``, where a group's renders share it. Each panel is
-    quantized alone (:func:`study.core.buffers.rgba8` is elementwise; the silhouette's
-    through a table of its four colors), so no float strip is made."""
-    errs = metrics.error_images(truth, pom, map_shape, shadow=False)
-    sil = _SILHOUETTE_RGBA8[errs["silhouette"].astype(np.intp)]
-    exposure, picture = truth_picture if truth_picture is not None else truth_picture_of(truth)
-    return np.concatenate(
-        [picture, buffers_mod.rgba8(buffers_mod.picture(pom, exposure=exposure)),
-         uv_error_panel(errs["uv_err"]), sil], axis=1)
-
-
-def uv_error_panel(uv_err: np.ndarray) -> np.ndarray:
-    """The strip's UV error panel, (H, W, 4) uint8: magma over 0 to 4 texels, from
-    matplotlib's own uint8 table (``bytes=True``: the table's ``uint8(x * 255)``, which is
-    :func:`study.core.buffers.rgba8` of its float colors)."""
-    import matplotlib
-
-    return matplotlib.colormaps["magma"](np.clip(uv_err / 4.0, 0, 1), bytes=True)
-
-
-def truth_picture_of(truth: dict[str, np.ndarray]) -> tuple[float, np.ndarray]:
-    """The exposure of the truth's strips and the truth's panel at it, (H, W, 4) uint8."""
-    exposure = buffers_mod.exposure(truth)
-    return exposure, buffers_mod.rgba8(buffers_mod.picture(truth, exposure=exposure))
-
-
-_SILHOUETTE_RGBA8 = buffers_mod.rgba8(metrics.SILHOUETTE_COLORS[None])[0]  # (4, 4) uint8
-
-
 @dataclass
 class RunStats:
     renders: int = 0
@@ -478,9 +447,8 @@ def _score_row(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarr
         stats.add("angles", time.perf_counter() - t0)
     if write_images:
         t0 = time.perf_counter()
-        img = out_dir / "images" / setting.scene.name / \
-            f"{setting.view.name}__{row['light'] or 'nolight'}" / \
-            f"{job.label.replace(' ', '_')}.png"
+        img = strip_path(out_dir, setting.scene.name, setting.view.name, row["light"],
+                         job.label)
         buffers_mod.save_png(img, error_strip(truth.buffers, bufs, depth_shape, truth_picture))
         stats.add("images", time.perf_counter() - t0)
     return row
@@ -763,6 +731,16 @@ def _run_dask(plan: Plan, cache: Cache, out_dir: Path, write_images: bool, commi
             cluster.close()
 
 
+def make_products(plan: Plan, requests: list[products.Request], cache: Cache,
+                  out_dir: Path) -> products.Made:
+    """The products of ``requests`` (:func:`study.experiments.products.make`) for the
+    settings and renders of ``plan``, written under ``out_dir``."""
+    index: products.Index = {
+        (s.scene.name, s.view.name, s.light.name if s.light else None): (s, jobs)
+        for s, jobs in plan.groups}
+    return products.make(requests, index, cache, out_dir)
+
+
 def _json_safe(row: dict[str, Any]) -> dict[str, Any]:
     """inf (a PSNR of identical images) and NaN stored as strings JSON can carry."""
     out = {}
@@ -825,8 +803,9 @@ class RunRequest:
     (None: the default) and ``no_cache``; the ``preset`` (a name or a file) and its
     ``scenes``, ``methods`` and ``steps`` (None: the preset's); ``results`` the root of
     ``<results>/<preset>/``, ``report_dir``, ``no_report``, ``dry_run`` (the plan only),
-    ``workers`` (0: in this process), ``scheduler`` (a Dask address, or None) and ``pdf``
-    (the report printed as index.pdf too). run.json records its fields as the run's
+    ``workers`` (0: in this process), ``scheduler`` (a Dask address, or None), ``images``
+    (every computed render's error strip written beside its row, not only the report's)
+    and ``pdf`` (the report printed as index.pdf too). run.json records its fields as the run's
     options."""
 
     cache_dir: str | None
@@ -841,6 +820,7 @@ class RunRequest:
     dry_run: bool
     workers: int
     scheduler: str | None
+    images: bool
     pdf: bool = False
 
 
@@ -848,11 +828,14 @@ def _listed(items: tuple | None) -> list | None:
     return None if items is None else list(items)
 
 
-def main(request: RunRequest, write_report: Callable[..., Any] | None = None) -> int:
-    """The run verb: plan, sweep, tables, run record. ``write_report(results_dir,
-    report_dir, cache=, preset_name=, run_info=, pdf=)`` writes the report at the end (the CLI
-    passes :func:`study.report.build.write_report`: an experiment writes tables and
-    never imports the report); None or ``no_report``: no report."""
+def main(request: RunRequest, write_report: Callable[..., Any] | None = None,
+         needed: Callable[..., list[products.Request]] | None = None) -> int:
+    """The run verb: plan, sweep, tables, the products the report reads, run record.
+    ``write_report(results_dir, report_dir, cache=, preset_name=, run_info=, pdf=)`` writes
+    the report at the end and ``needed(results_dir, preset_name=)`` names the products it
+    reads, made after the table (the CLI passes :func:`study.report.build.write_report` and
+    :func:`study.report.build.needed`: an experiment writes tables and never imports the
+    report); None or ``no_report``: no report, no products."""
     from study.core.variant import active_variant
 
     t_start = time.perf_counter()
@@ -884,7 +867,8 @@ def main(request: RunRequest, write_report: Callable[..., Any] | None = None) ->
            for job in jobs):
         cache.require_writable()  # rows to store: refuse a read-only cache before any image
     print(f"GL renderer: {pom_gl.gl_renderer()}")
-    rows, stats = run_plan(plan, cache, out_dir, workers=request.workers, scheduler=request.scheduler)
+    rows, stats = run_plan(plan, cache, out_dir, write_images=request.images,
+                           workers=request.workers, scheduler=request.scheduler)
     df = to_frame(rows)
     pq, csv = write_table(df, out_dir)
     angles = to_angle_frame(rows)
@@ -910,6 +894,12 @@ def main(request: RunRequest, write_report: Callable[..., Any] | None = None) ->
                f"truths computed: {stats.truths}; {cache.summary()}")
     print(summary)
     print(f"wrote {pq} and {csv} ({len(df)} rows)")
+    if not request.no_report and needed is not None:
+        made = make_products(plan, needed(out_dir, preset_name=str(preset.path)), cache,
+                             out_dir)
+        stats.add("products", made.seconds)
+        print(f"products the report reads: {made.served} from cache, {made.made} made"
+              + (f", {made.missing} not in this run" if made.missing else ""))
     if not request.no_report and write_report is not None:
         t0 = time.perf_counter()
         write_report(out_dir, Path(request.report_dir), cache=cache,

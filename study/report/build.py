@@ -58,23 +58,62 @@ SECTIONS: tuple[Callable[[Doc, Report], None], ...] = (
     environment.write,
 )
 
+# The sections that show what the table alone does not hold (images, extra renders): each
+# ``needs(report)`` names, from the tables, the products it reads
+# (study.experiments.products); the run makes them after the table, before the report.
+NEEDS: tuple[Callable[[Report], list], ...] = (findings.needs, volume.needs, steps.needs)
+
 
 def load_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
                 preset_name: str | None = None, run_info: dict | None = None) -> Report:
     """The :class:`Report` context of ``results_dir``'s tables (``run_info``, the run's own
     record, defaults to run.json; the preset to the one the run names, else the folder's
     name), writing to ``report_dir``."""
-    from study.core.scene import load_preset
-
     df, floor_table, run = load_results(results_dir)
     df, df_curved = split_surfaces(df)
     df, df_volume = split_entries(df)
     run = run_info or run
-    preset = load_preset(preset_name or run.get("preset_path") or results_dir.name)
+    preset = load_preset_of(results_dir, preset_name, run)
     return Report(results_dir=results_dir, report_dir=report_dir, df=df, df_curved=df_curved,
                   df_volume=df_volume,
                   floor=floor_table, run=run, preset=preset, cache=cache or Cache(),
                   command=f"pom-study report --preset {preset.name}")
+
+
+def needed(results_dir: Path, preset_name: str | None = None) -> list:
+    """The products the report's sections read (:data:`NEEDS`), for the tables of
+    ``results_dir``: what ``pom-study run`` makes after its table (it is handed this)."""
+    report = load_report(Path(results_dir), Path(results_dir), preset_name=preset_name)
+    return [request for need in NEEDS for request in need(report)]
+
+
+def make_needed(results_dir: Path, cache: Cache, preset_name: str | None = None) -> None:
+    """The products :func:`needed` names, made for the settings of the run that wrote
+    ``results_dir`` (run.json's preset and options; the preset's own scenes, so renders of
+    a scene file given to ``--scenes`` are not found and their sections say so)."""
+    from study.experiments import sweep
+
+    run = load_results(Path(results_dir))[2]
+    options = run.get("options", {}) if isinstance(run.get("options"), dict) else {}
+    preset = load_preset_of(results_dir, preset_name, run)
+    listed = [options.get(k) if isinstance(options.get(k), list) else None
+              for k in ("methods", "steps")]
+    try:
+        plan = sweep.build_plan(preset, None, *listed)
+    except ValueError:  # options of another version: the preset's own plan
+        plan = sweep.build_plan(preset)
+    made = sweep.make_products(plan, needed(results_dir, str(preset.path)), cache,
+                               Path(results_dir))
+    print(f"products the report reads: {made.served} from cache, {made.made} made"
+          + (f", {made.missing} not found in the run's plan" if made.missing else ""))
+
+
+def load_preset_of(results_dir: Path, preset_name: str | None, run: dict):
+    """The preset of a results folder: ``preset_name``, else the one its run names, else
+    the folder's name."""
+    from study.core.scene import load_preset
+
+    return load_preset(preset_name or run.get("preset_path") or Path(results_dir).name)
 
 
 def write_report(results_dir: Path, report_dir: Path, cache: Cache | None = None,
@@ -139,7 +178,8 @@ def main(request: ReportRequest) -> int:
     if not (results / "results.parquet").is_file():
         raise FileNotFoundError(2, "no results table here (run `pom-study run --preset "
                                 f"{request.preset}` first)", str(results / "results.parquet"))
+    preset_name = request.preset if Path(request.preset).suffix == ".toml" else None
+    make_needed(results, cache, preset_name)
     write_report(results, output_dir(request.report_dir, "--report-dir"), cache=cache,
-                 preset_name=request.preset if Path(request.preset).suffix == ".toml" else None,
-                 pdf=request.pdf)
+                 preset_name=preset_name, pdf=request.pdf)
     return 0

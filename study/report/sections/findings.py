@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from study.core.cache import Cache
 from study.report.document import (
     Doc,
     Report,
@@ -17,10 +15,8 @@ from study.report.document import (
     baseline_methods,
     fetch_front,
     fmt,
-    scene_inputs,
     step_methods,
 )
-from study.report.style import FIGURE_SOURCES
 
 
 def write(doc: Doc, report: Report) -> None:
@@ -35,10 +31,7 @@ def write(doc: Doc, report: Report) -> None:
     residual = exact_search_residual(df, report.floor)
     if residual:
         words.append(residual)
-    normal_cost = report.cache.json(
-        "normal_cost", {"preset": report.preset, "scenes": scene_inputs(report.preset)},
-        (*FIGURE_SOURCES, HEIGHT_NORMAL_POM),
-        lambda: {"text": method_normal_cost(report.preset, report.cache)})["text"]
+    normal_cost = method_normal_cost(report)
     if normal_cost:
         words.append(normal_cost)
     doc.bullets(words)
@@ -257,32 +250,54 @@ def shadow_breakdown(df) -> str | None:
 HEIGHT_NORMAL_POM = Path(__file__).parent.parent / "pom_height_normal.glsl"  # study/report/
 
 
-def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
-    """What a method's own normal costs: pom with the frame's exact normal (surfaceNormal)
-    against the same pom with the one-texel central difference (heightNormal, as its
-    METHOD_NORMAL: ``study/report/pom_height_normal.glsl``), rendered here through
-    :mod:`study.core.drive` on the preset's patch scenes and hard lights at ``steps`` view
-    and shadow steps. One sentence with the mean hard-shadow disagreement (and its
-    terminator part) and PSNR of each, or None where the preset has no hard light."""
+NORMAL_COST_STEPS = 256  # view and shadow steps of the normal's-cost renders
+
+
+def needs(report: Report) -> list:
+    """The renders the normal's-cost sentence reads (:func:`normal_cost_request`)."""
+    request = normal_cost_request(report.preset)
+    return [] if request is None else [request]
+
+
+def normal_cost_request(preset, steps: int = NORMAL_COST_STEPS):
+    """What a method's own normal costs, as renders the run makes and scores
+    (:class:`study.experiments.products.Rows`): pom with the frame's exact normal
+    (surfaceNormal) and the same pom with the one-texel central difference (heightNormal,
+    as its METHOD_NORMAL: ``study/report/pom_height_normal.glsl``), at ``steps`` view and
+    shadow steps, on every setting of the preset's patch scenes with a hard light; None
+    where it has none."""
     from study.core import drive
+    from study.experiments.products import Rows
     from study.experiments.sweep import select_scenes
 
-    rows: dict[str, list[dict[str, Any]]] = {"exact": [], "central": []}
-    for scene in select_scenes(preset):
+    settings = tuple(
+        (scene.name, setting.view.name, setting.light.name)
+        for scene in select_scenes(preset)
         for setting in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
-                                         preset.mesh_refine):
-            if not setting.shadows or setting.light.angular_radius != 0:
-                continue
-            truth = drive.truth_of(setting, cache)
-            for key, method in (("exact", "pom"), ("central", HEIGHT_NORMAL_POM)):
-                bufs, _ = drive.render_pom(setting, method,
-                                           {"steps": steps, "shadow_steps": steps}, cache)
-                rows[key].append(drive.score(setting, truth, bufs, cache))
-    if not rows["exact"]:
+                                         preset.mesh_refine)
+        if setting.shadows and setting.light.angular_radius == 0)
+    if not settings:
         return None
+    params = (("shadow_steps", steps), ("steps", steps))
+    return Rows("normal_cost", settings, (("exact", "pom", params),
+                                          ("central", str(HEIGHT_NORMAL_POM), params)))
+
+
+def method_normal_cost(report: Report) -> str | None:
+    """What a method's own normal costs, from the renders of :func:`normal_cost_request`
+    the run made: one sentence with the mean hard-shadow disagreement (and its terminator
+    part) and PSNR of each normal, or None where the preset has no hard light (or the
+    run made no such table)."""
+    from study.experiments.products import product_path, read_rows
+
+    request = normal_cost_request(report.preset)
+    if request is None or not product_path(report.results_dir, request).is_file():
+        return None
+    table = read_rows(product_path(report.results_dir, request))
+    steps = dict(request.renders[0][2])["steps"]
 
     def mean(key: str, col: str) -> float:
-        vals = [r[col] for r in rows[key] if r.get(col) is not None]
+        vals = [float(v) for v in table.loc[table["label"] == key, col] if not np.isnan(v)]
         return float(np.mean(vals)) if vals else float("nan")
 
     def part(key: str) -> str:
@@ -291,10 +306,8 @@ def method_normal_cost(preset, cache: Cache, steps: int = 256) -> str | None:
                 f"{mean(key, 'psnr'):.2f} dB")
 
     return (f"**What a method's own normal costs** (pom at {steps} steps, mean over "
-            f"{len(rows['exact'])} hard-light settings): with the surface's exact normal "
-            f"{part('exact')}; with the one-texel central-difference normal (heightNormal "
-            f"as its METHOD_NORMAL, `study/report/{HEIGHT_NORMAL_POM.name}`) "
+            f"{int((table['label'] == 'exact').sum())} hard-light settings): with the "
+            f"surface's exact normal {part('exact')}; with the one-texel central-difference "
+            f"normal (heightNormal as its METHOD_NORMAL, `study/report/{HEIGHT_NORMAL_POM.name}`) "
             f"{part('central')}. The smeared normal turns flat tops beside a wall away "
             "from the light, so they are never marched (the terminator part).")
-
-

@@ -3,15 +3,14 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pom_gl import step_params
-from study.core.cache import Cache
-from study.report.document import Doc, Report, scene_inputs, step_methods
+from study.report.document import Doc, Report, step_methods
 from study.report.style import cached_figure, savefig
 
 THRESHOLDS = (1.0, 0.5)
@@ -29,18 +28,34 @@ def write(doc: Doc, report: Report) -> None:
         doc.table(header, rows)
 
 
+def needs(report: Report) -> list:
+    """The strips' pictures (:func:`strip_request` of each :func:`pick_strip_cases` case)."""
+    return [strip_request(case) for case in pick_strip_cases(report.df)]
+
+
+def strip_request(case: StripCase, steps: tuple[int, ...] = STRIP_STEPS):
+    """What :func:`fig_strip` draws for ``case``, as a product the run makes: the setting's
+    pictures and error maps at ``steps`` of the case's method
+    (:class:`study.experiments.products.StepStrip`)."""
+    from study.experiments.products import StepStrip
+
+    return StepStrip(f"strip_{case.kind}", case.scene, case.view, case.light, case.method,
+                     tuple(steps), "visibility" if case.kind == "shadow" else "shaded")
+
+
 def write_strips(doc: Doc, report: Report) -> None:
-    """One strip figure per kind of error: what the errors look like."""
+    """One strip figure per kind of error: what the errors look like (from the pictures the
+    run made, :func:`needs`; a case whose pictures are missing is left out)."""
+    from study.experiments.products import product_path
+
     df = report.df
     doc.h(3, "What the errors look like")
-    cases = pick_strip_cases(df)
-    scenes = scene_inputs(report.preset) if cases else None
-    for case in cases:
-        try:
-            p = cached_figure(report.cache, fig_strip, case, report.preset, report.cache,
-                              report.figures, extra=scenes)
-        except (StopIteration, KeyError):
+    for case in pick_strip_cases(df):
+        arrays = product_path(report.results_dir, strip_request(case))
+        if not arrays.is_file():
             continue
+        p = cached_figure(report.cache, fig_strip, case, arrays, report.figures,
+                          extra=hashlib.sha256(arrays.read_bytes()).hexdigest())
         doc.figure(report.rel(p),
                    f"{case.kind}: the setting where POM at 8 steps shows it most "
                    f"({case.scene}, {case.view}); rows: {', '.join(map(str, STRIP_STEPS))} steps.",
@@ -73,33 +88,23 @@ def pick_strip_cases(df, method: str = "pom", steps: int = 8) -> list[StripCase]
     return cases
 
 
-def fig_strip(case: StripCase, preset, cache: Cache, out: Path,
+def fig_strip(case: StripCase, arrays: Path, out: Path,
               steps: tuple[int, ...] = STRIP_STEPS) -> Path:
-    """Truth | method | error heat map at a few step counts for one setting."""
+    """Truth | method | error heat map at a few step counts for one setting, from its
+    pictures (``arrays``: :class:`study.experiments.products.StepStrip`'s file)."""
     import matplotlib.pyplot as plt
 
-    from study.core import drive, metrics
-    from study.core.buffers import exposure as buffers_exposure
-    from study.core.buffers import picture
+    from study.core import metrics
+    from study.experiments.products import read_step_strip
 
-    look = "visibility" if case.kind == "shadow" else "shaded"
-
-    scene = next(s for s in preset.load_scenes() if s.name == case.scene)
-    setting = next(st for st in drive.settings_of(scene, preset.truth_spp, preset.shadow_rays,
-                                                  preset.mesh_refine)
-                   if st.view.name == case.view and (st.light.name if st.light else None)
-                   == case.light)
-    truth = drive.truth_of(setting, cache)
-    depth_shape = drive.depth_map(scene, cache).shape
+    found = read_step_strip(arrays)
     fig, axes = plt.subplots(len(steps), 3, figsize=(8.4, 2.9 * len(steps)), squeeze=False)
-    exposure = buffers_exposure(truth.buffers)  # one exposure for the whole strip
     for r, n in enumerate(steps):
-        params = step_params(case.method, n, shadow_steps=setting.shadows)
-        bufs, _ = drive.render_pom(setting, case.method, params, cache)
-        errs = metrics.error_images(truth.buffers, bufs, depth_shape)
+        errs = {k: found[f"{k}_{n}"] for k in ("silhouette", "uv_err", "shadow_err")
+                if f"{k}_{n}" in found}
         for c, (img, title) in enumerate((
-            (picture(truth.buffers, look, exposure), "truth (Mitsuba)"),
-            (picture(bufs, look, exposure), f"{case.method}, {n} steps"),
+            (found["truth"], "truth (Mitsuba)"),
+            (found[f"pom_{n}"], f"{case.method}, {n} steps"),
         )):
             axes[r][c].imshow(img)
             axes[r][c].set_title(title, fontsize=9)

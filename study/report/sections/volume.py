@@ -49,6 +49,20 @@ def shown_labels(both) -> list[str]:
     return out
 
 
+def needs(report: Report) -> list:
+    """The error strips the section shows (:func:`strip_rows`, flat quad and volume mode),
+    as :class:`study.experiments.products.Strip` requests; none without volume rows."""
+    from study.experiments.products import Strip
+
+    df, dv = report.df, report.df_volume
+    if dv is None or not len(dv) or df is None or not len(df):
+        return []
+    both = pairs(df, dv)
+    shown = both[both["label"].isin(shown_labels(both))]
+    return [Strip(row["scene"], row["view"], _light(row), _label(row, entry))
+            for _, row in strip_rows(shown).iterrows() for entry in ("quad", "volume")]
+
+
 def write(doc: Doc, report: Report) -> None:
     """The heading, then the table against elevation, the figure, the image strips and the
     cost of the extra faces; a note where the run swept no volume mode."""
@@ -89,8 +103,8 @@ def write(doc: Doc, report: Report) -> None:
                    "elevation): truth | method | UV error | silhouette (blue: hole, red: false "
                    "surface), the flat quad above the volume mode.", report.command)
     else:
-        doc.p("(No image strips: the error images are written only by the run that renders a "
-              "row, and these rows came from the cache.)")
+        doc.p("(No image strips: the run that writes the table makes them; `pom-study report` "
+              "makes them too, for a preset's own scenes.)")
     cost = [f"{label}: {fmt(g['fetches_mean_quad'].mean())} -> "
             f"{fmt(g['fetches_mean_volume'].mean())} fetches, "
             f"{fmt(g['wall_ms_quad'].mean())} -> {fmt(g['wall_ms_volume'].mean())} ms a frame"
@@ -133,31 +147,39 @@ def fig_volume_silhouettes(shown, labels: list[str], out: Path) -> Path:
     return path
 
 
-def _strip_path(results_dir: Path, row, entry: str) -> Path:
-    """The sweep's error image of a render (``study.experiments.sweep._render_row``)."""
-    light = row["light"] if isinstance(row["light"], str) else "nolight"
-    label = row["label"] + (" volume" if entry == "volume" else "")
-    return (Path(results_dir) / "images" / row["scene"] / f"{row['view']}__{light}" /
-            f"{label.replace(' ', '_')}.png")
+def _light(row) -> str | None:
+    return row["light"] if isinstance(row["light"], str) else None
 
 
-def strip_panels(shown, results_dir: Path, scenes: int = 2) -> list[dict]:
-    """What the image strips show: up to ``scenes`` scenes at the elevation nearest
-    :data:`STRIP_ELEVATION`, the first shown label, each with its title fields and its two
-    error images (flat quad, volume mode); empty where the sweep's images are missing."""
+def _label(row, entry: str) -> str:
+    """The sweep's job label of a row of :func:`pairs` in ``entry``."""
+    return row["label"] + (" volume" if entry == "volume" else "")
+
+
+def strip_rows(shown, scenes: int = 2):
+    """The rows of :func:`pairs` the image strips show: up to ``scenes`` scenes at the
+    elevation nearest :data:`STRIP_ELEVATION`, the first shown label."""
     if not len(shown):
-        return []
+        return shown
     els = np.array(sorted(shown["elevation"].unique()), dtype=float)
     el = float(els[np.argmin(np.abs(els - STRIP_ELEVATION))])
     sub = shown[shown["elevation"] == el]
     label = sorted(sub["label"].unique())[0]
-    sub = sub[sub["label"] == label].drop_duplicates("scene").head(scenes)
+    return sub[sub["label"] == label].drop_duplicates("scene").head(scenes)
+
+
+def strip_panels(shown, results_dir: Path, scenes: int = 2) -> list[dict]:
+    """What the image strips show (:func:`strip_rows`), each with its title fields and its
+    two error images (flat quad, volume mode); empty where those images are missing."""
+    from study.experiments.products import strip_path
+
     panels = []
-    for _, row in sub.iterrows():
-        paths = [_strip_path(results_dir, row, e) for e in ("quad", "volume")]
+    for _, row in strip_rows(shown, scenes).iterrows():
+        paths = [strip_path(results_dir, row["scene"], row["view"], _light(row),
+                            _label(row, e)) for e in ("quad", "volume")]
         if all(p.is_file() for p in paths):
             holes = [float(row[f"sil_hole_px_{e}"]) for e in ("quad", "volume")]
-            panels.append({"title": f"{row['scene']} {row['view']} {label}",
+            panels.append({"title": f"{row['scene']} {row['view']} {row['label']}",
                            "holes": holes, "images": [str(p) for p in paths]})
     return panels
 
