@@ -262,9 +262,14 @@ def code_hash(paths: Iterable[str | Path]) -> str:
 
 def content_key(kind: str, inputs: Any, sources: Iterable[str | Path]) -> str:
     """The content key of a product: its kind, canonical inputs and code."""
+    return key_with_code(kind, inputs, code_hash(sources))
+
+
+def key_with_code(kind: str, inputs: Any, code: str) -> str:
+    """:func:`content_key` with the code's hash (:func:`code_hash` of its sources) given:
+    many keys of the same code (a sweep group's rows) check its files once."""
     return hashlib.sha256(
-        f"{kind}\nformat {FORMAT}\n{hash_inputs(inputs)}\n{code_hash(sources)}".encode()
-    ).hexdigest()[:32]
+        f"{kind}\nformat {FORMAT}\n{hash_inputs(inputs)}\n{code}".encode()).hexdigest()[:32]
 
 
 _UMASK = os.umask(0)
@@ -569,11 +574,15 @@ class Cache:
         lock). The marker's are not touched here: another process opening a new folder
         writes its marker before it takes the lock (``cache clear`` removes a stray one)."""
         n = 0
-        for rel in self._files():
-            if _is_temp(rel) and not rel.name.startswith(f".{MARKER}."):
-                with contextlib.suppress(OSError):
-                    (self.root / rel).unlink()
-                    n += 1
+        for dirpath, _, filenames in os.walk(self.root):
+            for name in filenames:  # only a .tmp name is looked at (a cache has many files)
+                if not name.endswith(".tmp") or name.startswith(f".{MARKER}."):
+                    continue
+                rel = Path(dirpath).relative_to(self.root) / name
+                if _is_temp(rel):
+                    with contextlib.suppress(OSError):
+                        (self.root / rel).unlink()
+                        n += 1
         return n
 
     def close(self) -> None:

@@ -14,6 +14,7 @@ versions and counts of the run.
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -36,7 +37,9 @@ from study.core.cache import (
     Canonical,
     atomic_path,
     canonical,
+    code_hash,
     hash_inputs,
+    key_with_code,
     require_keys,
     require_numbers,
     write_text_atomic,
@@ -314,12 +317,25 @@ SCORE_THREADS = 2
 def row_key(cache: Cache, setting: drive.Setting | Canonical, job: Job) -> str:
     """The row's content key; ``setting`` may be given as its :func:`canonical` form (the
     same key, for a group's many rows)."""
+    return row_keys(setting, [job])[0]
+
+
+def row_keys(setting: drive.Setting | Canonical, jobs: list[Job]) -> list[str]:
+    """The content keys of ``jobs``' rows of one setting (:func:`row_key` each): the code of
+    each method (its files and :data:`ROW_SOURCES`) hashed once, not once a row."""
     import pom_gl
 
-    sources = [*ROW_SOURCES, *pom_gl.method_info(job.method).sources]
-    inputs = {"setting": setting, "method": job.method, "params": job.params,
-              "entry": job.entry}
-    return cache.key("row", inputs, sources)
+    setting_hash = hash_inputs(setting if isinstance(setting, Canonical) else canonical(setting))
+    codes: dict[str, str] = {}
+    keys = []
+    for job in jobs:
+        if job.method not in codes:
+            codes[job.method] = code_hash([*ROW_SOURCES,
+                                           *pom_gl.method_info(job.method).sources])
+        inputs = {"setting": setting_hash, "method": job.method, "params": job.params,
+                  "entry": job.entry}
+        keys.append(key_with_code("row", inputs, codes[job.method]))
+    return keys
 
 
 def git_commit() -> str | None:
@@ -489,10 +505,12 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             if on_render is not None:
                 on_render(job, True)
 
+    keys = row_keys(setting_c, jobs)
+    whole = load_group_rows(cache, keys)
     try:
-        for i, job in enumerate(jobs):
-            key = row_key(cache, setting_c, job)
-            row = cache.load_json("row", key, validate=check_row)
+        for i, (job, key) in enumerate(zip(jobs, keys, strict=True)):
+            row = whole[i] if whole is not None else cache.load_json("row", key,
+                                                                     validate=check_row)
             if row is not None:
                 cache.hits["row"] += 1
                 stats.rows_cached += 1
@@ -502,6 +520,7 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
                 continue
             cache.misses["row"] += 1
             if truth is None:
+                cache.require_writable()  # a row to store: refuse a read-only cache first
                 truth = _group_truth(setting, cache, stats)
                 # the truth's panel of the strips, once per group
                 truth_picture = truth_picture_of(truth.buffers) if write_images else None
@@ -524,12 +543,26 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+    if whole is None:
+        cache.save_json("group_rows", key_with_code("group_rows", keys, ""), rows)
     t0 = time.perf_counter()
     floor = drive.reference_floor(setting, cache, truth)
     stats.add("floor", time.perf_counter() - t0)
     hits = {k: v - hits0.get(k, 0) for k, v in cache.hits.items()}
     misses = {k: v - misses0.get(k, 0) for k, v in cache.misses.items()}
     return GroupResult(rows, stats, floor, hits, misses)
+
+
+def load_group_rows(cache: Cache, keys: list[str]) -> list[dict[str, Any]] | None:
+    """A whole group's rows stored as one entry, by its rows' content keys (a warm rerun
+    reads a file a setting, not one a row), or None; each row checked as a row is."""
+    def check(value: Any) -> None:
+        if not isinstance(value, list) or len(value) != len(keys):
+            raise BadEntry(f"group_rows: expected a list of {len(keys)} rows")
+        for row in value:
+            check_row(row)
+
+    return cache.load_json("group_rows", key_with_code("group_rows", keys, ""), validate=check)
 
 
 FLAT_REF_SOURCES = ROW_SOURCES
@@ -784,7 +817,7 @@ def describe_plan(plan: Plan, cache: Cache) -> str:
     total_cached = 0
     for setting, jobs in plan.groups:
         setting_c = canonical(setting)
-        n_cached = sum(cache.has("row", row_key(cache, setting_c, j), "json") for j in jobs)
+        n_cached = sum(cache.has("row", key, "json") for key in row_keys(setting_c, jobs))
         total_cached += n_cached
         cam = setting.view
         lines.append(
@@ -862,10 +895,6 @@ def main(request: RunRequest, write_report: Callable[..., Any] | None = None,
         check_outputs(output_dir(request.report_dir, "--report-dir"),
                       ["index.md", "index.html"] + (["index.pdf"] if request.pdf else []),
                       "--report-dir")
-    if any(not cache.has("row", row_key(cache, setting_c, job), "json")
-           for setting, jobs in plan.groups for setting_c in [canonical(setting)]
-           for job in jobs):
-        cache.require_writable()  # rows to store: refuse a read-only cache before any image
     print(f"GL renderer: {pom_gl.gl_renderer()}")
     rows, stats = run_plan(plan, cache, out_dir, write_images=request.images,
                            workers=request.workers, scheduler=request.scheduler)
@@ -928,7 +957,7 @@ def _run_info(request: RunRequest, preset: Preset, choice, stats: RunStats, t_st
         "gl_renderer": pom_gl.gl_renderer(),
         "git_commit": git_commit(),
         "package_version": __version__,
-        "versions": _versions(),
+        "versions": dict(_versions()),
         "renders_done": stats.renders,
         "rows_from_cache": stats.rows_cached,
         "truths_computed": stats.truths,
@@ -938,7 +967,10 @@ def _run_info(request: RunRequest, preset: Preset, choice, stats: RunStats, t_st
     }
 
 
+@functools.cache
 def _versions() -> dict[str, str]:
+    """The versions of python and the packages a run depends on, read once per process
+    (the caller gets a copy)."""
     import importlib.metadata
 
     out = {"python": sys.version.split()[0]}

@@ -4,6 +4,7 @@ legend only where there are curves."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import json
@@ -209,6 +210,14 @@ def check_figure(arrays: dict[str, np.ndarray]) -> None:
         raise BadEntry("figure: png does not hold a PNG file")
 
 
+@functools.cache
+def _matplotlib_version() -> str:
+    """matplotlib's installed version, read once per process (a figure key holds it)."""
+    from importlib.metadata import version
+
+    return version("matplotlib")
+
+
 def cached_figure(cache: Cache | None, draw: Callable[..., Path], *args: Any,
                   extra: Any = None, **kwargs: Any) -> Path:
     """``draw(*args, **kwargs)`` (a ``fig_*`` function: it saves one PNG under its ``out``
@@ -221,13 +230,11 @@ def cached_figure(cache: Cache | None, draw: Callable[..., Path], *args: Any,
     drawn."""
     if cache is None or not cache.enabled:
         return draw(*args, **kwargs)
-    from importlib.metadata import version
-
     bound = inspect.signature(draw).bind(*args, **kwargs)
     bound.apply_defaults()
     out = Path(bound.arguments["out"])
     inputs = {"figure": f"{draw.__module__}.{draw.__qualname__}",
-              "matplotlib": version("matplotlib"), "extra": extra,
+              "matplotlib": _matplotlib_version(), "extra": extra,
               "args": {k: _figure_input(v) for k, v in bound.arguments.items()
                        if k not in ("out", "cache")}}
     key = cache.key("figure", inputs, FIGURE_SOURCES)

@@ -37,9 +37,32 @@ def write(doc: Doc, report: Report) -> None:
     doc.bullets(words)
 
 
+def worst_p95(df):
+    """The largest p95 UV error per (method, elevation, steps) over the swept rows (worst
+    case over scenes, azimuths and lights): what "steps needed" reads, grouped once per
+    table (the last table's is kept)."""
+    if _WORST and _WORST[0] is df:
+        return _WORST[1]
+    worst = df[df["steps"].notna()].groupby(["method", "elevation", "steps"])[
+        "uv_err_p95"].max()
+    _WORST[:] = [df, worst]
+    return worst
+
+
+_WORST: list = []
+
+
+def worst_by_steps(df, method: str, elevation: float):
+    """:func:`worst_p95` of one method and elevation, by step count (empty: none swept)."""
+    worst = worst_p95(df)
+    try:
+        return worst.loc[(method, elevation)]
+    except KeyError:
+        return worst.iloc[0:0].droplevel([0, 1])
+
+
 def steps_needed(df, method: str, elevation: float, threshold: float) -> int | None:
-    sub = df[(df["method"] == method) & (df["elevation"] == elevation) & df["steps"].notna()]
-    worst = sub.groupby("steps")["uv_err_p95"].max()
+    worst = worst_by_steps(df, method, elevation)
     ok = worst[worst <= threshold]
     return int(ok.index.min()) if len(ok) else None
 

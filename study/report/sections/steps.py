@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from study.report.document import Doc, Report, step_methods
+from study.report.sections.findings import worst_by_steps
 from study.report.style import cached_figure, savefig
 
 THRESHOLDS = (1.0, 0.5)
@@ -139,8 +140,7 @@ def table_steps_needed(df, threshold: float) -> tuple[list[str], list[list[Any]]
     for m in step_methods(df):
         row: list[Any] = [m]
         for el in elevations:
-            sub = df[(df["method"] == m) & (df["elevation"] == el) & df["steps"].notna()]
-            worst = sub.groupby("steps")["uv_err_p95"].max()
+            worst = worst_by_steps(df, m, el)
             ok = worst[worst <= threshold]
             row.append(int(ok.index.min()) if len(ok) else f"> {int(worst.index.max())}")
         rows.append(row)
