@@ -187,3 +187,34 @@ def test_empty_overlap_gives_empty_cells() -> None:
     m = compute(buffers(gt), buffers(pm), MAP, 0.1)
     assert m["sil_1miou"] == 1.0
     assert m["uv_err_mean"] is None and m["shadow_mad"] is None and m["depth_err_mean"] is None
+
+
+@pytest.mark.parametrize("elevation", [15, 60])
+def test_the_covered_box_gives_every_value_of_the_whole_image(tmp_path, monkeypatch,
+                                                              elevation) -> None:
+    # the pixel statistics are taken over the bounding box of the covered pixels; over the
+    # whole image they must be the same numbers, bit for bit (real renders of a bricks
+    # patch that covers part of the image, with shadows and shaded images)
+    from study.core import drive, metrics
+    from study.core.cache import Cache
+    from study.core.scene import load_scene
+    from tests.tiny_scenes import tiny_bricks
+
+    path = tiny_bricks(tmp_path / "b.toml", elevation=elevation, size=64)
+    path.write_text(path.read_text().replace("[exercises]\n",
+                                             "[albedo]\nchecker = 4\n[exercises]\n"
+                                             "image_metrics = true\n"))
+    setting = drive.settings_of(load_scene(path), truth_spp=4, shadow_rays=4)[0]
+    cache = Cache(tmp_path / "cache")
+    truth = drive.truth_of(setting, cache)
+    whole = (slice(None), slice(None))
+    for method, params in (("pom", {"steps": 2}), ("pom", {"steps": 32}), ("flat", {})):
+        bufs, _ = drive.render_pom(setting, method, params, cache)
+        box = metrics._covered_box(metrics._truth_view(truth.buffers), bufs["coverage"])
+        assert (box[0].stop - box[0].start) * (box[1].stop - box[1].start) < 64 * 64
+        boxed = drive.score(setting, truth, bufs, cache)
+        with monkeypatch.context() as mp:
+            mp.setattr(metrics, "_covered_box", lambda view, cov: whole)
+            full = drive.score(setting, truth, bufs, cache)
+        assert boxed["flip_mean"] is not None and boxed["shadow_disagree"] is not None
+        assert boxed == full

@@ -302,6 +302,28 @@ def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
     return err, float(mean)
 
 
+_FLIP_MEANS: OrderedDict[str, float] = OrderedDict()
+
+
+def flip_mean(reference: np.ndarray, test: np.ndarray) -> float:
+    """The mean of :func:`flip`'s error map, and only that (what the results table reads):
+    remembered by the digest of both images, no map kept."""
+    import flip_evaluator
+
+    reference = np.ascontiguousarray(reference, np.float32)
+    test = np.ascontiguousarray(test, np.float32)
+    key = arrays_digest({"reference": reference, "test": test})
+    found = _FLIP_MEANS.get(key)
+    if found is not None:
+        return found
+    _, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=False,
+                                         applyMagma=False)
+    _FLIP_MEANS[key] = float(mean)
+    while len(_FLIP_MEANS) > _FLIPS_KEPT:
+        _FLIP_MEANS.popitem(last=False)
+    return float(mean)
+
+
 def _shadow_metrics(out: dict[str, float | int | None], truth: dict[str, np.ndarray],
                     pom: dict[str, np.ndarray], both: np.ndarray, err: np.ndarray,
                     options: MetricOptions) -> None:
@@ -341,6 +363,51 @@ def _fetch_metrics(out: dict[str, float | int | None], pom: dict[str, np.ndarray
         out["fetches_max"] = float(f.max())
 
 
+class _TruthView:
+    """What every render of one truth reads of it, made once (a group's renders score
+    against the same truth buffers): its coverage as a bool mask, the rows and columns it
+    covers, and its display radiance (:func:`to_display`, made at first use)."""
+
+    def __init__(self, truth: dict[str, np.ndarray]) -> None:
+        self.coverage = truth["coverage"]  # the identity this view is kept by
+        self.cov = np.asarray(self.coverage).astype(bool, copy=False)
+        self.rows, self.cols = self.cov.any(axis=1), self.cov.any(axis=0)
+        self._radiance = truth.get("radiance")
+        self._display: np.ndarray | None = None
+
+    def display(self) -> np.ndarray:
+        if self._display is None:
+            self._display = to_display(self._radiance)
+        return self._display
+
+
+_TRUTH_VIEWS: OrderedDict[int, _TruthView] = OrderedDict()
+_TRUTH_VIEWS_KEPT = 4  # a group's truth, and those of groups scored beside it
+
+
+def _truth_view(truth: dict[str, np.ndarray]) -> _TruthView:
+    """:class:`_TruthView` of ``truth``, kept while its coverage array is the same object
+    (a truth loaded again is another object: viewed again)."""
+    view = _TRUTH_VIEWS.get(id(truth["coverage"]))
+    if view is None or view.coverage is not truth["coverage"]:
+        view = _TruthView(truth)
+        _TRUTH_VIEWS[id(truth["coverage"])] = view
+        while len(_TRUTH_VIEWS) > _TRUTH_VIEWS_KEPT:
+            _TRUTH_VIEWS.popitem(last=False)
+    return view
+
+
+def _covered_box(view: _TruthView, pom_cov: np.ndarray) -> tuple[slice, slice]:
+    """The bounding box of the pixels either covers: every pixel statistic but the image
+    metrics is over covered pixels, so over this box it sees the same pixels in the same
+    order (boolean indexing is row-major), and gives the same values."""
+    rows = np.flatnonzero(view.rows | pom_cov.any(axis=1))
+    cols = np.flatnonzero(view.cols | pom_cov.any(axis=0))
+    if not rows.size:
+        return slice(0, 0), slice(0, 0)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
 def compute(
     truth: dict[str, np.ndarray],
     pom: dict[str, np.ndarray],
@@ -354,12 +421,19 @@ def compute(
 
     ``truth`` and ``pom`` are buffers dicts (see :mod:`study.core.buffers`) of the same size;
     ``map_shape`` is the height map's (H, W) in texels; ``timing`` may hold ``gpu_ms`` and
-    ``wall_ms`` of the render.
+    ``wall_ms`` of the render. The pixel statistics are taken over the covered pixels'
+    bounding box, the image metrics (FLIP's filters reach across pixels, PSNR averages
+    every pixel) over the whole image.
     """
-    gt_cov = truth["coverage"].astype(bool)
-    pom_cov = pom["coverage"].astype(bool)
-    if gt_cov.shape != pom_cov.shape:
-        raise ValueError(f"truth is {gt_cov.shape[::-1]} px but the render is {pom_cov.shape[::-1]}")
+    view = _truth_view(truth)
+    pom_full = np.asarray(pom["coverage"]).astype(bool, copy=False)
+    if view.cov.shape != pom_full.shape:
+        raise ValueError(f"truth is {view.cov.shape[::-1]} px but the render is "
+                         f"{pom_full.shape[::-1]}")
+    box = _covered_box(view, pom_full)
+    gt_cov, pom_cov = view.cov[box], pom_full[box]
+    gt = {k: v[box] for k, v in truth.items()}  # views, no copies
+    test = {k: v[box] for k, v in pom.items()}
     both = gt_cov & pom_cov
     union = int((gt_cov | pom_cov).sum())
     out: dict[str, float | int | None] = dict.fromkeys(METRIC_COLUMNS)
@@ -367,24 +441,24 @@ def compute(
     out["sil_false_px"] = int((pom_cov & ~gt_cov).sum())
     out["sil_hole_px"] = int((gt_cov & ~pom_cov).sum())
 
-    err = uv_error_texels(pom["uv"][both], truth["uv"][both], map_shape)
+    err = uv_error_texels(test["uv"][both], gt["uv"][both], map_shape)
     out["uv_err_mean"], out["uv_err_p95"], out["uv_err_p99"], out["uv_err_max"] = _stats(err)
     out["uv_frac_gt1"] = float((err > 1.0).mean()) if err.size else None
 
     if options.shadows and "visibility" in pom and "visibility" in truth:
-        _shadow_metrics(out, truth, pom, both, err, options)
+        _shadow_metrics(out, gt, test, both, err, options)
 
     if both.any():
-        dt = np.abs(pom["t"][both].astype(np.float64) - truth["t"][both].astype(np.float64))
+        dt = np.abs(test["t"][both].astype(np.float64) - gt["t"][both].astype(np.float64))
         out["depth_err_mean"] = float(dt.mean() / (depth_scale * patch_size))
 
     if options.image and "radiance" in pom and "radiance" in truth:
-        ref, test = to_display(truth["radiance"]), to_display(pom["radiance"])
-        out["psnr"] = psnr(ref, test)
-        out["flip_mean"] = flip(ref, test)[1]
+        ref, image = view.display(), to_display(pom["radiance"])
+        out["psnr"] = psnr(ref, image)
+        out["flip_mean"] = flip_mean(ref, image)
 
     if "fetches_view" in pom:
-        _fetch_metrics(out, pom, pom_cov)
+        _fetch_metrics(out, test, pom_cov)
     if timing:
         for k in ("gpu_ms", "wall_ms"):
             if timing.get(k) is not None:
