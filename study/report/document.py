@@ -338,22 +338,6 @@ def fetch_front(df) -> list[tuple[float, float, str]]:
     return pareto_front([p for p in cost_points(df, "fetches_mean") if p[0] > 0])
 
 
-def scene_inputs(preset) -> list[Any]:
-    """What the strips read besides their arguments: the preset's scenes as loaded, with
-    the bytes of their map and albedo files (sha256), for the content keys of what the report renders itself
-    (the strips, the normal's cost)."""
-    import hashlib
-
-    def digest(scene, file: Path | None) -> str | None:
-        if file is None:
-            return None
-        path = file if Path(file).is_absolute() else scene.path.parent / file
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest() if path.is_file() else None
-
-    return [[scene, digest(scene, scene.heightfield.file), digest(scene, scene.albedo.file)]
-            for scene in preset.load_scenes()]
-
-
 def split_surfaces(df):
     """(patch rows, curved-surface rows) of the results table; every section but "Curved
     surfaces" reads the patch rows (a table without a ``surface`` column is all patch)."""
