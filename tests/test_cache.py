@@ -370,6 +370,9 @@ def test_a_run_over_corrupt_rows_recomputes_them_to_the_same_table(tmp_path) -> 
     text = rows[2].read_text()
     digit = text.index('"uv_err_mean": ') + len('"uv_err_mean": ') + 3
     rows[2].write_text(text[:digit] + str((int(text[digit]) + 1) % 10) + text[digit + 1:])
+    # the group's rows stored whole are served first: corrupt, they fall back to the rows
+    (group,) = sorted((cache / "group_rows").rglob("*.json"))
+    group.write_text(group.read_text().replace('"uv_err_mean": ', '"uv_err_mean": 1', 1))
     out = _run(preset, cache, results)
     assert "renders done: 3, rows from cache: 0" in out
     again = pd.read_csv(table).drop(columns=["wall_ms", "gpu_ms", "git_commit"])
