@@ -77,14 +77,16 @@ def test_a_worker_in_another_folder_writes_where_the_client_means(tmp_path, monk
             assert time.monotonic() < deadline, "the dask worker did not join"
             time.sleep(1)
         assert cli_main(["run", "--preset", "p.toml", "--scheduler", f"tcp://127.0.0.1:{port}",
-                         "--cache-dir", "cache", "--results", "results", "--no-report"]) == 0
+                         "--cache-dir", "cache", "--results", "results", "--no-report",
+                         "--images"]) == 0
     finally:
         for p in reversed(procs):
             p.terminate()
             p.wait(timeout=30)
     df = pd.read_csv(here / "results" / "p" / "results.csv")
     assert len(df) == 1 and df["uv_err_p95"].notna().all()
-    # the worker's products went to the client's folders, none under the worker's own
+    # the worker's products (its strips: --images) went to the client's folders, none
+    # under the worker's own
     assert list((here / "results" / "p" / "images").rglob("*.png"))
     assert any((here / "cache").rglob("*.json"))
     assert not (there / "results").exists() and not (there / "cache").exists()
