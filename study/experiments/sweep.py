@@ -321,17 +321,18 @@ def row_key(cache: Cache, setting: drive.Setting | Canonical, job: Job) -> str:
 
 
 def row_keys(setting: drive.Setting | Canonical, jobs: list[Job]) -> list[str]:
-    """The content keys of ``jobs``' rows of one setting (:func:`row_key` each): the code of
-    each method (its files and :data:`ROW_SOURCES`) hashed once, not once a row."""
+    """The content keys of ``jobs``' rows of one setting (:func:`row_key` each): the code
+    (:data:`ROW_SOURCES`, then each method's files) checked once for all of them, not once
+    a row or once a method."""
     import pom_gl
 
     setting_hash = hash_inputs(setting if isinstance(setting, Canonical) else canonical(setting))
+    shared = code_hash(ROW_SOURCES)
     codes: dict[str, str] = {}
     keys = []
     for job in jobs:
         if job.method not in codes:
-            codes[job.method] = code_hash([*ROW_SOURCES,
-                                           *pom_gl.method_info(job.method).sources])
+            codes[job.method] = shared + code_hash(pom_gl.method_info(job.method).sources)
         inputs = {"setting": setting_hash, "method": job.method, "params": job.params,
                   "entry": job.entry}
         keys.append(key_with_code("row", inputs, codes[job.method]))
