@@ -218,3 +218,48 @@ def test_the_covered_box_gives_every_value_of_the_whole_image(tmp_path, monkeypa
             full = drive.score(setting, truth, bufs, cache)
         assert boxed["flip_mean"] is not None and boxed["shadow_disagree"] is not None
         assert boxed == full
+
+
+def _whole_image_flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
+    import flip_evaluator
+
+    err, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=False,
+                                           applyMagma=False)
+    err = np.asarray(err, np.float32)
+    return (err[..., 0] if err.ndim == 3 else err), float(mean)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_flip_on_the_crop_is_flip_of_the_whole_image_bit_for_bit(seed: int) -> None:
+    # FLIP's error at a pixel depends only on the images within FLIP_REACH_PX of it, and is
+    # exactly 0 where they are equal there; its mean is the map's float32 sum in row-major
+    # order over H * W. So FLIP of the crop around the differing pixels, put back into a
+    # zero map, is the whole image's map, and its sum / (H W) the whole image's mean, to the
+    # bit. The background is noise equal in both (not black), so a crop whose clamped edge
+    # came too close would show; one region touches the image's edge.
+    from study.core import metrics
+
+    rng = np.random.default_rng(seed)
+    h, w = 150 + 10 * seed, 170
+    reference = rng.random((h, w, 3), dtype=np.float32)
+    test = reference.copy()
+    for y0, x0, rh, rw in ((40 + seed, 50, 20, 30 + seed), (0, w - 12, 9, 12)):
+        region = (slice(y0, y0 + rh), slice(x0, x0 + rw))
+        test[region] = np.clip(test[region] + rng.normal(0, 0.1, (rh, rw, 3)), 0, 1)
+    want_err, want_mean = _whole_image_flip(reference, test)
+    err, mean = metrics.flip(reference, test)
+    assert np.array_equal(err, want_err)
+    assert mean == want_mean
+    assert metrics.flip_mean(reference.copy(), test.copy()) == want_mean
+    # the crop is smaller than the image here, so the crop path (not the whole call) ran
+    crop = metrics._flip_evaluate(reference, test)[1]
+    assert (crop[0].stop - crop[0].start) * (crop[1].stop - crop[1].start) < h * w
+
+
+def test_flip_of_equal_images_is_zero_with_no_call() -> None:
+    from study.core import metrics
+
+    image = np.random.default_rng(0).random((64, 80, 3), dtype=np.float32)
+    assert _whole_image_flip(image, image.copy())[1] == 0.0
+    err, mean = metrics.flip(image, image.copy())
+    assert mean == 0.0 and not err.any() and err.shape == (64, 80)

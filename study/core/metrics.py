@@ -281,25 +281,63 @@ def psnr(reference: np.ndarray, test: np.ndarray) -> float:
 _FLIPS: OrderedDict[str, tuple[np.ndarray, float]] = OrderedDict()
 _FLIPS_KEPT = 32
 
+# How far FLIP's error reaches beyond the pixels where the two images differ, in pixels, at
+# its default 67 pixels per degree: its feature filters' radius (measured: a difference
+# region's error map is nonzero up to 10 pixels out, never 11). Where both images are equal
+# within this radius of a pixel its error is exactly 0, and a pixel's error depends only on
+# the images within this radius, clamped at the image's edges.
+FLIP_REACH_PX = 10
+# The crop FLIP is evaluated on: the bounding box of the differing pixels grown by twice the
+# reach (the crop's own clamped edge must lie a reach beyond every nonzero error) plus slack.
+FLIP_CROP_MARGIN_PX = 2 * FLIP_REACH_PX + 12
+
+
+def _flip_evaluate(reference: np.ndarray, test: np.ndarray
+                   ) -> tuple[np.ndarray | None, tuple[slice, slice], float]:
+    """FLIP (LDR) of two (H, W, 3) float32 images on the crop around where they differ:
+    (the crop's error map, (h, w) float32, or None where the images are equal; the crop's
+    slices; the mean over the whole (H, W) image). The same numbers as FLIP of the whole
+    images, bit for bit: outside the crop the error is exactly 0 (equal images within the
+    reach), inside it each pixel sees the same neighbourhood, and flip_evaluator's mean is
+    the float32 sum of the map in row-major order over H * W, to which the zeros outside
+    add nothing (tests/test_metrics.py checks both against the whole-image call). Where the
+    patch covers a small part of the view (grazing views) this is most of a render's FLIP
+    cost saved."""
+    import flip_evaluator
+
+    differ = np.any(reference != test, axis=-1)
+    rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0))
+    if rows.size == 0:
+        return None, (slice(0, 0), slice(0, 0)), 0.0
+    m, (h, w) = FLIP_CROP_MARGIN_PX, differ.shape
+    crop = (slice(max(0, rows[0] - m), min(h, rows[-1] + 1 + m)),
+            slice(max(0, cols[0] - m), min(w, cols[-1] + 1 + m)))
+    err, mean, _ = flip_evaluator.evaluate(
+        np.ascontiguousarray(reference[crop]), np.ascontiguousarray(test[crop]), "LDR",
+        inputsRGB=False, applyMagma=False)
+    err = np.asarray(err, np.float32)
+    err = err[..., 0] if err.ndim == 3 else err
+    if err.shape != differ.shape:  # the whole image's mean: the crop's float32 sum / (H W)
+        mean = np.cumsum(err.ravel(), dtype=np.float32)[-1] / np.float32(h * w)
+    return err, crop, float(mean)
+
 
 def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
     """FLIP error map (H, W) float32 and its mean, LDR, linear [0, 1] inputs."""
-    import flip_evaluator
-
     reference = np.ascontiguousarray(reference, np.float32)
     test = np.ascontiguousarray(test, np.float32)
     key = arrays_digest({"reference": reference, "test": test})
     found = _FLIPS.get(key)
     if found is not None:
         return found[0].copy(), found[1]
-    err, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=False,
-                                           applyMagma=False)
-    err = np.asarray(err, np.float32)
-    err = err[..., 0] if err.ndim == 3 else err
-    _FLIPS[key] = (err.copy(), float(mean))
+    crop_err, crop, mean = _flip_evaluate(reference, test)
+    err = np.zeros(reference.shape[:2], np.float32)
+    if crop_err is not None:
+        err[crop] = crop_err
+    _FLIPS[key] = (err.copy(), mean)
     while len(_FLIPS) > _FLIPS_KEPT:
         _FLIPS.popitem(last=False)
-    return err, float(mean)
+    return err, mean
 
 
 _FLIP_MEANS: OrderedDict[str, float] = OrderedDict()
@@ -308,20 +346,17 @@ _FLIP_MEANS: OrderedDict[str, float] = OrderedDict()
 def flip_mean(reference: np.ndarray, test: np.ndarray) -> float:
     """The mean of :func:`flip`'s error map, and only that (what the results table reads):
     remembered by the digest of both images, no map kept."""
-    import flip_evaluator
-
     reference = np.ascontiguousarray(reference, np.float32)
     test = np.ascontiguousarray(test, np.float32)
     key = arrays_digest({"reference": reference, "test": test})
     found = _FLIP_MEANS.get(key)
     if found is not None:
         return found
-    _, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", inputsRGB=False,
-                                         applyMagma=False)
-    _FLIP_MEANS[key] = float(mean)
+    mean = _flip_evaluate(reference, test)[2]
+    _FLIP_MEANS[key] = mean
     while len(_FLIP_MEANS) > _FLIPS_KEPT:
         _FLIP_MEANS.popitem(last=False)
-    return float(mean)
+    return mean
 
 
 def _shadow_metrics(out: dict[str, float | int | None], truth: dict[str, np.ndarray],
