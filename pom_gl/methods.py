@@ -154,9 +154,16 @@ def _memo_key(name_or_path: str | Path) -> str:
 def method_version(name_or_path: str | Path) -> tuple[str, tuple[tuple[str, int, int], ...]]:
     """The method's file as of now: its name and the size and mtime_ns of every file its
     program reads (and their folders). Equal versions compose to the same program."""
-    method_info(name_or_path)  # parsed again where a file changed
+    return method_snapshot(name_or_path)[1]
+
+
+def method_snapshot(name_or_path: str | Path
+                    ) -> tuple[MethodInfo, tuple[str, tuple[tuple[str, int, int], ...]]]:
+    """(:func:`method_info`, :func:`method_version`) from one look at the files: a draw
+    reads both, and each look stats every file the method reads."""
+    info = method_info(name_or_path)  # parsed again where a file changed
     key = _memo_key(name_or_path)
-    return key, _INFOS[key][0]
+    return info, (key, _INFOS[key][0])
 
 
 def _parse_method(name_or_path: str | Path) -> MethodInfo:

@@ -42,6 +42,7 @@ from pom_gl.methods import (
     is_method_path,
     load_method,
     method_info,
+    method_snapshot,
     method_version,
     resolve_params,
 )
@@ -553,13 +554,14 @@ class Renderer:
         return prog
 
     def _method_program(self, method: str | Path, surface: bool = False,
-                        side: bool = False) -> moderngl.Program:
+                        side: bool = False, version=None) -> moderngl.Program:
         """The method composed with the frame: the patch program, with ``surface`` the
         curved-surface one (surface.vert.glsl, the frame with POM_SURFACE 1), with ``side``
         the volume's sides (volume.vert.glsl, POM_VOLUME_SIDE 1). A side-entry method is
         composed with POM_METHOD_SIDE_ENTRY 1 in each. Composed once per version of the
-        method's files (:func:`pom_gl.methods.method_version`)."""
-        version = (method_version(method), surface, side)
+        method's files (:func:`pom_gl.methods.method_version`; ``version``: that version,
+        where the caller looked already)."""
+        version = (version or method_version(method), surface, side)
         prog = self._method_programs.get(version)
         if prog is None:
             prog = self._method_programs[version] = self._compose_method(method, surface, side)
@@ -656,15 +658,15 @@ class Renderer:
         options = options if options is not None else RenderOptions()
         geometry = geometry if geometry is not None else QuadGeometry()
         surface = self._resident(geometry) if isinstance(geometry, SurfaceGeometry) else None
-        info = method_info(method)
+        info, version = method_snapshot(method)  # one look at the method's files
         resolved = resolve_params(info, params)
-        prog = self._method_program(method, surface=surface is not None)
+        prog = self._method_program(method, surface=surface is not None, version=version)
         self._set_uniforms(prog, hf, frame, light, options, resolved, surface)
         self._bind_textures(prog, hf, frame, options, surface)
         draw, temporary = self._draw_call(prog, hf, frame, surface)
         sides = surface is None and geometry.volume and info.side_entry
         if sides:
-            side_prog = self._method_program(method, side=True)
+            side_prog = self._method_program(method, side=True, version=version)
             self._set_uniforms(side_prog, hf, frame, light, options, resolved, None)
             self._bind_textures(side_prog, hf, frame, options, None)
             draw_sides, more = self._volume_draw_call(side_prog, hf, frame, options)
