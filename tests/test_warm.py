@@ -152,9 +152,10 @@ def test_the_full_preset_estimate_scales_a_sample_by_settings_per_scene(tmp_path
     assert row["settings"] == 3 and row["sampled"] == 2
     assert row["estimate_s"] == pytest.approx(row["first_s"] + 2 * row["other_s"], abs=0.02)
     assert est["seconds"] == pytest.approx(row["estimate_s"] + est["plan_s"], abs=0.1)
-    # the stages are scaled the same way: GL, metrics and strips all ran
+    # the stages are scaled the same way: GL and metrics ran, and no strips, as in a run
+    # (the report's products are made after the table, for what it shows)
     by_stage = est["seconds_by_stage"]
-    assert {"gl", "metrics", "images", "truth"} <= set(by_stage)
+    assert {"gl", "metrics", "truth"} <= set(by_stage) and "images" not in by_stage
     assert all(v >= 0 for v in by_stage.values()) and by_stage["gl"] > 0
 
 

@@ -481,7 +481,7 @@ def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False
         picks = [0, *(1 + int((j + 0.5) * (len(groups) - 1) / (k - 1)) for j in range(k - 1))]
         for setting, jobs in (groups[i] for i in picks):
             t0 = time.perf_counter()
-            res = sweep.run_group(setting, jobs, cache, tmp / "results", write_images=True)
+            res = sweep.run_group(setting, jobs, cache, tmp / "results", write_images=False)
             times.append(time.perf_counter() - t0)
             staged.append(res.stats.seconds)
             sampled += len(jobs)
