@@ -244,3 +244,35 @@ def test_a_cached_figure_is_redrawn_on_new_rows_and_a_bad_entry_is_a_miss(tmp_pa
     cache.save_arrays("figure", entry.stem, {"png": png, "name": np.array("../evil.png")})
     assert cached_figure(cache, fig_dots, df, out) == out / "dots.png"
     assert DRAWN == ["dots", "dots", "dots"] and not (tmp_path / "evil.png").exists()
+
+
+def test_the_bench_times_the_warm_rerun_with_and_without_its_tables(tmp_path, monkeypatch):
+    # the warm rerun is timed in both states a user meets: a fresh clone (no results/bench)
+    # and a checkout where the bench has run (its tables copied into <results>/bench/, so
+    # the report remakes its performance section from them); each a median of WARM_RUNS
+    from study.experiments import bench
+
+    monkeypatch.setattr(bench, "WARM_RUNS", 3)
+    scene = tiny_bricks(tmp_path / "s.toml", size=24)
+    preset = tmp_path / "one.toml"
+    preset.write_text(textwrap.dedent(f"""\
+        kind = "preset"
+        scenes = ["{scene}"]
+        methods = ["pom"]
+        steps = [2]
+        truth_spp = 2
+        shadow_rays = 2
+        """))
+    tables = Path(__file__).resolve().parents[1] / "report" / "data" / "bench"  # real ones
+    runs = bench.study_timing(str(preset), keep=tmp_path, bench_dir=tables)
+    assert [r["run"] for r in runs] == ["cold", "warm", "warm with bench"]
+    cold, warm, with_bench = runs
+    assert cold["renders_done"] > 0 and cold["rows_from_cache"] == 0
+    for r in (warm, with_bench):
+        assert r["renders_done"] == 0 and len(r["walls_s"]) == 3
+        assert r["wall_s"] == sorted(r["walls_s"])[1]  # the median
+    (folder,) = [p for p in tmp_path.glob("pom-bench-*") if p.is_dir()]
+    assert (folder / "results" / "bench" / "bench.csv").read_text() == (
+        tables / "bench.csv").read_text()
+    (tmp_path / "x").mkdir()
+    assert len(bench.study_timing(str(preset), keep=tmp_path / "x", bench_dir=None)) == 2

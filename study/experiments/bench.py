@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import statistics
 import subprocess
 import sys
@@ -417,31 +418,55 @@ def truth_times(settings: list[drive.Setting], cache: Cache) -> list[dict[str, A
     return out
 
 
-def study_timing(preset: str, keep: Path | None = None) -> list[dict[str, Any]]:
-    """``pom-study run --preset PRESET`` twice in a subprocess with a fresh cache and
-    results folder: cold, then warm. Each entry: run, seconds_total, seconds_by_stage,
-    renders_done, rows_from_cache, wall_s (the subprocess, imports included)."""
+# the tables a benchmark writes (and a report keeps its own copy of)
+BENCH_TABLES = ("bench.csv", "ratio.csv", "photo_ratio.csv", "shadow_fetches.csv",
+                "bench.json")
+WARM_RUNS = 5  # warm reruns timed in each state; their median is the warm line
+
+
+def study_timing(preset: str, keep: Path | None = None, bench_dir: Path | None = None
+                 ) -> list[dict[str, Any]]:
+    """``pom-study run --preset PRESET`` in a subprocess with a fresh cache and results
+    folder: cold once, then warm (nothing changed) :data:`WARM_RUNS` times without a
+    ``<results>/bench/``, and, where ``bench_dir`` holds a benchmark's tables, as many times
+    again with them copied there (the report then remakes its performance section from
+    them). Each entry: run (``cold``, ``warm``, ``warm with bench``), seconds_total and
+    seconds_by_stage (the run's own ``run.json``; a warm entry: of its median run),
+    renders_done, rows_from_cache, wall_s (the subprocess, imports included; a warm entry:
+    the median) and, for a warm entry, walls_s (every run's)."""
     tmp = Path(tempfile.mkdtemp(prefix="pom-bench-", dir=keep))
-    out = []
-    for run in ("cold", "warm"):
-        cmd = [sys.executable, "-m", "study.cli", "run", "--preset", preset,
-               "--cache-dir", str(tmp / "cache"), "--results", str(tmp / "results"),
-               "--report-dir", str(tmp / "report")]
+    cmd = [sys.executable, "-m", "study.cli", "run", "--preset", preset,
+           "--cache-dir", str(tmp / "cache"), "--results", str(tmp / "results"),
+           "--report-dir", str(tmp / "report")]
+
+    def timed() -> dict[str, Any]:
         t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True,
-                              cwd=REPO_ROOT)
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO_ROOT)
         wall = time.perf_counter() - t0
         if proc.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n"
                                f"{proc.stderr[-3000:]}")
         name = json.loads(next((tmp / "results").glob("*/run.json")).read_text())
-        out.append({"run": run, "command": " ".join(["pom-study", *cmd[3:]]),
-                    "seconds_total": name.get("seconds_total"),
-                    "seconds_by_stage": name.get("seconds_by_stage", {}),
-                    "renders_done": name.get("renders_done"),
-                    "rows_from_cache": name.get("rows_from_cache"),
-                    "truths_computed": name.get("truths_computed"),
-                    "wall_s": round(wall, 3)})
+        return {"command": " ".join(["pom-study", *cmd[3:]]),
+                "seconds_total": name.get("seconds_total"),
+                "seconds_by_stage": name.get("seconds_by_stage", {}),
+                "renders_done": name.get("renders_done"),
+                "rows_from_cache": name.get("rows_from_cache"),
+                "truths_computed": name.get("truths_computed"),
+                "wall_s": round(wall, 3)}
+
+    def warm(run: str) -> dict[str, Any]:
+        runs = sorted((timed() for _ in range(WARM_RUNS)), key=lambda r: r["wall_s"])
+        return {"run": run, **runs[len(runs) // 2], "walls_s": [r["wall_s"] for r in runs]}
+
+    out = [{"run": "cold", **timed()}, warm("warm")]
+    tables = [Path(bench_dir) / n for n in BENCH_TABLES] if bench_dir else []
+    if tables and tables[0].is_file():
+        (tmp / "results" / "bench").mkdir(parents=True, exist_ok=True)
+        for t in tables:
+            if t.is_file():
+                shutil.copyfile(t, tmp / "results" / "bench" / t.name)
+        out.append(warm("warm with bench"))
     return out
 
 
@@ -662,8 +687,8 @@ def run_bench(request: BenchRequest, draw: Callable[[Any, list, Path], list[Path
         "render_rates": rates,
         "truth_times": truth_times(settings, cache),
         "shadow_fetches": shadow_fetches,
-        "study_timing": [] if request.no_study_timing else study_timing(request.study_preset
-                                                                     or request.preset),
+        "study_timing": [] if request.no_study_timing else study_timing(
+            request.study_preset or request.preset, bench_dir=out),
         "full_preset": (None if request.no_study_timing or request.full_preset == "none" else
                         full_preset_time(run=request.full_preset == "run",
                                          per_scene=request.full_sample)),
@@ -1073,9 +1098,12 @@ def print_summary(summary: dict[str, Any], out: Path) -> None:
               f"{r['rows_from_cache']} rows from cache; subprocess {r['wall_s']} s)\n"
               f"  by stage (s): {stages}\n  {r['command']}")
     for r in summary["study_timing"]:
-        if r["run"] == "warm":
-            print(f"\nwarm rerun (nothing changed): {r['seconds_total']} s "
-                  f"(goal <= {WARM_GOAL_S:g} s; subprocess {r['wall_s']} s)")
+        if r["run"].startswith("warm"):
+            where = ("with results/bench present" if r["run"] == "warm with bench"
+                     else "without results/bench")
+            print(f"\nwarm rerun (nothing changed), {where}: median of "
+                  f"{len(r.get('walls_s') or [0])} runs {r['wall_s']} s, imports included "
+                  f"(goal <= {WARM_GOAL_S:g} s; the run's own {r['seconds_total']} s)")
     if summary.get("full_preset"):
         print(full_preset_line(summary["full_preset"]))
     print(f"\nwrote {out / 'bench.csv'}, {out / 'bench.json'}, "

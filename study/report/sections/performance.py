@@ -14,11 +14,10 @@ import json
 from pathlib import Path
 from typing import Any
 
+from study.experiments.bench import BENCH_TABLES
 from study.report.document import Doc, Report, fmt
 from study.report.style import cached_figure
 
-BENCH_TABLES = ("bench.csv", "ratio.csv", "photo_ratio.csv", "shadow_fetches.csv",
-                "bench.json")
 KEPT = Path("data") / "bench"  # the report's copy, relative to its folder
 
 
