@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from study.cli import main as cli_main
+from tests.tiny_scenes import tiny_bricks
 
 TIMING = ["wall_ms", "gpu_ms", "git_commit"]
 # figures that draw the wall frame time (noisy, never equal between two runs)
@@ -19,28 +20,7 @@ TIMED_FIGURES = {"error_vs_cost.png"}
 
 @pytest.fixture()
 def tiny_volume(tmp_path: Path) -> Path:
-    (tmp_path / "tiny_bricks.toml").write_text(textwrap.dedent("""\
-        depth_scale = 0.08
-        [heightfield]
-        generator = "bricks"
-        resolution = 32
-        seed = 1
-        [albedo]
-        checker = 4
-        [exercises]
-        shadows = true
-        image_metrics = true
-        [[views]]
-        name = "oblique"
-        elevation = 35
-        azimuth = 30
-        width = 64
-        height = 64
-        [[lights]]
-        name = "sun"
-        elevation = 40
-        azimuth = 200
-        """))
+    tiny_bricks(tmp_path / "tiny_bricks.toml", size=64, image=True)
     preset = tmp_path / "tinyvol.toml"
     preset.write_text(textwrap.dedent(f"""\
         kind = "preset"

@@ -23,13 +23,17 @@ elevation = 30
 """
 
 
-def tiny_bricks(path: Path, elevation: float = 35, size: int | None = 48) -> Path:
+def tiny_bricks(path: Path, elevation: float = 35, size: int | None = 48,
+                image: bool = False) -> Path:
     """Write the scene to ``path`` (view ``oblique`` at ``elevation``, azimuth 30, ``size``
-    px square, or the default size where None; light ``sun`` at 40 deg, azimuth 200)."""
+    px square, or the default size where None; light ``sun`` at 40 deg, azimuth 200; with
+    ``image``, a 4 x 4 checker albedo and the shaded-image metrics, FLIP and PSNR)."""
     film = "" if size is None else f"width = {size}\nheight = {size}\n"
+    albedo = "[albedo]\nchecker = 4\n" if image else ""
+    metrics = "image_metrics = true\n" if image else ""
     path.write_text(
         'depth_scale = 0.08\n[heightfield]\ngenerator = "bricks"\nresolution = 32\nseed = 1\n'
-        "[exercises]\nshadows = true\n"
+        f"{albedo}[exercises]\nshadows = true\n{metrics}"
         f'[[views]]\nname = "oblique"\nelevation = {elevation}\nazimuth = 30\n{film}'
         '[[lights]]\nname = "sun"\nelevation = 40\nazimuth = 200\n')
     return path
