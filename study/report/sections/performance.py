@@ -276,9 +276,15 @@ def _perf_rates_and_timings(doc: Doc, info: dict[str, Any]) -> None:
                      f"at most {fmt(max(t['mesh_s'] for t in truth))} s)")
     for r in info.get("study_timing") or []:
         stages = ", ".join(f"{k} {fmt(v)}" for k, v in r["seconds_by_stage"].items())
-        lines.append(f"study {r['run']} (`{r['command']}`): {fmt(r['seconds_total'])} s, "
-                     f"{r['renders_done']} renders, {r['rows_from_cache']} rows from the "
-                     f"cache; by stage (s): {stages}")
+        walls = r.get("walls_s")
+        wall = (f" (the command's wall time, imports included: median {fmt(r['wall_s'])} s of "
+                f"{len(walls)} runs, goal {fmt(bench.WARM_GOAL_S)} s"
+                + ("; with the bench's tables in `<results>/bench/`, so the report remakes "
+                   "this section" if r["run"] == "warm with bench" else
+                   "; no `<results>/bench/`, as in a fresh clone") + ")") if walls else ""
+        lines.append(f"study {r['run']} (`{r['command']}`): {fmt(r['seconds_total'])} s"
+                     f"{wall}, {r['renders_done']} renders, {r['rows_from_cache']} rows from "
+                     f"the cache; by stage (s): {stages}")
     full = info.get("full_preset")
     if full and full.get("seconds") is not None:
         how = (f"measured by `{full['command']}`, its report included" if full["kind"] == "run"
