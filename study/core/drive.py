@@ -666,12 +666,16 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     surface (depth units); ``gl_mesh_coverage_mismatch``: pixels where the same mesh drawn
     as GL geometry and Mitsuba's truth disagree on coverage; ``gl_mesh_uv_p95`` /
     ``gl_mesh_uv_max``: their UV difference in texels over pixels both cover;
-    ``shadow_floor_disagree``: for a hard light, the truth's shadows against the exact
-    shadow ray (:func:`shadow_floor_disagree`), None otherwise; ``normal_floor_mean_deg`` /
-    ``normal_floor_max_deg``: the truth's facet normal against the exact normal of the
-    surface function at its visible points (:func:`study.core.metrics.normal_floor`);
-    ``truth_hit_*`` and ``mesh_hit_*``: the truth against the exact reference
-    (:func:`truth_residual`), after and before its visible points are made exact.
+    ``shadow_floor_disagree``: for a hard light, the mesh truth's shadows (Mitsuba's rays
+    on the mesh, the truth before its points are made exact) against the exact shadow ray
+    from its own points (:func:`shadow_floor_disagree`), None otherwise;
+    ``normal_floor_mean_deg`` / ``normal_floor_max_deg``: the mesh truth's facet normal
+    against the exact normal of the surface function at its visible points
+    (:func:`study.core.metrics.normal_floor`); ``truth_hit_*`` and ``mesh_hit_*``: the
+    truth and the mesh truth against the exact reference (:func:`truth_residual`). The
+    truth itself is the exact walk from Mitsuba's covered pixels, so its ``truth_hit_*``
+    residual is that of its coverage; what the tessellation would cost is measured on the
+    mesh truth.
     """
     from study.core import mesh as mesh_mod
     from study.core import metrics
@@ -696,8 +700,9 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
         light = setting.light
         hard = (setting.shadows and light is not None and light.angular_radius == 0
                 and "visibility" in t.buffers)
+        mesh_truth = truth_of(setting, cache, exact=False)  # the truth before the exact stage
         shadow_floor = (shadow_floor_disagree(depth, scene.depth_scale, light.direction(),
-                                              t.buffers) if hard else None)
+                                              mesh_truth.buffers) if hard else None)
         return {
             "scene": scene.name, "view": setting.view.name,
             "elevation": setting.view.elevation, "azimuth": setting.view.azimuth,
@@ -710,8 +715,8 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
             "gl_mesh_uv_p95": float(np.percentile(err, 95)) if err.size else None,
             "gl_mesh_uv_max": float(err.max()) if err.size else None,
             "shadow_floor_disagree": shadow_floor,
-            **metrics.normal_floor(t.buffers, depth, scene.depth_scale),
-            **_residuals(setting, cache, depth, t, hard),
+            **metrics.normal_floor(mesh_truth.buffers, depth, scene.depth_scale),
+            **_residuals(setting, depth, t, mesh_truth, hard),
         }
 
     return cache.json("floor", inputs, FLOOR_SOURCES, compute, validate=_check_floor)
@@ -726,19 +731,19 @@ FLOOR_KEYS = ("scene", "view", "mesh_faces", "mesh_floor_max", "mesh_floor_mean"
               "normal_floor_max_deg", *RESIDUAL_KEYS)
 
 
-def _residuals(setting: Setting, cache: Cache, depth: np.ndarray, truth,
+def _residuals(setting: Setting, depth: np.ndarray, truth, mesh_truth,
                hard: bool) -> dict[str, Any]:
     """:func:`truth_residual` of the setting's truth (``truth_hit_*``) and of its truth
-    before the exact refinement (``mesh_hit_*``), shadows for a hard light only."""
+    before the exact refinement, ``mesh_truth`` (``mesh_hit_*``), shadows for a hard light
+    only."""
     scene = setting.scene
     light_dir = setting.light.direction() if hard else None
     exact = exact_reference(depth, scene.depth_scale, setting.camera, light_dir,
                             scene.patch_size)  # once, for both truths
     out = truth_residual(depth, scene.depth_scale, setting.camera, light_dir, truth.buffers,
                          scene.patch_size, prefix="truth_hit", exact=exact)
-    before = truth_of(setting, cache, exact=False)
     out.update(truth_residual(depth, scene.depth_scale, setting.camera, light_dir,
-                              before.buffers, scene.patch_size, prefix="mesh_hit",
+                              mesh_truth.buffers, scene.patch_size, prefix="mesh_hit",
                               exact=exact))
     return out
 
