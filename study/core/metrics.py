@@ -240,7 +240,8 @@ def surface_normal(depth: np.ndarray, uv: np.ndarray, depth_scale: float) -> np.
 
 def normal_floor(truth_buffers: dict[str, np.ndarray], depth: np.ndarray,
                  depth_scale: float) -> dict[str, float | None]:
-    """How far the truth's normal (the mesh's geometric normal, its ``normal`` buffer) lies
+    """How far a truth's normal (a mesh truth's: the mesh's geometric normal, its ``normal``
+    buffer) lies
     from the exact normal of the surface function (:func:`surface_normal`) at the truth's
     own visible points (its ``uv``), over the pixels it covers: ``normal_floor_mean_deg``
     and ``normal_floor_max_deg``, degrees (None where it covers nothing). Patch only (the
@@ -278,7 +279,8 @@ def psnr(reference: np.ndarray, test: np.ndarray) -> float:
 # FLIP of the last few image pairs, by the digest of both (FLIP is a pure function of its
 # two images): a sweep's renders that come out identical (an exact method past convergence,
 # a default equal to a swept step count) are scored once. Most of a render's scoring is FLIP.
-_FLIPS: OrderedDict[str, tuple[np.ndarray, float]] = OrderedDict()
+# (the crop's error map or None, the crop, the mean), as _flip_evaluate returns it
+_FLIPS: OrderedDict[str, tuple[np.ndarray | None, tuple[slice, slice], float]] = OrderedDict()
 _FLIPS_KEPT = 32
 
 # How far FLIP's error reaches beyond the pixels where the two images differ, in pixels, at
@@ -322,41 +324,34 @@ def _flip_evaluate(reference: np.ndarray, test: np.ndarray
     return err, crop, float(mean)
 
 
-def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
-    """FLIP error map (H, W) float32 and its mean, LDR, linear [0, 1] inputs."""
+def _flip_of(reference: np.ndarray, test: np.ndarray
+             ) -> tuple[np.ndarray | None, tuple[slice, slice], float]:
+    """:func:`_flip_evaluate`, remembered by the digest of both images (the one FLIP memo
+    of :func:`flip` and :func:`flip_mean`)."""
     reference = np.ascontiguousarray(reference, np.float32)
     test = np.ascontiguousarray(test, np.float32)
     key = arrays_digest({"reference": reference, "test": test})
     found = _FLIPS.get(key)
-    if found is not None:
-        return found[0].copy(), found[1]
-    crop_err, crop, mean = _flip_evaluate(reference, test)
-    err = np.zeros(reference.shape[:2], np.float32)
+    if found is None:
+        found = _FLIPS[key] = _flip_evaluate(reference, test)
+        while len(_FLIPS) > _FLIPS_KEPT:
+            _FLIPS.popitem(last=False)
+    return found
+
+
+def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
+    """FLIP error map (H, W) float32 and its mean, LDR, linear [0, 1] inputs."""
+    crop_err, crop, mean = _flip_of(reference, test)
+    err = np.zeros(np.shape(reference)[:2], np.float32)
     if crop_err is not None:
         err[crop] = crop_err
-    _FLIPS[key] = (err.copy(), mean)
-    while len(_FLIPS) > _FLIPS_KEPT:
-        _FLIPS.popitem(last=False)
     return err, mean
 
 
-_FLIP_MEANS: OrderedDict[str, float] = OrderedDict()
-
-
 def flip_mean(reference: np.ndarray, test: np.ndarray) -> float:
-    """The mean of :func:`flip`'s error map, and only that (what the results table reads):
-    remembered by the digest of both images, no map kept."""
-    reference = np.ascontiguousarray(reference, np.float32)
-    test = np.ascontiguousarray(test, np.float32)
-    key = arrays_digest({"reference": reference, "test": test})
-    found = _FLIP_MEANS.get(key)
-    if found is not None:
-        return found
-    mean = _flip_evaluate(reference, test)[2]
-    _FLIP_MEANS[key] = mean
-    while len(_FLIP_MEANS) > _FLIPS_KEPT:
-        _FLIP_MEANS.popitem(last=False)
-    return mean
+    """The mean of :func:`flip`'s error map, and only that (what the results table reads),
+    no whole map made."""
+    return _flip_of(reference, test)[2]
 
 
 def _shadow_metrics(out: dict[str, float | int | None], truth: dict[str, np.ndarray],
