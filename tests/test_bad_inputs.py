@@ -1609,3 +1609,19 @@ def test_a_view_that_sees_nothing_still_gets_its_report(tmp_path: Path, capsys) 
     df = pd.read_csv(tmp_path / "res" / "p" / "results.csv")
     assert df["uv_err_p95"].isna().all()  # nothing covered: the metric is empty, not 0
     assert (tmp_path / "rep" / "index.md").is_file()
+
+
+def test_a_read_only_cache_holding_every_row_serves_a_subset_run(tmp_path: Path,
+                                                                 monkeypatch) -> None:
+    # a run of steps 2 and 8 stores each row and the group's rows as one entry; a run of
+    # steps 2 alone finds every row but no group entry (another set of rows): with the cache
+    # read-only it must serve its rows, not fail storing that entry
+    (tmp_path / "s.toml").write_text(GOOD_SCENE)
+    _prefilled_cache(tmp_path / "first")  # steps 2 only: its own group entry
+    (tmp_path / "p.toml").write_text(PRESET.replace("{tmp}", str(tmp_path)))
+    args = ["run", "--preset", str(tmp_path / "p.toml"), "--no-report", "--cache-dir",
+            str(tmp_path / "cache")]
+    assert run_cli([*args, "--results", str(tmp_path / "both")]) == 0  # steps 2 and 8
+    _read_only_cache(monkeypatch)
+    assert run_cli([*args, "--steps", "8", "--results", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "p" / "results.csv").is_file()

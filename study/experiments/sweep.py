@@ -14,6 +14,7 @@ versions and counts of the run.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import subprocess
@@ -34,6 +35,7 @@ from study.core import drive, metrics
 from study.core.cache import (
     BadEntry,
     Cache,
+    CacheError,
     Canonical,
     atomic_path,
     canonical,
@@ -544,8 +546,13 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    if whole is None:
-        cache.save_json("group_rows", key_with_code("group_rows", keys, ""), rows)
+    if whole is None:  # the group's rows as one entry, for the next warm rerun
+        group_key = key_with_code("group_rows", keys, "")
+        if truth is not None:  # rows were stored: the cache is writable
+            cache.save_json("group_rows", group_key, rows)
+        else:  # every row from the cache, which may be read-only: an opportunistic store
+            with contextlib.suppress(CacheError, OSError):
+                cache.save_json("group_rows", group_key, rows)
     t0 = time.perf_counter()
     floor = drive.reference_floor(setting, cache, truth)
     stats.add("floor", time.perf_counter() - t0)
