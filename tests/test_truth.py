@@ -464,14 +464,20 @@ def test_truth_is_cached_by_content_key(tmp_path):
     for name in first.buffers:
         assert np.array_equal(first.buffers[name], again.buffers[name])
     assert again.meta["keys"]["truth"] == first.meta["keys"]["truth"]
+    # the exact truth shades its exact points with no samples: spp is not in its key
+    render_truth(depth, cam, light, TruthOptions(0.1, spp=8), cache=cache)
+    assert cache.hits["truth"] == 2 and cache.misses["truth"] == 1
+    # Mitsuba's direct image of the mesh truth is sampled at spp: spp 8 is a new key
+    render_truth(depth, cam, light, TruthOptions(0.1, spp=4, exact=False), cache=cache)
+    assert cache.misses["truth"] == 2
     render_truth(depth, cam, light, TruthOptions(
-        0.1, spp=8), cache=cache)  # new key, the mesh is reused
-    assert cache.misses["truth"] == 2 and cache.hits["mesh"] == 1
+        0.1, spp=8, exact=False), cache=cache)  # new key, the mesh is reused
+    assert cache.misses["truth"] == 3 and cache.hits["mesh"] == 2
     # a corrupt truth entry is rebuilt
     for path in (tmp_path / "truth").rglob("*.npz"):
         path.write_bytes(b"not an npz")
     render_truth(depth, cam, light, TruthOptions(0.1, spp=4), cache=cache)
-    assert cache.misses["truth"] == 3
+    assert cache.misses["truth"] == 4
 
 
 def test_write_truth_writes_buffers_sidecar_depth_and_preview(tmp_path):

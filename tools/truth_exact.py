@@ -12,7 +12,8 @@ view: uv p50 / p99 / max in texels against the exact walk (pixels both cover and
 finds well-conditioned), coverage mismatch (px), ill-conditioned rays (px, listed by pixel
 where there are any), the hard-shadow
 disagreement (% of covered px), the seconds per view (buffers, hard shadow and the
-direct image at ``--spp``) and, for the exact truth, the cross-check: Mitsuba's shadow ray on
+image: Mitsuba's direct image at ``--spp`` before, the exact points' shading after, so the
+time ratio counts both the exact walk and the render it replaces) and, for the exact truth, the cross-check: Mitsuba's shadow ray on
 the mesh from the exact points against the exact shadow ray (``mesh ray %``, of covered px). With ``--soft N``, a second table: a 2-degree light along the
 sun with N shadow rays, the truth's visibility before and after against the exact shadow rays
 from the exact points (mean |dV| and % of pixels off by more than 0.1; untimed). The mesh

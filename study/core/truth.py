@@ -613,6 +613,12 @@ class TruthOptions:
     def images(self) -> bool:
         return self.radiance or self.gi
 
+    @property
+    def sampled_images(self) -> bool:
+        """Whether Mitsuba renders an image at ``spp`` (the direct image of a mesh truth, or
+        the path-traced one): the exact truth shades its exact points, with no samples."""
+        return (self.radiance and not self.exact) or self.gi
+
     def applied(self, light: Light | None) -> TruthOptions:
         """These options as they apply with ``light``: no images without one, no exact stage
         on a curved surface's mesh."""
@@ -634,7 +640,7 @@ class TruthOptions:
             "mesh": mesh,
             "albedo": _albedo_key(self.albedo) if self.images else None,
             "shadow_rays": self.shadow_rays if lit else None,
-            "spp": self.spp if self.images else None,
+            "spp": self.spp if self.sampled_images else None,
             "seed": self.seed,
             "radiance": self.radiance,
             "gi": self.gi,
@@ -781,7 +787,8 @@ def _truth_meta(depth: np.ndarray, camera: Camera, light: Light | None, opts: Tr
     variant, versions, content keys, timing."""
     return {
         "renderer": "truth",
-        "integrator": "direct" if opts.radiance else None,
+        "integrator": (None if not opts.radiance else
+                       "exact points shaded (Lambert)" if opts.exact else "direct"),
         "gi_integrator": {"type": "path", "max_depth": opts.gi_max_depth} if opts.gi else None,
         "camera": camera.to_json(),
         "light": None if light is None else light.to_json(),
@@ -791,7 +798,7 @@ def _truth_meta(depth: np.ndarray, camera: Camera, light: Light | None, opts: Tr
         "shadow_rays": opts.shadow_rays if light is not None else None,
         "shadow_rays_cast": (None if light is None else
                              1 if light.angular_radius <= 0 else opts.shadow_rays),
-        "spp": opts.spp if opts.images else None,
+        "spp": opts.spp if opts.sampled_images else None,
         "seed": opts.seed,
         "albedo": ("bitmap" if isinstance(opts.albedo, np.ndarray)
                    else [float(c) for c in opts.albedo]),
@@ -944,12 +951,12 @@ def bench(map_sizes=(512, 1024), image: int = 512, spp: int = 16, soft: bool = T
             ("buffers, hard shadow", camera, hard, False, False, True),
             ("buffers, hard shadow, mesh hits (not made exact)", camera, hard, False, False,
              False),
-            (f"buffers + direct {spp} spp", camera, hard, True, False, True),
+            ("buffers + the exact points shaded", camera, hard, True, False, True),
             (f"buffers + direct {spp} spp, mesh hits (not made exact)", camera, hard, True,
              False, False),
             ("buffers, hard shadow, scene kept for the next call", other, hard, False, True,
              True),
-            (f"buffers + direct {spp} spp, next view on the kept scene", camera, hard, True,
+            ("buffers + the exact points shaded, next view on the kept scene", camera, hard, True,
              True, True),
         ]
         if soft:
