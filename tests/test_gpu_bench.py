@@ -66,6 +66,7 @@ def test_the_script_refuses_a_gpu_without_nvidias_egl_library(tmp_path):
     assert proc.stderr.count("\n") == 1 and "libEGL_nvidia.so.0" in proc.stderr
 
 
+@pytest.mark.skipif(not NO_GPU, reason="on a GPU the tool runs; its refusal is of llvmpipe")
 def test_the_python_part_refuses_llvmpipe_and_runs_on_it_with_smoke(tmp_path, capsys):
     gpu_bench = _tool()
     out = tmp_path / "results" / "gpu"

@@ -81,6 +81,9 @@ def main() -> int:
                     cov = bufs["coverage"]
                     light = bufs["fetches_light"][cov]
                     d = m["shadow_disagree"]
+                    if d is None:  # no pixel both cover with a UV error under a texel
+                        print(f"{which}:{setting.label():<34} {method:<8} no compared pixels")
+                        continue
                     occl, term = m["shadow_occl_disagree"] or 0.0, m["shadow_term_disagree"] or 0.0
                     label = f"{which}:{setting.label()}"
                     worst = max(worst, (d - fl, f"{label} {method}"))

@@ -478,7 +478,8 @@ def full_preset_time(preset: str = "full", per_scene: int = 2, run: bool = False
     ``run``: the very command once, in a subprocess, report included (into a temporary
     folder), its ``seconds_total``. Else an estimate from a sample, in this process on a
     fresh cache: ``per_scene`` settings of each scene are run
-    (:func:`study.experiments.sweep.run_group`, error strips written), its first (which also
+    (:func:`study.experiments.sweep.run_group`, no error strips, as a run without
+    ``--images``), its first (which also
     builds the scene's mesh) and others spread evenly over the rest (views from overhead to
     grazing), so the estimate is ``t_first + (n - 1) * mean(t_others)`` per scene (n: its
     settings), plus the planning. The report's time is not in the estimate.

@@ -413,7 +413,8 @@ def _t_shadow_acne(e: Evidence) -> str | None:
     v, share = worst
     return (f"{v.shadow_false_px} px at {v.label} are dark where the truth is lit ({share:.2f} "
             "per truth-shadowed pixel there): shadow acne. The light march starts below the "
-            "surface (a view march that returns the first sample under it) or has no bias.")
+            "surface (a view march that returns the first sample under it): start it on the "
+            "surface at the returned UV, at depth D(uv), as the built-in shadow march does.")
 
 
 def _silhouette(e: Evidence) -> tuple[int, int, int]:

@@ -95,8 +95,9 @@ def fig_error_vs_steps(df, out: Path, floor=None, group: str | None = None) -> P
     elevations = sorted(df["elevation"].unique(), reverse=True)
     metrics = [m for m in ERROR_METRICS if m in df and df[m].notna().any()
                and (group is None or metric_registry.get(m).group == group)]
-    if not metrics:
-        metrics = [next(iter(ERROR_METRICS))]  # a run without that kind: an empty panel
+    if not metrics:  # a run without that kind: an empty panel of the kind's first metric
+        metrics = [next(m for m in ERROR_METRICS
+                        if group is None or metric_registry.get(m).group == group)]
     fig, axes = plt.subplots(len(metrics), len(elevations), squeeze=False,
                              figsize=(3.2 * len(elevations), 2.6 * len(metrics)), sharex=True)
     for r, metric in enumerate(metrics):
