@@ -139,8 +139,9 @@ def test_gl_and_truth_cover_the_projected_rectangle(renderer, depth):
 
 @pytest.mark.parametrize("elevation", [45.0, 15.0])
 def test_quadtree_at_its_defaults_matches_the_truth(renderer, depth, elevation):
-    # quadtree meets the bilinear surface exactly; the truth traces its mesh refined 4 x,
-    # whose floor on this smooth map is far below 0.01 texel of UV, so their UVs agree to
+    # quadtree meets the bilinear surface exactly; so does the truth, whose points the
+    # exact stage puts on it (Mitsuba, on the mesh refined 4 x, decides coverage), so
+    # their UVs agree to
     # p95 0.01 texel (per axis in texels, |(du W, dv H)|) as they do on square maps, and in
     # volume mode the silhouettes agree to a handful of pixels.
     cam = camera(elevation, 30.0, 96)

@@ -33,7 +33,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-SOFTWARE = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 STEPS = (64, 256)  # each searching method at these counts, beside its own default
 
 
@@ -63,7 +62,7 @@ def check_device(smoke: bool, cache) -> dict[str, Any]:
     variant = active_variant(cache)
     gpu = device_name()
     if not smoke:
-        if any(s in renderer.lower() for s in SOFTWARE):
+        if not pom_gl.timer_queries_meaningful():  # pom_gl's list of software rasterizers
             raise Refused(f"GL_RENDERER is {renderer!r}, a software rasterizer: EGL did not "
                           "pick the NVIDIA driver (is libEGL_nvidia installed and "
                           "/usr/share/glvnd/egl_vendor.d/10_nvidia.json present?); "

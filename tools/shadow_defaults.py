@@ -28,6 +28,7 @@ from study.core import drive  # noqa: E402
 from study.core.cache import Cache  # noqa: E402
 from study.core.paths import SCENES_DIR  # noqa: E402
 from study.core.scene import load_preset, load_scene  # noqa: E402
+from study.gates.grade.suite import TRUTH_OPTIONS  # noqa: E402
 
 
 def scenes_of(which: str, size: int) -> list:
@@ -36,7 +37,9 @@ def scenes_of(which: str, size: int) -> list:
         return replace(s, views=tuple(replace(v, width=size, height=size) for v in s.views))
 
     if which == "grade":
-        return [(load_scene(SCENES_DIR / "suites" / f"{n}.toml"), (4, 4, 2))
+        grade = TRUTH_OPTIONS  # the grader's own truth options
+        options = (grade["truth_spp"], grade["shadow_rays"], grade["mesh_refine"])
+        return [(load_scene(SCENES_DIR / "suites" / f"{n}.toml"), options)
                 for n in ("grade_bricks", "grade_sine", "grade_stairs")]
     if which == "quick":
         p = load_preset("quick")
