@@ -672,10 +672,8 @@ def reference_floor(setting: Setting, cache: Cache, truth=None) -> dict[str, Any
     ``normal_floor_mean_deg`` / ``normal_floor_max_deg``: the mesh truth's facet normal
     against the exact normal of the surface function at its visible points
     (:func:`study.core.metrics.normal_floor`); ``truth_hit_*`` and ``mesh_hit_*``: the
-    truth and the mesh truth against the exact reference (:func:`truth_residual`). The
-    truth itself is the exact walk from Mitsuba's covered pixels, so its ``truth_hit_*``
-    residual is that of its coverage; what the tessellation would cost is measured on the
-    mesh truth.
+    truth and the mesh truth against the exact reference (:func:`truth_residual`); the
+    truth is the exact walk from Mitsuba's coverage, so the mesh's cost shows in the latter.
     """
     from study.core import mesh as mesh_mod
     from study.core import metrics
