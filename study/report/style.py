@@ -165,6 +165,8 @@ def figure_legend(fig, ax, max_columns: int, gap_in: float = 0.35) -> None:
     ``max_columns`` entries a row. Placed from the axes' own positions, so a tall grid has no
     empty band between the legend and the plots."""
     handles, labels = ax.get_legend_handles_labels()
+    if not labels:  # nothing drawn (a kind the run lacks): no legend
+        return
     top = max(a.get_position().y1 for a in fig.axes)
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), max_columns),
                bbox_to_anchor=(0.5, top + gap_in / fig.get_figheight()))
