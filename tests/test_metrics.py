@@ -263,3 +263,37 @@ def test_flip_of_equal_images_is_zero_with_no_call() -> None:
     assert _whole_image_flip(image, image.copy())[1] == 0.0
     err, mean = metrics.flip(image, image.copy())
     assert mean == 0.0 and not err.any() and err.shape == (64, 80)
+
+
+def test_flip_in_worker_processes_is_the_in_process_flip_bit_for_bit() -> None:
+    # The sweep runs FLIP in worker processes of one OpenMP thread each (so that it runs
+    # beside the GL thread, which it would otherwise hold up on the GIL): the same library
+    # on the same bytes gives the same map and mean as the call in this process, whatever
+    # the thread count, and from threads asking at once each gets its own answer.
+    from concurrent.futures import ThreadPoolExecutor
+
+    from study.core import flip_worker, metrics
+
+    rng = np.random.default_rng(7)
+    pairs = []
+    for k in range(6):
+        reference = rng.random((90 + 7 * k, 120, 3), dtype=np.float32)
+        test = reference.copy()
+        test[20:60, 30:70 + k] = np.clip(test[20:60, 30:70 + k] + 0.1 * k + 0.05, 0, 1)
+        pairs.append((reference, test))
+    want = [_whole_image_flip(r, t) for r, t in pairs]
+    flip_worker.start(2)
+    try:
+        assert len(flip_worker._all) == 2
+        with ThreadPoolExecutor(3) as pool:
+            got = list(pool.map(lambda p: flip_worker.evaluate(*p), pairs))
+        metrics._FLIPS.clear()
+        crop_path = [metrics.flip(r, t) for r, t in pairs]
+    finally:
+        flip_worker.stop()
+    for (want_err, want_mean), (err, mean), (map_, crop_mean) in zip(want, got, crop_path,
+                                                                     strict=True):
+        assert np.array_equal(err, want_err) and mean == want_mean
+        assert np.array_equal(map_, want_err) and crop_mean == want_mean
+    assert flip_worker._free is None  # stopped: evaluate runs here again
+    assert flip_worker.evaluate(*pairs[0])[1] == want[0][1]

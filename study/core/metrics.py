@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from study.core import flip_worker
 from study.core.cache import arrays_digest, write_text_atomic
 
 NEEDS = ("none", "shadows", "hard light", "image", "timing")
@@ -305,8 +306,6 @@ def _flip_evaluate(reference: np.ndarray, test: np.ndarray
     add nothing (tests/test_metrics.py checks both against the whole-image call). Where the
     patch covers a small part of the view (grazing views) this is most of a render's FLIP
     cost saved."""
-    import flip_evaluator
-
     differ = np.any(reference != test, axis=-1)
     rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0))
     if rows.size == 0:
@@ -314,11 +313,8 @@ def _flip_evaluate(reference: np.ndarray, test: np.ndarray
     m, (h, w) = FLIP_CROP_MARGIN_PX, differ.shape
     crop = (slice(max(0, rows[0] - m), min(h, rows[-1] + 1 + m)),
             slice(max(0, cols[0] - m), min(w, cols[-1] + 1 + m)))
-    err, mean, _ = flip_evaluator.evaluate(
-        np.ascontiguousarray(reference[crop]), np.ascontiguousarray(test[crop]), "LDR",
-        inputsRGB=False, applyMagma=False)
-    err = np.asarray(err, np.float32)
-    err = err[..., 0] if err.ndim == 3 else err
+    err, mean = flip_worker.evaluate(np.ascontiguousarray(reference[crop]),
+                                     np.ascontiguousarray(test[crop]))
     if err.shape != differ.shape:  # the whole image's mean: the crop's float32 sum / (H W)
         mean = np.cumsum(err.ravel(), dtype=np.float32)[-1] / np.float32(h * w)
     return err, crop, float(mean)

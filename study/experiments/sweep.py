@@ -31,7 +31,7 @@ import numpy as np
 
 from study import __version__
 from study.core import buffers as buffers_mod
-from study.core import drive, metrics
+from study.core import drive, flip_worker, metrics
 from study.core.cache import (
     BadEntry,
     Cache,
@@ -132,21 +132,24 @@ def resolve_methods(requested: tuple[str, ...] | list[str], option: str | None =
     return out
 
 
-def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_steps: bool
-             ) -> list[Job]:
+def jobs_for(method: str, steps: tuple[int, ...], adaptive: bool, sweep_shadow_steps: bool,
+             default_counts: tuple[int, ...] = ()) -> list[Job]:
     """The renders of one method: each step count, plus its own default where that is
-    not one of them (POM's view-angle-adaptive 8..50)."""
+    not one of them (POM's view-angle-adaptive 8..50). ``default_counts``: counts this
+    method renders only where one is its own default step count (that default is then a
+    count's row, not a "default" one)."""
     import pom_gl
 
     info = pom_gl.method_info(method)
     name = Path(method).stem if method.endswith(".glsl") else method
     if info.main_param is None:
         return [Job(method, (), None, name)]
+    default = info.params[info.main_param]
+    steps = tuple(sorted({*steps, *(n for n in default_counts if n == default)}))
     jobs = []
     for n in steps:
         params = pom_gl.step_params(info, n, sweep_shadow_steps)
         jobs.append(Job(method, tuple(sorted(params.items())), int(n), f"{name} {n}"))
-    default = info.params[info.main_param]
     if adaptive and default not in steps:
         jobs.append(Job(method, (), pom_gl.DEFAULT_STEPS, f"{name} default"))
     return jobs
@@ -233,7 +236,8 @@ def build_plan(preset: Preset, scenes: list[str] | None = None,
             if scene.surface.has_volume:  # the volume mode is the patch's
                 jobs += [replace(j, entry="volume", label=f"{j.label} volume")
                          for m in vol_names
-                         for j in jobs_for(m, vol_steps, preset.adaptive, setting.shadows)]
+                         for j in jobs_for(m, vol_steps, preset.adaptive, setting.shadows,
+                                           () if steps else preset.volume_default_counts)]
             for job in jobs:
                 if (job.method, job.params) not in checked:
                     checked.add((job.method, job.params))
@@ -490,8 +494,8 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     truth_picture = None
     setting_c = canonical(setting)  # walked once for the group's row keys
     # A patch setting's rows are scored on SCORE_THREADS threads while this thread (the GL
-    # context's) renders the next jobs: FLIP and numpy let go of the GIL, so both cores
-    # work. Rows are stored and reported here, in job order, so an interrupted sweep keeps
+    # context's) renders the next jobs: numpy lets go of the GIL, and FLIP, which does not,
+    # runs in as many worker processes (study.core.flip_worker), so both cores work. Rows are stored and reported here, in job order, so an interrupted sweep keeps
     # exactly the rows it reported. A curved setting scores here (its angle bins render).
     pool = (None if setting.scene.surface.scored_by_view_angle or SCORE_THREADS < 1
             else ThreadPoolExecutor(SCORE_THREADS))
@@ -527,6 +531,8 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
                 truth = _group_truth(setting, cache, stats)
                 # the truth's panel of the strips, once per group
                 truth_picture = truth_picture_of(truth.buffers) if write_images else None
+                if pool is not None:  # FLIP's processes, once a process; they end with it
+                    flip_worker.start(SCORE_THREADS)
             if pool is None:
                 row = _render_row(setting, job, truth, cache, stats, out_dir, write_images,
                                   commit, depth_shape, truth_picture)
