@@ -1168,6 +1168,9 @@ def scene_cases() -> list[Cli]:
          ["volume_steps[0] = 0"]),
         ("volume_methods_string", 'volume_methods = "pom"\n',
          ["volume_methods", "expected a non-empty list of strings"]),
+        ("volume_default_counts_zero",
+         'volume_methods = ["pom"]\nvolume_default_counts = [16, 0]\n',
+         ["volume_default_counts[1] = 0"]),
     ]
     out += [Cli(f"preset_{k}", preset(extra=text), DRY, [P, *frags], code=1)
             for k, text, frags in pextra]

@@ -101,3 +101,32 @@ def test_a_cut_preset_keeps_the_uncut_runs_rows_value_for_value(tmp_path):
     assert cut.index.isin(uncut.index).all()
     assert len(cut) == len(uncut) - 3
     pd.testing.assert_frame_equal(cut, uncut.loc[cut.index])
+
+
+def test_volume_default_counts_render_a_count_only_for_the_methods_it_is_the_default_of(
+        tmp_path):
+    # relief's own default is 16 steps, pom's is its adaptive count: with 16 among the
+    # volume_default_counts relief's default is its "relief 16 volume" row, as when 16 is in
+    # volume_steps, and pom renders no 16-step volume row (nothing reads it) but its default
+    scenes = _scenes(tmp_path)
+    path = tmp_path / "defaults.toml"
+
+    def plan(extra: str) -> list[str]:
+        path.write_text(textwrap.dedent(f"""\
+            kind = "preset"
+            scenes = ["{scenes[0]}"]
+            methods = ["pom", "relief"]
+            steps = [4]
+            volume_methods = ["pom", "relief"]
+            """) + extra)
+        return [j.label for _, jobs in sweep.build_plan(load_preset(path)).groups
+                for j in jobs if j.entry == "volume"]
+
+    listed = plan("volume_steps = [16, 256]\n")
+    cut = plan("volume_steps = [256]\nvolume_default_counts = [16]\n")
+    assert sorted(listed) == ["pom 16 volume", "pom 256 volume", "pom default volume",
+                              "relief 16 volume", "relief 256 volume"]
+    assert sorted(cut) == ["pom 256 volume", "pom default volume", "relief 16 volume",
+                           "relief 256 volume"]
+    # without the key relief's default is a render of its own, a row of another name
+    assert "relief default volume" in plan("volume_steps = [256]\n")

@@ -565,6 +565,7 @@ class Preset:
     curved_steps: tuple[int, ...] | None = None
     volume_methods: tuple[str, ...] | None = None
     volume_steps: tuple[int, ...] | None = None
+    volume_default_counts: tuple[int, ...] = ()
 
     def load_scenes(self) -> list[Scene]:
         """The preset's scenes with its overrides (view grid, image and map size) applied.
@@ -615,6 +616,9 @@ PRESET_KEYS = {
     # with the height volume's sides drawn (entry = "volume"), at volume_steps (default: steps)
     "volume_methods": Field("list[str]"),
     "volume_steps": Field("list[int]", lo=1),
+    # ... and these counts only by a method whose own default step count one of them is
+    # (its default is then that count's row, as where volume_steps lists it)
+    "volume_default_counts": Field("list[int]", lo=1),
 }
 VIEW_GRID_KEYS = {
     "elevations": Field("list[float]", lo=0.0, hi=90.0, lo_open=True, required=True),
@@ -701,6 +705,7 @@ def load_preset(name_or_path: str | Path) -> Preset:
         curved_steps=tuple(sorted(set(top["curved_steps"]))) if top["curved_steps"] else None,
         volume_methods=top["volume_methods"],
         volume_steps=tuple(sorted(set(top["volume_steps"]))) if top["volume_steps"] else None,
+        volume_default_counts=tuple(sorted(set(top["volume_default_counts"] or ()))),
     )
 
 
