@@ -252,8 +252,62 @@ def test_flip_on_the_crop_is_flip_of_the_whole_image_bit_for_bit(seed: int) -> N
     assert mean == want_mean
     assert metrics.flip_mean(reference.copy(), test.copy()) == want_mean
     # the crop is smaller than the image here, so the crop path (not the whole call) ran
-    crop = metrics._flip_evaluate(reference, test)[1]
-    assert (crop[0].stop - crop[0].start) * (crop[1].stop - crop[1].start) < h * w
+    assert max(_evaluated_areas(reference, test)) < h * w
+
+
+def _evaluated_areas(reference: np.ndarray, test: np.ndarray,
+                     base: tuple[np.ndarray, np.ndarray] | None = None) -> list[int]:
+    """The pixel counts of the crops _flip_evaluate hands to FLIP for one pair."""
+    from study.core import flip_worker, metrics
+
+    areas: list[int] = []
+    evaluate = flip_worker.evaluate
+
+    def counted(ref, tst):
+        areas.append(ref.shape[0] * ref.shape[1])
+        return evaluate(ref, tst)
+
+    flip_worker.evaluate = counted
+    try:
+        metrics._flip_evaluate(reference, test, base)
+    finally:
+        flip_worker.evaluate = evaluate
+    return areas
+
+
+def test_flip_from_a_known_map_of_the_same_reference_is_the_whole_images_bit_for_bit(
+        monkeypatch) -> None:
+    # A sweep's renders of one setting share the reference, and each FLIP starts from the
+    # last one's map: only the box where the new test image differs from the last one's is
+    # evaluated (grown by FLIP_CROP_MARGIN_PX), the rest of the map is kept. Each map and
+    # mean must be the whole-image call's, bit for bit, on a noise background; the margin
+    # is the least that is: at 19 pixels some pair comes out wrong.
+    from study.core import metrics
+
+    rng = np.random.default_rng(11)
+    h, w = 140, 180
+    reference = rng.random((h, w, 3), dtype=np.float32)
+    tests, test = [], reference.copy()
+    test[20:120, 15:170] = np.clip(test[20:120, 15:170] + 0.2, 0, 1)
+    for k in range(6):  # each one changes a small region of the one before
+        test = test.copy()
+        y0, x0 = 25 + 13 * k, 30 + 21 * k
+        test[y0:y0 + 9, x0:x0 + 7] = rng.random((9, 7, 3), dtype=np.float32)
+        tests.append(test)
+    want = [_whole_image_flip(reference, t) for t in tests]
+    metrics._FLIPS.clear()
+    metrics._BASES.clear()
+    for t, (want_err, want_mean) in zip(tests, want, strict=True):
+        err, mean = metrics.flip(reference, t)
+        assert np.array_equal(err, want_err) and mean == want_mean
+    # the last one was evaluated on the box around its own change, not the whole region
+    base = (tests[-2], want[-2][0])
+    assert _evaluated_areas(reference, tests[-1], base) == [(9 + 40) * (7 + 40)]
+    monkeypatch.setattr(metrics, "FLIP_CROP_MARGIN_PX", metrics.FLIP_CROP_MARGIN_PX - 1)
+    wrong = [not np.array_equal(metrics._flip_evaluate(reference, tests[k], (tests[k - 1],
+                                                       want[k - 1][0]))[0], want[k][0])
+             for k in range(1, len(tests))]
+    assert any(wrong)
 
 
 def test_flip_of_equal_images_is_zero_with_no_call() -> None:
@@ -288,6 +342,7 @@ def test_flip_in_worker_processes_is_the_in_process_flip_bit_for_bit() -> None:
         with ThreadPoolExecutor(3) as pool:
             got = list(pool.map(lambda p: flip_worker.evaluate(*p), pairs))
         metrics._FLIPS.clear()
+        metrics._BASES.clear()
         crop_path = [metrics.flip(r, t) for r, t in pairs]
     finally:
         flip_worker.stop()

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,77 +278,129 @@ def psnr(reference: np.ndarray, test: np.ndarray) -> float:
     return float("inf") if mse == 0.0 else float(10.0 * np.log10(1.0 / mse))
 
 
-# FLIP of the last few image pairs, by the digest of both (FLIP is a pure function of its
-# two images): a sweep's renders that come out identical (an exact method past convergence,
-# a default equal to a swept step count) are scored once. Most of a render's scoring is FLIP.
-# (the crop's error map or None, the crop, the mean), as _flip_evaluate returns it
-_FLIPS: OrderedDict[str, tuple[np.ndarray | None, tuple[slice, slice], float]] = OrderedDict()
-_FLIPS_KEPT = 32
-
 # How far FLIP's error reaches beyond the pixels where the two images differ, in pixels, at
-# its default 67 pixels per degree: its feature filters' radius (measured: a difference
-# region's error map is nonzero up to 10 pixels out, never 11). Where both images are equal
-# within this radius of a pixel its error is exactly 0, and a pixel's error depends only on
-# the images within this radius, clamped at the image's edges.
+# its default 67 pixels per degree: its filters' radius (measured: a difference region's
+# error map is nonzero up to 10 pixels out, never 11). Where both images are equal within
+# this radius of a pixel its error is exactly 0, and a pixel's error depends only on the
+# images within this radius, clamped at the image's edges.
 FLIP_REACH_PX = 10
-# The crop FLIP is evaluated on: the bounding box of the differing pixels grown by twice the
-# reach (the crop's own clamped edge must lie a reach beyond every nonzero error) plus slack.
-FLIP_CROP_MARGIN_PX = 2 * FLIP_REACH_PX + 12
+# The crop FLIP is evaluated on: the box of the pixels that changed grown by twice the reach,
+# so that every pixel within a reach of them (every error that can change) sees all of its
+# neighbourhood inside the crop. Measured: 20 gives the whole image's map bit for bit on
+# noise backgrounds, 19 does not (tests/test_metrics.py).
+FLIP_CROP_MARGIN_PX = 2 * FLIP_REACH_PX
 
 
-def _flip_evaluate(reference: np.ndarray, test: np.ndarray
-                   ) -> tuple[np.ndarray | None, tuple[slice, slice], float]:
-    """FLIP (LDR) of two (H, W, 3) float32 images on the crop around where they differ:
-    (the crop's error map, (h, w) float32, or None where the images are equal; the crop's
-    slices; the mean over the whole (H, W) image). The same numbers as FLIP of the whole
-    images, bit for bit: outside the crop the error is exactly 0 (equal images within the
-    reach), inside it each pixel sees the same neighbourhood, and flip_evaluator's mean is
-    the float32 sum of the map in row-major order over H * W, to which the zeros outside
-    add nothing (tests/test_metrics.py checks both against the whole-image call). Where the
-    patch covers a small part of the view (grazing views) this is most of a render's FLIP
-    cost saved."""
-    differ = np.any(reference != test, axis=-1)
-    rows, cols = np.flatnonzero(differ.any(axis=1)), np.flatnonzero(differ.any(axis=0))
+def _box(differ: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(row0, row1, col0, col1) of a (H, W) mask's True pixels, or None."""
+    rows = np.flatnonzero(differ.any(axis=1))
     if rows.size == 0:
-        return None, (slice(0, 0), slice(0, 0)), 0.0
-    m, (h, w) = FLIP_CROP_MARGIN_PX, differ.shape
-    crop = (slice(max(0, rows[0] - m), min(h, rows[-1] + 1 + m)),
-            slice(max(0, cols[0] - m), min(w, cols[-1] + 1 + m)))
+        return None
+    cols = np.flatnonzero(differ.any(axis=0))
+    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+
+
+def _grown(box: tuple[int, int, int, int], by: int, shape: tuple[int, ...]
+           ) -> tuple[slice, slice]:
+    r0, r1, c0, c1 = box
+    return (slice(max(0, r0 - by), min(shape[0], r1 + by)),
+            slice(max(0, c0 - by), min(shape[1], c1 + by)))
+
+
+def _area(crop: tuple[slice, slice]) -> int:
+    return (crop[0].stop - crop[0].start) * (crop[1].stop - crop[1].start)
+
+
+def _flip_evaluate(reference: np.ndarray, test: np.ndarray,
+                   base: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> tuple[np.ndarray | None, float]:
+    """FLIP (LDR) of two (H, W, 3) float32 images: (the (H, W) float32 error map, or None
+    where the images are equal; the mean over the image), evaluated only where it can
+    differ from a map already known. The same numbers as FLIP of the whole images, bit for
+    bit (tests/test_metrics.py checks both against the whole-image call).
+
+    The known map is the reference against itself (zero) or ``base``, (another test image,
+    its map against the same reference), whichever differs from ``test`` in the smaller
+    box. FLIP runs on that box grown by :data:`FLIP_CROP_MARGIN_PX`; within a reach of the
+    box every pixel sees its whole neighbourhood there, so the crop's map is the whole
+    image's, and beyond it nothing any pixel sees has changed, so the known map holds. The
+    mean is flip_evaluator's own: the float32 sum of the map in row-major order over H W
+    (its own call's mean where the crop is the whole image). A sweep's renders of one
+    setting share the reference, and the last one's map is the next one's ``base``: most of
+    a render's scoring is FLIP, and most of FLIP is spared where renders converge."""
+    shape = reference.shape[:2]
+    box = _box(np.any(reference != test, axis=-1))
+    if box is None:
+        return None, 0.0
+    known, crop = None, _grown(box, FLIP_CROP_MARGIN_PX, shape)
+    if base is not None:
+        base_box = _box(np.any(base[0] != test, axis=-1))
+        if base_box is None:
+            return base[1], _map_mean(base[1])
+        base_crop = _grown(base_box, FLIP_CROP_MARGIN_PX, shape)
+        if _area(base_crop) < _area(crop):
+            known, box, crop = base[1], base_box, base_crop
     err, mean = flip_worker.evaluate(np.ascontiguousarray(reference[crop]),
                                      np.ascontiguousarray(test[crop]))
-    if err.shape != differ.shape:  # the whole image's mean: the crop's float32 sum / (H W)
-        mean = np.cumsum(err.ravel(), dtype=np.float32)[-1] / np.float32(h * w)
-    return err, crop, float(mean)
+    if err.shape == shape:  # the whole image: its own map and mean
+        return err, mean
+    full = np.zeros(shape, np.float32) if known is None else known.copy()
+    inner = _grown(box, FLIP_REACH_PX, shape)  # what can change, inside the crop
+    full[inner] = err[inner[0].start - crop[0].start:inner[0].stop - crop[0].start,
+                      inner[1].start - crop[1].start:inner[1].stop - crop[1].start]
+    return full, _map_mean(full)
 
 
-def _flip_of(reference: np.ndarray, test: np.ndarray
-             ) -> tuple[np.ndarray | None, tuple[slice, slice], float]:
-    """:func:`_flip_evaluate`, remembered by the digest of both images (the one FLIP memo
-    of :func:`flip` and :func:`flip_mean`)."""
+def _map_mean(err: np.ndarray) -> float:
+    """flip_evaluator's mean of an (H, W) map: its float32 sum in row-major order / (H W)
+    (numpy's pairwise sum is not it)."""
+    return float(np.cumsum(err.ravel(), dtype=np.float32)[-1] / np.float32(err.size))
+
+
+# FLIP of the last few image pairs, by the digests of both (FLIP is a pure function of its
+# two images): a sweep's renders that come out identical (an exact method past convergence,
+# a default equal to a swept step count) are scored once. And per reference (a setting's
+# truth) its latest pair, the base of the next FLIP against it (_flip_evaluate). Scoring
+# threads share both, under the lock; a base one thread has not seen yet only costs time.
+_FLIPS: OrderedDict[tuple[str, str], tuple[np.ndarray | None, float]] = OrderedDict()
+_FLIPS_KEPT = 32
+_BASES: OrderedDict[str, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+_BASES_KEPT = 4
+_FLIP_LOCK = threading.Lock()
+
+
+def _flip_of(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """:func:`_flip_evaluate`, remembered (the one FLIP memo of :func:`flip` and
+    :func:`flip_mean`)."""
     reference = np.ascontiguousarray(reference, np.float32)
     test = np.ascontiguousarray(test, np.float32)
-    key = arrays_digest({"reference": reference, "test": test})
-    found = _FLIPS.get(key)
+    key = (arrays_digest({"reference": reference}), arrays_digest({"test": test}))
+    with _FLIP_LOCK:
+        found, base = _FLIPS.get(key), _BASES.get(key[0])
     if found is None:
-        found = _FLIPS[key] = _flip_evaluate(reference, test)
-        while len(_FLIPS) > _FLIPS_KEPT:
-            _FLIPS.popitem(last=False)
+        found = _flip_evaluate(reference, test, base)
+        with _FLIP_LOCK:
+            _FLIPS[key] = found
+            while len(_FLIPS) > _FLIPS_KEPT:
+                _FLIPS.popitem(last=False)
+            if found[0] is not None:
+                _BASES[key[0]] = (test.copy(), found[0])  # the caller's may change
+                _BASES.move_to_end(key[0])
+                while len(_BASES) > _BASES_KEPT:
+                    _BASES.popitem(last=False)
     return found
 
 
 def flip(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
     """FLIP error map (H, W) float32 and its mean, LDR, linear [0, 1] inputs."""
-    crop_err, crop, mean = _flip_of(reference, test)
-    err = np.zeros(np.shape(reference)[:2], np.float32)
-    if crop_err is not None:
-        err[crop] = crop_err
-    return err, mean
+    err, mean = _flip_of(reference, test)
+    return (np.zeros(np.shape(reference)[:2], np.float32) if err is None else err.copy(),
+            mean)
 
 
 def flip_mean(reference: np.ndarray, test: np.ndarray) -> float:
-    """The mean of :func:`flip`'s error map, and only that (what the results table reads),
-    no whole map made."""
-    return _flip_of(reference, test)[2]
+    """The mean of :func:`flip`'s error map, and only that (what the results table reads)."""
+    return _flip_of(reference, test)[1]
 
 
 def _shadow_metrics(out: dict[str, float | int | None], truth: dict[str, np.ndarray],

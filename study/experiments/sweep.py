@@ -548,6 +548,9 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             pending.append((i, key, job, pool.submit(
                 _score_row, setting, job, truth, bufs, rstats, cache, job_stats, out_dir,
                 write_images, commit, depth_shape, truth_picture), job_stats))
+        t0 = time.perf_counter()  # the floor, here while the last rows are scored
+        floor = drive.reference_floor(setting, cache, truth)
+        stats.add("floor", time.perf_counter() - t0)
         finish(0)
     finally:
         if pool is not None:
@@ -559,9 +562,6 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
         else:  # every row from the cache, which may be read-only: an opportunistic store
             with contextlib.suppress(CacheError, OSError):
                 cache.save_json("group_rows", group_key, rows)
-    t0 = time.perf_counter()
-    floor = drive.reference_floor(setting, cache, truth)
-    stats.add("floor", time.perf_counter() - t0)
     hits = {k: v - hits0.get(k, 0) for k, v in cache.hits.items()}
     misses = {k: v - misses0.get(k, 0) for k, v in cache.misses.items()}
     return GroupResult(rows, stats, floor, hits, misses)
