@@ -565,29 +565,61 @@ def truth_main(request: TruthRequest) -> int:
 FLOOR_SOURCES = CODE_SOURCES
 
 
+def exact_lit(depth: np.ndarray, depth_scale: float, light_dir: np.ndarray,
+              uv: np.ndarray) -> np.ndarray:
+    """The exact hard-shadow answer (:func:`pom_gl.reference.exact_shadow`, the truth's)
+    from the points ``uv`` (P, 2), each on the surface at ``D(uv)``: (P,) bool, True = the
+    light ray escapes. ``depth`` (H, W) float32; ``light_dir`` (3,) unit, toward the light in
+    the world (the walk takes it in the UV tangent space, :func:`pom_gl.patch.to_method`:
+    the same on a square patch); a light below the patch's plane lights nothing (the frame
+    agrees)."""
+    from pom_gl import patch, reference
+
+    light_dir = np.asarray(light_dir, np.float64)
+    uv = np.asarray(uv, np.float64).reshape(-1, 2)
+    if light_dir[2] <= 0 or not len(uv):
+        return np.zeros(len(uv), dtype=bool)
+    return ~reference.exact_shadow(depth, uv, patch.to_method(light_dir, depth.shape),
+                                   depth_scale)
+
+
 def shadow_floor_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.ndarray,
                           truth_buffers: dict[str, np.ndarray]) -> float | None:
     """The truth's hard-shadow visibility against the exact shadow ray on the bilinear
-    surface (:func:`pom_gl.reference.exact_shadow`) from the truth's own visible points
-    (its ``uv``, at depth ``D(uv)``): the fraction of the truth's covered pixels whose
-    lit/unlit state (visibility > 0.5) differs. None where the truth covers nothing.
-
-    ``depth`` (H, W) float32; ``light_dir`` (3,) unit, toward the light in the world (the
-    exact shadow ray takes it in the UV tangent space, :func:`pom_gl.patch.to_method`: the
-    same on a square patch)."""
-    from pom_gl import patch, reference
-
+    surface (:func:`exact_lit`) from the truth's own visible points (its ``uv``, at depth
+    ``D(uv)``): the fraction of the truth's covered pixels whose lit/unlit state
+    (visibility > 0.5) differs. None where the truth covers nothing.
+    ``depth`` (H, W) float32; ``light_dir`` (3,) unit, toward the light in the world."""
     covered = truth_buffers["coverage"]
     if not covered.any():
         return None
-    light_dir = np.asarray(light_dir, np.float64)
-    uv = truth_buffers["uv"][covered].astype(np.float64)
-    if light_dir[2] > 0:
-        lit = ~reference.exact_shadow(depth, uv, patch.to_method(light_dir, depth.shape),
-                                      depth_scale)
-    else:  # the light below the patch's plane lights nothing (the frame agrees)
-        lit = np.zeros(len(uv), dtype=bool)
+    lit = exact_lit(depth, depth_scale, light_dir, truth_buffers["uv"][covered])
     return float(((truth_buffers["visibility"][covered] > 0.5) != lit).mean())
+
+
+def shadow_own_disagree(depth: np.ndarray, depth_scale: float, light_dir: np.ndarray,
+                        bufs: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The light march's own hard-shadow error, the view's taken out (docs/metrics.md,
+    ``own``): over a POM render's covered pixels that face the light by its own normal
+    (``bufs["normal"]``, world), the fraction whose lit state (visibility > 0.5) differs from
+    the exact shadow ray (:func:`exact_lit`) cast from the render's own visible point (its
+    ``uv``, on the surface at ``D(uv)``). Keys: ``own`` (None where no covered pixel faces
+    the light), ``own_missed`` / ``own_acne`` (the same fraction split: lit where the exact
+    ray is blocked, dark where it escapes) and ``own_px`` (the pixels compared).
+    ``depth`` (H, W) float32; ``light_dir`` (3,) unit, toward the light in the world."""
+    from study.core import metrics
+
+    ld = np.asarray(light_dir, np.float64)
+    cov = bufs["coverage"].astype(bool)
+    facing = np.zeros(cov.shape, bool)
+    facing[cov] = metrics.faces_light(bufs["normal"][cov], ld)
+    px = int(facing.sum())
+    if not px:
+        return {"own": None, "own_missed": None, "own_acne": None, "own_px": 0}
+    lit = bufs["visibility"][facing] > 0.5
+    exact = exact_lit(depth, depth_scale, ld, bufs["uv"][facing])
+    return {"own": float((lit != exact).mean()), "own_missed": float((lit & ~exact).mean()),
+            "own_acne": float((~lit & exact).mean()), "own_px": px}
 
 
 def exact_reference(depth: np.ndarray, depth_scale: float, camera, light_dir,
