@@ -155,7 +155,7 @@ def test_buffers_follow_design_and_row0_is_top(renderer):
 def test_flat_map_every_method_equals_flat_texturing(renderer):
     # D = 0 everywhere: the surface is the reference plane. Every search hits at the entry
     # sample (D(uv0) = 0 <= d = 0), the point returned is (uv0, 0), the normal is +z
-    # (zero gradient), and the light march is skipped at depth 0 (nothing is above z = 0).
+    # (zero gradient), and the light march answers lit with no fetch (the map is a plane).
     # So every buffer except fetches_view equals plain texturing.
     rng = np.random.default_rng(0)
     hf = renderer.heightfield(np.zeros((16, 16), np.float32),
@@ -277,11 +277,10 @@ def test_fetch_counts_on_constant_depth(renderer):
     # of 1/32: the first j with 0.3 <= 0.25 + j/32 is j = 2 (2 fetches). The quadtree and
     # relaxed cones answer a plane analytically (0). Parallax mapping fetches once, the
     # baselines never. Hard shadows with shadow_steps = 5 and shadow_bias = 0.05 (a bias of
-    # 0.05 / 5 = 0.01 depth units): the light ray starts on the surface at the returned UV,
-    # depth 0.3 (one fetch, steep's point 3/8 and relief's 0.3047 included), and its first
-    # sample is already above the map's minimum depth plus the bias (0.3 - 0.03 < 0.3 +
-    # 0.01), so the light ray ends lit after that one fetch. The quadtree's exact shadow
-    # knows a point at the map's minimum is lit without a fetch.
+    # 0.05 / 5 = 0.01 depth units): the map is a plane (its min and max depths agree), and
+    # no light ray from a plane's surface is blocked, so the march and the quadtree's exact
+    # shadow answer lit without a fetch, whatever depth the method returned (steep's point
+    # 3/8 and relief's 0.3047 included: the ray would start on the surface, at 0.3).
     hf = renderer.heightfield(np.full((8, 8), 0.3, np.float32))
     args = view_args(60, size=48)
     light = dict(light_dir=direction_from_angles(45, 10), irradiance=1.0, shadows="hard")
@@ -302,8 +301,7 @@ def test_fetch_counts_on_constant_depth(renderer):
         cov = buf["coverage"]
         assert cov.sum() > 300
         assert np.all(buf["fetches_view"][cov] == n_view), m
-        n_light = 1 if has_shadow and m != "quadtree" else 0  # its exact shadow: none
-        assert np.all(buf["fetches_light"][cov] == n_light), m
+        assert not buf["fetches_light"][cov].any(), m
         assert not buf["fetches_view"][~cov].any()
 
 
@@ -395,7 +393,9 @@ def test_hard_shadow_band_behind_a_step(renderer):
     assert np.all(buf["visibility"][inside_band] == 0.0)
     assert np.all(buf["visibility"][beyond] == 1.0)
     assert np.all(buf["visibility"][plateau] == 1.0)  # depth 0: nothing above it
-    assert not buf["fetches_light"][plateau].any()
+    # ... found by the one fetch of D(uv) where the ray starts (the method's depth is not
+    # read: a point returned at depth 0 with D(uv) > 0 is marched from D(uv))
+    assert np.all(buf["fetches_light"][plateau] == 1.0)
 
 
 def coarse_step_lit(renderer, method: str = "pom", n: int = 32):

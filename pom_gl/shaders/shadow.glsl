@@ -36,7 +36,9 @@
 // Fetches: 1 + n (+ up to 2 shadow_refine_steps, hard), fewer on an early exit (hard: the
 // first blocker; soft: fully occluded; both: the light ray above the map's minimum depth
 // or out of the patch).
-// A point on the reference plane (depth <= 0) is lit with no fetch: nothing lies above it.
+// A point on the reference plane (D(uv) <= 0) is lit after that one fetch: nothing lies
+// above it; on a constant map every point is lit with no fetch. The method's returned
+// depth is not used (the surface at uv is).
 //
 // Parameters:
 //   shadow_steps      0    fixed sample count along the light ray (hard and soft); 0 = per
@@ -138,11 +140,14 @@ int shadowSampleCount(float depth, vec3 lightTS, float depthScale) {
 }
 
 float shadowMarch(vec2 uv, float depth, vec3 lightTS, float depthScale) {
-    if (depth <= 0.0) return 1.0;
     // The light ray starts on the surface at the visible point's UV (one fetch): a point
     // the view march left below the surface would shadow itself (acne), one above it
     // would miss blockers that graze the ray, and neither is the surface the frame shades
-    // there (its normal is taken at uv). shadowExact starts there too.
+    // there (its normal is taken at uv). shadowExact starts there too. The method's depth
+    // is not read: a point returned at depth 0 where D(uv) > 0 (plain texturing's entry
+    // point) is the surface at uv as well, and may be in shadow. On a plane (a constant
+    // map) no ray from the surface is blocked: lit with no fetch.
+    if (mapMaxDepth() <= mapMinDepth()) return 1.0;
     depth = fetchDepth(uv);
     if (depth <= 0.0) return 1.0;
     int n = shadowSampleCount(depth, lightTS, depthScale);

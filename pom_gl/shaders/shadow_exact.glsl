@@ -4,8 +4,10 @@
 // Fast, Accurate, and Scalable Dynamic Height Field Rendering", I3D 2008 (methods/
 // quadtree.glsl), run the other way: from the visible point up the light ray.
 //
-// The light ray starts at the visible point (uv, d0), d0 = min(depth, D(uv)) (a point
-// given below the surface, as a sampling method may return, is lifted onto it), and climbs
+// The light ray starts on the surface at the visible point's UV, (uv, d0), d0 = D(uv), as
+// shadowMarch's does (shadow.glsl): a point given below the surface, as a sampling method
+// may return, is lifted onto it, and one given above it (or at depth 0) lowered onto it;
+// the method's depth is not read. It climbs
 // toward the light to the reference plane: after climbing tau depth units it is at
 // uv + lightTS.xy / lightTS.z * depthScale * tau, depth d0 - tau. It is blocked where the
 // surface lies above it by more than shadow_tolerance, anywhere on (0, d0] inside the patch
@@ -91,7 +93,8 @@ float cellExcess(vec2 p0, vec2 dir, vec2 origin, vec4 c, float d0, float t0, flo
 // 1 lit, 0 shadowed (hard). uv in the method's UV space, depth the visible point's.
 float shadowExact(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     float tol = clamp(shadow_tolerance, 0.0, 1.0);
-    if (depth <= mapMinDepth() + tol) return 1.0;   // nothing lies above the ray anywhere
+    // a plane (the map's range within the tolerance): nothing rises above a ray from it
+    if (mapMaxDepth() <= mapMinDepth() + tol) return 1.0;
     vec2 size = 1.0 / heightTexelSize();
     vec2 p0 = cellCoord(uv - tileOf(uv));           // the point in its tile's cells
     vec2 dir = lightTS.xy / lightTS.z * depthScale * size;  // cells per climbed depth unit
@@ -108,7 +111,8 @@ float shadowExact(vec2 uv, float depth, vec3 lightTS, float depthScale) {
     vec2 f = p0 - cell;
     float dSurf = c.x + (c.y - c.x) * f.x + (c.z - c.x) * f.y
                 + (c.x - c.y - c.z + c.w) * f.x * f.y;
-    float d0 = min(depth, dSurf);
+    float d0 = dSurf;                               // on the surface (not min(depth, D))
+    if (d0 <= mapMinDepth() + tol) return 1.0;      // nothing lies above the ray anywhere
     // the walk ends above the map's minimum (nothing can block from there) or where the ray
     // leaves the patch (the border cells reach half a cell beyond it: not surface)
     vec2 tEdge = rayToFarSides(p0, dir, lo, hi);
