@@ -425,6 +425,57 @@ def test_missed_shadows_and_acne_are_judged_per_view_and_name_the_view():
             sentence
 
 
+def test_the_shadow_advice_names_the_view_and_where_its_errors_come_from():
+    # The advice (a shadow line no class explains) once pooled the views. Now: the view
+    # with the most wrong pixels per shadowed pixel, and of its missed shadows how many the
+    # exact shadow ray from the method's own point finds blocked too (the light march's own
+    # misses) and how many it finds lit (the visible point's: a view-march error).
+    def views(missed=0, own=0, false=0, false_own=0):
+        at = ("grade_stairs", "top")
+        return [grade_mod.ViewMeasure(
+            label=f"{scene}/{view}/low_sun", scene=scene, view=view, elevation=el,
+            metrics={}, shadowed_px=300,
+            shadow_missed_px=missed if (scene, view) == at else 20,
+            shadow_missed_own_px=own if (scene, view) == at else 0,
+            shadow_false_px=false if (scene, view) == at else 0,
+            shadow_false_own_px=false_own if (scene, view) == at else 0)
+            for scene in ("grade_bricks", "grade_sine", "grade_stairs")
+            for view, el in (("top", 90), ("moderate", 45))]
+
+    tip = defects_mod._advice_shadow(views(missed=100, own=90))
+    assert tip.startswith("at grade_stairs/top/low_sun 100 of the 300 pixels"), tip
+    assert "90 of them your light march misses" in tip, tip
+    assert "10 are lit by the exact shadow ray from your own visible point too" in tip, tip
+    tip = defects_mod._advice_shadow(views(missed=10, false=120))
+    assert tip.startswith("at grade_stairs/top/low_sun 120 px are dark"), tip
+    assert "your visible point is not the truth's" in tip and "darkens" not in tip, tip
+    assert "shadow acne" not in tip  # the class's words: only where the class is named
+
+
+def test_the_shadow_sources_match_the_mutants(graded):
+    # Against real renders: the 16-sample light march misses its stairs shadows itself (the
+    # exact ray from its own point is blocked at every one: 256 of 256 at top, 208 of 208 at
+    # 45 degrees), the acne mutant darkens points whose exact ray escapes (all its false
+    # pixels), and Kaneko's parallax, whose light march is the built-in one, misses shadows
+    # only through its visible point (70 at bricks/top, none its light march's own).
+    def worst(g, count):
+        return max(g.views, key=lambda v: count(v) / max(v.shadowed_px, 1))
+
+    fixed = worst(graded("shadow_fixed16"), lambda v: v.shadow_missed_px)
+    assert fixed.shadow_missed_px > 100
+    assert fixed.shadow_missed_own_px >= 0.9 * fixed.shadow_missed_px, fixed
+    assert f"is blocked at {fixed.shadow_missed_own_px} of them" in symptoms(
+        graded("shadow_fixed16"), "shadow")
+    acne = worst(graded("shadow_acne"), lambda v: v.shadow_false_px)
+    assert acne.shadow_false_own_px >= 0.9 * acne.shadow_false_px > 100, acne
+    parallax = graded("parallax")
+    view = worst(parallax, lambda v: v.shadow_missed_px)
+    assert view.shadow_missed_px > 20
+    assert view.shadow_missed_own_px <= 0.1 * view.shadow_missed_px, view
+    shadow_views = [v for v in parallax.views if v.label in parallax.criterion("shadow").views]
+    assert "your visible point is not the truth's" in defects_mod._advice_shadow(shadow_views)
+
+
 # Gradescope's results.json, as its autograder documentation gives it
 # (gradescope-autograders.readthedocs.io/en/latest/specs/, "Output format"): every key it
 # lists, with its type; "score" is required at the top unless every test has one, and this

@@ -8,14 +8,17 @@ scenes (``quick``) and of gravel and fbm with their maps at 512 x 512 (``maps512
 each method at its defaults (plus ``--param``) and prints shadow_disagree (percent of the
 compared pixels), the measured floor (the truth against the exact shadow ray,
 shadow_floor_disagree), their difference, its two parts (``occl``: pixels where both
-normals face the light, the light march's own error; ``term``: pixels where the two
-disagree on facing the light, an error of the visible point, docs/metrics.md), ``own`` (the
+normals face the light, each renderer's light ray from its own point, so still a mix of the
+light march's error and the visible point's; ``term``: pixels where the two disagree on
+facing the light, an error of the visible point, docs/metrics.md), ``own`` (the
 light march's own error with the view's taken out: over the method's covered pixels that
 face the light by its own normal, the fraction whose lit state differs from the exact
 shadow ray cast from the method's own visible point, :func:`study.core.drive.
 shadow_own_disagree`; its floor is 0), the view and light fetches per pixel (mean; light
-also max). The last lines give the worst difference over all rows (the defaults converge
-where it is at most 0.5%), the worst occlusion part and the worst ``own`` per method.
+also max). Then the worst difference over all rows (the defaults converge where it is at
+most 0.5%), the worst occlusion part, the worst ``own`` per method, and per set and
+method the views within the floor + 0.5%, the worst excess, term and own and the mean
+view and light fetches per pixel (docs/methods.md, Shadow defaults).
 ``--size`` sets the images' longer side (the grade suites keep 96).
 """
 
@@ -73,47 +76,82 @@ def main() -> int:
     extra = drive.parse_params(args.param)
     print(f"{'setting':<34} {'method':<8} {'disagree':>8} {'floor':>7} {'excess':>7} "
           f"{'occl':>6} {'term':>6} {'own':>6} {'view f/px':>9} {'light f/px':>10} {'max':>5}")
-    worst = (-1.0, "")
-    worst_occl = (-1.0, "")
-    worst_own = {m: (-1.0, "") for m in args.methods}
+    rows = []
     for which in args.sets:
         for scene, (spp, rays, refine) in scenes_of(which, args.size):
             for setting in drive.settings_of(scene, spp, rays, refine):
                 if setting.light is None or setting.light.angular_radius != 0:
                     continue
                 truth = drive.truth_of(setting, cache)
-                depth = drive.depth_map(scene, cache)
-                light_dir = setting.light.direction()
                 fl = (drive.reference_floor(setting, cache, truth) or {}).get(
                     "shadow_floor_disagree") or 0.0
                 for method in args.methods:
-                    bufs, _ = drive.render_pom(setting, method, dict(extra), cache)
-                    m = drive.score(setting, truth, bufs, cache, image=False)
-                    cov = bufs["coverage"]
-                    light = bufs["fetches_light"][cov]
-                    view = bufs["fetches_view"][cov]
-                    own = drive.shadow_own_disagree(depth, scene.depth_scale, light_dir,
-                                                    bufs)["own"]
-                    d = m["shadow_disagree"]
-                    if d is None:  # no pixel both cover with a UV error under a texel
-                        print(f"{which}:{setting.label():<34} {method:<8} no compared pixels")
-                        continue
-                    occl, term = m["shadow_occl_disagree"] or 0.0, m["shadow_term_disagree"] or 0.0
+                    row = measure(setting, truth, method, extra, cache)
                     label = f"{which}:{setting.label()}"
-                    worst = max(worst, (d - fl, f"{label} {method}"))
-                    worst_occl = max(worst_occl, (occl, f"{label} {method}"))
-                    worst_own[method] = max(worst_own[method], (own or 0.0, label))
-                    print(f"{label:<34} {method:<8} {100 * d:>7.2f}% {100 * fl:>6.2f}% "
-                          f"{100 * (d - fl):>6.2f}% {100 * occl:>5.2f}% {100 * term:>5.2f}% "
-                          f"{_pct(own):>6} {view.mean():>9.1f} {light.mean():>10.1f} "
-                          f"{light.max():>5.0f}", flush=True)
-    print(f"worst excess over the floor: {100 * worst[0]:.2f}% ({worst[1]})")
-    print(f"worst occlusion part (both normals face the light: the light march's own): "
-          f"{100 * worst_occl[0]:.2f}% ({worst_occl[1]})")
-    for method, (own, label) in worst_own.items():
-        print(f"worst own (the light march from the method's own point, against the exact "
-              f"ray): {method} {100 * own:.2f}% ({label})")
+                    if row is None:  # no pixel both cover with a UV error under a texel
+                        print(f"{label:<34} {method:<8} no compared pixels")
+                        continue
+                    rows.append({**row, "set": which, "label": label, "method": method,
+                                 "excess": row["disagree"] - fl})
+                    print(f"{label:<34} {method:<8} {100 * row['disagree']:>7.2f}% "
+                          f"{100 * fl:>6.2f}% {100 * (row['disagree'] - fl):>6.2f}% "
+                          f"{100 * row['occl']:>5.2f}% {100 * row['term']:>5.2f}% "
+                          f"{_pct(row['own']):>6} {row['view']:>9.1f} {row['light']:>10.1f} "
+                          f"{row['light_max']:>5.0f}", flush=True)
+    summarize(rows, args.sets, args.methods)
     return 0
+
+
+def measure(setting, truth, method: str, extra: dict, cache: Cache) -> dict | None:
+    """One method's row on one setting at its defaults (plus ``extra``): shadow_disagree,
+    its occlusion and terminator parts, ``own`` (None where no covered pixel faces the
+    light) and the view and light fetches per covered pixel (light: mean and max). None
+    where no pixel is compared."""
+    scene = setting.scene
+    bufs, _ = drive.render_pom(setting, method, dict(extra), cache)
+    m = drive.score(setting, truth, bufs, cache, image=False)
+    if m["shadow_disagree"] is None:
+        return None
+    cov = bufs["coverage"]
+    own = drive.shadow_own_disagree(drive.depth_map(scene, cache), scene.depth_scale,
+                                    setting.light.direction(), bufs)["own"]
+    return {"disagree": m["shadow_disagree"], "occl": m["shadow_occl_disagree"] or 0.0,
+            "term": m["shadow_term_disagree"] or 0.0, "own": own,
+            "view": float(bufs["fetches_view"][cov].mean()),
+            "light": float(bufs["fetches_light"][cov].mean()),
+            "light_max": float(bufs["fetches_light"][cov].max())}
+
+
+def summarize(rows: list[dict], sets: list[str], methods: list[str]) -> None:
+    """The worst lines over all rows, then per set and method: the views within the floor +
+    0.5%, the worst excess, term and own, and the mean view and light fetches per pixel."""
+    def top(key, subset):
+        r = max(subset, key=lambda r: r[key] or 0.0)
+        return f"{100 * (r[key] or 0.0):.2f}% ({r['label']} {r['method']})"
+
+    if not rows:
+        return
+    print(f"worst excess over the floor: {top('excess', rows)}")
+    print(f"worst occlusion part (both normals face the light): {top('occl', rows)}")
+    for method in methods:
+        mine = [r for r in rows if r["method"] == method]
+        if mine:
+            print(f"worst own (the light march from the method's own point, against the "
+                  f"exact ray): {method} {top('own', mine)}")
+    print(f"{'set':<8} {'method':<8} {'within':>7} {'excess':>7} {'term':>6} {'own':>6} "
+          f"{'view f/px':>9} {'light f/px':>10}")
+    for which in sets:
+        for method in methods:
+            mine = [r for r in rows if r["set"] == which and r["method"] == method]
+            if not mine:
+                continue
+            within = sum(r["excess"] <= 0.005 for r in mine)
+            print(f"{which:<8} {method:<8} {within:>3} / {len(mine):<2} "
+                  f"{100 * max(r['excess'] for r in mine):>6.2f}% "
+                  f"{100 * max(r['term'] for r in mine):>5.2f}% "
+                  f"{100 * max(r['own'] or 0.0 for r in mine):>5.2f}% "
+                  f"{sum(r['view'] for r in mine) / len(mine):>9.1f} "
+                  f"{sum(r['light'] for r in mine) / len(mine):>10.1f}")
 
 
 def _pct(value: float | None) -> str:

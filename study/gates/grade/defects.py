@@ -402,8 +402,10 @@ def _t_shadow_missed(e: Evidence) -> str | None:
         return None
     v, share = worst
     return (f"{pct(share)} of the cast shadows at {v.label} are missed ({v.shadow_missed_px} "
-            f"of the {v.shadowed_px} pixels the truth shows in cast shadow there are lit): "
-            "the light march does not find the blockers (too few steps, or it skips them).")
+            f"of the {v.shadowed_px} pixels the truth shows in cast shadow there are lit; "
+            f"the exact shadow ray from your own visible point is blocked at "
+            f"{v.shadow_missed_own_px} of them): the light march does not find the blockers "
+            "(too few steps, or it skips them).")
 
 
 def _t_shadow_acne(e: Evidence) -> str | None:
@@ -604,18 +606,40 @@ def _advice_parallax(vs: list[ViewMeasure]) -> str | None:
 
 
 def _advice_shadow(vs: list[ViewMeasure]) -> str | None:
-    shadowed = sum(v.shadowed_px for v in vs)
-    missed = sum(v.shadow_missed_px for v in vs)
-    false_px = sum(v.shadow_false_px for v in vs)
-    if not shadowed or not (missed or false_px):
+    """The view whose cast shadows are most wrong (missed plus false, per pixel the truth
+    shows in cast shadow there), named, and where its wrong pixels come from: the light
+    march itself (the exact shadow ray from your own visible point agrees with the truth)
+    or your visible point (that ray agrees with you: the view march's point is not the
+    truth's)."""
+    ratios = [(v, (v.shadow_missed_px + v.shadow_false_px) / v.shadowed_px)
+              for v in vs if v.shadowed_px]
+    v = max(ratios, key=lambda r: r[1], default=(None, 0.0))[0]
+    if v is None or not (v.shadow_missed_px or v.shadow_false_px):
         return None
-    if false_px > missed:
-        return (f"{false_px} px are dark where the truth is lit, against {missed} shadowed "
-                "pixels missed: false shadows dominate. A shadow bias (start the light ray "
-                "a little above the surface, or from the refined hit) removes them.")
-    return (f"{missed} of the {shadowed} pixels the truth shows in cast shadow are lit: more "
-            "light-march samples (about one per texel the light ray crosses) find thin "
-            "blockers.")
+    if v.shadow_false_px > v.shadow_missed_px:
+        own, rest = v.shadow_false_own_px, v.shadow_false_px - v.shadow_false_own_px
+        head = (f"at {v.label} {v.shadow_false_px} px are dark where the truth is lit, against "
+                f"{v.shadow_missed_px} shadowed pixels missed: false shadows dominate there")
+        mine = (f"{own} of them your light march darkens though the exact shadow ray from "
+                "your own visible point escapes: start the light ray on the surface at the "
+                "returned UV, at depth D(uv)")
+        other = f"{rest} are dark by the exact shadow ray from your own visible point too: "
+    else:
+        own, rest = v.shadow_missed_own_px, v.shadow_missed_px - v.shadow_missed_own_px
+        head = (f"at {v.label} {v.shadow_missed_px} of the {v.shadowed_px} pixels the truth "
+                "shows in cast shadow are lit")
+        mine = (f"{own} of them your light march misses though the exact shadow ray from "
+                "your own visible point is blocked: more light-march samples (about one per "
+                "texel the light ray crosses) find thin blockers")
+        other = f"{rest} are lit by the exact shadow ray from your own visible point too: "
+    parts = ([mine] if own else []) + ([other + _VISIBLE_POINT] if rest else [])
+    return f"{head}. " + "; ".join(parts) + "."
+
+
+_VISIBLE_POINT = ("your visible point is not the truth's (within a texel of it, but where "
+                  "the light's answer differs: on a wall's top facet instead of the wall, "
+                  "say), an error of the view march that more view steps or a refinement "
+                  "between the layers lowers")
 
 
 def _advice_depth(vs: list[ViewMeasure]) -> str | None:

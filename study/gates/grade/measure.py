@@ -56,6 +56,8 @@ class ViewMeasure:
     shadow_dark_px: int = 0
     shadow_mirror_only_px: int = 0
     shadow_truth_only_px: int = 0
+    shadow_missed_own_px: int = 0    # of the missed: the exact ray from your own point is blocked
+    shadow_false_own_px: int = 0     # of the false: the exact ray from your own point escapes
     fetches_mean: float | None = None
     fetches_light_mean: float | None = None
     fetches_view_max: float | None = None
@@ -165,24 +167,33 @@ def _measure_silhouettes(vm: ViewMeasure, gt: np.ndarray, cov: np.ndarray,
 def _measure_shadows(vm: ViewMeasure, setting: drive.Setting, truth_bufs: dict[str, np.ndarray],
                      bufs: dict[str, np.ndarray], err: np.ndarray, depth: np.ndarray) -> None:
     """Cast shadows, where the setting has them: shadowed, missed, false and dark pixel
-    counts over the evaluated pixels (see shadow_masks); where the method darkens anything,
-    also how many of its dark pixels only the mirrored light (its direction's xy negated:
-    the exact shadow of the surface function at the truth's visible points) explains, and
-    how many only the truth's light explains. depth (h, w) is the map."""
-    from pom_gl import reference
-
+    counts over the evaluated pixels (see shadow_masks); where some are missed or false,
+    how many of each the exact shadow ray from the method's own visible point agrees with
+    the truth on (the light march's own error: blocked there too, or lit there too), the
+    rest being the visible point's; where the method darkens anything, also how many of its
+    dark pixels only the mirrored light (its direction's xy negated: the exact shadow of the
+    surface function at the truth's visible points) explains, and how many only the truth's
+    light explains. depth (h, w) is the map."""
     if not setting.shadows:
         return
     ev, t_dark, m_dark = shadow_masks(setting, truth_bufs, bufs, err)
+    ds = setting.scene.depth_scale
+    light = setting.light.direction()
     vm.shadowed_px = int((ev & t_dark).sum())
-    vm.shadow_missed_px = int((ev & t_dark & ~m_dark).sum())
-    vm.shadow_false_px = int((ev & ~t_dark & m_dark).sum())
+    missed, false = ev & t_dark & ~m_dark, ev & ~t_dark & m_dark
+    vm.shadow_missed_px = int(missed.sum())
+    vm.shadow_false_px = int(false.sum())
     vm.shadow_dark_px = int((ev & m_dark).sum())
+    if vm.shadow_missed_px or vm.shadow_false_px:
+        own_lit = np.zeros_like(ev)
+        wrong = missed | false
+        own_lit[wrong] = drive.exact_lit(depth, ds, light, bufs["uv"][wrong])
+        vm.shadow_missed_own_px = int((missed & ~own_lit).sum())
+        vm.shadow_false_own_px = int((false & own_lit).sum())
     if vm.shadow_dark_px:
-        lx, ly, lz = setting.light.direction()
+        lx, ly, lz = light
         mirror = np.zeros_like(ev)
-        mirror[ev] = reference.exact_shadow(depth, truth_bufs["uv"][ev], (-lx, -ly, lz),
-                                            setting.scene.depth_scale)
+        mirror[ev] = ~drive.exact_lit(depth, ds, (-lx, -ly, lz), truth_bufs["uv"][ev])
         vm.shadow_mirror_only_px = int((m_dark & mirror & ~t_dark).sum())
         vm.shadow_truth_only_px = int((ev & m_dark & t_dark & ~mirror).sum())
 
