@@ -6,8 +6,11 @@
 For every hard-light setting of the grade suites (``grade``), of the quick preset's patch
 scenes (``quick``) and of gravel and fbm with their maps at 512 x 512 (``maps512``), renders
 each method at its defaults (plus ``--param``) and prints shadow_disagree (percent of the
-compared pixels), the measured floor (the truth against the exact shadow ray,
-shadow_floor_disagree), their difference, its two parts (``occl``: pixels where both
+compared pixels), the floor (the scored truth's hard shadows against the exact shadow ray
+from its own points, :func:`study.core.drive.shadow_floor_disagree`: about 0, since the
+truth's points are exact), ``mesh`` (the same for the mesh truth, before its points are
+made exact: floor.csv's shadow_floor_disagree, for reference; 6.26% on gravel at 512), the
+difference of disagree and floor (``excess``), its two parts (``occl``: pixels where both
 normals face the light, each renderer's light ray from its own point, so still a mix of the
 light march's error and the visible point's; ``term``: pixels where the two disagree on
 facing the light, an error of the visible point, docs/metrics.md), ``own`` (the
@@ -74,7 +77,7 @@ def main() -> int:
     args = ap.parse_args()
     cache = Cache(Path(args.cache_dir) if args.cache_dir else None)
     extra = drive.parse_params(args.param)
-    print(f"{'setting':<34} {'method':<8} {'disagree':>8} {'floor':>7} {'excess':>7} "
+    print(f"{'setting':<34} {'method':<8} {'disagree':>8} {'floor':>7} {'mesh':>7} {'excess':>7} "
           f"{'occl':>6} {'term':>6} {'own':>6} {'view f/px':>9} {'light f/px':>10} {'max':>5}")
     rows = []
     for which in args.sets:
@@ -83,7 +86,13 @@ def main() -> int:
                 if setting.light is None or setting.light.angular_radius != 0:
                     continue
                 truth = drive.truth_of(setting, cache)
-                fl = (drive.reference_floor(setting, cache, truth) or {}).get(
+                # the floor: the scored truth's own hard shadows against the exact shadow
+                # ray from its points (its points are exact, so ~0); the mesh truth's, the
+                # study's floor.csv column, printed beside it
+                fl = drive.shadow_floor_disagree(drive.depth_map(scene, cache),
+                                                 scene.depth_scale, setting.light.direction(),
+                                                 truth.buffers) or 0.0
+                mesh = (drive.reference_floor(setting, cache, truth) or {}).get(
                     "shadow_floor_disagree") or 0.0
                 for method in args.methods:
                     row = measure(setting, truth, method, extra, cache)
@@ -94,7 +103,8 @@ def main() -> int:
                     rows.append({**row, "set": which, "label": label, "method": method,
                                  "excess": row["disagree"] - fl})
                     print(f"{label:<34} {method:<8} {100 * row['disagree']:>7.2f}% "
-                          f"{100 * fl:>6.2f}% {100 * (row['disagree'] - fl):>6.2f}% "
+                          f"{100 * fl:>6.2f}% {100 * mesh:>6.2f}% "
+                          f"{100 * (row['disagree'] - fl):>6.2f}% "
                           f"{100 * row['occl']:>5.2f}% {100 * row['term']:>5.2f}% "
                           f"{_pct(row['own']):>6} {row['view']:>9.1f} {row['light']:>10.1f} "
                           f"{row['light_max']:>5.0f}", flush=True)
