@@ -3,10 +3,11 @@ visible point's UV, D(uv), whatever depth the method returns. Checked with real 
 renders against the exact shadow ray cast from each render's own visible point
 (drive.shadow_own_disagree), so no Mitsuba truth is needed: the light march's own error.
 
-Every scene of the study is lit from the side away from the camera (view azimuth 30, light
-210), where the walls the camera sees face away from the light and are dark whatever the
-march does; a march that starts below the surface (acne) is hidden there. Lit from the
-camera's side those walls face the light, and acne shows.
+The grade suites are lit from the side away from the camera (views at azimuth 30, the light
+at 210), as the study's scenes mostly are: the walls the camera sees face away from the
+light and are dark whatever the march does, so a march that starts below the surface
+(acne) is hidden there. Lit from the camera's side those walls face the light, and acne
+shows.
 """
 
 from __future__ import annotations
