@@ -20,6 +20,7 @@ from __future__ import annotations
 import atexit
 import os
 import queue
+import signal
 import struct
 import subprocess
 import sys
@@ -54,6 +55,9 @@ def _read_exact(stream, n: int) -> bytearray | None:
 
 def _serve() -> None:
     """The worker's loop (``python -m study.core.flip_worker``)."""
+    # A Ctrl-C reaches the whole process group: the command that started this worker
+    # answers it (one line) and closes the requests, which ends this loop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # whatever the library prints goes to stderr, not into the answers
     requests = sys.stdin.buffer
