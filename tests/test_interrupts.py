@@ -81,35 +81,46 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def test_ctrl_c_in_a_sweep_reaches_its_flip_workers_and_is_still_one_line(tmp_path: Path
-                                                                          ) -> None:
-    # A terminal's Ctrl-C goes to the whole process group: to the sweep and to the FLIP
-    # worker processes it started (study/core/flip_worker.py). The sweep answers it with its
-    # one line; a worker must stay quiet (no traceback of its own) and end when the sweep
-    # closes its requests.
+def test_ctrl_c_in_a_sweep_reaches_its_helper_processes_and_is_still_one_line(
+        tmp_path: Path) -> None:
+    # A terminal's Ctrl-C goes to the whole process group: to the sweep, to the FLIP worker
+    # processes it started (study/core/flip_worker.py) and to the process that makes the
+    # next settings' truths (sweep.TruthsAhead). The sweep answers it with its one line; a
+    # helper must stay quiet (no traceback of its own) and end with the sweep.
     from tiny_scenes import tiny_bricks
 
     scene = tiny_bricks(tmp_path / "b.toml", image=True)
     preset = tmp_path / "p.toml"
     preset.write_text(f'kind = "preset"\nscenes = ["{scene}"]\nmethods = ["all"]\n'
-                      "steps = [1, 2, 4, 8, 16, 32, 64, 128, 256]\ntruth_spp = 2\n"
-                      "shadow_rays = 2\n")
+                      "steps = [1, 2, 4, 8, 16, 32, 64]\ntruth_spp = 2\n"
+                      "shadow_rays = 2\n[view_grid]\nelevations = [70, 50, 35, 20]\n"
+                      "width = 40\nheight = 40\n")
     proc = subprocess.Popen(
         [sys.executable, "-m", "study.cli", "run", "--preset", str(preset), "--no-report",
          "--cache-dir", str(tmp_path / "cache"), "--results", str(tmp_path / "results")],
         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ, PYTHONPATH=str(ROOT)), start_new_session=True)
     deadline = time.monotonic() + 90
-    while len(_children(proc.pid)) < 2 and proc.poll() is None and time.monotonic() < deadline:
+    # two FLIP workers, then (from the third setting on) the truths' process
+    while len(_children(proc.pid)) < 3 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     workers = _children(proc.pid)
-    assert len(workers) >= 2 and proc.poll() is None, "the sweep started no FLIP workers"
+    assert len(workers) >= 3 and proc.poll() is None, f"helper processes: {workers}"
     time.sleep(0.3)  # rows being scored
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert err.rstrip("\n").splitlines()[-1].startswith(INTERRUPTED), err
-    for pid in workers:  # the workers are gone too
-        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(
-            f"/proc/{pid}/status").read_text().lower()
+    # the helpers end too: a FLIP worker when its requests close, the truths' process once
+    # the truth it was making is stored (a few seconds at most)
+    def running(pid: int) -> bool:
+        try:
+            return "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 30
+    while any(map(running, workers)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(map(running, workers)), [p for p in workers if running(p)]

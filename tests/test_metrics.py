@@ -301,11 +301,12 @@ def test_flip_from_a_known_map_of_the_same_reference_is_the_whole_images_bit_for
         err, mean = metrics.flip(reference, t)
         assert np.array_equal(err, want_err) and mean == want_mean
     # the last one was evaluated on the box around its own change, not the whole region
-    base = (tests[-2], want[-2][0])
+    base = (tests[-2], *want[-2])
     assert _evaluated_areas(reference, tests[-1], base) == [(9 + 40) * (7 + 40)]
     monkeypatch.setattr(metrics, "FLIP_CROP_MARGIN_PX", metrics.FLIP_CROP_MARGIN_PX - 1)
-    wrong = [not np.array_equal(metrics._flip_evaluate(reference, tests[k], (tests[k - 1],
-                                                       want[k - 1][0]))[0], want[k][0])
+    wrong = [not np.array_equal(metrics._flip_evaluate(reference, tests[k],
+                                                       (tests[k - 1], *want[k - 1]))[0],
+                                want[k][0])
              for k in range(1, len(tests))]
     assert any(wrong)
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import atexit
 import os
 import queue
-import signal
 import struct
 import subprocess
 import sys
@@ -55,9 +54,6 @@ def _read_exact(stream, n: int) -> bytearray | None:
 
 def _serve() -> None:
     """The worker's loop (``python -m study.core.flip_worker``)."""
-    # A Ctrl-C reaches the whole process group: the command that started this worker
-    # answers it (one line) and closes the requests, which ends this loop
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # whatever the library prints goes to stderr, not into the answers
     requests = sys.stdin.buffer
@@ -81,7 +77,12 @@ class _Worker:
     def __init__(self) -> None:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "study.core.flip_worker"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, env={**os.environ, "PYTHONPATH": _package_root(), "OMP_NUM_THREADS": "1"})
+            stdout=subprocess.PIPE, env={**os.environ, "PYTHONPATH": _package_root(),
+                                         "OMP_NUM_THREADS": "1"},
+            # a session of its own: a terminal's Ctrl-C (sent to the command's process
+            # group) is the command's to answer, in one line; the worker ends when the
+            # command closes its requests, or dies
+            start_new_session=True)
 
     def evaluate(self, reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray, float]:
         h, w = reference.shape[:2]

@@ -312,7 +312,7 @@ def _area(crop: tuple[slice, slice]) -> int:
 
 
 def _flip_evaluate(reference: np.ndarray, test: np.ndarray,
-                   base: tuple[np.ndarray, np.ndarray] | None = None
+                   base: tuple[np.ndarray, np.ndarray, float] | None = None
                    ) -> tuple[np.ndarray | None, float]:
     """FLIP (LDR) of two (H, W, 3) float32 images: (the (H, W) float32 error map, or None
     where the images are equal; the mean over the image), evaluated only where it can
@@ -320,7 +320,7 @@ def _flip_evaluate(reference: np.ndarray, test: np.ndarray,
     bit (tests/test_metrics.py checks both against the whole-image call).
 
     The known map is the reference against itself (zero) or ``base``, (another test image,
-    its map against the same reference), whichever differs from ``test`` in the smaller
+    its map and mean against the same reference), whichever differs from ``test`` in the smaller
     box. FLIP runs on that box grown by :data:`FLIP_CROP_MARGIN_PX`; within a reach of the
     box every pixel sees its whole neighbourhood there, so the crop's map is the whole
     image's, and beyond it nothing any pixel sees has changed, so the known map holds. The
@@ -336,7 +336,7 @@ def _flip_evaluate(reference: np.ndarray, test: np.ndarray,
     if base is not None:
         base_box = _box(np.any(base[0] != test, axis=-1))
         if base_box is None:
-            return base[1], _map_mean(base[1])
+            return base[1], base[2]
         base_crop = _grown(base_box, FLIP_CROP_MARGIN_PX, shape)
         if _area(base_crop) < _area(crop):
             known, box, crop = base[1], base_box, base_crop
@@ -364,7 +364,7 @@ def _map_mean(err: np.ndarray) -> float:
 # threads share both, under the lock; a base one thread has not seen yet only costs time.
 _FLIPS: OrderedDict[tuple[str, str], tuple[np.ndarray | None, float]] = OrderedDict()
 _FLIPS_KEPT = 32
-_BASES: OrderedDict[str, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+_BASES: OrderedDict[str, tuple[np.ndarray, np.ndarray, float]] = OrderedDict()
 _BASES_KEPT = 4
 _FLIP_LOCK = threading.Lock()
 
@@ -384,7 +384,7 @@ def _flip_of(reference: np.ndarray, test: np.ndarray) -> tuple[np.ndarray | None
             while len(_FLIPS) > _FLIPS_KEPT:
                 _FLIPS.popitem(last=False)
             if found[0] is not None:
-                _BASES[key[0]] = (test.copy(), found[0])  # the caller's may change
+                _BASES[key[0]] = (test.copy(), *found)  # the caller's test may change
                 _BASES.move_to_end(key[0])
                 while len(_BASES) > _BASES_KEPT:
                     _BASES.popitem(last=False)

@@ -422,6 +422,82 @@ def _group_truth(setting: drive.Setting, cache: Cache, stats: RunStats):
     return truth
 
 
+def _truth_ahead(setting: drive.Setting, cache_root: str
+                 ) -> tuple[dict[str, float], int, dict[str, int], dict[str, int]]:
+    """A :class:`TruthsAhead` task, in its process: the setting's truth and floor made into
+    the cache; (seconds by stage, truths computed, the cache's hits and misses)."""
+    cache = Cache(cache_root)
+    stats = RunStats()
+    truth = _group_truth(setting, cache, stats)
+    t0 = time.perf_counter()
+    drive.reference_floor(setting, cache, truth)
+    stats.add("floor", time.perf_counter() - t0)
+    return stats.seconds, stats.truths, dict(cache.hits), dict(cache.misses)
+
+
+class TruthsAhead:
+    """The next setting's mesh, truth and floor, made into the cache by a process of their
+    own while this one renders (about a tenth of a cold full run's CPU, which otherwise ran
+    with the other core mostly idle). A process, not a thread: Mitsuba (drjit's LLVM) and GL
+    (llvmpipe's LLVM) working at once in one process corrupted its heap (docs/scaling.md).
+    The sweep then reads them from the cache, the same bytes a warm rerun reads, so its rows
+    are the ones made in line. Started by the first :meth:`start`; a setting whose task
+    failed is made in line (its error, if it has one, is then raised there)."""
+
+    def __init__(self, cache: Cache) -> None:
+        self.cache = cache
+        self.pool = None
+        self.started: dict[int, Future] = {}  # id(setting) -> its task
+
+    def start(self, setting: drive.Setting) -> None:
+        if not self.cache.enabled or id(setting) in self.started:
+            return
+        if self.pool is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        # A Ctrl-C reaches the whole process group; the command answers it with its one
+        # line, and its helper must stay quiet: started (on a submit) while this process
+        # ignores SIGINT, it ignores it from its first instruction on (Python leaves an
+        # ignored SIGINT ignored), where a handler of its own would come too late
+        import signal
+        import threading
+
+        main = threading.current_thread() is threading.main_thread()
+        before = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            self.started[id(setting)] = self.pool.submit(_truth_ahead, setting,
+                                                         str(self.cache.root))
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, before)
+
+    def wait(self, setting: drive.Setting, stats: RunStats) -> None:
+        """Wait for ``setting``'s task, if one was started; its seconds and counts into
+        ``stats`` and the cache's counters (the sweep's own reads of what it made count
+        as cached)."""
+        task = self.started.pop(id(setting), None)
+        if task is None:
+            return
+        try:
+            seconds, truths, hits, misses = task.result()
+        except Exception:  # noqa: BLE001 - made in line instead, where its error is raised
+            return
+        for stage, dt in seconds.items():
+            stats.add(stage, dt)
+        stats.truths += truths
+        for counts, ahead in ((self.cache.hits, hits), (self.cache.misses, misses)):
+            for kind, n in ahead.items():
+                counts[kind] = counts.get(kind, 0) + n
+
+    def close(self, wait: bool = True) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=wait, cancel_futures=True)
+            self.pool = None
+        self.started.clear()
+
+
 def _render_row(setting: drive.Setting, job: Job, truth, cache: Cache, stats: RunStats,
                 out_dir: Path, write_images: bool, commit: str | None,
                 depth_shape: tuple[int, int],
@@ -479,10 +555,12 @@ def _score_row(setting: drive.Setting, job: Job, truth, bufs: dict[str, np.ndarr
 
 def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Path,
               write_images: bool = True, commit: str | None = None,
-              on_render: Callable[[Job, bool], None] | None = None) -> GroupResult:
+              on_render: Callable[[Job, bool], None] | None = None,
+              ahead: TruthsAhead | None = None) -> GroupResult:
     """Run one setting: its truth at most once, then every job not yet cached.
 
     ``on_render(job, computed)`` is called after each job (progress, interruption tests).
+    ``ahead``: where the setting's truth and floor may be being made already.
     """
     stats = RunStats()
     hits0, misses0 = dict(cache.hits), dict(cache.misses)
@@ -528,6 +606,8 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             cache.misses["row"] += 1
             if truth is None:
                 cache.require_writable()  # a row to store: refuse a read-only cache first
+                if ahead is not None:
+                    ahead.wait(setting, stats)
                 truth = _group_truth(setting, cache, stats)
                 # the truth's panel of the strips, once per group
                 truth_picture = truth_picture_of(truth.buffers) if write_images else None
@@ -680,6 +760,7 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
     try:  # the bar ends its line before any error is printed
         if workers <= 0 and scheduler is None:
             rendered = 0
+            ahead = TruthsAhead(cache)
 
             for i, (setting, jobs) in enumerate(plan.groups):
                 def tick(job: Job, computed: bool, label: str = setting.label()) -> None:
@@ -691,8 +772,16 @@ def run_plan(plan: Plan, cache: Cache, out_dir: Path, progress: bool = True,
                         if on_row is not None:
                             on_row(rendered)
 
-                results[i] = run_group(setting, jobs, cache, out_dir, write_images, commit, tick)
+                if i + 1 < len(plan.groups) and i and results[i - 1].stats.renders:
+                    ahead.start(plan.groups[i + 1][0])  # once the sweep is seen to render
+                try:
+                    results[i] = run_group(setting, jobs, cache, out_dir, write_images, commit,
+                                           tick, ahead)
+                except BaseException:
+                    ahead.close(wait=False)
+                    raise
                 merge(results[i])
+            ahead.close()
         else:
             results = _run_dask(plan, cache, out_dir, write_images, commit, workers, scheduler,
                                 bar, merge)
