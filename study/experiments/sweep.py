@@ -573,8 +573,9 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
     setting_c = canonical(setting)  # walked once for the group's row keys
     # A patch setting's rows are scored on SCORE_THREADS threads while this thread (the GL
     # context's) renders the next jobs: numpy lets go of the GIL, and FLIP, which does not,
-    # runs in as many worker processes (study.core.flip_worker), so both cores work. Rows are stored and reported here, in job order, so an interrupted sweep keeps
-    # exactly the rows it reported. A curved setting scores here (its angle bins render).
+    # runs in as many worker processes (study.core.flip_worker), so both cores work. Rows
+    # are stored and reported here, in job order, so an interrupted sweep keeps exactly the
+    # rows it reported. A curved setting scores here (its angle bins render).
     pool = (None if setting.scene.surface.scored_by_view_angle or SCORE_THREADS < 1
             else ThreadPoolExecutor(SCORE_THREADS))
     pending: deque[tuple[int, str, Job, Future, RunStats]] = deque()
