@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from tiny_scenes import tiny_bricks
+from tiny_scenes import tiny_bricks, tiny_preset
 
 from study.cli import main as cli_main
 from study.experiments import bench
@@ -148,19 +148,8 @@ def test_the_full_preset_line_says_estimate_or_run_against_the_goal(tmp_path):
     # the bench's full-preset line for a tiny preset: first an estimate from a sample, then
     # the very command run once (report included); each says which it is, the renders of
     # the preset file it planned, and its seconds against FULL_GOAL_S
-    scene = tiny_bricks(tmp_path / "s.toml", size=24)
-    preset = tmp_path / "tiny_full.toml"
-    preset.write_text(textwrap.dedent(f"""\
-        kind = "preset"
-        scenes = ["{scene}"]
-        methods = ["pom"]
-        steps = [2]
-        adaptive = false
-        truth_spp = 2
-        shadow_rays = 2
-        volume_methods = ["pom"]
-        volume_steps = [2]
-        """))
+    preset = tiny_preset(tmp_path / "tiny_full.toml", [tiny_bricks(tmp_path / "s.toml", size=24)],
+                         extra='adaptive = false\nvolume_methods = ["pom"]\nvolume_steps = [2]\n')
     estimate = bench.full_preset_time(str(preset), per_scene=1, keep=tmp_path)
     line = bench.full_preset_line(estimate)
     assert estimate["kind"] == "estimate" and estimate["renders"] == 2

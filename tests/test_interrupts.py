@@ -87,14 +87,11 @@ def test_ctrl_c_in_a_sweep_reaches_its_helper_processes_and_is_still_one_line(
     # processes it started (study/core/flip_worker.py) and to the process that makes the
     # next settings' truths (sweep.TruthsAhead). The sweep answers it with its one line; a
     # helper must stay quiet (no traceback of its own) and end with the sweep.
-    from tiny_scenes import tiny_bricks
+    from tiny_scenes import tiny_bricks, tiny_preset
 
-    scene = tiny_bricks(tmp_path / "b.toml", image=True)
-    preset = tmp_path / "p.toml"
-    preset.write_text(f'kind = "preset"\nscenes = ["{scene}"]\nmethods = ["all"]\n'
-                      "steps = [1, 2, 4, 8, 16, 32, 64]\ntruth_spp = 2\n"
-                      "shadow_rays = 2\n[view_grid]\nelevations = [70, 50, 35, 20]\n"
-                      "width = 40\nheight = 40\n")
+    preset = tiny_preset(tmp_path / "p.toml", [tiny_bricks(tmp_path / "b.toml", image=True)],
+                         ("all",), (1, 2, 4, 8, 16, 32, 64),
+                         "[view_grid]\nelevations = [70, 50, 35, 20]\nwidth = 40\nheight = 40\n")
     proc = subprocess.Popen(
         [sys.executable, "-m", "study.cli", "run", "--preset", str(preset), "--no-report",
          "--cache-dir", str(tmp_path / "cache"), "--results", str(tmp_path / "results")],

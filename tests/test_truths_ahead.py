@@ -4,10 +4,10 @@ line, every truth is counted once, and a warm rerun starts no process."""
 
 from __future__ import annotations
 
-import textwrap
 from pathlib import Path
 
 import pandas as pd
+from tiny_scenes import tiny_preset
 
 from study.core.cache import Cache
 from study.core.scene import load_preset
@@ -23,17 +23,8 @@ def _preset(tmp_path: Path) -> Path:
     scene.write_text('depth_scale = 0.08\n[heightfield]\ngenerator = "bricks"\n'
                      "resolution = 16\nseed = 1\n[exercises]\nshadows = true\n" + views
                      + '[[lights]]\nname = "sun"\nelevation = 40\nazimuth = 200\n')
-    preset = tmp_path / "p.toml"
-    preset.write_text(textwrap.dedent(f"""\
-        kind = "preset"
-        scenes = ["{scene}"]
-        methods = ["pom", "relief"]
-        steps = [4, 8]
-        adaptive = false
-        truth_spp = 2
-        shadow_rays = 2
-        """))
-    return preset
+    return tiny_preset(tmp_path / "p.toml", [scene], ("pom", "relief"), (4, 8),
+                       "adaptive = false\n")
 
 
 def _run(preset: Path, root: Path, monkeypatch=None, started: list | None = None):
@@ -61,7 +52,7 @@ def test_truths_made_ahead_are_the_truths_made_in_line(tmp_path, monkeypatch):
     in_line, line_stats = _run(preset, tmp_path / "line")
     assert line_stats.truths == 4 and line_stats.truth_reads == 0
     pd.testing.assert_frame_equal(ahead, in_line)
-    assert [f for f in stats.floors] == [f for f in line_stats.floors]
+    assert stats.floors == line_stats.floors
 
 
 def test_a_warm_rerun_makes_nothing_ahead(tmp_path, monkeypatch):

@@ -14,7 +14,7 @@ import pom_gl
 from pom_gl import methods as methods_mod
 from study.cli import main as cli_main
 from study.core import cache as cache_mod
-from tests.tiny_scenes import tiny_bricks
+from tests.tiny_scenes import tiny_bricks, tiny_preset
 
 
 def _touch_edit(path: Path, text: str) -> None:
@@ -132,14 +132,7 @@ def test_the_full_preset_estimate_scales_a_sample_by_settings_per_scene(tmp_path
     from study.experiments.bench import full_preset_time
 
     scene = tiny_bricks(tmp_path / "s.toml", size=24)  # its view replaced by the grid
-    preset = tmp_path / "two.toml"
-    preset.write_text(textwrap.dedent(f"""\
-        kind = "preset"
-        scenes = ["{scene}"]
-        methods = ["pom"]
-        steps = [2]
-        truth_spp = 2
-        shadow_rays = 2
+    preset = tiny_preset(tmp_path / "two.toml", [scene], extra=textwrap.dedent("""\
         [view_grid]
         elevations = [30, 60, 80]
         azimuths = [0]
@@ -253,16 +246,7 @@ def test_the_bench_times_the_warm_rerun_with_and_without_its_tables(tmp_path, mo
     from study.experiments import bench
 
     monkeypatch.setattr(bench, "WARM_RUNS", 3)
-    scene = tiny_bricks(tmp_path / "s.toml", size=24)
-    preset = tmp_path / "one.toml"
-    preset.write_text(textwrap.dedent(f"""\
-        kind = "preset"
-        scenes = ["{scene}"]
-        methods = ["pom"]
-        steps = [2]
-        truth_spp = 2
-        shadow_rays = 2
-        """))
+    preset = tiny_preset(tmp_path / "one.toml", [tiny_bricks(tmp_path / "s.toml", size=24)])
     tables = Path(__file__).resolve().parents[1] / "report" / "data" / "bench"  # real ones
     runs = bench.study_timing(str(preset), keep=tmp_path, bench_dir=tables)
     assert [r["run"] for r in runs] == ["cold", "warm", "warm with bench"]

@@ -37,3 +37,17 @@ def tiny_bricks(path: Path, elevation: float = 35, size: int | None = 48,
         f'[[views]]\nname = "oblique"\nelevation = {elevation}\nazimuth = 30\n{film}'
         '[[lights]]\nname = "sun"\nelevation = 40\nazimuth = 200\n')
     return path
+
+
+def tiny_preset(path: Path, scenes: list[Path], methods: tuple[str, ...] = ("pom",),
+                steps: tuple[int, ...] = (2,), extra: str = "") -> Path:
+    """Write a preset of ``scenes`` (scene files) to ``path``: ``methods`` at ``steps``, the
+    tests' cheap truth (2 samples a pixel, 2 shadow rays), then ``extra`` (TOML lines: more
+    keys, a ``[view_grid]``)."""
+    def quoted(items) -> str:
+        return ", ".join(f'"{i}"' for i in items)
+
+    path.write_text(f'kind = "preset"\nscenes = [{quoted(scenes)}]\n'
+                    f"methods = [{quoted(methods)}]\nsteps = {list(steps)}\ntruth_spp = 2\n"
+                    f"shadow_rays = 2\n{extra}")
+    return path

@@ -422,16 +422,22 @@ def _group_truth(setting: drive.Setting, cache: Cache, stats: RunStats):
     return truth
 
 
+def _group_floor(setting: drive.Setting, cache: Cache, truth, stats: RunStats):
+    """The setting's reference floor (:func:`study.core.drive.reference_floor`), its seconds
+    added to ``stats`` as "floor"."""
+    t0 = time.perf_counter()
+    floor = drive.reference_floor(setting, cache, truth)
+    stats.add("floor", time.perf_counter() - t0)
+    return floor
+
+
 def _truth_ahead(setting: drive.Setting, cache_root: str
                  ) -> tuple[dict[str, float], int, dict[str, int], dict[str, int]]:
     """A :class:`TruthsAhead` task, in its process: the setting's truth and floor made into
     the cache; (seconds by stage, truths computed, the cache's hits and misses)."""
     cache = Cache(cache_root)
     stats = RunStats()
-    truth = _group_truth(setting, cache, stats)
-    t0 = time.perf_counter()
-    drive.reference_floor(setting, cache, truth)
-    stats.add("floor", time.perf_counter() - t0)
+    _group_floor(setting, cache, _group_truth(setting, cache, stats), stats)
     return stats.seconds, stats.truths, dict(cache.hits), dict(cache.misses)
 
 
@@ -629,9 +635,7 @@ def run_group(setting: drive.Setting, jobs: list[Job], cache: Cache, out_dir: Pa
             pending.append((i, key, job, pool.submit(
                 _score_row, setting, job, truth, bufs, rstats, cache, job_stats, out_dir,
                 write_images, commit, depth_shape, truth_picture), job_stats))
-        t0 = time.perf_counter()  # the floor, here while the last rows are scored
-        floor = drive.reference_floor(setting, cache, truth)
-        stats.add("floor", time.perf_counter() - t0)
+        floor = _group_floor(setting, cache, truth, stats)  # while the last rows are scored
         finish(0)
     finally:
         if pool is not None:
